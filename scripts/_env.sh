@@ -1,0 +1,23 @@
+# Sourced by scripts/demo.sh and scripts/test.sh: create .venv if missing and install the
+# project (with its test extras) into it.  Safe to rerun: reinstalls only when
+# pyproject.toml changed since the last successful install.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$ROOT/.venv"
+PY="${PYTHON:-python3}"
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "[rotor_twin] creating $VENV" >&2
+  "$PY" -m venv "$VENV"
+fi
+STAMP="$VENV/.rotor_twin_installed"
+if [ ! -f "$STAMP" ] || [ "$ROOT/pyproject.toml" -nt "$STAMP" ] || ! "$VENV/bin/python" -c "import rotor_twin, rclpy" 2>/dev/null; then
+  echo "[rotor_twin] installing dependencies into $VENV (first run: ~1.5 GB, a minute or two)" >&2
+  "$VENV/bin/python" -m pip install -q --upgrade pip >&2
+  "$VENV/bin/python" -m pip install -q -e "$ROOT[test]" >&2
+  touch "$STAMP"
+fi
+export PATH="$VENV/bin:$PATH"
+# Safe defaults: DDS discovery stays on this machine unless the caller opted out.
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$VENV/numba_cache}"
+cd "$ROOT"
