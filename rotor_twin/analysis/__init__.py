@@ -10,9 +10,20 @@ from rotor_twin.analysis.bearing_frequencies import (
     fault_orders,
     get_bearing,
 )
+from rotor_twin.analysis.envelope import (
+    Kurtogram,
+    bandpass,
+    envelope,
+    envelope_spectrum,
+    kurtogram,
+    select_band,
+    spectral_kurtosis,
+)
 from rotor_twin.analysis.spectrum import amplitude_spectrum, peak_near, welch_amplitude, welch_psd
 
 __all__ = [
     "BearingGeometry", "fault_frequencies", "fault_orders", "CATALOG", "get_bearing",
     "amplitude_spectrum", "peak_near", "welch_psd", "welch_amplitude",
+    "bandpass", "spectral_kurtosis", "kurtogram", "Kurtogram", "select_band", "envelope",
+    "envelope_spectrum",
 ]
