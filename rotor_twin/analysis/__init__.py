@@ -19,6 +19,7 @@ from rotor_twin.analysis.envelope import (
     select_band,
     spectral_kurtosis,
 )
+from rotor_twin.analysis.features import FEATURE_KEYS, run_features, signal_stats
 from rotor_twin.analysis.orbit import contact_arcs_per_rev, orbit_metrics, per_rev_contact_fraction
 from rotor_twin.analysis.orders import DEFAULT_ORDERS, OrderAmplitudes, angular_resample, order_amplitudes
 from rotor_twin.analysis.poincare import PoincareSection, poincare_section
@@ -32,4 +33,5 @@ __all__ = [
     "angular_resample", "order_amplitudes", "OrderAmplitudes", "DEFAULT_ORDERS",
     "poincare_section", "PoincareSection",
     "orbit_metrics", "contact_arcs_per_rev", "per_rev_contact_fraction",
+    "run_features", "FEATURE_KEYS", "signal_stats",
 ]
