@@ -1,0 +1,483 @@
+"""Compiled equations of motion and integrator (numba).
+
+State ``y`` (13): positions x_b1, y_b1, x_r, y_r, x_b2, y_b2; their velocities; shaft angle phi.
+
+Integrator: classical fixed-step RK4 with ``sim.substeps`` steps per output sample and
+event location for every discontinuity of the right-hand side:
+
+* defect edges (a ball entering or leaving a defect makes the contact force jump): the
+  ball and defect angles are known functions of time (phi(t) is exactly quadratic within a
+  step for a linear speed profile), so their crossing instants are found by Illinois
+  root-finding on the kinematics alone, including a ball that would cross a narrow defect
+  within one step;
+* rub contact (r = delta, a kink in the force): detected after a trial step and located on
+  the cubic Hermite interpolant of the disk position (positions and velocities at both ends
+  of the step, error O(h^4)).
+
+The contact / in-defect state ("modes") is frozen over a step, the step is cut at the
+earliest event, the mode flipped, and integration resumes. Substeps never straddle an
+output sample, and sample times are computed from integer indices, so advancing in blocks
+gives bit-identical samples to one long call. See docs/convergence.md for the step study.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from rotor_twin.physics.bearing import bearing_force
+from rotor_twin.physics.defects import defect_gap, wrap_angle
+from rotor_twin.physics.randomness import std_normal
+from rotor_twin.physics.rub import rub_force, rub_gap
+
+# ------------------------------------------------------------------ layout of the parameter vector P
+(I_MB, I_MR, I_K, I_CR, I_CB, I_G, I_E, I_UPH, I_KB, I_GAM, I_NB, I_RHO, I_CD, I_SD,
+ I_RUB, I_KC, I_DELTA, I_FRIC, I_XS, I_YS,
+ I_IN_ON, I_IN_B, I_IN_TE, I_IN_DH, I_IN_A0,
+ I_OUT_ON, I_OUT_B, I_OUT_TE, I_OUT_DH, I_OUT_A0,
+ I_SLIP_SIG, I_SLIP_SEED,
+ I_TA, I_OMA, I_ALPHA,
+ I_FS, I_NSUB, I_BOUND, I_EQ) = range(39)
+I_PHIA = I_EQ + 6  # shaft angle at the start of the current speed segment (rad)
+I_LIN = I_PHIA + 1  # 1: bearings replaced by their linearisation at the static equilibrium
+I_KLIN = I_LIN + 1  # 2 x (2x2) stiffness matrices, row-major, left then right (N/m)
+I_F0 = I_KLIN + 8   # static bearing forces at equilibrium (fx1, fy1, fx2, fy2) (N)
+N_P = I_F0 + 4
+
+# output columns of advance()
+N_OUT = 21
+COL_POS, COL_VEL, COL_ACC, COL_PHI, COL_OMEGA, COL_CONTACT = 0, 6, 12, 18, 19, 20
+
+STATUS_OK, STATUS_NONFINITE, STATUS_BOUND = 0, 1, 2
+MAX_EVENTS_PER_STEP = 64
+
+N_STATE = 13
+
+
+def scratch_arrays(n_balls: int):
+    """Work arrays for the kernel (their contents never change results, only speed):
+    S (2 + 2, 3 + 4 n): rows 0-1 extra clearance per ball (left, right), rows 2-3 a two-slot
+    cache of the kinematics at one time [t, cos(phi+u), sin(phi+u), cos/sin of every ball
+    angle, left then right]; W the ball-slip knot cache; B step buffers; E event list."""
+    S = np.zeros((4, 3 + 4 * n_balls))
+    S[2:, 0] = np.nan
+    W = np.full(1 + 4 * n_balls, np.nan)
+    B = np.zeros((7, N_STATE))
+    E = np.zeros((2, 2 * n_balls + 1))
+    return S, W, B, E
+
+
+@njit(cache=True)
+def _slip_knots(k, P, W, n):
+    """Refresh the slip cache for knot k (values at knots k and k+1 for both bearings)."""
+    seed = int(P[I_SLIP_SEED])
+    for b in range(2):
+        for i in range(n):
+            stream = b * n + i
+            W[1 + (b * n + i) * 2] = std_normal(seed, stream, k)
+            W[1 + (b * n + i) * 2 + 1] = std_normal(seed, stream, k + 1)
+    W[0] = k
+
+
+@njit(cache=True)
+def _slip_eps(thc, P, W, n, b, i):
+    """Slip angle offset of ball i of bearing b at cage angle thc (piecewise linear in thc,
+    knots one ball spacing apart, RMS P[I_SLIP_SIG] rad)."""
+    step = 2.0 * math.pi / n
+    u = thc / step
+    kf = math.floor(u)
+    fr = u - kf
+    k = int(kf)
+    if W[0] != k:
+        _slip_knots(k, P, W, n)
+    j = 1 + (b * n + i) * 2
+    return P[I_SLIP_SIG] * ((1.0 - fr) * W[j] + fr * W[j + 1])
+
+
+@njit(cache=True)
+def _ball_angle(thc, P, W, n, b, i):
+    a = thc + i * (2.0 * math.pi / n)
+    if P[I_SLIP_SIG] > 0.0:
+        a += _slip_eps(thc, P, W, n, b, i)
+    return a
+
+
+@njit(cache=True, inline="always")
+def shaft_angle(t, P):
+    """phi(t): exact integral of the (linear within a segment) speed."""
+    tau = t - P[I_TA]
+    return P[I_PHIA] + P[I_OMA] * tau + 0.5 * P[I_ALPHA] * tau * tau
+
+
+@njit(cache=True, inline="always")
+def _kinematics(t, P, S, W):
+    """Row of S holding cos/sin of the unbalance angle and of every ball angle at time t
+    (computed once per distinct time: RK4 stages share t + h/2, and a step's end is the next
+    step's start)."""
+    if S[2, 0] == t:
+        return 2
+    if S[3, 0] == t:
+        return 3
+    row = 2 if S[2, 0] < S[3, 0] or S[2, 0] != S[2, 0] else 3
+    n = int(P[I_NB])
+    phi = shaft_angle(t, P)
+    ph = phi + P[I_UPH]
+    S[row, 1] = math.cos(ph)
+    S[row, 2] = math.sin(ph)
+    thc = P[I_RHO] * phi
+    c = math.cos(thc)
+    sn = math.sin(thc)
+    cd = P[I_CD]
+    sd = P[I_SD]
+    if P[I_SLIP_SIG] > 0.0:
+        for i in range(n):
+            for b in range(2):
+                e = _slip_eps(thc, P, W, n, b, i)
+                ce = math.cos(e)
+                se = math.sin(e)
+                S[row, 3 + 2 * b * n + i] = c * ce - sn * se
+                S[row, 3 + (2 * b + 1) * n + i] = sn * ce + c * se
+            cn = c * cd - sn * sd
+            sn = sn * cd + c * sd
+            c = cn
+    else:
+        for i in range(n):
+            S[row, 3 + i] = c
+            S[row, 3 + n + i] = sn
+            S[row, 3 + 2 * n + i] = c
+            S[row, 3 + 3 * n + i] = sn
+            cn = c * cd - sn * sd
+            sn = sn * cd + c * sd
+            c = cn
+    S[row, 0] = t
+    return row
+
+
+@njit(cache=True)
+def invalidate(S):
+    """Forget the cached kinematics (call whenever P changes)."""
+    S[2, 0] = np.nan
+    S[3, 0] = np.nan
+
+
+@njit(cache=True)
+def set_clearances(P, modes, S):
+    """Extra clearance of each ball of each bearing from the in-defect modes."""
+    n = int(P[I_NB])
+    for i in range(n):
+        S[0, i] = 0.0
+        S[1, i] = 0.0
+    if P[I_IN_ON] > 0.0:
+        b = int(P[I_IN_B])
+        for i in range(n):
+            if modes[i]:
+                S[b, i] += P[I_IN_DH]
+    if P[I_OUT_ON] > 0.0:
+        b = int(P[I_OUT_B])
+        for i in range(n):
+            if modes[n + i]:
+                S[b, i] += P[I_OUT_DH]
+
+
+@njit(cache=True)
+def rhs(t, y, P, modes, S, W, dy):
+    """dy = f(t, y) with the modes frozen; S[0:2] must hold the clearances (set_clearances)."""
+    n = int(P[I_NB])
+    om = P[I_OMA] + P[I_ALPHA] * (t - P[I_TA])
+    alpha = P[I_ALPHA]
+    row = _kinematics(t, P, S, W)
+    if P[I_LIN] > 0.0:
+        d1x = y[0] - P[I_EQ]
+        d1y = y[1] - P[I_EQ + 1]
+        d2x = y[4] - P[I_EQ + 4]
+        d2y = y[5] - P[I_EQ + 5]
+        fbx1 = P[I_F0] - P[I_KLIN] * d1x - P[I_KLIN + 1] * d1y
+        fby1 = P[I_F0 + 1] - P[I_KLIN + 2] * d1x - P[I_KLIN + 3] * d1y
+        fbx2 = P[I_F0 + 2] - P[I_KLIN + 4] * d2x - P[I_KLIN + 5] * d2y
+        fby2 = P[I_F0 + 3] - P[I_KLIN + 6] * d2x - P[I_KLIN + 7] * d2y
+    else:
+        fbx1, fby1 = bearing_force(y[0], y[1], S, row, 3, 3 + n, n, P[I_KB], P[I_GAM], 0)
+        fbx2, fby2 = bearing_force(y[4], y[5], S, row, 3 + 2 * n, 3 + 3 * n, n, P[I_KB], P[I_GAM], 1)
+    cp = S[row, 1]
+    sp = S[row, 2]
+    me = P[I_MR] * P[I_E]
+    fux = me * (om * om * cp + alpha * sp)
+    fuy = me * (om * om * sp - alpha * cp)
+    px = 0.0
+    py = 0.0
+    if P[I_RUB] > 0.0 and modes[2 * n]:
+        sgn = 1.0 if om > 0.0 else (-1.0 if om < 0.0 else 0.0)
+        px, py = rub_force(y[2] - P[I_XS], y[3] - P[I_YS], P[I_KC], P[I_DELTA], P[I_FRIC] * sgn)
+    mb = P[I_MB]
+    mr = P[I_MR]
+    k = P[I_K]
+    cb = P[I_CB]
+    cr = P[I_CR]
+    g = P[I_G]
+    for j in range(6):
+        dy[j] = y[6 + j]
+    dy[6] = (fbx1 - cb * y[6] - k * (y[0] - y[2])) / mb
+    dy[7] = (fby1 - cb * y[7] - k * (y[1] - y[3])) / mb - g
+    dy[8] = (fux + px - cr * y[8] - k * (2.0 * y[2] - y[0] - y[4])) / mr
+    dy[9] = (fuy + py - cr * y[9] - k * (2.0 * y[3] - y[1] - y[5])) / mr - g
+    dy[10] = (fbx2 - cb * y[10] - k * (y[4] - y[2])) / mb
+    dy[11] = (fby2 - cb * y[11] - k * (y[5] - y[3])) / mb - g
+    dy[12] = om
+
+
+@njit(cache=True)
+def _rk4(t, h, t_end, y, P, modes, S, W, B, yout):
+    """One classical RK4 step from t to t_end = t + h (t_end passed exactly so that the
+    step's last stage shares its kinematics with the next step's first)."""
+    k1 = B[0]
+    k2 = B[1]
+    k3 = B[2]
+    k4 = B[3]
+    yt = B[4]
+    # (row views of B are created once per step, not per stage)
+    tm = t + 0.5 * h
+    rhs(t, y, P, modes, S, W, k1)
+    for j in range(12):
+        yt[j] = y[j] + 0.5 * h * k1[j]
+    rhs(tm, yt, P, modes, S, W, k2)
+    for j in range(12):
+        yt[j] = y[j] + 0.5 * h * k2[j]
+    rhs(tm, yt, P, modes, S, W, k3)
+    for j in range(12):
+        yt[j] = y[j] + h * k3[j]
+    rhs(t_end, yt, P, modes, S, W, k4)
+    for j in range(12):
+        yout[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    yout[12] = shaft_angle(t_end, P)
+
+
+@njit(cache=True)
+def _defect_rel(s, H, t0, P, W, n, d, i):
+    """Angle of ball i relative to defect d (0 inner, 1 outer) at time t0 + s*H."""
+    phi = shaft_angle(t0 + s * H, P)
+    thc = P[I_RHO] * phi
+    if d == 0:
+        b = int(P[I_IN_B])
+        return _ball_angle(thc, P, W, n, b, i) - (P[I_IN_A0] + phi)
+    b = int(P[I_OUT_B])
+    return _ball_angle(thc, P, W, n, b, i) - P[I_OUT_A0]
+
+
+@njit(cache=True)
+def _defect_root(lo, hi, glo, ghi, wrap_only, theta_e, H, t0, P, W, n, d, i):
+    """Illinois root of g(s) on [lo, hi]; g = theta_e - |wrap(rel)|, or wrap(rel) if wrap_only."""
+    side = 0
+    for _ in range(100):
+        s = (lo * ghi - hi * glo) / (ghi - glo)
+        if not (lo < s < hi):
+            s = 0.5 * (lo + hi)
+        w = wrap_angle(_defect_rel(s, H, t0, P, W, n, d, i))
+        g = w if wrap_only else theta_e - abs(w)
+        if (g > 0.0) == (ghi > 0.0):
+            hi, ghi = s, g
+            if side == 1:
+                glo *= 0.5
+            side = 1
+        else:
+            lo, glo = s, g
+            if side == -1:
+                ghi *= 0.5
+            side = -1
+        if hi - lo < 1e-13 or g == 0.0:
+            break
+    return hi  # the first instant at which the new mode holds
+
+
+@njit(cache=True)
+def _rub_gap_hermite(s, H, y0, y1, P):
+    h00 = (1.0 + 2.0 * s) * (1.0 - s) * (1.0 - s)
+    h10 = s * (1.0 - s) * (1.0 - s)
+    h01 = s * s * (3.0 - 2.0 * s)
+    h11 = s * s * (s - 1.0)
+    x = h00 * y0[2] + h10 * H * y0[8] + h01 * y1[2] + h11 * H * y1[8]
+    yy = h00 * y0[3] + h10 * H * y0[9] + h01 * y1[3] + h11 * H * y1[9]
+    return rub_gap(x - P[I_XS], yy - P[I_YS], P[I_DELTA])
+
+
+@njit(cache=True)
+def _rub_root(H, y0, y1, P, g0, g1):
+    lo, hi, glo, ghi = 0.0, 1.0, g0, g1
+    side = 0
+    for _ in range(100):
+        s = (lo * ghi - hi * glo) / (ghi - glo)
+        if not (lo < s < hi):
+            s = 0.5 * (lo + hi)
+        g = _rub_gap_hermite(s, H, y0, y1, P)
+        if (g > 0.0) == (ghi > 0.0):
+            hi, ghi = s, g
+            if side == 1:
+                glo *= 0.5
+            side = 1
+        else:
+            lo, glo = s, g
+            if side == -1:
+                ghi *= 0.5
+            side = -1
+        if hi - lo < 1e-12 or g == 0.0:
+            break
+    return hi
+
+
+@njit(cache=True)
+def init_modes(t, y, P, modes, W):
+    """Set the modes from the state at time t (used at start and after a reset)."""
+    n = int(P[I_NB])
+    thc = P[I_RHO] * y[12]
+    for i in range(2 * n + 1):
+        modes[i] = 0
+    for d in range(2):
+        on = P[I_IN_ON] if d == 0 else P[I_OUT_ON]
+        if on > 0.0:
+            te = P[I_IN_TE] if d == 0 else P[I_OUT_TE]
+            b = int(P[I_IN_B]) if d == 0 else int(P[I_OUT_B])
+            a0 = P[I_IN_A0] + y[12] if d == 0 else P[I_OUT_A0]
+            for i in range(n):
+                if defect_gap(_ball_angle(thc, P, W, n, b, i), a0, te) > 0.0:
+                    modes[d * n + i] = 1
+    if P[I_RUB] > 0.0:
+        if rub_gap(y[2] - P[I_XS], y[3] - P[I_YS], P[I_DELTA]) > 0.0:
+            modes[2 * n] = 1
+
+
+@njit(cache=True)
+def _substep(t, t_end, y, P, modes, S, W, B, E):
+    """Advance y from t to t_end, cutting the step at every event."""
+    n = int(P[I_NB])
+    ytrial = B[5]
+    h = t_end - t
+    remaining = h
+    tt = t
+    for _ in range(MAX_EVENTS_PER_STEP):
+        _rk4(tt, remaining, t_end, y, P, modes, S, W, B, ytrial)
+        n_ev = 0
+        s_best = 2.0
+        # --- defect edges (kinematic)
+        for d in range(2):
+            on = P[I_IN_ON] if d == 0 else P[I_OUT_ON]
+            if on <= 0.0:
+                continue
+            te = P[I_IN_TE] if d == 0 else P[I_OUT_TE]
+            for i in range(n):
+                w1 = wrap_angle(_defect_rel(1.0, remaining, tt, P, W, n, d, i))
+                g1 = te - abs(w1)
+                s = 2.0
+                if modes[d * n + i]:
+                    if g1 < 0.0:
+                        g0 = te - abs(wrap_angle(_defect_rel(0.0, remaining, tt, P, W, n, d, i)))
+                        s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i)
+                elif g1 >= 0.0:
+                    g0 = te - abs(wrap_angle(_defect_rel(0.0, remaining, tt, P, W, n, d, i)))
+                    s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i)
+                elif abs(w1) < 0.5 * math.pi:
+                    w0 = wrap_angle(_defect_rel(0.0, remaining, tt, P, W, n, d, i))
+                    if abs(w0) < 0.5 * math.pi and (w0 > 0.0) != (w1 > 0.0):
+                        # jumped over the whole defect within the step: find its centre,
+                        # then the entry edge before it
+                        sc = _defect_root(0.0, 1.0, w0, w1, True, te, remaining, tt, P, W, n, d, i)
+                        g0 = te - abs(w0)
+                        s = _defect_root(0.0, sc, g0, te, False, te, remaining, tt, P, W, n, d, i)
+                if s <= 1.0:
+                    E[0, n_ev] = d * n + i
+                    E[1, n_ev] = s
+                    n_ev += 1
+                    if s < s_best:
+                        s_best = s
+        # --- rub contact
+        if P[I_RUB] > 0.0:
+            g1 = rub_gap(ytrial[2] - P[I_XS], ytrial[3] - P[I_YS], P[I_DELTA])
+            inside = modes[2 * n] != 0
+            if (inside and g1 < 0.0) or ((not inside) and g1 > 0.0):
+                g0 = rub_gap(y[2] - P[I_XS], y[3] - P[I_YS], P[I_DELTA])
+                if (g0 > 0.0) == (g1 > 0.0):  # mode and state disagree at the start: flip now
+                    s = 0.0
+                else:
+                    s = _rub_root(remaining, y, ytrial, P, g0, g1)
+                E[0, n_ev] = 2 * n
+                E[1, n_ev] = s
+                n_ev += 1
+                if s < s_best:
+                    s_best = s
+        if n_ev == 0:
+            for j in range(N_STATE):
+                y[j] = ytrial[j]
+            return
+        hs = s_best * remaining
+        if hs > 0.0:
+            _rk4(tt, hs, tt + hs, y, P, modes, S, W, B, ytrial)
+            for j in range(N_STATE):
+                y[j] = ytrial[j]
+        tol = 1e-9
+        for e in range(n_ev):
+            if E[1, e] <= s_best + tol:
+                m = int(E[0, e])
+                modes[m] = 1 - modes[m]
+        set_clearances(P, modes, S)
+        tt += hs
+        remaining -= hs
+        if remaining <= h * 1e-12:
+            return
+    # too many events in one step (chattering): finish the step with the modes as they are
+    _rk4(tt, remaining, t_end, y, P, modes, S, W, B, ytrial)
+    for j in range(N_STATE):
+        y[j] = ytrial[j]
+
+
+@njit(cache=True)
+def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
+    """Emit samples k0 .. k0+n_samples-1 into ``out`` (N_OUT, n) and leave y at sample k0+n_samples.
+
+    Returns (samples emitted, status). On a runaway (non-finite state, or a displacement
+    farther than P[I_BOUND] from the static equilibrium) the offending sample is not emitted.
+    """
+    fs = P[I_FS]
+    nsub = int(P[I_NSUB])
+    bound = P[I_BOUND]
+    dy = B[6]
+    invalidate(S)
+    set_clearances(P, modes, S)
+    for j in range(n_samples):
+        k = k0 + j
+        t = k / fs
+        for q in range(N_STATE):
+            if not math.isfinite(y[q]):
+                return j, STATUS_NONFINITE
+        for q in range(6):
+            if abs(y[q] - P[I_EQ + q]) > bound:
+                return j, STATUS_BOUND
+        y[12] = shaft_angle(t, P)
+        rhs(t, y, P, modes, S, W, dy)
+        for q in range(12):
+            out[q, j] = y[q]
+        for q in range(6):
+            out[COL_ACC + q, j] = dy[6 + q]
+        out[COL_PHI, j] = y[12]
+        out[COL_OMEGA, j] = dy[12]
+        out[COL_CONTACT, j] = modes[2 * int(P[I_NB])] if P[I_RUB] > 0.0 else 0.0
+        for m in range(nsub):
+            ts = (k * nsub + m) / (fs * nsub)
+            te = (k * nsub + m + 1) / (fs * nsub)
+            _substep(ts, te, y, P, modes, S, W, B, E)
+    return n_samples, STATUS_OK
+
+
+@njit(cache=True)
+def static_residual(y, P, modes, S, W, out):
+    """Net force on each body (N) at state y with the given modes; with zero velocities and
+    P's speed set to 0 (no unbalance force) this is the static force balance."""
+    dy = np.empty(N_STATE)
+    invalidate(S)
+    set_clearances(P, modes, S)
+    rhs(P[I_TA], y, P, modes, S, W, dy)
+    out[0] = P[I_MB] * dy[6]
+    out[1] = P[I_MB] * dy[7]
+    out[2] = P[I_MR] * dy[8]
+    out[3] = P[I_MR] * dy[9]
+    out[4] = P[I_MB] * dy[10]
+    out[5] = P[I_MB] * dy[11]

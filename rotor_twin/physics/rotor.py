@@ -1,0 +1,343 @@
+"""The simulator's Python API: :class:`Rotor` (a configured model) and :class:`Stepper`
+(its stateful, block-wise time integration).
+
+>>> from rotor_twin import Rotor, load_preset
+>>> run = Rotor(load_preset("rub_inner")).simulate(1.0)       # doctest: +SKIP
+>>> run["bearing_left_ax"].shape                              # doctest: +SKIP
+(25600,)
+
+The stepper is what the ROS twin node drives: ``stepper.advance(n)`` returns the next ``n``
+samples; parameter changes (``stepper.update({...})``) take effect at the next call.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from rotor_twin.errors import ParameterError, RunawayError
+from rotor_twin.physics import kernel as K
+from rotor_twin.physics.bearing import BearingGeometry, hertz_stiffness
+from rotor_twin.physics.defects import extra_clearance, half_angle
+from rotor_twin.physics.equilibrium import bearing_jacobian, static_equilibrium
+from rotor_twin.physics.params import SPECS, Params
+from rotor_twin.physics.randomness import sensor_noise
+from rotor_twin.physics.speed import SpeedProfile
+
+BODIES = ("bearing_left", "disk", "bearing_right")  # kernel order
+CHANNELS = tuple(f"{b}_{q}" for b in ("disk", "bearing_left", "bearing_right") for q in ("x", "y", "vx", "vy", "ax", "ay"))
+_BODY_INDEX = {"bearing_left": 0, "disk": 1, "bearing_right": 2}
+
+
+def _fault_frequencies(geom: BearingGeometry, f_r: float) -> dict:
+    from rotor_twin.analysis.bearing_frequencies import BearingGeometry as KinematicGeometry, fault_frequencies
+
+    kin = KinematicGeometry(n_balls=geom.n_balls, ball_diameter_m=geom.ball_diameter_m, pitch_diameter_m=geom.pitch_diameter_m)
+    return {f"{k}_hz": float(v) for k, v in fault_frequencies(kin, f_r).items()}
+
+
+def fill_live(P: np.ndarray, p: Params, g: BearingGeometry) -> None:
+    """Write the parameters that may change while running into the kernel vector P."""
+    P[K.I_CR] = p["disk.damping_n_s_per_m"]
+    P[K.I_CB] = p["bearing.damping_n_s_per_m"]
+    P[K.I_E] = p["unbalance.eccentricity_m"]
+    P[K.I_UPH] = p["unbalance.phase_rad"]
+    P[K.I_RUB] = 1.0 if p["rub.enabled"] else 0.0
+    P[K.I_KC] = p["rub.stiffness_n_per_m"]
+    P[K.I_DELTA] = p["rub.clearance_m"]
+    P[K.I_FRIC] = p["rub.friction"]
+    r_ball = g.ball_diameter_m / 2
+    for d, (part, race_d) in enumerate((("inner_defect", g.inner_race_diameter_m), ("outer_defect", g.outer_race_diameter_m))):
+        base = K.I_IN_ON if d == 0 else K.I_OUT_ON
+        P[base] = 1.0 if p[f"{part}.enabled"] else 0.0
+        P[base + 1] = 0.0 if p[f"{part}.bearing"] == "left" else 1.0
+        P[base + 2] = half_angle(p[f"{part}.width_m"], race_d / 2)
+        P[base + 3] = extra_clearance(p[f"{part}.width_m"], p[f"{part}.depth_m"], r_ball)
+        P[base + 4] = p[f"{part}.angle_rad"]
+    P[K.I_SLIP_SIG] = p["slip.fraction"] * 2 * math.pi / g.n_balls
+    P[K.I_SLIP_SEED] = p["slip.seed"]
+    scale = max(p["bearing.clearance_m"], p["rub.clearance_m"] if p["rub.enabled"] else 0.0, p["unbalance.eccentricity_m"])
+    P[K.I_BOUND] = p["sim.runaway_clearances"] * scale
+
+
+class Rotor:
+    """A configured rotor model: parameters, derived constants, static equilibrium.
+
+    Parameters
+    ----------
+    params : Params or mapping of dotted keys (validated), default: all defaults (healthy).
+    """
+
+    def __init__(self, params: Params | Mapping[str, Any] | None = None):
+        self.params = params if isinstance(params, Params) else Params(params or {})
+        p = self.params
+        self.geometry = BearingGeometry.from_params(p)
+        ks = hertz_stiffness(self.geometry)
+        self.hertz_stiffness_computed = ks["ball"]
+        kb = p["bearing.hertz_stiffness_n_per_m1_5"] or ks["ball"]
+        self.hertz_stiffness = kb
+        n = p["bearing.n_balls"]
+        self.n_balls = n
+        P = np.zeros(K.N_P)
+        P[K.I_MB] = p["bearing.mass_kg"]
+        P[K.I_MR] = p["disk.mass_kg"]
+        P[K.I_K] = p["shaft.stiffness_n_per_m"]
+        P[K.I_CR] = p["disk.damping_n_s_per_m"]
+        P[K.I_CB] = p["bearing.damping_n_s_per_m"]
+        P[K.I_G] = p["gravity_m_per_s2"]
+        P[K.I_KB] = kb
+        P[K.I_GAM] = p["bearing.clearance_m"]
+        P[K.I_NB] = n
+        P[K.I_RHO] = self.geometry.cage_ratio
+        P[K.I_CD] = math.cos(2 * math.pi / n)
+        P[K.I_SD] = math.sin(2 * math.pi / n)
+        P[K.I_FS] = p["sim.fs_hz"]
+        P[K.I_NSUB] = p["sim.substeps"]
+        self._P = P
+        self._S, self._W, self._B, self._E = K.scratch_arrays(n)
+        fill_live(P, p, self.geometry)
+        # stator centre: the disk's static equilibrium with healthy bearings (rub cannot act there)
+        P_h = P.copy()
+        for i in (K.I_RUB, K.I_IN_ON, K.I_OUT_ON, K.I_SLIP_SIG, K.I_LIN):
+            P_h[i] = 0.0
+        weight = (2 * p["bearing.mass_kg"] + p["disk.mass_kg"]) * max(p["gravity_m_per_s2"], 1e-3)
+        self._weight = weight
+        gam = p["bearing.clearance_m"]
+        sag_b = -(gam + (weight / 2 / (1.5 * kb)) ** (2 / 3))
+        guess = np.array([0.0, sag_b, 0.0, sag_b - p["disk.mass_kg"] * p["gravity_m_per_s2"] / (2 * p["shaft.stiffness_n_per_m"]), 0.0, sag_b])
+        modes0 = np.zeros(2 * n + 1, dtype=np.int8)
+        self.healthy_equilibrium = static_equilibrium(P_h, modes0, self._S, self._W, guess, weight)
+        self.stator_center = self.healthy_equilibrium[2:4] + np.array([p["rub.stator_offset_x_m"], p["rub.stator_offset_y_m"]])
+        P[K.I_XS], P[K.I_YS] = self.stator_center
+        # linearised bearings (validation mode): Jacobian at the healthy equilibrium
+        if p["bearing.model"] == "linear":
+            for side in (0, 1):
+                F0, Km = bearing_jacobian(P_h, modes0, self._S, self._W, self.healthy_equilibrium, side)
+                P[K.I_F0 + 2 * side: K.I_F0 + 2 * side + 2] = F0
+                P[K.I_KLIN + 4 * side: K.I_KLIN + 4 * side + 4] = Km.ravel()
+            P[K.I_LIN] = 1.0
+        P[K.I_EQ:K.I_EQ + 6] = self.healthy_equilibrium
+        # starting equilibrium with this run's faults (balls at their phi = 0 positions)
+        y0 = np.zeros(K.N_STATE)
+        y0[:6] = self.healthy_equilibrium
+        modes = np.zeros(2 * n + 1, dtype=np.int8)
+        K.init_modes(0.0, y0, P, modes, self._W)
+        self.equilibrium = static_equilibrium(P, modes, self._S, self._W, self.healthy_equilibrium, weight)
+        y0[:6] = self.equilibrium
+        K.init_modes(0.0, y0, P, modes, self._W)
+        if modes[2 * n]:  # misaligned stator: equilibrium with the stator pushing
+            self.equilibrium = static_equilibrium(P, modes, self._S, self._W, self.equilibrium, weight)
+        P[K.I_EQ:K.I_EQ + 6] = self.equilibrium
+
+    def info(self) -> dict:
+        """Derived values (reported in run files and by `rotor-twin params`)."""
+        g = self.geometry
+        p = self.params
+        out = {
+            "hertz_stiffness_n_per_m1_5": self.hertz_stiffness,
+            "hertz_stiffness_computed_n_per_m1_5": self.hertz_stiffness_computed,
+            "cage_ratio": g.cage_ratio,
+            "stator_center_m": [float(v) for v in self.stator_center],
+            "equilibrium_m": {b: [float(self.equilibrium[2 * i]), float(self.equilibrium[2 * i + 1])] for b, i in _BODY_INDEX.items()},
+            "fault_frequencies_hz": _fault_frequencies(g, p["speed_hz"]),
+            "fault_orders": _fault_frequencies(g, 1.0),
+            "inner_defect_half_angle_rad": half_angle(p["inner_defect.width_m"], g.inner_race_diameter_m / 2),
+            "outer_defect_half_angle_rad": half_angle(p["outer_defect.width_m"], g.outer_race_diameter_m / 2),
+            "inner_defect_extra_clearance_m": extra_clearance(p["inner_defect.width_m"], p["inner_defect.depth_m"], g.ball_diameter_m / 2),
+            "outer_defect_extra_clearance_m": extra_clearance(p["outer_defect.width_m"], p["outer_defect.depth_m"], g.ball_diameter_m / 2),
+            "runaway_bound_m": float(self._P[K.I_BOUND]),
+        }
+        return out
+
+    # ------------------------------------------------------------------ running
+    def stepper(self) -> "Stepper":
+        """A fresh stepper at the static equilibrium (t = 0)."""
+        return Stepper(self)
+
+    def simulate(self, duration_s: float, settle_s: float | None = None, progress: bool = False):
+        """Simulate ``duration_s`` seconds after dropping ``settle_s`` (default ``sim.settle_s``).
+
+        Returns a :class:`rotor_twin.physics.runfile.Run`.
+        """
+        from rotor_twin.physics.runfile import Run
+
+        if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
+            raise ParameterError("duration_s", duration_s, "allowed: a finite number > 0 s")
+        settle = self.params["sim.settle_s"] if settle_s is None else settle_s
+        if not (math.isfinite(settle) and settle >= 0):
+            raise ParameterError("settle_s", settle, "allowed: a finite number >= 0 s")
+        fs = self.params["sim.fs_hz"]
+        n_settle = int(round(settle * fs))
+        n = int(round(duration_s * fs))
+        if n < 1:
+            raise ParameterError("duration_s", duration_s, f"allowed: at least one sample (1/{fs:g} s)")
+        st = self.stepper()
+        chunk = int(fs // 2)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round((n_settle + n) / fs, 3), unit="sim s", desc="simulating", leave=False, dynamic_ncols=True)
+        try:
+            left = n_settle
+            while left > 0:
+                m = min(chunk, left)
+                st.advance(m, raw=True)
+                left -= m
+                if bar:
+                    bar.update(round(m / fs, 3))
+            parts = []
+            left = n
+            while left > 0:
+                m = min(chunk, left)
+                parts.append(st.advance(m))
+                left -= m
+                if bar:
+                    bar.update(round(m / fs, 3))
+        finally:
+            if bar:
+                bar.close()
+        data = {k: np.concatenate([b[k] for b in parts]) for k in parts[0]}
+        return Run(fs=fs, data=data, params=self.params, info=self.info())
+
+
+class Stepper:
+    """Stateful integration of a :class:`Rotor`, block by block.
+
+    ``advance(n)`` returns a dict of arrays for samples k .. k+n-1 (keys as in the run file:
+    ``t``, ``shaft_angle``, ``speed_hz``, ``<body>_x`` ... ``<body>_ay``, ``disk_contact``).
+    Advancing 10 s in one call or in many blocks gives bit-identical samples.
+    """
+
+    def __init__(self, rotor: Rotor):
+        self.rotor = rotor
+        self.params = rotor.params
+        self._P = rotor._P.copy()
+        self._S, self._W, self._B, self._E = K.scratch_arrays(rotor.n_balls)
+        self.reset()
+
+    # -- state
+    def reset(self) -> None:
+        """Back to the static equilibrium at t = 0 (keeps the current parameters)."""
+        self.k = 0
+        self.y = np.zeros(K.N_STATE)
+        self.y[:6] = self.rotor.equilibrium
+        self.speed = SpeedProfile.from_params(self.params)
+        self.modes = np.zeros(2 * self.rotor.n_balls + 1, dtype=np.int8)
+        self._W[:] = np.nan
+        K.init_modes(0.0, self.y, self._P, self.modes, self._W)
+        self.failed: RunawayError | None = None
+
+    @property
+    def t(self) -> float:
+        """Simulation time of the next sample (s)."""
+        return self.k / self.params["sim.fs_hz"]
+
+    # -- live changes
+    def update(self, changes: Mapping[str, Any]) -> Params:
+        """Apply parameter changes from the next sample on (live fault injection).
+
+        Only parameters marked live may change (speed, unbalance, damping, rub, defects, slip,
+        noise, runaway bound); the rest need a new Rotor. Raises ParameterError and changes
+        nothing if any value is invalid. Returns the new parameter set.
+        """
+        for key in changes:
+            spec = SPECS.get(key)
+            if spec is not None and not spec.live and changes[key] != self.params[key]:
+                raise ParameterError(key, changes[key], "cannot change while running (restart the twin with the new value)")
+        new = self.params.with_updates(changes)
+        speed_keys = ("speed_hz", "speed.ramp_to_hz", "speed.ramp_start_s", "speed.ramp_duration_s")
+        speed_changed = any(new[k] != self.params[k] for k in speed_keys)
+        self.params = new
+        fill_live(self._P, new, self.rotor.geometry)
+        self._W[:] = np.nan  # slip cache
+        # modes must describe the current state under the new geometry
+        K.init_modes(self.t, self.y, self._P, self.modes, self._W)
+        if speed_changed:
+            ramp = new["speed.ramp_duration_s"]
+            target = new["speed.ramp_to_hz"] if ramp > 0 else new["speed_hz"]
+            self.speed.change(self.k, target, ramp)
+        return new
+
+    def set_speed(self, speed_hz: float, ramp_s: float = 0.0) -> None:
+        """Change the speed from the next sample on: a step, or a linear ramp over ``ramp_s``."""
+        self.speed.change(self.k, float(speed_hz), float(ramp_s))
+        self.params = self.params.with_updates({"speed_hz": float(speed_hz), "speed.ramp_duration_s": 0.0})
+
+    # -- integration
+    def advance(self, n: int, raw: bool = False):
+        """Integrate ``n`` samples. Returns the dict of channels (or the raw (21, n) array if
+        ``raw``). On a runaway raises RunawayError carrying the valid samples in ``.block``;
+        the stepper then refuses to advance until :meth:`reset`."""
+        if self.failed is not None:
+            raise self.failed
+        n = int(n)
+        out = np.empty((K.N_OUT, n))
+        done = 0
+        fs = self.params["sim.fs_hz"]
+        status = K.STATUS_OK
+        while done < n:
+            k_a, k_b, om_a, alpha, phi_a = self.speed.segment(self.k)
+            chunk = n - done if k_b is None else min(n - done, k_b - self.k)
+            self._P[K.I_TA] = k_a / fs
+            self._P[K.I_OMA] = om_a
+            self._P[K.I_ALPHA] = alpha
+            self._P[K.I_PHIA] = phi_a
+            m, status = K.advance(self.y, self.modes, self._S, self._W, self._B, self._E, self.k, chunk, self._P, out[:, done:])
+            self.k += m
+            done += m
+            if status != K.STATUS_OK:
+                break
+        block = out if raw else self._channels(out[:, :done], self.k - done)
+        if status != K.STATUS_OK:
+            err = RunawayError(self._runaway_message(status), t=self.t)
+            err.block = block
+            self.failed = err
+            raise err
+        return block
+
+    def _channels(self, out: np.ndarray, k0: int) -> dict:
+        p = self.params
+        fs = p["sim.fs_hz"]
+        n = out.shape[1]
+        d = {"t": (np.arange(k0, k0 + n, dtype=np.float64)) / fs,
+             "shaft_angle": out[K.COL_PHI].copy(),
+             "speed_hz": out[K.COL_OMEGA] / (2 * math.pi)}
+        for body, i in _BODY_INDEX.items():
+            d[f"{body}_x"] = out[K.COL_POS + 2 * i].copy()
+            d[f"{body}_y"] = out[K.COL_POS + 2 * i + 1].copy()
+            d[f"{body}_vx"] = out[K.COL_VEL + 2 * i].copy()
+            d[f"{body}_vy"] = out[K.COL_VEL + 2 * i + 1].copy()
+            d[f"{body}_ax"] = out[K.COL_ACC + 2 * i].copy()
+            d[f"{body}_ay"] = out[K.COL_ACC + 2 * i + 1].copy()
+        d["disk_contact"] = out[K.COL_CONTACT].astype(np.uint8)
+        a_rms, x_rms = p["noise.accel_rms_m_per_s2"], p["noise.disp_rms_m"]
+        if (a_rms > 0 or x_rms > 0) and n:
+            seed = p["noise.seed"]
+            for body, i in _BODY_INDEX.items():
+                for j, ax in enumerate("xy"):
+                    if a_rms > 0:
+                        d[f"{body}_a{ax}"] += sensor_noise(seed, 2 * i + j, k0, n, a_rms)
+                    if x_rms > 0:
+                        d[f"{body}_{ax}"] += sensor_noise(seed, 6 + 2 * i + j, k0, n, x_rms)
+        return d
+
+    def _runaway_message(self, status: int) -> str:
+        p = self.params
+        what = "the state became non-finite" if status == K.STATUS_NONFINITE else \
+            f"a displacement left the bound of {self._P[K.I_BOUND] * 1e3:.3g} mm from equilibrium ({p['sim.runaway_clearances']:g} clearances, sim.runaway_clearances)"
+        if p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
+            h = 1.0 / (p["sim.fs_hz"] * p["sim.substeps"])
+            w = math.sqrt(p["rub.stiffness_n_per_m"] / p["disk.mass_kg"])
+            if w * h > 2.0:
+                cause = (f"the rub contact is too stiff for the time step (sqrt(k_c/m_r) * h = {w * h:.2f} > 2): "
+                         "raise sim.substeps or lower rub.stiffness_n_per_m")
+            else:
+                cause = (f"friction-driven rub instability (rub.friction = {p['rub.friction']:g}, rub.stiffness_n_per_m = "
+                         f"{p['rub.stiffness_n_per_m']:g}, stator offset {p['rub.stator_offset_x_m']:g}, {p['rub.stator_offset_y_m']:g} m): "
+                         "lower the friction or the contact stiffness, or align the stator")
+        else:
+            cause = "unbounded resonance or an unphysical parameter set (check speed against the critical speed, damping, eccentricity)"
+        return f"simulation ran away at t = {self.t:.6f} s: {what}; likely cause: {cause}"
