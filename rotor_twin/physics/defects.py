@@ -14,6 +14,8 @@ import math
 
 from numba import njit
 
+from rotor_twin.physics._jit import JIT
+
 
 def half_angle(width_m: float, race_radius_m: float) -> float:
     """theta_e = arcsin(L / (2 R_race)) in rad."""
@@ -25,7 +27,7 @@ def extra_clearance(width_m: float, depth_m: float, ball_radius_m: float) -> flo
     return min(depth_m, ball_radius_m - math.sqrt(ball_radius_m**2 - (width_m / 2) ** 2))
 
 
-@njit(cache=True, inline="always")
+@njit(**JIT)
 def wrap_angle(a):
     """Wrap an angle to (-pi, pi]."""
     two_pi = 2.0 * math.pi
@@ -35,7 +37,7 @@ def wrap_angle(a):
     return w
 
 
-@njit(cache=True, inline="always")
+@njit(**JIT)
 def defect_gap(ball_angle, defect_angle, theta_e):
     """theta_e - |wrap(theta_i - theta_d)|: positive while the ball is in the defect."""
     return theta_e - abs(wrap_angle(ball_angle - defect_angle))

@@ -25,24 +25,25 @@ def static_equilibrium(P: np.ndarray, modes: np.ndarray, S, W, guess: np.ndarray
     y = np.zeros(K.N_STATE)
     y[:6] = guess
     r = np.empty(6)
+    dyw = np.empty(K.N_STATE)
     J = np.empty((6, 6))
     rp = np.empty(6)
     tol = 1e-12 * weight_n
     for _ in range(200):
-        K.static_residual(y, Ps, modes, S, W, r)
+        K.static_residual(y, Ps, modes, S, W, r, dyw)
         if np.max(np.abs(r)) <= tol:
             return y[:6].copy()
         for j in range(6):
             hj = 1e-10
             yp = y.copy()
             yp[j] += hj
-            K.static_residual(yp, Ps, modes, S, W, rp)
+            K.static_residual(yp, Ps, modes, S, W, rp, dyw)
             J[:, j] = (rp - r) / hj
         step = np.linalg.solve(J, -r)
         # damp steps that would unload every ball at once (the Hertz law has no stiffness there)
         scale = min(1.0, 2e-6 / max(np.max(np.abs(step)), 1e-300))
         y[:6] += step * scale
-    K.static_residual(y, Ps, modes, S, W, r)
+    K.static_residual(y, Ps, modes, S, W, r, dyw)
     if np.max(np.abs(r)) <= 1e-9 * weight_n:
         return y[:6].copy()
     raise RunawayError(f"static equilibrium not found: residual force {np.max(np.abs(r)):.3g} N "
@@ -57,7 +58,8 @@ def residual(P: np.ndarray, modes, S, W, pos: np.ndarray) -> np.ndarray:
     y = np.zeros(K.N_STATE)
     y[:6] = pos
     r = np.empty(6)
-    K.static_residual(y, Ps, modes, S, W, r)
+    dyw = np.empty(K.N_STATE)
+    K.static_residual(y, Ps, modes, S, W, r, dyw)
     return r
 
 

@@ -27,6 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
+from rotor_twin.physics._jit import JIT
+
 from rotor_twin.physics.bearing import bearing_force
 from rotor_twin.physics.defects import defect_gap, wrap_angle
 from rotor_twin.physics.randomness import std_normal
@@ -60,58 +62,81 @@ def scratch_arrays(n_balls: int):
     """Work arrays for the kernel (their contents never change results, only speed):
     S (2 + 2, 3 + 4 n): rows 0-1 extra clearance per ball (left, right), rows 2-3 a two-slot
     cache of the kinematics at one time [t, cos(phi+u), sin(phi+u), cos/sin of every ball
-    angle, left then right]; W the ball-slip knot cache; B step buffers; E event list."""
+    angle, left then right]; W the cage-slip random-walk state (see slip_reset); B step
+    buffers; E event list."""
     S = np.zeros((4, 3 + 4 * n_balls))
     S[2:, 0] = np.nan
-    W = np.full(1 + 4 * n_balls, np.nan)
+    W = np.zeros(8)
     B = np.zeros((7, N_STATE))
     E = np.zeros((2, 2 * n_balls + 1))
     return S, W, B, E
 
 
-@njit(cache=True)
-def _slip_knots(k, P, W, n):
-    """Refresh the slip cache for knot k (values at knots k and k+1 for both bearings)."""
-    seed = int(P[I_SLIP_SEED])
+_KNOT_OFFSET = 1 << 40  # keeps knot indices of a shaft turning backwards non-negative
+
+
+@njit(**JIT)
+def _slip_increment(k, P, b):
+    """Cage-slip increment between knots k and k+1 of bearing b (rad)."""
+    return P[I_SLIP_SIG] * std_normal(int(P[I_SLIP_SEED]), b, k + _KNOT_OFFSET)
+
+
+@njit(**JIT)
+def slip_reset(P, W):
+    """Start both bearings' cage-slip random walks at knot 0 with zero slip."""
     for b in range(2):
-        for i in range(n):
-            stream = b * n + i
-            W[1 + (b * n + i) * 2] = std_normal(seed, stream, k)
-            W[1 + (b * n + i) * 2 + 1] = std_normal(seed, stream, k + 1)
-    W[0] = k
+        W[4 * b] = 0.0
+        W[4 * b + 1] = 0.0
+        W[4 * b + 2] = _slip_increment(0, P, b)
+        W[4 * b + 3] = -_slip_increment(-1, P, b)
 
 
-@njit(cache=True)
-def _slip_eps(thc, P, W, n, b, i):
-    """Slip angle offset of ball i of bearing b at cage angle thc (piecewise linear in thc,
-    knots one ball spacing apart, RMS P[I_SLIP_SIG] rad)."""
-    step = 2.0 * math.pi / n
-    u = thc / step
+@njit(**JIT)
+def _slip_psi(thc, P, W, n, b):
+    """Accumulated cage slip psi_b of bearing b at nominal cage angle thc.
+
+    psi is a random walk over knots one ball spacing apart (increments of RMS P[I_SLIP_SIG]),
+    linear between knots, so the interval between successive ball passes jitters by
+    slip.fraction while the phase error accumulates, as real cage slip does. The walk is
+    state (W[4b:4b+4] = knot, psi_k, psi_k+1, psi_k-1), advanced knot by knot.
+    """
+    u = thc / (2.0 * math.pi / n)
     kf = math.floor(u)
     fr = u - kf
     k = int(kf)
-    if W[0] != k:
-        _slip_knots(k, P, W, n)
-    j = 1 + (b * n + i) * 2
-    return P[I_SLIP_SIG] * ((1.0 - fr) * W[j] + fr * W[j + 1])
+    o = 4 * b
+    kc = int(W[o])
+    while kc < k:
+        prev = W[o + 1]
+        W[o + 1] = W[o + 2]
+        W[o + 3] = prev
+        kc += 1
+        W[o + 2] = W[o + 1] + _slip_increment(kc, P, b)
+    while kc > k:
+        W[o + 2] = W[o + 1]
+        W[o + 1] = W[o + 3]
+        kc -= 1
+        W[o + 3] = W[o + 1] - _slip_increment(kc - 1, P, b)
+    W[o] = kc
+    return W[o + 1] + fr * (W[o + 2] - W[o + 1])
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _ball_angle(thc, P, W, n, b, i):
     a = thc + i * (2.0 * math.pi / n)
     if P[I_SLIP_SIG] > 0.0:
-        a += _slip_eps(thc, P, W, n, b, i)
+        a += _slip_psi(thc, P, W, n, b)
     return a
 
 
-@njit(cache=True, inline="always")
+@njit(**JIT)
 def shaft_angle(t, P):
     """phi(t): exact integral of the (linear within a segment) speed."""
     tau = t - P[I_TA]
     return P[I_PHIA] + P[I_OMA] * tau + 0.5 * P[I_ALPHA] * tau * tau
 
 
-@njit(cache=True, inline="always")
+@njit(**JIT)
 def _kinematics(t, P, S, W):
     """Row of S holding cos/sin of the unbalance angle and of every ball angle at time t
     (computed once per distinct time: RK4 stages share t + h/2, and a step's end is the next
@@ -132,16 +157,16 @@ def _kinematics(t, P, S, W):
     cd = P[I_CD]
     sd = P[I_SD]
     if P[I_SLIP_SIG] > 0.0:
-        for i in range(n):
-            for b in range(2):
-                e = _slip_eps(thc, P, W, n, b, i)
-                ce = math.cos(e)
-                se = math.sin(e)
-                S[row, 3 + 2 * b * n + i] = c * ce - sn * se
-                S[row, 3 + (2 * b + 1) * n + i] = sn * ce + c * se
-            cn = c * cd - sn * sd
-            sn = sn * cd + c * sd
-            c = cn
+        for b in range(2):
+            a = thc + _slip_psi(thc, P, W, n, b)
+            c = math.cos(a)
+            sn = math.sin(a)
+            for i in range(n):
+                S[row, 3 + 2 * b * n + i] = c
+                S[row, 3 + (2 * b + 1) * n + i] = sn
+                cn = c * cd - sn * sd
+                sn = sn * cd + c * sd
+                c = cn
     else:
         for i in range(n):
             S[row, 3 + i] = c
@@ -155,14 +180,14 @@ def _kinematics(t, P, S, W):
     return row
 
 
-@njit(cache=True)
+@njit(**JIT)
 def invalidate(S):
     """Forget the cached kinematics (call whenever P changes)."""
     S[2, 0] = np.nan
     S[3, 0] = np.nan
 
 
-@njit(cache=True)
+@njit(**JIT)
 def set_clearances(P, modes, S):
     """Extra clearance of each ball of each bearing from the in-defect modes."""
     n = int(P[I_NB])
@@ -181,7 +206,7 @@ def set_clearances(P, modes, S):
                 S[b, i] += P[I_OUT_DH]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def rhs(t, y, P, modes, S, W, dy):
     """dy = f(t, y) with the modes frozen; S[0:2] must hold the clearances (set_clearances)."""
     n = int(P[I_NB])
@@ -227,7 +252,7 @@ def rhs(t, y, P, modes, S, W, dy):
     dy[12] = om
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _rk4(t, h, t_end, y, P, modes, S, W, B, yout):
     """One classical RK4 step from t to t_end = t + h (t_end passed exactly so that the
     step's last stage shares its kinematics with the next step's first)."""
@@ -253,7 +278,7 @@ def _rk4(t, h, t_end, y, P, modes, S, W, B, yout):
     yout[12] = shaft_angle(t_end, P)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _defect_rel(s, H, t0, P, W, n, d, i):
     """Angle of ball i relative to defect d (0 inner, 1 outer) at time t0 + s*H."""
     phi = shaft_angle(t0 + s * H, P)
@@ -265,7 +290,7 @@ def _defect_rel(s, H, t0, P, W, n, d, i):
     return _ball_angle(thc, P, W, n, b, i) - P[I_OUT_A0]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _defect_root(lo, hi, glo, ghi, wrap_only, theta_e, H, t0, P, W, n, d, i):
     """Illinois root of g(s) on [lo, hi]; g = theta_e - |wrap(rel)|, or wrap(rel) if wrap_only."""
     side = 0
@@ -290,7 +315,7 @@ def _defect_root(lo, hi, glo, ghi, wrap_only, theta_e, H, t0, P, W, n, d, i):
     return hi  # the first instant at which the new mode holds
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _rub_gap_hermite(s, H, y0, y1, P):
     h00 = (1.0 + 2.0 * s) * (1.0 - s) * (1.0 - s)
     h10 = s * (1.0 - s) * (1.0 - s)
@@ -301,7 +326,7 @@ def _rub_gap_hermite(s, H, y0, y1, P):
     return rub_gap(x - P[I_XS], yy - P[I_YS], P[I_DELTA])
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _rub_root(H, y0, y1, P, g0, g1):
     lo, hi, glo, ghi = 0.0, 1.0, g0, g1
     side = 0
@@ -325,7 +350,7 @@ def _rub_root(H, y0, y1, P, g0, g1):
     return hi
 
 
-@njit(cache=True)
+@njit(**JIT)
 def init_modes(t, y, P, modes, W):
     """Set the modes from the state at time t (used at start and after a reset)."""
     n = int(P[I_NB])
@@ -341,12 +366,12 @@ def init_modes(t, y, P, modes, W):
             for i in range(n):
                 if defect_gap(_ball_angle(thc, P, W, n, b, i), a0, te) > 0.0:
                     modes[d * n + i] = 1
-    if P[I_RUB] > 0.0:
+    if P[I_RUB] > 0.0 and P[I_KC] > 0.0:
         if rub_gap(y[2] - P[I_XS], y[3] - P[I_YS], P[I_DELTA]) > 0.0:
             modes[2 * n] = 1
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _substep(t, t_end, y, P, modes, S, W, B, E):
     """Advance y from t to t_end, cutting the step at every event."""
     n = int(P[I_NB])
@@ -389,8 +414,8 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
                     n_ev += 1
                     if s < s_best:
                         s_best = s
-        # --- rub contact
-        if P[I_RUB] > 0.0:
+        # --- rub contact (k_c = 0 exerts no force: nothing to locate, the step stays whole)
+        if P[I_RUB] > 0.0 and P[I_KC] > 0.0:
             g1 = rub_gap(ytrial[2] - P[I_XS], ytrial[3] - P[I_YS], P[I_DELTA])
             inside = modes[2 * n] != 0
             if (inside and g1 < 0.0) or ((not inside) and g1 > 0.0):
@@ -429,7 +454,7 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
         y[j] = ytrial[j]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
     """Emit samples k0 .. k0+n_samples-1 into ``out`` (N_OUT, n) and leave y at sample k0+n_samples.
 
@@ -459,7 +484,10 @@ def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
             out[COL_ACC + q, j] = dy[6 + q]
         out[COL_PHI, j] = y[12]
         out[COL_OMEGA, j] = dy[12]
-        out[COL_CONTACT, j] = modes[2 * int(P[I_NB])] if P[I_RUB] > 0.0 else 0.0
+        contact = 0.0
+        if P[I_RUB] > 0.0 and rub_gap(y[2] - P[I_XS], y[3] - P[I_YS], P[I_DELTA]) >= 0.0:
+            contact = 1.0
+        out[COL_CONTACT, j] = contact
         for m in range(nsub):
             ts = (k * nsub + m) / (fs * nsub)
             te = (k * nsub + m + 1) / (fs * nsub)
@@ -467,11 +495,10 @@ def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
     return n_samples, STATUS_OK
 
 
-@njit(cache=True)
-def static_residual(y, P, modes, S, W, out):
+@njit(**JIT)
+def static_residual(y, P, modes, S, W, out, dy):
     """Net force on each body (N) at state y with the given modes; with zero velocities and
-    P's speed set to 0 (no unbalance force) this is the static force balance."""
-    dy = np.empty(N_STATE)
+    P's speed set to 0 (no unbalance force) this is the static force balance (dy: work array)."""
     invalidate(S)
     set_clearances(P, modes, S)
     rhs(P[I_TA], y, P, modes, S, W, dy)

@@ -146,14 +146,14 @@ SCHEMA: tuple[Spec, ...] = (
     _s("outer_defect.depth_m", float, 1.0e-3, "m", "defect depth h_d (extra clearance is capped by the ball geometry)", lo=0.0, lo_open=True, hi=0.05),
     _s("outer_defect.angle_rad", float, -_PI / 2, "rad", "defect centre angle (fixed; -pi/2 = bottom, the load zone)", lo=-2 * _PI, hi=2 * _PI),
     # beyond the paper
-    _s("slip.fraction", float, 0.0, "-", "random ball slip: RMS jitter of each ball's angle as a fraction of the ball spacing (0 = off; real bearings 0.01-0.02)", lo=0.0, hi=0.1),
-    _s("slip.seed", int, 1, "-", "seed of the ball-slip random process", lo=0, hi=2**31 - 1),
+    _s("slip.fraction", float, 0.0, "-", "random cage slip: RMS jitter of the interval between successive ball passes, as a fraction (a random walk of the cage angle; 0 = off; real bearings 0.01-0.02)", lo=0.0, hi=0.1),
+    _s("slip.seed", int, 1, "-", "seed of the cage-slip random walk", lo=0, hi=2**31 - 1),
     _s("noise.accel_rms_m_per_s2", float, 0.0, "m/s^2", "additive white sensor noise on every acceleration channel (0 = off)", lo=0.0, hi=1e6),
     _s("noise.disp_rms_m", float, 0.0, "m", "additive white sensor noise on every displacement channel (0 = off)", lo=0.0, hi=1e-2),
     _s("noise.seed", int, 2, "-", "seed of the sensor noise", lo=0, hi=2**31 - 1),
     # numerics and output
     _s("sim.fs_hz", float, 25600.0, "Hz", "output sample rate", lo=1000.0, hi=1e6, live=False),
-    _s("sim.substeps", int, 4, "-", "fixed RK4 steps per output sample (see docs/convergence.md)", lo=1, hi=256, live=False),
+    _s("sim.substeps", int, 0, "-", "RK4 steps per output sample; 0 = auto: the stiffest active mode gets omega*h <= 0.2, at least 2 (docs/convergence.md)", lo=0, hi=256, live=False),
     _s("sim.settle_s", float, 0.5, "s", "transient dropped from the start of simulate() (from the static equilibrium)", lo=0.0, hi=1e4, live=False),
     _s("sim.runaway_clearances", float, 300.0, "-", "a displacement beyond this many rub (or bearing) clearances from equilibrium stops the run", lo=2.0, hi=1e6),
 )

@@ -13,19 +13,21 @@ import math
 import numpy as np
 from numba import njit, uint64
 
+from rotor_twin.physics._jit import JIT
+
 _GOLDEN = uint64(0x9E3779B97F4A7C15)
 _M1 = uint64(0xBF58476D1CE4E5B9)
 _M2 = uint64(0x94D049BB133111EB)
 
 
-@njit(cache=True, inline="always")
+@njit(**JIT)
 def _mix(z):
     z = (z ^ (z >> uint64(30))) * _M1
     z = (z ^ (z >> uint64(27))) * _M2
     return z ^ (z >> uint64(31))
 
 
-@njit(cache=True)
+@njit(**JIT)
 def std_normal(seed, stream, index):
     """One N(0, 1) draw for (seed, stream, index); all three are non-negative integers."""
     h = _mix(uint64(seed) * _GOLDEN + uint64(stream) * _M1 + uint64(index) * _M2 + _GOLDEN)
@@ -35,7 +37,7 @@ def std_normal(seed, stream, index):
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def normal_block(seed, stream, first_index, n, out):
     """Fill ``out[:n]`` with draws for indices first_index .. first_index + n - 1."""
     for j in range(n):

@@ -38,6 +38,11 @@ def _fault_frequencies(geom: BearingGeometry, f_r: float) -> dict:
     return {f"{k}_hz": float(v) for k, v in fault_frequencies(kin, f_r).items()}
 
 
+def auto_substeps(omega_max: float, fs_hz: float, omega_h: float = 0.2, minimum: int = 2) -> int:
+    """Steps per sample so that omega_max * h <= omega_h (RK4), at least ``minimum``."""
+    return max(minimum, math.ceil(omega_max / (fs_hz * omega_h)))
+
+
 def fill_live(P: np.ndarray, p: Params, g: BearingGeometry) -> None:
     """Write the parameters that may change while running into the kernel vector P."""
     P[K.I_CR] = p["disk.damping_n_s_per_m"]
@@ -56,7 +61,7 @@ def fill_live(P: np.ndarray, p: Params, g: BearingGeometry) -> None:
         P[base + 2] = half_angle(p[f"{part}.width_m"], race_d / 2)
         P[base + 3] = extra_clearance(p[f"{part}.width_m"], p[f"{part}.depth_m"], r_ball)
         P[base + 4] = p[f"{part}.angle_rad"]
-    P[K.I_SLIP_SIG] = p["slip.fraction"] * 2 * math.pi / g.n_balls
+    P[K.I_SLIP_SIG] = p["slip.fraction"] * 2 * math.pi / g.n_balls  # per ball spacing
     P[K.I_SLIP_SEED] = p["slip.seed"]
     scale = max(p["bearing.clearance_m"], p["rub.clearance_m"] if p["rub.enabled"] else 0.0, p["unbalance.eccentricity_m"])
     P[K.I_BOUND] = p["sim.runaway_clearances"] * scale
@@ -94,10 +99,10 @@ class Rotor:
         P[K.I_CD] = math.cos(2 * math.pi / n)
         P[K.I_SD] = math.sin(2 * math.pi / n)
         P[K.I_FS] = p["sim.fs_hz"]
-        P[K.I_NSUB] = p["sim.substeps"]
         self._P = P
         self._S, self._W, self._B, self._E = K.scratch_arrays(n)
         fill_live(P, p, self.geometry)
+        K.slip_reset(P, self._W)
         # stator centre: the disk's static equilibrium with healthy bearings (rub cannot act there)
         P_h = P.copy()
         for i in (K.I_RUB, K.I_IN_ON, K.I_OUT_ON, K.I_SLIP_SIG, K.I_LIN):
@@ -130,6 +135,14 @@ class Rotor:
         if modes[2 * n]:  # misaligned stator: equilibrium with the stator pushing
             self.equilibrium = static_equilibrium(P, modes, self._S, self._W, self.equilibrium, weight)
         P[K.I_EQ:K.I_EQ + 6] = self.equilibrium
+        # time step: fixed, or chosen from the stiffest active mode
+        kb_lin = max(np.max(np.abs(bearing_jacobian(P_h, modes0, self._S, self._W, self.healthy_equilibrium, s)[1])) for s in (0, 1))
+        w_bearing = math.sqrt((kb_lin + p["shaft.stiffness_n_per_m"]) / p["bearing.mass_kg"])
+        w_disk = math.sqrt(2 * p["shaft.stiffness_n_per_m"] / p["disk.mass_kg"])
+        w_rub = math.sqrt((p["rub.stiffness_n_per_m"] + 2 * p["shaft.stiffness_n_per_m"]) / p["disk.mass_kg"]) if p["rub.enabled"] else 0.0
+        self.omega_max = max(w_bearing, w_disk, w_rub)
+        self.substeps = p["sim.substeps"] or auto_substeps(self.omega_max, p["sim.fs_hz"])
+        P[K.I_NSUB] = self.substeps
 
     def info(self) -> dict:
         """Derived values (reported in run files and by `rotor-twin params`)."""
@@ -148,6 +161,9 @@ class Rotor:
             "inner_defect_extra_clearance_m": extra_clearance(p["inner_defect.width_m"], p["inner_defect.depth_m"], g.ball_diameter_m / 2),
             "outer_defect_extra_clearance_m": extra_clearance(p["outer_defect.width_m"], p["outer_defect.depth_m"], g.ball_diameter_m / 2),
             "runaway_bound_m": float(self._P[K.I_BOUND]),
+            "substeps": int(self.substeps),
+            "step_s": 1.0 / (p["sim.fs_hz"] * self.substeps),
+            "omega_max_rad_per_s": float(self.omega_max),
         }
         return out
 
@@ -226,7 +242,7 @@ class Stepper:
         self.y[:6] = self.rotor.equilibrium
         self.speed = SpeedProfile.from_params(self.params)
         self.modes = np.zeros(2 * self.rotor.n_balls + 1, dtype=np.int8)
-        self._W[:] = np.nan
+        K.slip_reset(self._P, self._W)
         K.init_modes(0.0, self.y, self._P, self.modes, self._W)
         self.failed: RunawayError | None = None
 
@@ -252,7 +268,7 @@ class Stepper:
         speed_changed = any(new[k] != self.params[k] for k in speed_keys)
         self.params = new
         fill_live(self._P, new, self.rotor.geometry)
-        self._W[:] = np.nan  # slip cache
+        # (the cage-slip random walk in self._W is state: it carries on with the new values)
         # modes must describe the current state under the new geometry
         K.init_modes(self.t, self.y, self._P, self.modes, self._W)
         if speed_changed:
@@ -329,11 +345,11 @@ class Stepper:
         what = "the state became non-finite" if status == K.STATUS_NONFINITE else \
             f"a displacement left the bound of {self._P[K.I_BOUND] * 1e3:.3g} mm from equilibrium ({p['sim.runaway_clearances']:g} clearances, sim.runaway_clearances)"
         if p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
-            h = 1.0 / (p["sim.fs_hz"] * p["sim.substeps"])
+            h = 1.0 / (p["sim.fs_hz"] * self.rotor.substeps)
             w = math.sqrt(p["rub.stiffness_n_per_m"] / p["disk.mass_kg"])
             if w * h > 2.0:
                 cause = (f"the rub contact is too stiff for the time step (sqrt(k_c/m_r) * h = {w * h:.2f} > 2): "
-                         "raise sim.substeps or lower rub.stiffness_n_per_m")
+                         f"set sim.substeps above {self.rotor.substeps} or lower rub.stiffness_n_per_m")
             else:
                 cause = (f"friction-driven rub instability (rub.friction = {p['rub.friction']:g}, rub.stiffness_n_per_m = "
                          f"{p['rub.stiffness_n_per_m']:g}, stator offset {p['rub.stator_offset_x_m']:g}, {p['rub.stator_offset_y_m']:g} m): "

@@ -24,14 +24,16 @@ import math
 
 from numba import njit
 
+from rotor_twin.physics._jit import JIT
 
-@njit(cache=True, inline="always")
+
+@njit(**JIT)
 def rub_gap(dx, dy, delta):
     """Signed gap function r - delta (m): positive in contact."""
     return math.sqrt(dx * dx + dy * dy) - delta
 
 
-@njit(cache=True, inline="always")
+@njit(**JIT)
 def rub_force(dx, dy, kc, delta, friction_signed):
     """Contact force (P_x, P_y) on the disk, evaluated as if in contact.
 

@@ -1,0 +1,16 @@
+"""rotor-twin presets: list the built-in scenarios."""
+
+HELP = "list the built-in presets"
+
+
+def add_arguments(p):
+    pass
+
+
+def run(args) -> int:
+    from rotor_twin.physics.params import PRESETS
+
+    width = max(map(len, PRESETS))
+    for name, doc in PRESETS.items():
+        print(f"{name:{width}s}  {doc}")
+    return 0
