@@ -389,19 +389,33 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
             if on <= 0.0:
                 continue
             te = P[I_IN_TE] if d == 0 else P[I_OUT_TE]
+            spacing = 2.0 * math.pi / n
+            # all balls of a bearing share the cage angle (and its slip): one evaluation each end
+            rel_end = _defect_rel(1.0, remaining, tt, P, W, n, d, 0)
+            rel_start = 0.0
+            have_start = False
             for i in range(n):
-                w1 = wrap_angle(_defect_rel(1.0, remaining, tt, P, W, n, d, i))
+                w1 = wrap_angle(rel_end + i * spacing)
                 g1 = te - abs(w1)
                 s = 2.0
                 if modes[d * n + i]:
                     if g1 < 0.0:
-                        g0 = te - abs(wrap_angle(_defect_rel(0.0, remaining, tt, P, W, n, d, i)))
+                        if not have_start:
+                            rel_start = _defect_rel(0.0, remaining, tt, P, W, n, d, 0)
+                            have_start = True
+                        g0 = te - abs(wrap_angle(rel_start + i * spacing))
                         s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i)
                 elif g1 >= 0.0:
-                    g0 = te - abs(wrap_angle(_defect_rel(0.0, remaining, tt, P, W, n, d, i)))
+                    if not have_start:
+                        rel_start = _defect_rel(0.0, remaining, tt, P, W, n, d, 0)
+                        have_start = True
+                    g0 = te - abs(wrap_angle(rel_start + i * spacing))
                     s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i)
                 elif abs(w1) < 0.5 * math.pi:
-                    w0 = wrap_angle(_defect_rel(0.0, remaining, tt, P, W, n, d, i))
+                    if not have_start:
+                        rel_start = _defect_rel(0.0, remaining, tt, P, W, n, d, 0)
+                        have_start = True
+                    w0 = wrap_angle(rel_start + i * spacing)
                     if abs(w0) < 0.5 * math.pi and (w0 > 0.0) != (w1 > 0.0):
                         # jumped over the whole defect within the step: find its centre,
                         # then the entry edge before it
