@@ -7,7 +7,7 @@ from rotor_twin.physics.params import PRESETS, SCHEMA, Params, load_preset, pars
 
 
 @pytest.mark.parametrize("key,value,needle", [
-    ("disk.mass_kg", -1.0, "(0, 100000] kg"),
+    ("disk.mass_kg", -1.0, "[0.001, 100000] kg"),
     ("rub.clearance_m", 0.0, "(0, 0.01] m"),
     ("speed_hz", math.nan, "finite"),
     ("unbalance.eccentricity_m", math.inf, "finite"),

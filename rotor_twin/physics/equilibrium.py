@@ -39,7 +39,10 @@ def static_equilibrium(P: np.ndarray, modes: np.ndarray, S, W, guess: np.ndarray
             yp[j] += hj
             K.static_residual(yp, Ps, modes, S, W, rp, dyw)
             J[:, j] = (rp - r) / hj
-        step = np.linalg.solve(J, -r)
+        try:
+            step = np.linalg.solve(J, -r)
+        except np.linalg.LinAlgError:  # e.g. a journal floating in its clearance
+            step = np.linalg.lstsq(J, -r, rcond=None)[0]
         # damp steps that would unload every ball at once (the Hertz law has no stiffness there)
         scale = min(1.0, 2e-6 / max(np.max(np.abs(step)), 1e-300))
         y[:6] += step * scale

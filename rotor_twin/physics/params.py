@@ -110,11 +110,11 @@ SCHEMA: tuple[Spec, ...] = (
     _s("unbalance.phase_rad", float, 0.0, "rad", "angle of the unbalance relative to the shaft angle", lo=-10.0, hi=10.0),
     _s("gravity_m_per_s2", float, 9.81, "m/s^2", "gravitational acceleration (acts along -y)", lo=0.0, hi=100.0, live=False),
     # rotor
-    _s("disk.mass_kg", float, 32.1, "kg", "disk mass m_r", lo=0.0, lo_open=True, hi=1e5, live=False),
+    _s("disk.mass_kg", float, 32.1, "kg", "disk mass m_r", lo=1e-3, hi=1e5, live=False),
     _s("disk.damping_n_s_per_m", float, 2100.0, "N s/m", "disk viscous damping c_r", lo=0.0, hi=1e8),
-    _s("shaft.stiffness_n_per_m", float, 2.5e7, "N/m", "shaft stiffness k between the disk and each bearing", lo=0.0, lo_open=True, hi=1e12, live=False),
+    _s("shaft.stiffness_n_per_m", float, 2.5e7, "N/m", "shaft stiffness k between the disk and each bearing", lo=1.0, hi=1e12, live=False),
     # bearings (both sides alike, as in the paper)
-    _s("bearing.mass_kg", float, 4.0, "kg", "bearing journal mass m_b1 = m_b2", lo=0.0, lo_open=True, hi=1e5, live=False),
+    _s("bearing.mass_kg", float, 4.0, "kg", "bearing journal mass m_b1 = m_b2", lo=1e-3, hi=1e5, live=False),
     _s("bearing.damping_n_s_per_m", float, 1050.0, "N s/m", "bearing viscous damping c_b1 = c_b2", lo=0.0, hi=1e8),
     _s("bearing.n_balls", int, 8, "-", "number of balls N_b", lo=3, hi=64, live=False),
     _s("bearing.ball_diameter_m", float, 23.8e-3, "m", "ball diameter d", lo=0.0, lo_open=True, hi=1.0, live=False),

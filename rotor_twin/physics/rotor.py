@@ -112,6 +112,8 @@ class Rotor:
         gam = p["bearing.clearance_m"]
         sag_b = -(gam + (weight / 2 / (1.5 * kb)) ** (2 / 3))
         guess = np.array([0.0, sag_b, 0.0, sag_b - p["disk.mass_kg"] * p["gravity_m_per_s2"] / (2 * p["shaft.stiffness_n_per_m"]), 0.0, sag_b])
+        if p["gravity_m_per_s2"] == 0.0:
+            guess[:] = 0.0  # no load: centred journals are in equilibrium (balls unloaded)
         modes0 = np.zeros(2 * n + 1, dtype=np.int8)
         self.healthy_equilibrium = static_equilibrium(P_h, modes0, self._S, self._W, guess, weight)
         self.stator_center = self.healthy_equilibrium[2:4] + np.array([p["rub.stator_offset_x_m"], p["rub.stator_offset_y_m"]])
@@ -142,6 +144,9 @@ class Rotor:
         w_rub = math.sqrt((p["rub.stiffness_n_per_m"] + 2 * p["shaft.stiffness_n_per_m"]) / p["disk.mass_kg"]) if p["rub.enabled"] else 0.0
         self.omega_max = max(w_bearing, w_disk, w_rub)
         self.substeps = p["sim.substeps"] or auto_substeps(self.omega_max, p["sim.fs_hz"])
+        if self.substeps > 256:
+            raise ParameterError("sim.substeps", p["sim.substeps"], f"auto step needs {self.substeps} RK4 steps per sample for the stiffest mode "
+                                 f"({self.omega_max:.3g} rad/s); allowed at most 256: raise sim.fs_hz or check the masses and stiffnesses")
         P[K.I_NSUB] = self.substeps
 
     def info(self) -> dict:
