@@ -1,0 +1,465 @@
+"""The ROS 2 topic contract of rotor_twin, defined once.
+
+Everything a node, a recorder, a viewer or a test needs to agree on lives here: topic
+names, message types, the fields of the PointCloud2 payloads (name, datatype, unit), QoS,
+frames, services, diagnostic status names and the node parameters that are not model
+parameters. ``msgs_docs/`` is generated from this module (``python -m rotor_twin.ros.docs``)
+and a test checks that the committed docs equal the generated ones.
+
+This module imports neither rclpy nor message packages at import time (it is used by the
+docs generator and by tools that read bags offline); :meth:`Qos.profile` and
+:meth:`Topic.msg_class` import them on demand.
+
+>>> waveform_topic("/rotor_twin", "disk")
+'/rotor_twin/disk/waveform'
+>>> [f.name for f in waveform_fields("disk")]
+['t', 'x', 'y', 'ax', 'ay', 'shaft_angle']
+>>> monitor_status_name("/rotor_twin", "bearing_left", "inner_race")
+'/rotor_twin/monitor: bearing_left/inner_race'
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = [
+    "CONTRACT_VERSION", "DEFAULT_NAMESPACE", "SENSORS", "BEARING_SENSORS", "FAULTS", "FAULTS_OF",
+    "TWIN_NODE", "MONITOR_NODE", "SHAFT_JOINT", "Field", "Qos", "Topic", "Service", "NodeParam",
+    "POINTFIELD_DATATYPES", "WAVEFORM_QOS", "IMU_QOS", "JOINT_STATES_QOS", "SPECTRUM_QOS",
+    "DIAGNOSTICS_QOS", "DIAGNOSTICS_TOPIC", "TOPICS", "SERVICES", "TWIN_PARAMS", "MONITOR_PARAMS",
+    "TWIN_DIAG_VALUES", "MONITOR_DIAG_VALUES", "STREAM_DIAG_VALUES",
+    "normalize_namespace", "waveform_topic", "imu_topic", "joint_states_topic", "spectrum_topic",
+    "frame_id", "twin_node_name", "monitor_node_name", "reset_service", "set_parameters_service",
+    "twin_status_name", "monitor_status_name", "stream_status_name", "waveform_fields",
+    "spectrum_fields", "topic_names", "parse_monitor_status_name",
+]
+
+#: Bumped on any incompatible change (names, types, field layouts, QoS).
+CONTRACT_VERSION = 1
+
+DEFAULT_NAMESPACE = "/rotor_twin"
+SENSORS = ("disk", "bearing_left", "bearing_right")
+BEARING_SENSORS = ("bearing_left", "bearing_right")
+#: Faults the monitor reports, per sensor (one diagnostic status each).
+FAULTS = ("inner_race", "outer_race", "ball", "rub", "severity")
+FAULTS_OF = {
+    "bearing_left": ("inner_race", "outer_race", "ball", "severity"),
+    "bearing_right": ("inner_race", "outer_race", "ball", "severity"),
+    "disk": ("rub",),
+}
+TWIN_NODE = "twin"
+MONITOR_NODE = "monitor"
+SHAFT_JOINT = "shaft"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+
+#: sensor_msgs/PointField datatype constants (the message defines the same numbers).
+POINTFIELD_DATATYPES = {"int8": 1, "uint8": 2, "int16": 3, "uint16": 4, "int32": 5, "uint32": 6,
+                        "float32": 7, "float64": 8}
+
+
+# ----------------------------------------------------------------------------- building blocks
+@dataclass(frozen=True)
+class Field:
+    """One field of a PointCloud2 payload (count 1, packed in the order listed)."""
+
+    name: str
+    datatype: str       # a key of POINTFIELD_DATATYPES
+    unit: str
+    doc: str
+
+    @property
+    def size(self) -> int:
+        return {"int8": 1, "uint8": 1, "int16": 2, "uint16": 2, "int32": 4, "uint32": 4,
+                "float32": 4, "float64": 8}[self.datatype]
+
+    @property
+    def pointfield_datatype(self) -> int:
+        return POINTFIELD_DATATYPES[self.datatype]
+
+
+@dataclass(frozen=True)
+class Qos:
+    """A QoS profile as plain data (``profile()`` builds the rclpy object)."""
+
+    reliability: str            # "reliable" | "best_effort"
+    durability: str             # "volatile" | "transient_local"
+    depth: int                  # history keep-last depth
+    note: str = ""
+
+    @property
+    def history(self) -> str:
+        return "keep_last"
+
+    def profile(self, reliability: str | None = None):
+        """The rclpy ``QoSProfile``; ``reliability`` overrides (e.g. a best-effort viewer)."""
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        rel = reliability or self.reliability
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE if rel == "reliable" else ReliabilityPolicy.BEST_EFFORT,
+            durability=(DurabilityPolicy.TRANSIENT_LOCAL if self.durability == "transient_local"
+                        else DurabilityPolicy.VOLATILE))
+
+    def describe(self) -> str:
+        return f"{self.reliability}, {self.durability}, keep-last {self.depth}"
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic (or one topic per sensor when ``sensors`` is set)."""
+
+    key: str
+    pattern: str                # with {ns} and, per sensor, {sensor}
+    msg_type: str               # "pkg/msg/Name"
+    publisher: str              # node that publishes it
+    sensors: tuple = ()         # the {sensor} values; () = one topic
+    rate: str = ""
+    qos: Qos | None = None
+    frame: str = ""
+    doc: str = ""
+
+    def name(self, ns: str = DEFAULT_NAMESPACE, sensor: str | None = None) -> str:
+        ns = normalize_namespace(ns)
+        if self.sensors:
+            if sensor not in self.sensors:
+                raise ValueError(f"topic {self.key}: sensor must be one of {self.sensors}, got {sensor!r}")
+            return self.pattern.format(ns=ns, sensor=sensor)
+        return self.pattern.format(ns=ns)
+
+    def names(self, ns: str = DEFAULT_NAMESPACE) -> list[str]:
+        return [self.name(ns, s) for s in self.sensors] if self.sensors else [self.name(ns)]
+
+    def msg_class(self):
+        pkg, _, name = self.msg_type.split("/")
+        return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+@dataclass(frozen=True)
+class Service:
+    key: str
+    pattern: str
+    srv_type: str
+    doc: str
+
+    def name(self, ns: str = DEFAULT_NAMESPACE) -> str:
+        return self.pattern.format(ns=normalize_namespace(ns))
+
+    def srv_class(self):
+        pkg, _, name = self.srv_type.split("/")
+        return getattr(importlib.import_module(f"{pkg}.srv"), name)
+
+
+@dataclass(frozen=True)
+class NodeParam:
+    """A ROS parameter of a node that is not a model parameter (those are physics.params.SPECS)."""
+
+    key: str
+    kind: type                  # float, int, bool or str
+    default: Any
+    unit: str
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple = ()
+    live: bool = False          # may change while the node runs
+
+    def allowed(self) -> str:
+        if self.kind is bool:
+            return "allowed: true or false"
+        if self.kind is str:
+            return ("allowed: " + ", ".join(repr(c) for c in self.choices)) if self.choices else "allowed: a string"
+        kind = "an integer" if self.kind is int else "a finite number"
+        lo = "-inf" if self.lo is None else f"{self.lo:g}"
+        hi = "inf" if self.hi is None else f"{self.hi:g}"
+        return f"allowed: {kind} in [{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
+
+    def coerce(self, value: Any) -> Any:
+        """``value`` converted to this parameter's type, or ParameterError."""
+        from rotor_twin.errors import ParameterError
+
+        k = self.key
+        if self.kind is bool:
+            if isinstance(value, bool):
+                return value
+            if isinstance(value, str) and value.strip().lower() in ("true", "false", "1", "0", "yes", "no", "on", "off"):
+                return value.strip().lower() in ("true", "1", "yes", "on")
+            raise ParameterError(k, value, self.allowed())
+        if self.kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(k, value, self.allowed())
+            if self.choices and value.strip().lower() not in self.choices:
+                raise ParameterError(k, value, self.allowed())
+            return value.strip().lower() if self.choices else value
+        if isinstance(value, bool):
+            raise ParameterError(k, value, self.allowed())
+        if isinstance(value, str):
+            try:
+                value = float(value) if self.kind is float else int(value, 0)
+            except ValueError:
+                raise ParameterError(k, value, self.allowed()) from None
+        if self.kind is int:
+            if isinstance(value, float) and math.isfinite(value) and value == int(value):
+                value = int(value)
+            if not isinstance(value, int):
+                raise ParameterError(k, value, self.allowed())
+        else:
+            if not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+                raise ParameterError(k, value, self.allowed())
+            value = float(value)
+        if (self.lo is not None and value < self.lo) or (self.hi is not None and value > self.hi):
+            raise ParameterError(k, value, self.allowed())
+        return value
+
+
+# ----------------------------------------------------------------------------- names
+_NS_RE = re.compile(r"^(/[A-Za-z][A-Za-z0-9_]*)+$")
+
+
+def normalize_namespace(ns: str | None) -> str:
+    """``"rotor_twin"`` / ``"/rotor_twin/"`` -> ``"/rotor_twin"``; raises ParameterError if invalid."""
+    from rotor_twin.errors import ParameterError
+
+    if ns is None:
+        return DEFAULT_NAMESPACE
+    if not isinstance(ns, str):
+        raise ParameterError("namespace", ns, "allowed: a ROS namespace such as /rotor_twin")
+    s = "/" + ns.strip().strip("/")
+    if not _NS_RE.match(s) or "__" in s:
+        raise ParameterError("namespace", ns, "allowed: a ROS namespace such as /rotor_twin or /plant/rig_2 "
+                             "(letters, digits, '_'; each part starts with a letter)")
+    return s
+
+
+def frame_id(ns: str, sensor: str) -> str:
+    """Sensor frame: ``"rotor_twin/disk"`` for namespace ``/rotor_twin`` (no leading slash)."""
+    return f"{normalize_namespace(ns).strip('/')}/{sensor}"
+
+
+def twin_node_name(ns: str = DEFAULT_NAMESPACE) -> str:
+    return f"{normalize_namespace(ns)}/{TWIN_NODE}"
+
+
+def monitor_node_name(ns: str = DEFAULT_NAMESPACE) -> str:
+    return f"{normalize_namespace(ns)}/{MONITOR_NODE}"
+
+
+def twin_status_name(ns: str = DEFAULT_NAMESPACE) -> str:
+    return f"{normalize_namespace(ns)}/{TWIN_NODE}: simulator"
+
+
+def monitor_status_name(ns: str, sensor: str, fault: str) -> str:
+    return f"{normalize_namespace(ns)}/{MONITOR_NODE}: {sensor}/{fault}"
+
+
+def stream_status_name(ns: str = DEFAULT_NAMESPACE) -> str:
+    return f"{normalize_namespace(ns)}/{MONITOR_NODE}: stream"
+
+
+def parse_monitor_status_name(name: str):
+    """``"/ns/monitor: bearing_left/inner_race"`` -> ``("/ns", "bearing_left", "inner_race")`` or None."""
+    m = re.match(r"^(?P<ns>/\S*)/" + MONITOR_NODE + r": (?P<sensor>\w+)/(?P<fault>\w+)$", name or "")
+    return (m["ns"], m["sensor"], m["fault"]) if m else None
+
+
+# ----------------------------------------------------------------------------- payloads
+_T = Field("t", "float64", "s", "simulation time of the sample (k / fs; contiguous across blocks, restarts at 0 after a reset)")
+_XY = (Field("x", "float64", "m", "displacement, horizontal (absolute: static sag included)"),
+       Field("y", "float64", "m", "displacement, vertical, up (absolute: static sag included)"))
+_A = (Field("ax", "float64", "m/s^2", "acceleration, horizontal (kinematic, gravity not included; sensor noise if enabled)"),
+      Field("ay", "float64", "m/s^2", "acceleration, vertical (kinematic, gravity not included; sensor noise if enabled)"))
+_PHI = Field("shaft_angle", "float64", "rad", "unwrapped shaft angle phi (phi' = shaft speed)")
+_BEARING_FIELDS = (_T, *_XY, *_A)
+_DISK_FIELDS = (_T, *_XY, *_A, _PHI)
+
+_SPECTRUM_FIELDS = (
+    Field("frequency", "float32", "Hz", "envelope frequency of the bin"),
+    Field("amplitude", "float32", "(m/s^2)^2", "amplitude of the squared-envelope spectrum (Welch average over the window)"),
+    Field("floor", "float32", "(m/s^2)^2", "noise floor the fault scores are measured against (moving median)"),
+)
+
+
+def waveform_fields(sensor: str) -> tuple[Field, ...]:
+    """The PointCloud2 fields of ``<ns>/<sensor>/waveform``, in memory order."""
+    if sensor not in SENSORS:
+        raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
+    return _DISK_FIELDS if sensor == "disk" else _BEARING_FIELDS
+
+
+def spectrum_fields() -> tuple[Field, ...]:
+    return _SPECTRUM_FIELDS
+
+
+# ----------------------------------------------------------------------------- QoS
+#: 100 messages cover >= 1 s for any block_s >= 0.01 s (5 s at the default 0.05 s).
+WAVEFORM_QOS = Qos("reliable", "volatile", 100,
+                   "covers >= 1 s of blocks (block_s >= 0.01 s); viewers may subscribe best-effort")
+IMU_QOS = Qos("reliable", "volatile", 250, "1 s at the default 250 Hz; sensor-data (best-effort) subscribers are compatible")
+JOINT_STATES_QOS = Qos("reliable", "volatile", 100, "1 s at the default 100 Hz")
+SPECTRUM_QOS = Qos("reliable", "volatile", 10, "5 s of updates at the default update_s = 0.5 s")
+DIAGNOSTICS_QOS = Qos("reliable", "transient_local", 1,
+                      "publishers keep their latest array, so a transient-local subscriber (rotor-twin status) gets it "
+                      "at once; volatile subscribers (rqt_robot_monitor, aggregator) are compatible")
+
+
+# ----------------------------------------------------------------------------- topics
+TOPICS: tuple[Topic, ...] = (
+    Topic("waveform", "{ns}/{sensor}/waveform", "sensor_msgs/msg/PointCloud2", TWIN_NODE, SENSORS,
+          rate="one block per block_s (default 0.05 s = 1280 samples at 25.6 kHz)", qos=WAVEFORM_QOS,
+          frame="<ns>/<sensor>",
+          doc="a block of full-rate samples: height 1, width = samples, is_dense, little-endian fields as listed "
+              "(all FLOAT64, count 1, packed: point_step 40 for the bearings, 48 for the disk); header.stamp = ROS "
+              "time of the first sample on the twin's real-time schedule; the block is published at its deadline "
+              "(stamp + width / fs). Read the fields by name from msg.fields."),
+    Topic("imu", "{ns}/{sensor}/imu", "sensor_msgs/msg/Imu", TWIN_NODE, SENSORS,
+          rate="imu_rate_hz (default 250 Hz), published in bursts once per block", qos=IMU_QOS,
+          frame="<ns>/<sensor>",
+          doc="linear_acceleration = (ax, ay, 0) m/s^2 after an elliptic anti-aliasing low-pass (0.1 dB ripple up "
+              "to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x imu_rate_hz), sampled at t = m / imu_rate_hz; kinematic "
+              "acceleration, gravity not included (a vibration accelerometer). orientation_covariance[0] = -1 and "
+              "angular_velocity_covariance[0] = -1 (not provided); linear_acceleration_covariance all 0 (unknown). "
+              "header.stamp = ROS time of the sample."),
+    Topic("joint_states", "{ns}/shaft/joint_states", "sensor_msgs/msg/JointState", TWIN_NODE, (),
+          rate="joint_rate_hz (default 100 Hz), published in bursts once per block", qos=JOINT_STATES_QOS,
+          frame="(none: header.frame_id empty)",
+          doc="name = ['shaft']; position = [unwrapped shaft angle, rad]; velocity = [shaft speed, rad/s]; "
+              "effort empty. header.stamp = ROS time of the sample."),
+    Topic("envelope_spectrum", "{ns}/{sensor}/envelope_spectrum", "sensor_msgs/msg/PointCloud2", MONITOR_NODE,
+          BEARING_SENSORS, rate="at each monitor update (default every 0.5 s, after the first 4 s window)",
+          qos=SPECTRUM_QOS, frame="<ns>/<sensor>",
+          doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest window, from the "
+              "demodulation band with the strongest evidence: height 1, width = bins, fields FLOAT32 as listed. "
+              "header.stamp = ROS time of the window's last sample."),
+    Topic("diagnostics", DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray", f"{TWIN_NODE}, {MONITOR_NODE}",
+          (), rate="about 1 Hz per node; the monitor also publishes at once when an alarm changes",
+          qos=DIAGNOSTICS_QOS, frame="",
+          doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, fault) "
+              "'<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = sensor) and one "
+              "'<ns>/monitor: stream' (input rate, gaps; STALE without input)."),
+)
+TOPIC = {t.key: t for t in TOPICS}
+
+
+def waveform_topic(ns: str, sensor: str) -> str:
+    return TOPIC["waveform"].name(ns, sensor)
+
+
+def imu_topic(ns: str, sensor: str) -> str:
+    return TOPIC["imu"].name(ns, sensor)
+
+
+def joint_states_topic(ns: str) -> str:
+    return TOPIC["joint_states"].name(ns)
+
+
+def spectrum_topic(ns: str, sensor: str) -> str:
+    return TOPIC["envelope_spectrum"].name(ns, sensor)
+
+
+def topic_names(ns: str = DEFAULT_NAMESPACE) -> dict[str, str]:
+    """``{topic name: message type}`` of every topic of one twin + monitor."""
+    return {n: t.msg_type for t in TOPICS for n in t.names(ns)}
+
+
+# ----------------------------------------------------------------------------- services
+SERVICES: tuple[Service, ...] = (
+    Service("reset", "{ns}/twin/reset", "std_srvs/srv/Trigger",
+            "back to the static equilibrium (of the current parameters) at t = 0; clears a runaway; "
+            "the response comes after the reset happened"),
+    Service("set_parameters", "{ns}/twin/set_parameters", "rcl_interfaces/srv/SetParameters",
+            "standard parameter service (also set_parameters_atomically, get_parameters, list_parameters, "
+            "describe_parameters); refusals carry the reason"),
+)
+SERVICE = {s.key: s for s in SERVICES}
+
+
+def reset_service(ns: str = DEFAULT_NAMESPACE) -> str:
+    return SERVICE["reset"].name(ns)
+
+
+def set_parameters_service(ns: str = DEFAULT_NAMESPACE) -> str:
+    return SERVICE["set_parameters"].name(ns)
+
+
+# ----------------------------------------------------------------------------- node parameters
+#: Twin node parameters besides the model parameters (every key of physics.params.SPECS is a
+#: parameter of the twin node too, with its type; live ones change at the next block boundary).
+TWIN_PARAMS: tuple[NodeParam, ...] = (
+    NodeParam("block_s", float, 0.05, "s", "length of a waveform block (rounded to whole samples); the schedule "
+              "stays absolute across a change", lo=0.01, hi=1.0, live=True),
+    NodeParam("imu_rate_hz", float, 250.0, "Hz", "rate of the decimated IMU messages (at most fs / 20)", lo=10.0, hi=2000.0),
+    NodeParam("joint_rate_hz", float, 100.0, "Hz", "rate of the joint-state messages", lo=50.0, hi=1000.0),
+    NodeParam("diagnostics_period_s", float, 1.0, "s", "period of the twin's /diagnostics", lo=0.1, hi=10.0),
+    NodeParam("rub_ready_substeps", bool, True, "", "when sim.substeps = 0 (auto), choose the time step for the rub "
+              "contact even if rub starts disabled, so that enabling rub live stays accurate (costs ~2x CPU for a "
+              "healthy start)"),
+    NodeParam("namespace", str, DEFAULT_NAMESPACE, "", "the namespace of the topics (read-only: set with --namespace)"),
+)
+MONITOR_PARAMS: tuple[NodeParam, ...] = (
+    NodeParam("bearing", str, "twin", "", "bearing geometry for the fault frequencies: 'twin' (read bearing.n_balls, "
+              "bearing.ball_diameter_m, bearing.pitch_diameter_m from the twin node) or a catalog name "
+              "(paper, skf6205, ...)"),
+    NodeParam("axis", str, "y", "", "acceleration axis analysed on every sensor", choices=("x", "y")),
+    NodeParam("window_s", float, 4.0, "s", "analysis window", lo=0.5, hi=60.0),
+    NodeParam("update_s", float, 0.5, "s", "evaluation period (window_s / update_s must be an integer)", lo=0.05, hi=10.0),
+    NodeParam("persistence", int, 3, "", "consecutive windows to raise an alarm", lo=1, hi=100),
+    NodeParam("clear_persistence", int, 3, "", "consecutive windows to clear an alarm", lo=1, hi=100),
+    NodeParam("detect_ball", bool, True, "", "ball-fault detection (2 x BSF with FTF sidebands)"),
+    NodeParam("diagnostics_period_s", float, 1.0, "s", "period of the monitor's /diagnostics", lo=0.1, hi=10.0),
+    NodeParam("namespace", str, DEFAULT_NAMESPACE, "", "the namespace of the topics (read-only: set with --namespace)"),
+)
+
+# ----------------------------------------------------------------------------- diagnostics values
+TWIN_DIAG_VALUES = (
+    ("state", "running | runaway | starting"),
+    ("real_time_factor", "simulated seconds per wall-clock second over the last period (1.0 = on schedule)"),
+    ("overruns", "blocks ready after their deadline since start (caught up, never dropped)"),
+    ("overruns_last_period", "overruns in the last diagnostics period"),
+    ("max_lateness_s", "worst lateness of a block since start (s)"),
+    ("compute_load", "stepping time / wall time over the last period (fraction of one core)"),
+    ("blocks", "blocks published since start"),
+    ("sim_time_s", "simulation time of the next sample (s)"),
+    ("speed_hz", "shaft speed (Hz)"),
+    ("fs_hz", "sample rate (Hz)"),
+    ("block_s", "block length (s)"),
+    ("substeps", "RK4 steps per sample"),
+    ("faults", "active faults (inner_defect, outer_defect, rub) or none"),
+    ("publish_queue", "blocks waiting to be published"),
+    ("resets", "resets since start"),
+    ("last_change", "the last accepted parameter change"),
+    ("last_refusal", "the last refused parameter change and why"),
+    ("runaway_cause", "the RunawayError message (state runaway only)"),
+)
+MONITOR_DIAG_VALUES = (
+    ("fault", "the fault of this status"),
+    ("sensor", "the sensor (also hardware_id)"),
+    ("level", "ok | warn | error (after persistence and hysteresis)"),
+    ("raw_level", "what the latest window alone supports"),
+    ("score", "bearing: series score (dB over the noise floor); rub: indicator points; severity: RMS velocity (mm/s)"),
+    ("score_unit", "dB | points | mm/s"),
+    ("threshold_warn", "score threshold for WARN"),
+    ("threshold_error", "score threshold for ERROR"),
+    ("frequency_hz", "bearing: fundamental found; rub: shaft speed"),
+    ("expected_frequency_hz", "bearing: kinematic fault frequency at the current speed"),
+    ("t_s", "stream time (simulation time) of the window's last sample"),
+    ("since_t_s", "stream time at which the level was entered"),
+    ("evidence", "JSON: everything the decision used (lines, sidebands, modulation, indicators...)"),
+)
+STREAM_DIAG_VALUES = (
+    ("state", "waiting | warming_up | monitoring | stale"),
+    ("fs_hz", "sample rate read from the waveform t field"),
+    ("stream_time_s", "t of the last sample analysed"),
+    ("samples", "samples analysed per sensor"),
+    ("gaps", "discontinuities found in the t sequence (any sensor)"),
+    ("missing_samples", "samples missing in those gaps"),
+    ("last_gap", "where the last gap was"),
+    ("restarts", "times the stream restarted at t ~ 0 (twin reset)"),
+    ("lag_s", "ROS time now minus stamp of the last sample analysed"),
+    ("speed_hz", "shaft speed from joint_states"),
+    ("bearing", "bearing geometry used for the fault frequencies"),
+    ("evaluations", "monitor evaluations so far"),
+)
