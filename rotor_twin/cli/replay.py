@@ -1,0 +1,100 @@
+"""rotor-twin replay: republish a bag with its recorded timing."""
+
+from __future__ import annotations
+
+HELP = "replay a bag: republish the recorded messages (raw bytes) with the recorded timing scaled by --rate"
+
+
+def add_arguments(p):
+    p.add_argument("bag", metavar="BAG", help="bag directory or .mcap file")
+    p.add_argument("--rate", default="1", metavar="R", help="playback speed factor (default 1; 4 = four times faster)")
+    p.add_argument("--loop", action="store_true", help="start over at the end (until Ctrl-C)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC",
+                   help="replay only these recorded topics (default: all but /rosout and /parameter_events)")
+    p.add_argument("--start", default="0", metavar="S", help="skip the first S seconds of the bag")
+    p.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW",
+                   help="publish recorded topic OLD as NEW (repeatable)")
+    p.add_argument("--wait", default="5", metavar="S",
+                   help="wait up to S s for subscribers before starting (default 5; 0: start at once)")
+    p.add_argument("--wait-for", nargs="+", metavar="TOPIC",
+                   help="topics (recorded names) that must have a subscriber before starting (default: all replayed)")
+    p.add_argument("--depth", default="100", metavar="N", help="publisher history depth (default 100)")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object on stdout")
+
+
+def _number(name, value, lo=0.0, lo_open=False):
+    import math
+
+    from rotor_twin.errors import InputError
+
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} = {value!r}: allowed: a number {'>' if lo_open else '>='} {lo:g}") from None
+    if not math.isfinite(v) or (v <= lo if lo_open else v < lo):
+        raise InputError(f"{name} = {value!r}: allowed: a number {'>' if lo_open else '>='} {lo:g}")
+    return v
+
+
+def run(args) -> int:
+    import json
+    import sys
+
+    from rotor_twin.bag.reader import BagReader
+    from rotor_twin.errors import InputError
+    from rotor_twin.ros.replay import parse_remap
+
+    rate = _number("--rate", args.rate, 0.0, lo_open=True)
+    start = _number("--start", args.start)
+    wait = _number("--wait", args.wait)
+    depth = int(_number("--depth", args.depth, 1.0))
+    remap = parse_remap(args.remap)
+    reader = BagReader(args.bag)                       # InputError before any ROS set-up
+    wait_for = None
+    if args.wait_for:
+        wait_for = ["/" + t.strip().strip("/") for t in args.wait_for]
+        bad = [t for t in wait_for if t not in reader.topics]
+        if bad:
+            raise InputError(f"--wait-for {bad[0]!r}: not a topic of the bag")
+
+    from rotor_twin.ros.replay import Replayer
+    from rotor_twin.ros.runtime import init_context, shutdown
+
+    ctx = init_context()
+    from rclpy.node import Node
+
+    node = None
+    rep = None
+    try:
+        node = Node("rotor_twin_replay", context=ctx, start_parameter_services=False)
+        player = Replayer(node, reader, topics=args.topics, remap=remap, rate=rate, start_s=start, loop=args.loop,
+                          depth=depth)
+        for n, why in player.skipped.items():
+            print(f"rotor-twin replay: skipping {n}: {why}", file=sys.stderr)
+        left = player.wait_for_subscribers(wait, wait_for, ok=ctx.ok)
+        if left and wait > 0:
+            print(f"rotor-twin replay: no subscriber after {wait:g} s on: {', '.join(left)}", file=sys.stderr)
+        print(f"rotor-twin replay: {reader.path} at rate {rate:g}" + (" (loop)" if args.loop else ""),
+              file=sys.stderr, flush=True)
+        try:
+            rep = player.play(ok=ctx.ok)
+        except KeyboardInterrupt:
+            player.stop()
+            rep = player.report()
+        if ctx.ok():
+            player.wait_acked(2.0)
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        reader.close()
+        shutdown(ctx)
+    if args.json:
+        print(json.dumps(rep))
+    lt = rep["lateness"]
+    print(f"rotor-twin replay: published {rep['messages']} messages on {len(rep['published'])} topics in "
+          f"{rep['elapsed_s']:.2f} s" + (f"; lateness p50 {lt['p50_ms']:.2f} ms, p99 {lt['p99_ms']:.2f} ms, "
+                                         f"max {lt['max_ms']:.2f} ms" if lt else ""), file=sys.stderr)
+    return 0

@@ -1,0 +1,440 @@
+"""The recorder node: raw subscriptions -> a rosbag2 bag directory (MCAP), crash-safe.
+
+* Subscribes with ``raw=True``: the serialized CDR bytes are written as received, never
+  re-encoded.  Log time = the DDS receive time (``received_timestamp``, kept non-decreasing),
+  publish time = the publisher's source time stamp.
+* Which topics: the contract's topics of the namespace (waveforms, imu, joint_states,
+  envelope spectra), ``/diagnostics`` and ``/parameter_events`` are subscribed at once (their
+  types are known), so a recorder started before the twin records from its first block;
+  every other topic under the namespace is added when discovered.  ``topics=[...]`` records
+  exactly those (types from the contract or from discovery); ``all_topics`` records every
+  visible topic.
+* QoS: like ``ros2 bag record``: reliable unless a publisher is best effort, transient-local
+  if all publishers are (keep-last 1000).  The publishers' offered QoS and the RIHS01 type
+  hash (from discovery) go into the bag.
+* A writer thread commits a chunk at least every ``flush_period_s`` (1 s) and rewrites
+  metadata.yaml, so SIGKILL loses at most about a second; SIGINT / SIGTERM close the bag
+  with its summary.
+* Nothing is lost silently: per topic, messages received, written, dropped (queue over
+  ``max_queue_bytes``), and lost in transport (gaps in the publisher's sequence numbers,
+  when the topic has a single publisher) are counted, published on /diagnostics
+  (``<ns>/recorder: bag``) every second, stored in metadata.yaml ``custom_data`` and printed
+  at the end.  A disk error stops the recording cleanly (what was committed stays readable)
+  and the command exits 1.
+* The twin's and the monitor's parameters (``<ns>/twin``, ``<ns>/monitor``) are fetched once
+  and stored as JSON in ``custom_data`` (``rotor_twin.twin_params`` / ``.monitor_params``),
+  so ``rotor-twin diagnose BAG`` knows the bearing geometry.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import queue
+import re
+import threading
+import time
+from dataclasses import dataclass
+
+from rotor_twin.bag import qos as bag_qos
+from rotor_twin.bag.writer import BagWriter
+from rotor_twin.ros import contract as C
+
+__all__ = ["Recorder", "default_topics", "resolve_topic", "msg_class", "RECORDER_NODE"]
+
+RECORDER_NODE = "recorder"
+HIDDEN = re.compile(r"(^|/)_")
+ALWAYS_TYPES = {C.DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
+                "/parameter_events": "rcl_interfaces/msg/ParameterEvent"}
+SUB_DEPTH = 1000
+_STOP = object()
+
+
+def resolve_topic(name: str, namespace: str) -> str:
+    """Absolute topic name (``bearing_left/waveform`` -> ``<ns>/bearing_left/waveform``)."""
+    name = name.strip()
+    if name.startswith("/"):
+        return "/" + name.strip("/")
+    if name.startswith("~"):
+        raise ValueError(f"topic {name!r}: private names are not supported")
+    return f"{C.normalize_namespace(namespace)}/{name.strip('/')}"
+
+
+def default_topics(namespace: str) -> dict:
+    """``{topic: type}`` subscribed at start without discovery."""
+    out = dict(C.topic_names(namespace))
+    out.update(ALWAYS_TYPES)
+    return out
+
+
+def msg_class(type_name: str):
+    """The Python message class of ``pkg/msg/Name`` (ImportError/AttributeError if absent)."""
+    parts = type_name.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    pkg, kind, name = parts
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+@dataclass
+class _TopicState:
+    name: str
+    type: str
+    sub: object = None
+    qos_key: tuple = ()
+    bag_topic: object = None        # BagWriter Topic (set by the writer thread)
+    offered: list | None = None     # offered QoS profiles (set on the first message)
+    type_hash: str = ""
+    received: int = 0
+    dropped: int = 0
+    gaps: int = 0
+    written_pending: int = 0        # handed to the bag (counted on commit by the bag)
+    last_seq: int | None = None
+    single_publisher: bool = True
+    first_stamp: int | None = None
+
+
+class Recorder:
+    """Record topics into ``bag`` (a :class:`BagWriter`) from an rclpy context.
+
+    Call :meth:`start`, spin ``self.node`` (any executor), then :meth:`stop`, which closes
+    the bag and returns the report dict.  :attr:`failed` is set (an OSError) if the disk
+    refused a write; :attr:`stop_requested` becomes True then.
+    """
+
+    def __init__(self, bag: BagWriter, context=None, namespace: str = C.DEFAULT_NAMESPACE, topics=None,
+                 all_topics: bool = False, exclude=None, flush_period_s: float = 1.0,
+                 discovery_period_s: float = 0.5, max_queue_bytes: int = 512 << 20, publish_status: bool = True,
+                 fetch_params: bool = True, node_name: str = RECORDER_NODE):
+        from rclpy.node import Node
+
+        self.bag = bag
+        self.ns = C.normalize_namespace(namespace)
+        self.all_topics = bool(all_topics)
+        self.explicit = None if topics is None else [resolve_topic(t, self.ns) for t in topics]
+        self.exclude = re.compile(exclude) if exclude else None
+        self.flush_period_s = float(flush_period_s)
+        self.max_queue_bytes = int(max_queue_bytes)
+        self.node = Node(node_name, namespace=self.ns, context=context,
+                         start_parameter_services=False, enable_rosout=False)
+        self._log = self.node.get_logger()
+        self.topics: dict[str, _TopicState] = {}
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._queued_bytes = 0
+        self._qlock = threading.Lock()
+        self.failed: BaseException | None = None
+        self.stop_requested = False
+        self._accepting = True
+        self._writer = threading.Thread(target=self._writer_loop, name="bag-writer", daemon=True)
+        self._t_start = None
+        self._unknown_types: set = set()
+        self._last_report = None
+        self.status_name = f"{self.ns}/{node_name}: bag"
+        self._status_pub = None
+        if publish_status:
+            from diagnostic_msgs.msg import DiagnosticArray
+
+            self._status_pub = self.node.create_publisher(DiagnosticArray, C.DIAGNOSTICS_TOPIC,
+                                                          C.DIAGNOSTICS_QOS.profile())
+        self._param_clients = {}
+        if fetch_params:
+            from rcl_interfaces.srv import GetParameters, ListParameters
+
+            for who in (C.TWIN_NODE, C.MONITOR_NODE):
+                self._param_clients[who] = {
+                    "list": self.node.create_client(ListParameters, f"{self.ns}/{who}/list_parameters"),
+                    "get": self.node.create_client(GetParameters, f"{self.ns}/{who}/get_parameters"),
+                    "state": "waiting"}
+        self._discovery_timer = self.node.create_timer(discovery_period_s, self._discover)
+        self._status_timer = self.node.create_timer(1.0, self._publish_status) if publish_status else None
+
+    # ------------------------------------------------------------------ selection
+    def _wanted(self, name: str) -> bool:
+        if self.exclude is not None and self.exclude.search(name):
+            return False
+        if self.explicit is not None:
+            return name in self.explicit
+        if HIDDEN.search(name):
+            return False
+        if self.all_topics:
+            return True
+        return name.startswith(self.ns + "/") or name in ALWAYS_TYPES
+
+    def start(self) -> "Recorder":
+        self._t_start = time.monotonic()
+        self._writer.start()
+        known = default_topics(self.ns)
+        for name, tname in known.items():
+            if self._wanted(name):
+                self._subscribe(name, tname, None)
+        self._discover()
+        return self
+
+    # ------------------------------------------------------------------ subscriptions
+    def _qos_for(self, infos):
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        rel, dur = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
+        if infos:
+            if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
+                rel = ReliabilityPolicy.BEST_EFFORT
+            if all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos):
+                dur = DurabilityPolicy.TRANSIENT_LOCAL
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUB_DEPTH, reliability=rel, durability=dur), \
+            (int(rel), int(dur))
+
+    def _subscribe(self, name, tname, infos):
+        try:
+            cls = msg_class(tname)
+        except (ImportError, AttributeError, ValueError):
+            if tname not in self._unknown_types:
+                self._unknown_types.add(tname)
+                self._log.warning(f"cannot record {name}: message type {tname} is not installed")
+            return
+        profile, key = self._qos_for(infos)
+        st = self.topics.get(name)
+        if st is None:
+            st = _TopicState(name, tname)
+            self.topics[name] = st
+        elif st.sub is not None:
+            self.node.destroy_subscription(st.sub)
+        st.qos_key = key
+        st.sub = self.node.create_subscription(cls, name, lambda data, info, st=st: self._on_message(st, data, info),
+                                               profile, raw=True)
+
+    def _discover(self):
+        try:
+            names_types = self.node.get_topic_names_and_types()
+        except Exception:  # context shutting down
+            return
+        for name, types in names_types:
+            if not types or not self._wanted(name):
+                continue
+            st = self.topics.get(name)
+            infos = self.node.get_publishers_info_by_topic(name)
+            if st is None:
+                if not infos:
+                    continue                    # wait for a publisher (gives the offered QoS)
+                self._subscribe(name, types[0], infos)
+                self._log.info(f"recording {name} [{types[0]}]")
+                continue
+            if infos:
+                st.single_publisher = len(infos) == 1
+                _, key = self._qos_for(infos)
+                # a best-effort publisher cannot reach a reliable subscription: adapt
+                if key[0] != st.qos_key[0]:
+                    self._log.info(f"{name}: publishers offer {bag_qos.RELIABILITY.get(key[0])}; resubscribing")
+                    self._subscribe(name, st.type, infos)
+        self._fetch_params()
+
+    def _fetch_params(self):
+        from rcl_interfaces.srv import GetParameters, ListParameters
+
+        for who, c in self._param_clients.items():
+            if c["state"] == "waiting" and c["list"].service_is_ready() and c["get"].service_is_ready():
+                c["state"] = "listing"
+                fut = c["list"].call_async(ListParameters.Request())
+
+                def listed(f, who=who, c=c):
+                    try:
+                        names = list(f.result().result.names)
+                    except Exception:
+                        c["state"] = "waiting"
+                        return
+                    c["names"] = names
+                    c["state"] = "getting"
+                    g = c["get"].call_async(GetParameters.Request(names=names))
+                    g.add_done_callback(lambda gf, who=who, c=c: self._got_params(who, c, gf))
+
+                fut.add_done_callback(listed)
+
+    def _got_params(self, who, c, fut):
+        from rclpy.parameter import parameter_value_to_python
+
+        try:
+            values = fut.result().values
+            params = {n: parameter_value_to_python(v) for n, v in zip(c["names"], values)}
+        except Exception:
+            c["state"] = "waiting"
+            return
+        c["state"] = "done"
+        self.bag.set_custom(**{f"rotor_twin.{who}_params": json.dumps(params, sort_keys=True, default=str)})
+
+    # ------------------------------------------------------------------ receiving (executor thread)
+    def _on_message(self, st: _TopicState, data, info):
+        st.received += 1
+        if not self._accepting:
+            st.dropped += 1
+            return
+        recv = info.get("received_timestamp") or time.time_ns()
+        src = info.get("source_timestamp") or recv
+        seq = info.get("publication_sequence_number")
+        if seq is not None and st.single_publisher:
+            if st.last_seq is not None and seq > st.last_seq + 1:
+                st.gaps += seq - st.last_seq - 1
+            st.last_seq = seq
+        if st.offered is None:
+            try:
+                infos = self.node.get_publishers_info_by_topic(st.name)
+            except Exception:
+                infos = []
+            st.offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
+            st.single_publisher = len(infos) <= 1
+            for i in infos:
+                h = str(i.topic_type_hash)
+                if h.startswith("RIHS01_") and set(h[7:]) != {"0"}:
+                    st.type_hash = h
+                    break
+        n = len(data)
+        with self._qlock:
+            if self._queued_bytes + n > self.max_queue_bytes:
+                st.dropped += 1
+                return
+            self._queued_bytes += n
+        self._queue.put((st, recv, src, data, seq or 0))
+
+    # ------------------------------------------------------------------ writing (writer thread)
+    def _register(self, st):
+        st.bag_topic = self.bag.add_topic(st.name, st.type, st.offered or [], st.type_hash or None)
+
+    def _writer_loop(self):
+        bag = self.bag
+        next_flush = time.monotonic() + self.flush_period_s
+        stop = False
+        while True:
+            timeout = max(0.0, min(0.1, next_flush - time.monotonic()))
+            try:
+                item = self._queue.get(timeout=timeout)
+            except queue.Empty:
+                item = None
+            batch = 0
+            while item is not None:
+                if item is _STOP:
+                    stop = True
+                    break
+                st, recv, src, data, seq = item
+                with self._qlock:
+                    self._queued_bytes -= len(data)
+                if self.failed is None:
+                    try:
+                        if st.bag_topic is None:
+                            self._register(st)
+                        bag.write(st.bag_topic, recv, src, data, seq)
+                        st.written_pending += 1
+                    except OSError as err:
+                        self._fail(err)
+                batch += 1
+                if batch >= 2000 or time.monotonic() >= next_flush:
+                    break
+                try:
+                    item = self._queue.get_nowait()
+                except queue.Empty:
+                    item = None
+            now = time.monotonic()
+            if now >= next_flush or stop:
+                next_flush = now + self.flush_period_s
+                if self.failed is None:
+                    try:
+                        bag.set_custom(**self._custom_stats())
+                        bag.flush()
+                    except OSError as err:
+                        self._fail(err)
+            if stop:
+                return
+
+    def _fail(self, err):
+        if self.failed is None:
+            self.failed = err
+            self._accepting = False
+            self.stop_requested = True
+            self._log.error(f"recording stopped: cannot write to {self.bag.path}: {err.strerror or err}")
+
+    # ------------------------------------------------------------------ reporting
+    def counts(self) -> dict:
+        """Totals: received, written (committed to disk), dropped, transport_gaps, queued."""
+        received = sum(t.received for t in self.topics.values())
+        dropped = sum(t.dropped for t in self.topics.values())
+        gaps = sum(t.gaps for t in self.topics.values())
+        return {"received": received, "written": self.bag.written, "dropped": dropped, "transport_gaps": gaps,
+                "pending": received - dropped - self.bag.written}
+
+    def _custom_stats(self) -> dict:
+        c = self.counts()
+        return {"rotor_twin.received": c["received"], "rotor_twin.written": c["written"],
+                "rotor_twin.dropped": c["dropped"], "rotor_twin.transport_gaps": c["transport_gaps"],
+                "rotor_twin.status": "failed: " + str(getattr(self.failed, "strerror", None) or self.failed)
+                if self.failed else ("closed" if self.bag.closed else "recording")}
+
+    def _publish_status(self):
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        if self._status_pub is None:
+            return
+        c = self.counts()
+        el = max(1e-9, time.monotonic() - (self._t_start or time.monotonic()))
+        size = self.bag.bytes_written
+        st = DiagnosticStatus(name=self.status_name, hardware_id=str(self.bag.path))
+        if self.failed is not None:
+            st.level, st.message = DiagnosticStatus.ERROR, f"stopped: {self.failed}"
+        elif c["dropped"] or c["transport_gaps"]:
+            st.level = DiagnosticStatus.WARN
+            st.message = f"recording; {c['dropped']} dropped, {c['transport_gaps']} lost in transport"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "recording"
+        vals = {"bag": str(self.bag.path), "topics": str(len(self.topics)), "received": str(c["received"]),
+                "written": str(c["written"]), "dropped": str(c["dropped"]),
+                "transport_gaps": str(c["transport_gaps"]), "bytes": str(size),
+                "mb_per_s": f"{size / el / 1e6:.3f}", "files": str(len(self.bag.files))}
+        st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        try:
+            self._status_pub.publish(arr)
+        except Exception:
+            pass
+
+    def report(self) -> dict:
+        c = self.counts()
+        per = {}
+        for name, st in sorted(self.topics.items()):
+            t = self.bag.topic(name)
+            per[name] = {"type": st.type, "received": st.received, "dropped": st.dropped, "transport_gaps": st.gaps,
+                         "written": st.written_pending if self.failed is None else None,
+                         "recorded": t is not None}
+        return {"bag": str(self.bag.path), "files": self.bag.files, "bytes": self.bag.bytes_written,
+                "duration_s": round(time.monotonic() - (self._t_start or time.monotonic()), 3),
+                "failed": None if self.failed is None else str(self.failed), **c, "topics": per,
+                "reordered": self.bag.reordered}
+
+    # ------------------------------------------------------------------ stopping
+    def stop(self, timeout_s: float = 30.0) -> dict:
+        """Stop receiving, write what is queued, close the bag; returns :meth:`report`."""
+        self._accepting = False
+        for st in self.topics.values():
+            if st.sub is not None:
+                try:
+                    self.node.destroy_subscription(st.sub)
+                except Exception:
+                    pass
+                st.sub = None
+        self._queue.put(_STOP)
+        if self._writer.is_alive():
+            self._writer.join(timeout_s)
+        if self.failed is None:
+            try:
+                self.bag.set_custom(**self._custom_stats())
+                self.bag.close()
+                self.bag.set_custom(**self._custom_stats())
+                self.bag.write_metadata()
+            except OSError as err:
+                self._fail(err)
+        if self.failed is not None:
+            self.bag.set_custom(**self._custom_stats())
+            self.bag.abort()
+        return self.report()
+
+    def destroy(self):
+        try:
+            self.node.destroy_node()
+        except Exception:
+            pass

@@ -1,0 +1,218 @@
+"""Replay a bag: republish the recorded CDR bytes with the recorded timing (scaled by ``rate``).
+
+* One publisher per topic, created with the topic's recorded offered QoS (reliability,
+  durability; keep-last ``depth``), then :meth:`Replayer.wait_for_subscribers` until every
+  topic (or the ones named) has a matched subscription, or the timeout.
+* Messages are published raw (``Publisher.publish(bytes)``: rclpy hands serialized bytes to
+  the middleware unchanged), so a subscriber sees exactly what the live one saw, header
+  stamps included.
+* Timing: message ``i`` is due at ``t0 + (log_time_i - log_time_0) / rate`` on the monotonic
+  clock; a reader thread decodes chunks ahead so decompression never delays a publish.
+  The lateness of every publish is measured (``timing`` in the report: p50 / p99 / max).
+* ``/rosout`` and ``/parameter_events`` are not replayed unless named in ``topics``.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+import numpy as np
+
+from rotor_twin.bag.reader import BagReader
+from rotor_twin.errors import InputError
+from rotor_twin.ros.recorder import msg_class
+
+__all__ = ["Replayer", "parse_remap", "NOT_REPLAYED"]
+
+NOT_REPLAYED = ("/rosout", "/parameter_events")
+_END = object()
+
+
+def parse_remap(items) -> dict:
+    """``["OLD:=NEW", ...]`` -> ``{old: new}`` (absolute names; InputError if malformed)."""
+    out = {}
+    for it in items or []:
+        old, sep, new = it.partition(":=")
+        if not sep or not old.strip() or not new.strip():
+            raise InputError(f"--remap {it!r}: expected OLD:=NEW")
+        old, new = "/" + old.strip().strip("/"), "/" + new.strip().strip("/")
+        out[old] = new
+    return out
+
+
+def _qos_profile(profiles, depth):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    p = profiles[0] if profiles else {}
+    rel = ReliabilityPolicy.BEST_EFFORT if p.get("reliability") == "best_effort" else ReliabilityPolicy.RELIABLE
+    dur = (DurabilityPolicy.TRANSIENT_LOCAL if p.get("durability") == "transient_local"
+           else DurabilityPolicy.VOLATILE)
+    d = max(int(depth), int(p.get("depth") or 0))
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=d, reliability=rel, durability=dur)
+
+
+class Replayer:
+    """Republish ``bag`` (a path or :class:`BagReader`) from ``node``.
+
+    Parameters
+    ----------
+    topics : list, optional
+        Recorded topic names to replay (default: all but :data:`NOT_REPLAYED`).
+    remap : dict
+        ``{recorded name: published name}``.
+    rate : float
+        Playback speed factor (> 0).
+    start_s : float
+        Skip the first ``start_s`` seconds of the bag.
+    loop : bool
+        Start over at the end (until :meth:`stop`).
+    depth : int
+        Publisher history depth.
+    """
+
+    def __init__(self, node, bag, topics=None, remap=None, rate: float = 1.0, start_s: float = 0.0,
+                 loop: bool = False, depth: int = 100):
+        if not rate > 0:
+            raise InputError(f"--rate = {rate!r}: allowed: a number > 0")
+        self.node = node
+        self.reader = bag if isinstance(bag, BagReader) else BagReader(bag)
+        self.rate = float(rate)
+        self.loop = bool(loop)
+        self.remap = dict(remap or {})
+        names = list(self.reader.topics)
+        if topics:
+            want = ["/" + t.strip().strip("/") for t in topics]
+            missing = [t for t in want if t not in self.reader.topics]
+            if missing:
+                raise InputError(f"--topics {missing[0]!r}: not in the bag (it has {', '.join(sorted(names))})")
+            names = want
+        else:
+            names = [n for n in names if n not in NOT_REPLAYED]
+        bad = [o for o in self.remap if o not in self.reader.topics]
+        if bad:
+            raise InputError(f"--remap {bad[0]!r}: not a topic of the bag")
+        start, end = self.reader.time_range()
+        if start is None:
+            raise InputError(f"bag {str(self.reader.path)!r}: holds no messages")
+        if start_s < 0 or start_s * 1e9 > end - start:
+            raise InputError(f"--start = {start_s!r}: allowed: 0 to {(end - start) / 1e9:.3f} s (the bag's duration)")
+        self.start_ns = start + int(round(start_s * 1e9))
+        self.publishers = {}
+        self.skipped = {}
+        for n in names:
+            t = self.reader.topics[n]
+            try:
+                cls = msg_class(t.type)
+            except (ImportError, AttributeError, ValueError):
+                self.skipped[n] = f"message type {t.type} is not installed"
+                continue
+            self.publishers[n] = node.create_publisher(cls, self.remap.get(n, n), _qos_profile(t.offered_qos_profiles,
+                                                                                           depth))
+        if not self.publishers:
+            raise InputError("nothing to replay" + (f" ({next(iter(self.skipped.values()))})" if self.skipped else ""))
+        self.published = {n: 0 for n in self.publishers}
+        self.lateness_ns: list = []
+        self.loops = 0
+        self._stop = threading.Event()
+
+    # ------------------------------------------------------------------ matching
+    def unmatched(self, topics=None) -> list:
+        names = self.publishers if topics is None else [t for t in topics if t in self.publishers]
+        return [n for n in names if self.publishers[n].get_subscription_count() < 1]
+
+    def wait_for_subscribers(self, timeout_s: float, topics=None, ok=lambda: True) -> list:
+        """Wait until every publisher (or those of ``topics``) has a subscriber; returns the
+        topics still without one when ``timeout_s`` ran out."""
+        end = time.monotonic() + max(0.0, timeout_s)
+        while ok() and not self._stop.is_set():
+            left = self.unmatched(topics)
+            if not left or time.monotonic() >= end:
+                return left
+            time.sleep(0.02)
+        return self.unmatched(topics)
+
+    # ------------------------------------------------------------------ playing
+    def stop(self):
+        self._stop.set()
+
+    def _reader_thread(self, q):
+        try:
+            while not self._stop.is_set():
+                for m in self.reader.messages(topics=list(self.publishers), start=self.start_ns):
+                    while not self._stop.is_set():
+                        try:
+                            q.put(m, timeout=0.1)
+                            break
+                        except queue.Full:
+                            continue
+                    if self._stop.is_set():
+                        return
+                q.put(None)                # end of one pass
+                if not self.loop:
+                    return
+        finally:
+            q.put(_END)
+
+    def play(self, ok=lambda: True) -> dict:
+        """Publish until the end of the bag (or :meth:`stop` / ``ok()`` False); returns the report."""
+        q: queue.Queue = queue.Queue(maxsize=4000)
+        th = threading.Thread(target=self._reader_thread, args=(q,), name="bag-reader", daemon=True)
+        th.start()
+        clock = time.perf_counter_ns
+        rate = self.rate
+        t_bag0 = None
+        t_wall0 = None
+        pubs = self.publishers
+        late = self.lateness_ns
+        t_begin = time.monotonic()
+        while True:
+            m = q.get()
+            if m is _END:
+                break
+            if m is None:                  # a pass ended
+                self.loops += 1
+                t_bag0 = None
+                continue
+            if t_bag0 is None:
+                t_bag0 = m.log_time
+                t_wall0 = clock() + 20_000_000          # 20 ms lead: the first sleeps are on time
+            due = t_wall0 + int((m.log_time - t_bag0) / rate)
+            while True:
+                wait = due - clock()
+                if wait <= 0:
+                    break
+                if self._stop.is_set() or not ok():
+                    break
+                time.sleep(min(wait, 100_000_000) / 1e9)
+            if self._stop.is_set() or not ok():
+                break
+            late.append(clock() - due)
+            pubs[m.topic].publish(m.data)
+            self.published[m.topic] += 1
+        self._stop.set()
+        th.join(2.0)
+        self.elapsed_s = time.monotonic() - t_begin
+        return self.report()
+
+    def wait_acked(self, timeout_s: float = 2.0):
+        """Wait until reliable subscribers acknowledged everything (best effort: no-op)."""
+        from rclpy.duration import Duration
+
+        for p in self.publishers.values():
+            try:
+                p.wait_for_all_acked(Duration(seconds=timeout_s))
+            except Exception:
+                pass
+
+    def report(self) -> dict:
+        lat = np.asarray(self.lateness_ns, dtype=np.float64) / 1e6
+        timing = ({"p50_ms": round(float(np.percentile(lat, 50)), 3), "p99_ms": round(float(np.percentile(lat, 99)), 3),
+                   "max_ms": round(float(lat.max()), 3)} if lat.size else {})
+        return {"bag": str(self.reader.path), "rate": self.rate, "published": dict(self.published),
+                "messages": int(sum(self.published.values())), "loops": self.loops, "skipped": dict(self.skipped),
+                "remap": dict(self.remap), "lateness": timing, "elapsed_s": round(getattr(self, "elapsed_s", 0.0), 3)}
+
+    def close(self):
+        self.reader.close()
