@@ -1,0 +1,53 @@
+"""Process plumbing shared by the node entry points: safe environment, rclpy context,
+spinning until Ctrl-C / SIGTERM / a duration."""
+
+from __future__ import annotations
+
+import time
+
+from rotor_twin.ros import safe_environment
+
+__all__ = ["init_context", "spin_until", "shutdown"]
+
+
+def init_context(domain_id: int | None = None):
+    """A fresh, initialised rclpy Context (after :func:`safe_environment`).
+
+    rclpy's signal handlers turn SIGINT and SIGTERM into a shutdown of the context, so
+    :func:`spin_until` returns and the caller can clean up.
+    """
+    safe_environment()
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    kw = {} if domain_id is None else {"domain_id": int(domain_id)}
+    rclpy.init(args=[], context=ctx, **kw)
+    return ctx
+
+
+def spin_until(executor, context, duration_s: float | None = None, stop=None) -> None:
+    """Spin ``executor`` until the context shuts down (signal), ``duration_s`` passed, or
+    ``stop()`` returns True."""
+    from rclpy.executors import ExternalShutdownException
+
+    end = None if duration_s is None else time.monotonic() + duration_s
+    try:
+        while context.ok():
+            if end is not None and time.monotonic() >= end:
+                break
+            if stop is not None and stop():
+                break
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+def shutdown(context) -> None:
+    import rclpy
+
+    try:
+        if context.ok():
+            rclpy.shutdown(context=context)
+    except Exception:  # already shut down by a signal
+        pass

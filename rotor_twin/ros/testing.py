@@ -1,0 +1,134 @@
+"""Helpers for tests and benchmarks of the ROS side (isolated domains, waiting, probes)."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+import zlib
+
+__all__ = ["domain_id_for", "ros_env", "wait_for", "Probe", "Spinner"]
+
+_USED: set[int] = set()
+_LOCK = threading.Lock()
+
+
+def domain_id_for(name: str) -> int:
+    """A ROS domain id in 1..230 derived from ``name`` and the process id, distinct from the
+    ones already handed out in this process (so tests and parallel test runs do not meet)."""
+    h = zlib.crc32(f"{name}:{os.getpid()}".encode())
+    with _LOCK:
+        for i in range(230):
+            d = 1 + (h + i) % 230
+            if d not in _USED:
+                _USED.add(d)
+                return d
+    raise RuntimeError("no free ROS domain id")
+
+
+def ros_env(domain_id: int, base: dict | None = None) -> dict:
+    """Environment for a child process on ``domain_id``, discovery limited to this host."""
+    from pathlib import Path
+
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def wait_for(cond, timeout: float, spin=None, step: float = 0.05) -> bool:
+    """Spin (``spin(step)``) or sleep until ``cond()``; returns its last value."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        if spin is not None:
+            spin(step)
+        else:
+            time.sleep(step)
+    return bool(cond())
+
+
+class Probe:
+    """An rclpy node in its own context on ``domain_id``, spun by a background thread.
+
+    ``probe.node`` is the node; create subscriptions/clients on it (their callbacks run in
+    the background thread); ``probe.close()`` tears everything down.
+    """
+
+    def __init__(self, domain_id: int, name: str = "probe"):
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        from rotor_twin.ros.runtime import init_context
+
+        self.context = init_context(domain_id)
+        self.node = Node(name, context=self.context, start_parameter_services=False)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:
+                if self._stop.is_set():
+                    break
+                raise
+
+    def close(self):
+        from rotor_twin.ros.runtime import shutdown
+
+        self._stop.set()
+        self._thread.join(2.0)
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            shutdown(self.context)
+
+
+class Spinner:
+    """Run ``factory(context)`` (an object with ``.node``, e.g. a TwinNode) in its own context
+    on ``domain_id``, spun by a background thread. ``close()`` stops and destroys it."""
+
+    def __init__(self, domain_id: int, factory):
+        from rclpy.executors import SingleThreadedExecutor
+
+        from rotor_twin.ros.runtime import init_context
+
+        self.context = init_context(domain_id)
+        self.obj = factory(self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.obj.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:
+                if self._stop.is_set():
+                    break
+                raise
+
+    def close(self):
+        from rotor_twin.ros.runtime import shutdown
+
+        self._stop.set()
+        self._thread.join(2.0)
+        if hasattr(self.obj, "stop"):
+            self.obj.stop()
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.obj.node.destroy_node()
+        finally:
+            shutdown(self.context)

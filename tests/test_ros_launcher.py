@@ -1,0 +1,77 @@
+"""`rotor-twin up` as a launcher: clean stop on SIGTERM, failure or restart when a child dies."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import psutil
+import pytest
+
+from rotor_twin.ros.testing import domain_id_for, ros_env, wait_for
+
+
+def _start_up(request, *extra):
+    env = ros_env(domain_id_for(request.node.name))
+    proc = subprocess.Popen([sys.executable, "-m", "rotor_twin", "up", "--namespace", "/launch_test", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
+    lines = []
+    threading.Thread(target=lambda: [lines.append(x) for x in proc.stdout], daemon=True).start()
+    request.addfinalizer(lambda: proc.poll() is None and (proc.kill(), proc.wait(5)))
+    return proc, lines
+
+
+def _children(proc):
+    kids = {}
+    for c in psutil.Process(proc.pid).children():
+        try:
+            cmd = c.cmdline()
+        except psutil.Error:
+            continue
+        for name in ("twin", "monitor"):
+            if cmd[-1:] and name in cmd[3:4]:
+                kids[name] = c
+    return kids
+
+
+def _wait_running(proc, lines, timeout=60.0):
+    ok = wait_for(lambda: any("[twin]" in x and "twin running" in x for x in lines)
+                  and any("[monitor]" in x and "listening" in x for x in lines), timeout)
+    assert ok, "".join(lines[-20:])
+    kids = _children(proc)
+    assert set(kids) == {"twin", "monitor"}, kids
+    return kids
+
+
+def test_sigterm_stops_all_within_5_s_and_restart_revives_a_dead_child(request):
+    proc, lines = _start_up(request, "--restart")
+    kids = _wait_running(proc, lines)
+    old_pid = kids["monitor"].pid
+    kids["monitor"].kill()
+    assert wait_for(lambda: any("restarted monitor" in x for x in lines), 15.0), "".join(lines[-20:])
+    new = _children(proc)
+    assert "monitor" in new and new["monitor"].pid != old_pid and new["twin"].pid == kids["twin"].pid
+    all_kids = list(new.values())
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    rc = proc.wait(10)
+    dt = time.monotonic() - t0
+    assert dt < 5.0, f"stopping took {dt:.1f} s"
+    assert rc == 0
+    gone, alive = psutil.wait_procs(all_kids, timeout=1.0)
+    assert not alive, alive
+
+
+def test_a_dying_child_makes_up_fail_and_name_it(request):
+    proc, lines = _start_up(request)
+    kids = _wait_running(proc, lines)
+    kids["twin"].kill()
+    rc = proc.wait(15)
+    assert rc != 0
+    out = "".join(lines)
+    assert "child 'twin'" in out and "exited with code -9" in out
+    gone, alive = psutil.wait_procs([kids["monitor"]], timeout=3.0)
+    assert not alive, "the other child must be stopped"

@@ -1,0 +1,138 @@
+"""The twin node in-process (its own context and domain) seen through DDS by a probe node."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from rotor_twin.physics.params import load_preset
+from rotor_twin.ros import contract as C
+from rotor_twin.ros.testing import Probe, Spinner, domain_id_for, wait_for
+
+NS = "/twin_test"
+
+
+class Blocks:
+    """Collects decoded disk waveform blocks."""
+
+    def __init__(self, probe, ns=NS, sensor="disk"):
+        from sensor_msgs.msg import PointCloud2
+
+        from rotor_twin.ros.pointcloud import decode
+
+        self.items = []
+        self.lock = threading.Lock()
+        self._decode = decode
+        self.sub = probe.node.create_subscription(PointCloud2, C.waveform_topic(ns, sensor), self._on,
+                                                  C.WAVEFORM_QOS.profile())
+
+    def _on(self, msg):
+        d = self._decode(msg, copy=True)
+        with self.lock:
+            self.items.append((time.monotonic(), msg.header.frame_id, d))
+
+    def __len__(self):
+        with self.lock:
+            return len(self.items)
+
+    def since(self, i):
+        with self.lock:
+            return list(self.items[i:])
+
+
+@pytest.fixture
+def twin_and_probe(request):
+    from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient
+    from rotor_twin.ros.twin_node import TwinNode
+
+    dom = domain_id_for(request.node.name)
+    twin = Spinner(dom, lambda ctx: TwinNode(load_preset("healthy"), NS, context=ctx).start())
+    probe = Probe(dom)
+    blocks = Blocks(probe)
+    diag = DiagnosticsWatcher(probe.node, NS)
+    client = TwinClient(probe.node, None, NS)
+    try:
+        assert wait_for(lambda: len(blocks) >= 3, 30.0), "no waveform from the twin"
+        yield twin.obj, blocks, diag, client
+    finally:
+        probe.close()
+        twin.close()
+
+
+def _speeds(d, fs=25600.0):
+    return np.diff(d["shaft_angle"]) * fs / (2 * math.pi)
+
+
+def test_live_change_at_a_block_boundary_and_refusals_keep_it_running(twin_and_probe):
+    twin, blocks, diag, client = twin_and_probe
+    bad = {"inner_defect.width_m": -0.001, "rub.friction": math.nan, "speed_hz": math.inf,
+           "speed_hz_typo": 3.0, "sim.fs_hz": 51200.0, "rub.enabled": "yes please"}
+    res = client.set(bad, atomic=False)
+    for key, value, ok, reason in res:
+        assert not ok, key
+        assert reason.startswith(f"{key} = ") and ("allowed" in reason or "cannot change" in reason
+                                                    or "unknown" in reason or "wrong type" in reason), reason
+    assert "cannot change while running" in dict((r[0], r[3]) for r in res)["sim.fs_hz"]
+    n0 = len(blocks)
+    assert wait_for(lambda: len(blocks) >= n0 + 4, 10.0), "the stream stopped after refused values"
+    assert client.get(["speed_hz", "rub.friction"]) == {"speed_hz": 59.94, "rub.friction": 0.1}
+
+    i0 = len(blocks)
+    assert client.set({"speed_hz": 30}) == [("speed_hz", 30, True, "")]     # an integer for a double: accepted
+    assert client.get(["speed_hz"]) == {"speed_hz": 30.0}
+    assert wait_for(lambda: any(abs(_speeds(b[2])[-1] - 30.0) < 1e-6 for b in blocks.since(i0)), 10.0)
+    seen = blocks.since(i0 - 1)
+    for _, _, d in seen:
+        sp = _speeds(d)
+        assert np.ptp(sp) < 1e-6, "a speed change inside a block: must apply at a block boundary"
+    ks = [int(round(d["t"][0] * 25600)) for _, _, d in seen]
+    assert all(b == a + len(seen[i][2]["t"]) for i, (a, b) in enumerate(zip(ks, ks[1:]))), "gap in t"
+
+
+def test_runaway_stops_the_stream_reports_error_and_reset_recovers(twin_and_probe):
+    twin, blocks, diag, client = twin_and_probe
+    i0 = len(blocks)
+    assert all(r[2] for r in client.set({"rub.enabled": True, "rub.stiffness_n_per_m": 1e13}))
+    name = C.twin_status_name(NS)
+    assert wait_for(lambda: (diag.latest.get(name) or {}).get("level") == "ERROR", 15.0), diag.latest.get(name)
+    st = diag.latest[name]
+    assert "ran away" in st["message"] and st["values"]["state"] == "runaway"
+    assert "rub contact is too stiff" in st["values"]["runaway_cause"]
+    time.sleep(0.6)
+    n_stop = len(blocks)
+    time.sleep(1.0)
+    assert len(blocks) == n_stop, "waveforms must stop after a runaway"
+    seen = blocks.since(i0)
+    last = seen[-1][2]
+    assert len(last["t"]) < 1280 and np.all(np.isfinite(last["ay"])), "the valid part of the block comes last"
+    ks = [(int(round(d["t"][0] * 25600)), len(d["t"])) for _, _, d in seen]
+    assert all(a + n == b for (a, n), (b, _) in zip(ks, ks[1:]))
+
+    # heal while stopped (applies at the reset), then reset
+    assert all(r[2] for r in client.set({"rub.enabled": False}))
+    ok, msg = client.reset()
+    assert ok and "static equilibrium" in msg, msg
+    assert wait_for(lambda: len(blocks) > n_stop + 2, 10.0), "no stream after reset"
+    first = blocks.since(n_stop)[0][2]
+    assert first["t"][0] == 0.0
+    assert wait_for(lambda: (diag.latest.get(name) or {}).get("values", {}).get("state") == "running", 5.0)
+    assert diag.latest[name]["values"]["resets"] == "1"
+
+
+def test_reset_while_running_returns_to_equilibrium(twin_and_probe):
+    twin, blocks, diag, client = twin_and_probe
+    assert wait_for(lambda: blocks.since(0)[-1][2]["t"][-1] > 0.5, 15.0)
+    ok, msg = client.reset()
+    assert ok, msg
+    n = len(blocks)
+    assert wait_for(lambda: len(blocks) > n + 1, 10.0)
+    new = [d for _, _, d in blocks.since(n - 2) if d["t"][0] == 0.0]
+    assert new, "t did not restart at 0"
+    eq = twin._rotor.equilibrium
+    d = new[0]
+    assert abs(d["y"][0] - eq[3]) < 1e-9 and abs(d["x"][0] - eq[2]) < 1e-9    # disk starts at equilibrium
+    assert blocks.since(0)[-1][1] == C.frame_id(NS, "disk")

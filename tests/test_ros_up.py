@@ -1,0 +1,156 @@
+"""Two processes: `rotor-twin up` in a subprocess; this test's own rclpy node subscribes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from rotor_twin.ros import contract as C
+from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for
+
+NS = "/up_test"
+FS = 25600.0
+
+
+class Streams:
+    def __init__(self, probe):
+        from sensor_msgs.msg import PointCloud2
+
+        from rotor_twin.ros.pointcloud import decode
+
+        self.lock = threading.Lock()
+        self.rx = {s: [] for s in C.SENSORS}
+        self.msgs = {}
+        self._decode = decode
+        self.subs = [probe.node.create_subscription(PointCloud2, C.waveform_topic(NS, s),
+                                                    lambda m, s=s: self._on(s, m), C.WAVEFORM_QOS.profile())
+                     for s in C.SENSORS]
+
+    def _on(self, sensor, msg):
+        now = time.monotonic()
+        d = self._decode(msg)
+        with self.lock:
+            self.rx[sensor].append((now, int(np.rint(d["t"][0] * FS)), int(msg.width)))
+            self.msgs[sensor] = msg
+
+    def count(self, sensor="disk"):
+        with self.lock:
+            return len(self.rx[sensor])
+
+    def get(self, sensor):
+        with self.lock:
+            return list(self.rx[sensor])
+
+
+@pytest.fixture(scope="module")
+def up():
+    from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient
+
+    dom = domain_id_for("test_ros_up")
+    env = ros_env(dom)
+    proc = subprocess.Popen([sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "120"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
+    lines = []
+    threading.Thread(target=lambda: [lines.append(x) for x in proc.stdout], daemon=True).start()
+    probe = Probe(dom)
+    streams = Streams(probe)
+    diag = DiagnosticsWatcher(probe.node, NS)
+    try:
+        ok = wait_for(lambda: all(streams.count(s) >= 2 for s in C.SENSORS), 60.0)
+        assert ok, "no waveforms from `rotor-twin up`:\n" + "".join(lines[-30:])
+        yield {"proc": proc, "env": env, "streams": streams, "diag": diag, "lines": lines,
+               "client": TwinClient(probe.node, None, NS)}
+    finally:
+        probe.close()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def test_waveforms_full_rate_no_gap_fields_by_name(up):
+    st = up["streams"]
+    time.sleep(1.0)                          # let start-up transients pass
+    start = {s: st.count(s) for s in C.SENSORS}
+    time.sleep(10.5)
+    for s in C.SENSORS:
+        rx = st.get(s)[start[s]:]
+        k = np.array([r[1] for r in rx])
+        n = np.array([r[2] for r in rx])
+        assert np.all(k[1:] == k[:-1] + n[:-1]), f"{s}: gap in t"
+        wall = np.array([r[0] for r in rx])
+        cum = np.cumsum(n)
+        assert wall[-1] - wall[0] > 9.5
+        rate = np.polyfit(wall - wall[0], cum, 1)[0]            # least squares over ~200 blocks
+        assert abs(rate / FS - 1) < 1e-3, f"{s}: effective rate {rate:.1f} Hz"
+        msg = st.msgs[s]
+        names = [f.name for f in msg.fields]
+        assert names == [f.name for f in C.waveform_fields(s)]
+        assert msg.height == 1 and msg.is_dense and msg.header.frame_id == C.frame_id(NS, s)
+        from rotor_twin.ros.pointcloud import decode
+
+        d = decode(msg)
+        for f in C.waveform_fields(s):
+            assert d[f.name].dtype == np.float64 and np.all(np.isfinite(d[f.name]))
+        assert np.allclose(np.diff(d["t"]), 1 / FS, rtol=1e-6)
+
+
+def _wait_level(diag, sensor, fault, levels, timeout):
+    name = C.monitor_status_name(NS, sensor, fault)
+    ok = wait_for(lambda: (diag.latest.get(name) or {}).get("level") in levels, timeout)
+    return ok, diag.latest.get(name)
+
+
+def test_injected_inner_race_defect_raises_error_within_5_s_and_bad_value_is_refused(up, cli_env):
+    diag, client, st = up["diag"], up["client"], up["streams"]
+    name = C.monitor_status_name(NS, "bearing_left", "inner_race")
+    assert wait_for(lambda: (diag.latest.get(name) or {}).get("values", {}).get("t_s"), 30.0), \
+        "the monitor never evaluated:\n" + "".join(up["lines"][-30:])
+    assert diag.latest[name]["level"] == "OK"
+
+    # an invalid value through the CLI: refused with a reason, exit 2, the stream goes on
+    env = dict(up["env"])
+    r = subprocess.run([sys.executable, "-m", "rotor_twin", "inject", "--namespace", NS, "inner_defect.width_m=-0.001"],
+                       capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "refused: inner_defect.width_m = -0.001: allowed" in r.stdout
+    n = st.count()
+    assert wait_for(lambda: st.count() >= n + 10, 5.0), "the stream stopped after a refused value"
+
+    t_set = time.monotonic()
+    res = client.set({"inner_defect.enabled": True})
+    t_acc = time.monotonic()
+    assert res[0][2], res
+    ok, s = _wait_level(diag, "bearing_left", "inner_race", ("ERROR",), 5.0 - (t_acc - t_set))
+    latency = time.monotonic() - t_set
+    assert ok, f"bearing_left/inner_race not ERROR within 5 s of the injection: {s}"
+    assert float(s["values"]["score"]) >= float(s["values"]["threshold_error"])
+    print(f"alarm latency {latency:.2f} s")
+    other = diag.latest[C.monitor_status_name(NS, "bearing_right", "inner_race")]
+    assert other["level"] == "OK"
+
+
+def test_status_cli_prints_twin_and_monitor(up):
+    r = subprocess.run([sys.executable, "-m", "rotor_twin", "status", "--namespace", NS], capture_output=True,
+                       text=True, env=up["env"], timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert f"{NS}/twin: simulator" in r.stdout and f"{NS}/monitor: bearing_left/inner_race" in r.stdout
+    assert "real-time factor" in r.stdout
+    assert f"{NS}/monitor: stream" in r.stdout
+
+
+def test_monitor_stream_has_no_gaps_and_up_logs_are_prefixed(up):
+    s = up["diag"].latest[C.stream_status_name(NS)]
+    assert s["values"]["gaps"] == "0" and s["values"]["state"] == "monitoring", s
+    assert s["values"]["bearing"].startswith("twin:")
+    lines = up["lines"]
+    assert any(x.startswith("[twin] ") for x in lines) and any(x.startswith("[monitor] ") for x in lines)
