@@ -291,6 +291,21 @@ def _defect_rel(s, H, t0, P, W, n, d, i):
 
 
 @njit(**JIT)
+def _rel_from_phi(phi, P, W, n, d):
+    """Angle of ball 0 relative to defect d at shaft angle phi."""
+    thc = P[I_RHO] * phi
+    if d == 0:
+        rel = thc - P[I_IN_A0] - phi
+        b = int(P[I_IN_B])
+    else:
+        rel = thc - P[I_OUT_A0]
+        b = int(P[I_OUT_B])
+    if P[I_SLIP_SIG] > 0.0:
+        rel += _slip_psi(thc, P, W, n, b)
+    return rel
+
+
+@njit(**JIT)
 def _defect_root(lo, hi, glo, ghi, wrap_only, theta_e, H, t0, P, W, n, d, i):
     """Illinois root of g(s) on [lo, hi]; g = theta_e - |wrap(rel)|, or wrap(rel) if wrap_only."""
     side = 0
@@ -391,29 +406,38 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
             te = P[I_IN_TE] if d == 0 else P[I_OUT_TE]
             spacing = 2.0 * math.pi / n
             # all balls of a bearing share the cage angle (and its slip): one evaluation each end
-            rel_end = _defect_rel(1.0, remaining, tt, P, W, n, d, 0)
+            # (the trial step ends at t_end, where ytrial[12] is the exact shaft angle)
+            rel_end = _rel_from_phi(ytrial[12], P, W, n, d)
             rel_start = 0.0
             have_start = False
-            for i in range(n):
+            # only the ball nearest the defect (and its neighbours) can cross an edge within a
+            # step when the defect spans less than a quarter of the ball spacing
+            if te < 0.25 * spacing:
+                i_near = int(math.floor(-wrap_angle(rel_end) / spacing + 0.5)) % n
+                i_lo, i_hi = i_near - 1, i_near + 2
+            else:
+                i_lo, i_hi = 0, n
+            for ii in range(i_lo, i_hi):
+                i = ii % n
                 w1 = wrap_angle(rel_end + i * spacing)
                 g1 = te - abs(w1)
                 s = 2.0
                 if modes[d * n + i]:
                     if g1 < 0.0:
                         if not have_start:
-                            rel_start = _defect_rel(0.0, remaining, tt, P, W, n, d, 0)
+                            rel_start = _rel_from_phi(y[12], P, W, n, d)
                             have_start = True
                         g0 = te - abs(wrap_angle(rel_start + i * spacing))
                         s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i)
                 elif g1 >= 0.0:
                     if not have_start:
-                        rel_start = _defect_rel(0.0, remaining, tt, P, W, n, d, 0)
+                        rel_start = _rel_from_phi(y[12], P, W, n, d)
                         have_start = True
                     g0 = te - abs(wrap_angle(rel_start + i * spacing))
                     s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i)
                 elif abs(w1) < 0.5 * math.pi:
                     if not have_start:
-                        rel_start = _defect_rel(0.0, remaining, tt, P, W, n, d, 0)
+                        rel_start = _rel_from_phi(y[12], P, W, n, d)
                         have_start = True
                     w0 = wrap_angle(rel_start + i * spacing)
                     if abs(w0) < 0.5 * math.pi and (w0 > 0.0) != (w1 > 0.0):
