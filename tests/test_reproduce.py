@@ -1,0 +1,73 @@
+"""scripts/reproduce_paper.py --quick: the report exists, every claim row has numbers and a verdict."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+CLAIM_IDS = ("1a", "1b", "2", "2b", "3a", "3b", "4a", "4b", "4c", "5a", "5b", "5c", "5d")
+STUDY_IDS = ("rub_kc", "rub_ecc", "rub_inner_vs_rub", "rub_inner_kc", "rub_inner_width", "rub_outer_vs_rub",
+             "rub_outer_kc", "rub_outer_width")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    r = subprocess.run([sys.executable, str(REPO / "scripts" / "reproduce_paper.py"), "--quick", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "REPORT.md" in r.stdout
+    return out, (out / "REPORT.md").read_text()
+
+
+def _claim_rows(text):
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split(" | ")]
+        if line.startswith("| ") and len(cells) == 6 and cells[0] in CLAIM_IDS:
+            rows[cells[0]] = cells
+    return rows
+
+
+def test_every_claim_has_a_row_with_numbers_and_a_verdict(report):
+    _, text = report
+    rows = _claim_rows(text)
+    assert set(rows) == set(CLAIM_IDS), sorted(rows)
+    for cid, (_, claim, paper, ours, verdict, note) in rows.items():
+        assert claim and paper
+        assert re.search(r"\d", ours) and "n/a" not in ours, (cid, ours)
+        assert verdict in ("yes", "no", "partly"), (cid, verdict)
+        if verdict != "yes":
+            assert len(note) > 20, (cid, "a claim that does not reproduce needs the reason")
+
+
+def test_report_details_table3_resolution_and_figures(report):
+    out, text = report
+    # Table 3 at our resolution: eight lines with the paper's values and ours
+    for v in ("185.10", "370.21", "555.31", "740.22", "294.99", "589.80", "884.79", "1179.60"):
+        assert v in text
+    assert "Δf = 1 Hz" in text
+    assert "1x amplitude of the disk (x) versus k_c and versus e" in text
+    assert "raw ratio" in text and "env ratio" in text
+    assert "Chaos check" in text and "Healthy run-up" in text
+    for sid in STUDY_IDS:
+        for body in ("disk", "bearing_left"):
+            name = f"fig_{sid}_{body}.png"
+            assert f"]({name})" in text
+            assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    claims = json.loads((out / "claims.json").read_text())
+    assert [c["id"] for c in claims] == list(CLAIM_IDS)
+
+
+def test_table3_lines_are_on_the_kinematic_frequencies(report):
+    out, _ = report
+    claims = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
+    for cid in ("1a", "1b"):
+        m = re.search(r"max error ([\d.]+) %", claims[cid]["ours"])
+        assert m and float(m.group(1)) < 0.12  # even at 1 Hz resolution, the interpolated lines sit on theory
