@@ -1,0 +1,530 @@
+"""Log the twin's numpy sample blocks to a rerun recording.
+
+:class:`TwinLogger` is fed what the topics (or a bag) carry -- waveform blocks, joint
+states, envelope spectra, monitor statuses -- as plain numpy arrays and numbers, and turns
+them into the entities of :mod:`rotor_twin.viz.paths` on the ``sim_time`` timeline. It does
+not import ROS; the bridge node and the bag converter both drive it.
+
+High-rate data (the accelerations, every sample) goes through ``send_columns``; everything
+derived (orbit strips, Poincaré points, spectra) is computed here with
+:mod:`rotor_twin.analysis` and logged at a display rate (orbit every ``ORBIT_PERIOD_S``,
+spectra every ``spectrum_period_s`` of simulation time).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter, deque
+
+import numpy as np
+import rerun as rr
+
+from rotor_twin.ros import contract as C
+from rotor_twin.viz import paths as P
+from rotor_twin.viz.config import VizConfig
+
+__all__ = ["TwinLogger", "level_of"]
+
+ORBIT_PERIOD_S = 0.1
+BAND_RESELECT_S = 10.0
+HISTORY_S = 2.0
+MAX_BARS = 2000
+
+C_AX = (31, 119, 180)
+C_AY = (255, 127, 14)
+C_ORBIT = (80, 170, 255)
+C_NOW = (255, 255, 255)
+C_CONTACT = (230, 30, 30)
+C_STATOR = (200, 200, 200)
+C_POINCARE = (255, 200, 40)
+C_SPECTRUM = (120, 180, 255)
+C_MARK = {"1x": (150, 150, 150), "bpfo": (230, 60, 60), "bpfi": (60, 200, 90)}
+
+# DiagnosticStatus levels -> rerun TextLog levels
+_LEVELS = {0: ("ok", "INFO"), 1: ("warn", "WARN"), 2: ("error", "ERROR"), 3: ("stale", "DEBUG")}
+
+
+def level_of(level) -> int:
+    """A DiagnosticStatus level as an int (rclpy gives ``bytes`` of length 1)."""
+    if isinstance(level, (bytes, bytearray)):
+        return level[0] if level else 0
+    return int(level)
+
+
+_OTHER_STATUS = re.compile(r"^(?P<ns>/\S*)/(?P<node>\w+): (?P<what>.+)$")
+
+
+class _Ring:
+    """Last ``cap`` rows of a (n, k) float stream, contiguous (double-size buffer)."""
+
+    def __init__(self, cap: int, k: int):
+        self.cap = int(cap)
+        self.buf = np.empty((2 * self.cap, k))
+        self.n = 0
+
+    def append(self, rows: np.ndarray) -> None:
+        m = rows.shape[0]
+        if m >= self.cap:
+            self.buf[: self.cap] = rows[-self.cap:]
+            self.n = self.cap
+            return
+        if self.n + m > self.buf.shape[0]:
+            keep = self.cap - m
+            self.buf[:keep] = self.buf[self.n - keep: self.n]
+            self.n = keep
+        self.buf[self.n: self.n + m] = rows
+        self.n += m
+
+    def last(self, m: int | None = None) -> np.ndarray:
+        m = min(self.n, self.cap) if m is None else min(int(m), self.n, self.cap)
+        return self.buf[self.n - m: self.n]
+
+    def __len__(self):
+        return min(self.n, self.cap)
+
+
+def _circle(center, radius, n=256):
+    a = np.linspace(0.0, 2 * math.pi, n + 1)
+    return np.column_stack([center[0] + radius * np.cos(a), center[1] + radius * np.sin(a)])
+
+
+def _maxpool(f, a, n_max):
+    """At most ``n_max`` bars, keeping each group's peak (peaks survive decimation)."""
+    if f.size <= n_max:
+        return f, a
+    k = int(math.ceil(f.size / n_max))
+    m = (f.size // k) * k
+    a2 = a[:m].reshape(-1, k)
+    idx = np.argmax(a2, axis=1) + np.arange(a2.shape[0]) * k
+    return f[idx], a[idx]
+
+
+class TwinLogger:
+    """Turn twin sample blocks into rerun entities.
+
+    Parameters
+    ----------
+    rec : rerun.RecordingStream
+    cfg : VizConfig
+        Geometry (stator, bearing fault orders) and display settings.
+
+    ``counts`` (a Counter) tracks what was logged: ``samples/<sensor>``,
+    ``blocks/<sensor>``, ``poincare/<sensor>``, ``orbit/<sensor>``, ``spectrum/<sensor>``,
+    ``envelope/<sensor>``, ``alarms``, ``joint_states``; ``t_first`` / ``t_last`` the
+    simulation time span seen.
+    """
+
+    def __init__(self, rec: rr.RecordingStream, cfg: VizConfig | None = None):
+        self.rec = rec
+        self.cfg = cfg or VizConfig()
+        self.fs = self.cfg.fs_hz
+        self.counts: Counter = Counter()
+        self.t_first = None
+        self.t_last = None
+        self._hist: dict[str, _Ring] = {}
+        self._angle: _Ring | None = None
+        self._speed_js = None
+        self._next_orbit: dict[str, float] = {}
+        self._next_spec: dict[str, float] = {}
+        self._next_env: dict[str, float] = {}
+        self._env_topic: set[str] = set()
+        self._pc_pending: dict[str, deque] = {s: deque() for s in P_SENSORS_ALL}
+        self._pc_last: dict[str, tuple] = {}
+        self._alarm: dict[str, tuple] = {}
+        self._marks_key: dict[str, tuple] = {}
+        self._band: dict[str, tuple] = {}
+        self._static_done = False
+        self._envelope_mode = self.cfg.envelope_source
+        # twin resets restart t at 0: each restart opens an "epoch" whose display time is
+        # t + offset, so the timeline stays monotonic (a live viewer keeps following)
+        self._offsets = [0.0]
+        self._sensor_epoch: dict[str, int] = {}
+        self._raw_last: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ static
+    def log_static(self) -> None:
+        """Series names/colours, point styles, the y-up frames, the stator circle: once,
+        before the data."""
+        rec = self.rec
+        flip = rr.Transform3D(scale=[1.0, -1.0, 1.0])  # rerun's 2D views have y down; the twin's y is up
+        for s in self.cfg.sensors:
+            rec.log(P.accel(s), rr.SeriesLines(names=["ax", "ay"], colors=[C_AX, C_AY], widths=[1.0, 1.0],
+                                               aggregation_policy="MinMax"), static=True)
+            rec.log(P.orbit_xy(s), flip, static=True)
+            rec.log(P.poincare_xy(s), flip, static=True)
+            rec.log(P.poincare_points(s), rr.Points2D.from_fields(colors=[C_POINCARE], radii=rr.Radius.ui_points(2.0)),
+                    static=True)
+        rec.log(P.SHAFT_SPEED, rr.SeriesLines(names=["shaft speed (Hz)"], colors=[(200, 200, 200)]), static=True)
+        if self.cfg.has_stator and "disk" in self.cfg.sensors:
+            c = np.asarray(self.cfg.stator_center_m) * P.UM_PER_M
+            r = self.cfg.clearance_m * P.UM_PER_M
+            rec.log(P.stator("disk"), rr.LineStrips2D([_circle(c, r)], colors=[C_STATOR], radii=rr.Radius.ui_points(1.0),
+                                                      labels=[f"stator clearance {r:.3g} um"], show_labels=False), static=True)
+            rec.log(P.stator("disk") + "/center", rr.Points2D([c], colors=[C_STATOR], radii=rr.Radius.ui_points(3.0),
+                                                               labels=["stator centre"], show_labels=False), static=True)
+        self._static_done = True
+
+    def update_config(self, cfg: VizConfig) -> None:
+        """New geometry (e.g. the twin's parameters arrived or changed): re-log the static
+        entities; the data history is kept."""
+        if cfg.has_stator != self.cfg.has_stator and not cfg.has_stator:
+            self.rec.log(P.stator("disk"), rr.Clear(recursive=True), static=True)
+        self.cfg = cfg
+        if cfg.fs_hz and self.fs is None:
+            self.fs = cfg.fs_hz
+        self._envelope_mode = cfg.envelope_source
+        self.log_static()
+
+    # ------------------------------------------------------------------ time
+    @property
+    def offset(self) -> float:
+        """Display-time offset of the current epoch (0 until the twin is reset)."""
+        return self._offsets[-1]
+
+    def t_last_raw(self) -> float | None:
+        """Latest simulation time seen (without the epoch offset)."""
+        return None if self.t_last is None else self.t_last - self.offset
+
+    def _epoch_offset(self, sensor: str, t0: float) -> float:
+        last = self._raw_last.get(sensor)
+        e = self._sensor_epoch.get(sensor, 0)
+        if last is not None and t0 < last - 0.5 / self.fs:  # time went back: the twin was reset
+            e += 1
+            if e >= len(self._offsets):
+                base = self.t_last if self.t_last is not None else 0.0
+                self._offsets.append(base + 1.0 / self.fs - t0)
+                self.rec.set_time(P.TIMELINE, duration=base + 1.0 / self.fs)
+                self.rec.log(P.alarms("twin"), rr.TextLog(
+                    f"twin reset: simulation time restarted at {t0:.3f} s; sim_time continues from {base:.3f} s "
+                    f"(offset {self._offsets[-1]:.3f} s)", level="INFO"))
+            self._sensor_epoch[sensor] = e
+            self._hist.pop(sensor, None)
+            self._pc_pending[sensor].clear()
+            self._pc_last.pop(sensor, None)
+            for d in (self._next_orbit, self._next_spec, self._next_env, self._band):
+                d.pop(sensor, None)
+            if sensor == "disk":
+                self._angle = None
+            self.counts["resets_seen"] += 1
+        return self._offsets[e]
+
+    # ------------------------------------------------------------------ waveforms
+    def _ring(self, sensor: str) -> _Ring:
+        r = self._hist.get(sensor)
+        if r is None:
+            r = self._hist[sensor] = _Ring(int(HISTORY_S * self.fs) + 1, 5)
+        return r
+
+    def _fs_from(self, t: np.ndarray) -> None:
+        if self.fs is None and t.size >= 2:
+            dt = float(np.median(np.diff(t)))
+            if dt > 0:
+                self.fs = 1.0 / dt
+
+    def speed_hz(self) -> float | None:
+        """Current shaft-speed estimate: shaft angle slope, else joint states, else nominal."""
+        if self._angle is not None and len(self._angle) >= 2:
+            a = self._angle.last(min(len(self._angle), 1280))
+            dt = a[-1, 0] - a[0, 0]
+            if dt > 0:
+                return float((a[-1, 1] - a[0, 1]) / dt / (2 * math.pi))
+        if self._speed_js is not None:
+            return self._speed_js
+        return self.cfg.speed_hz
+
+    def waveform(self, sensor: str, t, x, y, ax, ay, shaft_angle=None) -> None:
+        """One block of one sensor: times (s, simulation), displacements (m), accelerations
+        (m/s^2), and the unwrapped shaft angle (rad) if the block carries it."""
+        if not self._static_done:
+            self.log_static()
+        t = np.asarray(t, dtype=np.float64)
+        n = t.size
+        if n == 0:
+            return
+        self._fs_from(t)
+        if self.fs is None:  # a single-sample block before fs is known
+            self.fs = 25600.0
+        off = self._epoch_offset(sensor, float(t[0]))
+        self._raw_last[sensor] = float(t[-1])
+        if off:
+            t = t + off
+        cols = np.column_stack([t, np.asarray(x, float), np.asarray(y, float), np.asarray(ax, float), np.asarray(ay, float)])
+        self.counts[f"samples/{sensor}"] += n
+        self.counts[f"blocks/{sensor}"] += 1
+        self.t_first = t[0] if self.t_first is None else min(self.t_first, t[0])
+        self.t_last = t[-1] if self.t_last is None else max(self.t_last, t[-1])
+        # accelerations: every sample (or every stride-th), columnar
+        k = self.cfg.waveform_stride
+        sl = slice(None, None, k) if k > 1 else slice(None)
+        self.rec.send_columns(P.accel(sensor), indexes=[rr.TimeColumn(P.TIMELINE, duration=t[sl])],
+                              columns=rr.Scalars.columns(scalars=cols[sl, 3:5]))
+        self.counts[f"accel_rows/{sensor}"] += cols[sl].shape[0]
+        ring = self._ring(sensor)
+        ring.append(cols)
+        if shaft_angle is not None:
+            phi = np.asarray(shaft_angle, dtype=np.float64)
+            if self._angle is None:
+                self._angle = _Ring(int(HISTORY_S * self.fs) + 1, 2)
+            self._angle.append(np.column_stack([t, phi]))
+        self._pc_pending[sensor].append(cols[:, :3].copy())
+        self._drain_poincare()
+        t_end = float(t[-1])
+        if t_end >= self._next_orbit.get(sensor, -math.inf):
+            self._log_orbit(sensor, t_end)
+            self._next_orbit[sensor] = t_end + ORBIT_PERIOD_S - 0.5 / self.fs
+        if t_end >= self._next_spec.get(sensor, -math.inf) and len(ring) >= int(self.cfg.spectrum_window_s * self.fs):
+            self._log_spectrum(sensor, t_end)
+            self._next_spec[sensor] = t_end + self.cfg.spectrum_period_s - 0.5 / self.fs
+        if self._compute_envelope(sensor) and t_end >= self._next_env.get(sensor, -math.inf) \
+                and len(ring) >= int(self.cfg.envelope_window_s * self.fs):
+            self._log_local_envelope(sensor, t_end)
+            self._next_env[sensor] = t_end + self.cfg.envelope_period_s - 0.5 / self.fs
+
+    # -- orbit
+    def _log_orbit(self, sensor: str, t_end: float) -> None:
+        ring = self._hist[sensor]
+        f_r = self.speed_hz()
+        n = int(self.cfg.orbit_revs * self.fs / f_r) if f_r and f_r > 0.1 else int(0.1 * self.fs)
+        w = ring.last(max(n, 2))
+        stride = max(1, int(math.ceil(w.shape[0] / self.cfg.orbit_max_points)))
+        xy = w[::stride, 1:3] * P.UM_PER_M
+        if stride > 1:  # keep the newest sample as the strip's end
+            xy = np.vstack([xy, w[-1, 1:3] * P.UM_PER_M])
+        rec = self.rec
+        rec.set_time(P.TIMELINE, duration=t_end)
+        rec.log(P.orbit_path(sensor), rr.LineStrips2D([xy], colors=[C_ORBIT], radii=rr.Radius.ui_points(1.0)))
+        rec.log(P.orbit_now(sensor), rr.Points2D([w[-1, 1:3] * P.UM_PER_M], colors=[C_NOW], radii=rr.Radius.ui_points(4.0)))
+        if sensor == "disk" and self.cfg.has_stator:
+            c = np.asarray(self.cfg.stator_center_m)
+            r = np.hypot(w[:, 1] - c[0], w[:, 2] - c[1])
+            hit = w[r >= self.cfg.clearance_m, 1:3]
+            if hit.shape[0] > self.cfg.orbit_max_points:
+                hit = hit[:: int(math.ceil(hit.shape[0] / self.cfg.orbit_max_points))]
+            rec.log(P.contact(sensor), rr.Points2D(hit * P.UM_PER_M, colors=[C_CONTACT], radii=rr.Radius.ui_points(2.5)))
+            self.counts[f"contact_samples/{sensor}"] += int(np.count_nonzero(r[-int(ORBIT_PERIOD_S * self.fs):] >= self.cfg.clearance_m))
+        self.counts[f"orbit/{sensor}"] += 1
+
+    # -- Poincaré
+    def _drain_poincare(self) -> None:
+        a = self._angle
+        for sensor, q in self._pc_pending.items():
+            while q:
+                blk = q[0]
+                if a is None or len(a) < 2:
+                    # no angle yet: keep at most HISTORY_S of blocks waiting
+                    if q[-1][-1, 0] - blk[-1, 0] > HISTORY_S or len(q) > 200:
+                        q.popleft()
+                        continue
+                    break
+                track = a.last()
+                if blk[-1, 0] > track[-1, 0] + 0.25 / self.fs:
+                    break  # the angle for this block has not arrived yet
+                q.popleft()
+                if blk[0, 0] < track[0, 0] - 0.25 / self.fs:
+                    self._pc_last.pop(sensor, None)
+                    continue  # older than the angle history: skip
+                phi = np.interp(blk[:, 0], track[:, 0], track[:, 1])
+                self._poincare(sensor, blk, phi)
+
+    def _poincare(self, sensor: str, blk: np.ndarray, phi: np.ndarray) -> None:
+        from rotor_twin.analysis import poincare_section
+
+        rows = np.column_stack([blk, phi])  # t, x, y, phi
+        last = self._pc_last.get(sensor)
+        if last is not None and 0 < rows[0, 0] - last[0] <= 1.5 / self.fs:
+            rows = np.vstack([last, rows])
+        self._pc_last[sensor] = rows[-1].copy()
+        if rows.shape[0] < 2 or np.any(np.diff(rows[:, 3]) < 0):
+            return
+        ps = poincare_section(rows[:, 3], rows[:, 1], rows[:, 2], t=rows[:, 0])
+        if len(ps) == 0:
+            return
+        self.rec.send_columns(P.poincare_points(sensor), indexes=[rr.TimeColumn(P.TIMELINE, duration=ps.t)],
+                              columns=rr.Points2D.columns(positions=ps.points * P.UM_PER_M))
+        self.counts[f"poincare/{sensor}"] += len(ps)
+
+    # -- spectra
+    def _marks(self, root: str, fmax: float, ymax: float, df: float, f_r: float | None, max_orders: int) -> None:
+        """BarChart 'marks' at 1x .. max_orders x and the BPFO/BPFI harmonics (Hz) up to fmax."""
+        fam = {}
+        if f_r and f_r > 0:
+            fam["1x"] = (f_r, max_orders)
+            fo = self.cfg.fault_orders
+            if fo:
+                fam["bpfo"] = (fo["bpfo"] * f_r, None)
+                fam["bpfi"] = (fo["bpfi"] * f_r, None)
+        height = ymax if ymax > 0 else 1.0
+        old = self._marks_key.get(root)
+        if old is not None and old[1] == fmax and old[3] == (self.cfg.fault_orders is not None) and \
+                abs(old[0] - (f_r or 0.0)) <= 2e-3 * max(f_r or 0.0, 1e-9) and 0.8 * old[2] <= height <= 1.25 * old[2]:
+            return  # the marks logged last time still fit (speed and scale unchanged)
+        self._marks_key[root] = (f_r or 0.0, fmax, height, self.cfg.fault_orders is not None)
+        width = max(df, fmax / 700.0)
+        for name in P.MARKS:
+            f0, n_max = fam.get(name, (None, None))
+            h = np.empty(0)
+            if f0:
+                n = int(fmax // f0)
+                h = np.arange(1, (n if n_max is None else min(n, n_max)) + 1) * f0
+            if h.size == 0:
+                self.rec.log(f"{root}/{name}", rr.Clear(recursive=False))
+                continue
+            self.rec.log(f"{root}/{name}", rr.BarChart(np.full(h.size, height, np.float32), abscissa=h.astype(np.float32),
+                                                       color=C_MARK[name], widths=np.full(h.size, width, np.float32)))
+
+    def _log_spectrum(self, sensor: str, t_end: float) -> None:
+        from rotor_twin.analysis import amplitude_spectrum
+
+        ring = self._hist[sensor]
+        col = 3 if self.cfg.spectrum_channel == "ax" else 4
+        x = ring.last(int(self.cfg.spectrum_window_s * self.fs))[:, col]
+        f, amp = amplitude_spectrum(x - x.mean(), self.fs)
+        f_r = self.speed_hz()
+        fmax = self._spectrum_fmax(f_r, self.cfg.spectrum_max_orders, spectrum=True)
+        keep = f <= fmax
+        f, amp = _maxpool(f[keep], amp[keep], MAX_BARS)
+        self.rec.set_time(P.TIMELINE, duration=t_end)
+        root = P.spectrum(sensor)
+        df = float(f[1] - f[0]) if f.size > 1 else 1.0
+        self.rec.log(f"{root}/amplitude", rr.BarChart(amp.astype(np.float32), abscissa=f.astype(np.float32), color=C_SPECTRUM,
+                                                      widths=np.full(f.size, df, np.float32)))
+        self._marks(root, fmax, float(amp[1:].max()) if amp.size > 1 else 0.0, df, f_r, max_orders=10)
+        self.counts[f"spectrum/{sensor}"] += 1
+
+    def _spectrum_fmax(self, f_r, orders, spectrum):
+        fo = self.cfg.fault_orders
+        if not f_r or f_r <= 0:
+            return 1000.0
+        if spectrum:
+            base = orders * f_r
+            if fo:
+                base = max(base, 3.3 * fo["bpfi"] * f_r)
+            return min(base, self.fs / 2)
+        return min(orders * (fo["bpfi"] if fo else 4.0) * f_r, self.fs / 2)
+
+    def _compute_envelope(self, sensor: str) -> bool:
+        if self._envelope_mode == "compute":
+            return True
+        if self._envelope_mode == "topic":
+            return False
+        return sensor not in self._env_topic
+
+    def _log_local_envelope(self, sensor: str, t_end: float) -> None:
+        from rotor_twin.analysis import envelope_spectrum, select_band
+
+        ring = self._hist[sensor]
+        col = 3 if self.cfg.spectrum_channel == "ax" else 4
+        x = ring.last(int(self.cfg.envelope_window_s * self.fs))[:, col]
+        f_r = self.speed_hz()
+        fo = self.cfg.fault_orders
+        min_bw = 4 * fo["bpfi"] * f_r if (fo and f_r) else None
+        try:
+            band = self._band.get(sensor)
+            if band is None or t_end - band[1] >= BAND_RESELECT_S:
+                # the kurtogram is the expensive part: choose the band every BAND_RESELECT_S only
+                band = (select_band(x, self.fs, min_bandwidth_hz=min_bw, method="kurtogram"), t_end)
+                self._band[sensor] = band
+            b = band[0]
+            if b[0] <= 0 and b[1] >= self.fs / 2:
+                b = None
+            f, S = envelope_spectrum(x, self.fs, band=b)
+        except Exception:  # an unusable window (e.g. constant signal): skip this update
+            return
+        self._envelope(sensor, t_end, f, S)
+
+    def envelope_spectrum(self, sensor: str, t: float, freqs, amplitude) -> None:
+        """An envelope spectrum published by the monitor (frequency Hz, amplitude)."""
+        self._env_topic.add(sensor)
+        self._envelope(sensor, float(t) + self.offset, np.asarray(freqs, float), np.asarray(amplitude, float))
+
+    def _envelope(self, sensor, t, f, S):
+        f_r = self.speed_hz()
+        fmax = self._spectrum_fmax(f_r, self.cfg.envelope_max_orders, spectrum=False)
+        keep = f <= fmax
+        f, S = _maxpool(f[keep], S[keep], MAX_BARS)
+        if f.size == 0:
+            return
+        self.rec.set_time(P.TIMELINE, duration=t)
+        root = P.envelope(sensor)
+        df = float(f[1] - f[0]) if f.size > 1 else 1.0
+        self.rec.log(f"{root}/amplitude", rr.BarChart(S.astype(np.float32), abscissa=f.astype(np.float32), color=C_SPECTRUM,
+                                                      widths=np.full(f.size, df, np.float32)))
+        self._marks(root, fmax, float(S[1:].max()) if S.size > 1 else 0.0, df, f_r, max_orders=3)
+        self.counts[f"envelope/{sensor}"] += 1
+
+    # ------------------------------------------------------------------ shaft
+    def joint_state(self, t: float, position=None, velocity=None) -> None:
+        """Shaft joint state: angle (rad) and angular velocity (rad/s)."""
+        if velocity is None:
+            return
+        self._speed_js = float(velocity) / (2 * math.pi)
+        self.rec.set_time(P.TIMELINE, duration=float(t) + self.offset)
+        self.rec.log(P.SHAFT_SPEED, rr.Scalars(self._speed_js))
+        self.counts["joint_states"] += 1
+
+    def shaft_speed_columns(self, t, speed_hz) -> None:
+        """Many shaft-speed samples at once (offline)."""
+        t = np.asarray(t, float)
+        if t.size == 0:
+            return
+        self._speed_js = float(np.asarray(speed_hz)[-1])
+        self.rec.send_columns(P.SHAFT_SPEED, indexes=[rr.TimeColumn(P.TIMELINE, duration=t + self.offset)],
+                              columns=rr.Scalars.columns(scalars=np.asarray(speed_hz, float)))
+        self.counts["joint_states"] += t.size
+
+    # ------------------------------------------------------------------ alarms
+    def diagnostics(self, t: float | None, statuses, namespace: str | None = None) -> int:
+        """Statuses ``(name, level, message, values)`` of /diagnostics (``values`` a dict, may
+        be empty). Logs level changes, and the first status of each, to ``/alarms/<sensor>``
+        (monitor ``<ns>/monitor: <sensor>/<fault>``) or ``/alarms/<node>`` (twin, monitor
+        stream). The time is the status's ``t_s`` (stream time) when it has one, else ``t``
+        (simulation time of the message stamp). Returns the number of lines logged."""
+        logged = 0
+        ns = None if namespace is None else C.normalize_namespace(namespace)
+        for item in statuses:
+            name, level, message = item[0], item[1], item[2]
+            values = item[3] if len(item) > 3 and item[3] else {}
+            parsed = C.parse_monitor_status_name(name)
+            if parsed is not None:
+                sns, sensor, fault = parsed
+                path, label = P.alarms(sensor), f"{sensor}/{fault}"
+            else:
+                m = _OTHER_STATUS.match(name or "")
+                if m is None:
+                    continue
+                sns, node, what = m["ns"], m["node"], m["what"]
+                path, label = P.alarms(node), f"{node} {what}"
+            if ns is not None and sns != ns:
+                continue
+            lv = level_of(level)
+            prev = self._alarm.get(label)
+            if prev is not None and prev[0] == lv:
+                continue
+            ts = t
+            try:
+                if "t_s" in values and values["t_s"] not in ("", None):
+                    ts = float(values["t_s"])
+            except (TypeError, ValueError):
+                pass
+            if ts is None:
+                continue  # no time for it yet (no waveform seen): try again with the next array
+            self._alarm[label] = (lv, message)
+            word, rr_level = _LEVELS.get(lv, (str(lv), "INFO"))
+            change = word if prev is None else f"{_LEVELS.get(prev[0], (str(prev[0]),))[0]} -> {word}"
+            text = f"{label}: {change}" + (f" - {message}" if message else "")
+            self.rec.set_time(P.TIMELINE, duration=float(ts) + self.offset)
+            self.rec.log(path, rr.TextLog(text, level=rr_level))
+            logged += 1
+        self.counts["alarms"] += logged
+        return logged
+
+    def alarm_levels(self) -> dict:
+        """Current level per (sensor, fault) as logged."""
+        return {k: v[0] for k, v in self._alarm.items()}
+
+    def flush(self) -> None:
+        self.rec.flush()
+
+
+P_SENSORS_ALL = ("disk", "bearing_left", "bearing_right")
