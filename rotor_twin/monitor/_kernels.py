@@ -1,0 +1,123 @@
+"""Compiled (numba) inner loops of the monitor's front end.
+
+One call per channel and block, whatever the block length, so that small blocks (a ROS
+message every few ms) cost no more per sample than large ones. The filters are the
+transposed direct form II of :func:`scipy.signal.sosfilt` (bit-for-bit the same recursion).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["envelope_bank", "sos_sumsq"]
+
+
+@njit(cache=True, fastmath=False)
+def _bank_generic(x, bp, zbp, lp, zlp, D, offset, out):
+    n = x.shape[0]
+    nb, ns = bp.shape[0], bp.shape[1]
+    nl = lp.shape[0]
+    k = 0
+    for b in range(nb):
+        k = 0
+        nxt = offset
+        for i in range(n):
+            v = x[i]
+            for s in range(ns):
+                y = bp[b, s, 0] * v + zbp[b, s, 0]
+                zbp[b, s, 0] = bp[b, s, 1] * v - bp[b, s, 4] * y + zbp[b, s, 1]
+                zbp[b, s, 1] = bp[b, s, 2] * v - bp[b, s, 5] * y
+                v = y
+            v = v * v
+            for s in range(nl):
+                y = lp[s, 0] * v + zlp[b, s, 0]
+                zlp[b, s, 0] = lp[s, 1] * v - lp[s, 4] * y + zlp[b, s, 1]
+                zlp[b, s, 1] = lp[s, 2] * v - lp[s, 5] * y
+                v = y
+            if i == nxt:
+                out[b, k] = 2.0 * v
+                k += 1
+                nxt += D
+    return k
+
+
+@njit(cache=True, fastmath=False)
+def _bank_2x2(x, bp, zbp, lp, zlp, D, offset, out):
+    # two band-pass and two low-pass sections, states in locals (registers)
+    n = x.shape[0]
+    nb = bp.shape[0]
+    c0, c1, c2, c4, c5 = lp[0, 0], lp[0, 1], lp[0, 2], lp[0, 4], lp[0, 5]
+    d0, d1, d2, d4, d5 = lp[1, 0], lp[1, 1], lp[1, 2], lp[1, 4], lp[1, 5]
+    k = 0
+    for b in range(nb):
+        a0, a1, a2, a4, a5 = bp[b, 0, 0], bp[b, 0, 1], bp[b, 0, 2], bp[b, 0, 4], bp[b, 0, 5]
+        e0, e1, e2, e4, e5 = bp[b, 1, 0], bp[b, 1, 1], bp[b, 1, 2], bp[b, 1, 4], bp[b, 1, 5]
+        p0, p1, q0, q1 = zbp[b, 0, 0], zbp[b, 0, 1], zbp[b, 1, 0], zbp[b, 1, 1]
+        r0, r1, t0, t1 = zlp[b, 0, 0], zlp[b, 0, 1], zlp[b, 1, 0], zlp[b, 1, 1]
+        k = 0
+        nxt = offset
+        for i in range(n):
+            v = x[i]
+            y = a0 * v + p0
+            p0 = a1 * v - a4 * y + p1
+            p1 = a2 * v - a5 * y
+            v = y
+            y = e0 * v + q0
+            q0 = e1 * v - e4 * y + q1
+            q1 = e2 * v - e5 * y
+            v = y * y
+            y = c0 * v + r0
+            r0 = c1 * v - c4 * y + r1
+            r1 = c2 * v - c5 * y
+            v = y
+            y = d0 * v + t0
+            t0 = d1 * v - d4 * y + t1
+            t1 = d2 * v - d5 * y
+            if i == nxt:
+                out[b, k] = 2.0 * y
+                k += 1
+                nxt += D
+        zbp[b, 0, 0], zbp[b, 0, 1], zbp[b, 1, 0], zbp[b, 1, 1] = p0, p1, q0, q1
+        zlp[b, 0, 0], zlp[b, 0, 1], zlp[b, 1, 0], zlp[b, 1, 1] = r0, r1, t0, t1
+    return k
+
+
+def envelope_bank(x, bp, zbp, lp, zlp, D, offset, out):
+    """Band-pass -> square -> low-pass -> keep every ``D``-th sample, for every band.
+
+    x : (n,) input block; bp : (nb, ns, 6) band-pass sos per band; zbp : (nb, ns, 2) states;
+    lp : (nl, 6) low-pass sos; zlp : (nb, nl, 2) states; samples ``offset, offset + D, ...``
+    of the block are written (times 2: the squared envelope) to ``out[b, :]``.
+    Returns the number of samples written per band.
+    """
+    if bp.shape[1] == 2 and lp.shape[0] == 2:
+        return _bank_2x2(x, bp, zbp, lp, zlp, D, offset, out)
+    return _bank_generic(x, bp, zbp, lp, zlp, D, offset, out)
+
+
+@njit(cache=True, fastmath=False)
+def sos_sumsq(sos, zi, x):
+    """Filter ``x`` with ``sos`` (states ``zi`` updated in place); return sum of squares."""
+    n = x.shape[0]
+    ns = sos.shape[0]
+    acc = 0.0
+    for i in range(n):
+        v = x[i]
+        for s in range(ns):
+            y = sos[s, 0] * v + zi[s, 0]
+            zi[s, 0] = sos[s, 1] * v - sos[s, 4] * y + zi[s, 1]
+            zi[s, 1] = sos[s, 2] * v - sos[s, 5] * y
+            v = y
+        acc += v * v
+    return acc
+
+
+def warm_up():
+    """Compile (or load from cache) both kernels on tiny inputs."""
+    x = np.zeros(4)
+    sos = np.array([[1.0, 0, 0, 1.0, 0, 0]])
+    envelope_bank(x, sos[None], np.zeros((1, 1, 2)), sos, np.zeros((1, 1, 2)), 1, 0, np.zeros((1, 4)))
+    sos2 = np.repeat(sos, 2, axis=0)
+    envelope_bank(x, sos2[None], np.zeros((1, 2, 2)), sos2, np.zeros((1, 2, 2)), 1, 0, np.zeros((1, 4)))
+    sos_sumsq(sos, np.zeros((1, 2)), x)
