@@ -90,6 +90,16 @@ def summary_line(rep: dict) -> str:
     return s
 
 
+def _on_sigterm(callback):
+    """SIGTERM -> ``callback()`` (a clean stop, like Ctrl-C); rclpy handles only SIGINT here."""
+    import signal
+
+    try:
+        signal.signal(signal.SIGTERM, lambda signum, frame: callback())
+    except ValueError:          # not in the main thread
+        pass
+
+
 def run(args) -> int:
     import json
     import sys
@@ -115,6 +125,7 @@ def run(args) -> int:
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(rec.node)
         rec.start()
+        _on_sigterm(lambda: setattr(rec, "stop_requested", True))
         print(f"rotor-twin record: recording to {bag.path} (compression {opts['compression']}); Ctrl-C to stop",
               file=sys.stderr, flush=True)
         spin_until(ex, ctx, opts["duration"], stop=lambda: rec.stop_requested)

@@ -69,6 +69,9 @@ def run(args) -> int:
         node = Node("rotor_twin_replay", context=ctx, start_parameter_services=False)
         player = Replayer(node, reader, topics=args.topics, remap=remap, rate=rate, start_s=start, loop=args.loop,
                           depth=depth)
+        from rotor_twin.cli.record import _on_sigterm
+
+        _on_sigterm(player.stop)
         for n, why in player.skipped.items():
             print(f"rotor-twin replay: skipping {n}: {why}", file=sys.stderr)
         left = player.wait_for_subscribers(wait, wait_for, ok=ctx.ok)

@@ -12,9 +12,9 @@
 * QoS: like ``ros2 bag record``: reliable unless a publisher is best effort, transient-local
   if all publishers are (keep-last 1000).  The publishers' offered QoS and the RIHS01 type
   hash (from discovery) go into the bag.
-* A writer thread commits a chunk at least every ``flush_period_s`` (1 s) and rewrites
-  metadata.yaml, so SIGKILL loses at most about a second; SIGINT / SIGTERM close the bag
-  with its summary.
+* A writer thread puts messages in receive-time order (50 ms reorder window), commits a
+  chunk every ``flush_period_s`` (0.5 s) and rewrites metadata.yaml, so SIGKILL loses
+  well under a second; SIGINT / SIGTERM close the bag with its summary.
 * Nothing is lost silently: per topic, messages received, written, dropped (queue over
   ``max_queue_bytes``), and lost in transport (gaps in the publisher's sequence numbers,
   when the topic has a single publisher) are counted, published on /diagnostics
@@ -28,6 +28,7 @@
 
 from __future__ import annotations
 
+import heapq
 import importlib
 import json
 import queue
@@ -47,6 +48,8 @@ HIDDEN = re.compile(r"(^|/)_")
 ALWAYS_TYPES = {C.DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
                 "/parameter_events": "rcl_interfaces/msg/ParameterEvent"}
 SUB_DEPTH = 1000
+#: messages are written in receive-time order once they are this old (ns)
+REORDER_WINDOW_NS = 50_000_000
 _STOP = object()
 
 
@@ -90,6 +93,7 @@ class _TopicState:
     gaps: int = 0
     written_pending: int = 0        # handed to the bag (counted on commit by the bag)
     last_seq: int | None = None
+    npub: int = -1
     single_publisher: bool = True
     first_stamp: int | None = None
 
@@ -103,7 +107,7 @@ class Recorder:
     """
 
     def __init__(self, bag: BagWriter, context=None, namespace: str = C.DEFAULT_NAMESPACE, topics=None,
-                 all_topics: bool = False, exclude=None, flush_period_s: float = 1.0,
+                 all_topics: bool = False, exclude=None, flush_period_s: float = 0.5,
                  discovery_period_s: float = 0.5, max_queue_bytes: int = 512 << 20, publish_status: bool = True,
                  fetch_params: bool = True, node_name: str = RECORDER_NODE):
         from rclpy.node import Node
@@ -269,10 +273,20 @@ class Recorder:
         recv = info.get("received_timestamp") or time.time_ns()
         src = info.get("source_timestamp") or recv
         seq = info.get("publication_sequence_number")
-        if seq is not None and st.single_publisher:
-            if st.last_seq is not None and seq > st.last_seq + 1:
-                st.gaps += seq - st.last_seq - 1
-            st.last_seq = seq
+        if seq is not None:
+            # sequence numbers are per publisher (rclpy gives no publisher id): count gaps only
+            # while the topic has exactly one matched publisher
+            try:
+                npub = st.sub.get_publisher_count()
+            except Exception:
+                npub = 0
+            if npub != st.npub:
+                st.npub = npub
+                st.last_seq = None
+            if npub == 1:
+                if st.last_seq is not None and seq > st.last_seq + 1:
+                    st.gaps += seq - st.last_seq - 1
+                st.last_seq = seq
         if st.offered is None:
             try:
                 infos = self.node.get_publishers_info_by_topic(st.name)
@@ -298,21 +312,37 @@ class Recorder:
         st.bag_topic = self.bag.add_topic(st.name, st.type, st.offered or [], st.type_hash or None)
 
     def _writer_loop(self):
+        """Write queued messages in receive-time order (a short reorder window: the executor
+        serves topics in its own order, not in arrival order) and commit every flush period."""
         bag = self.bag
         next_flush = time.monotonic() + self.flush_period_s
+        heap = []
+        tie = 0
         stop = False
+        window = REORDER_WINDOW_NS
         while True:
-            timeout = max(0.0, min(0.1, next_flush - time.monotonic()))
+            timeout = max(0.0, min(0.02, next_flush - time.monotonic()))
             try:
                 item = self._queue.get(timeout=timeout)
             except queue.Empty:
                 item = None
-            batch = 0
+            n = 0
             while item is not None:
                 if item is _STOP:
                     stop = True
                     break
-                st, recv, src, data, seq = item
+                heapq.heappush(heap, (item[1], tie, item))
+                tie += 1
+                n += 1
+                if n >= 5000:
+                    break
+                try:
+                    item = self._queue.get_nowait()
+                except queue.Empty:
+                    item = None
+            horizon = None if stop else time.time_ns() - window
+            while heap and (horizon is None or heap[0][0] <= horizon):
+                st, recv, src, data, seq = heapq.heappop(heap)[2]
                 with self._qlock:
                     self._queued_bytes -= len(data)
                 if self.failed is None:
@@ -323,13 +353,6 @@ class Recorder:
                         st.written_pending += 1
                     except OSError as err:
                         self._fail(err)
-                batch += 1
-                if batch >= 2000 or time.monotonic() >= next_flush:
-                    break
-                try:
-                    item = self._queue.get_nowait()
-                except queue.Empty:
-                    item = None
             now = time.monotonic()
             if now >= next_flush or stop:
                 next_flush = now + self.flush_period_s
