@@ -106,6 +106,7 @@ def bench(n, duration, settle, jobs, preset):
     sim_s = len(ok) * (duration + settle)
     rec_s = len(ok) * duration
     mean = lambda k: sum(r[k] for r in ok) / len(ok) if ok else float("nan")  # noqa: E731
+    cpu = sum(r["sim_cpu_s"] + r["feature_cpu_s"] for r in ok)
     return {
         "runs": n, "ok": len(ok), "failed": n - len(ok), "jobs": jobs, "preset": preset,
         "duration_s": duration, "settle_s": settle,
@@ -115,8 +116,15 @@ def bench(n, duration, settle, jobs, preset):
         "system_s_per_wall_s_incl_pool_start": sim_s / (t2 - t0),
         "mean_sim_wall_s_per_run": mean("sim_wall_s"), "mean_feature_wall_s_per_run": mean("feature_wall_s"),
         "realtime_factor_per_core_sim_only": (duration + settle) / mean("sim_wall_s") if ok else float("nan"),
+        "mean_sim_cpu_s_per_run": mean("sim_cpu_s"), "mean_feature_cpu_s_per_run": mean("feature_cpu_s"),
+        # what the same work gives when the `jobs` cores are ours alone (CPU seconds, not wall seconds)
+        "cpu_bound_system_s_per_wall_s": sim_s / (cpu / jobs) if cpu > 0 else float("nan"),
         "load_average_before": load0, "load_average_after": load_average(),
     }
+
+
+def _la(v):
+    return "n/a" if not v else "/".join(f"{x:.1f}" for x in v)
 
 
 def main(argv=None):
@@ -152,7 +160,10 @@ def main(argv=None):
               f"({verdict} the target 25), {r['recorded_s_per_wall_s']:.1f} recorded-s per wall-s; per run "
               f"{r['mean_sim_wall_s_per_run']:.3f} s simulating + {r['mean_feature_wall_s_per_run']:.3f} s features "
               f"({r['realtime_factor_per_core_sim_only']:.0f}x real time per core); {r['failed']} failed; "
-              f"load average before {r['load_average_before']}", flush=True)
+              f"load average before/after {_la(r['load_average_before'])} / {_la(r['load_average_after'])}", flush=True)
+        print(f"     CPU time per run {r['mean_sim_cpu_s_per_run']:.3f} s simulating + {r['mean_feature_cpu_s_per_run']:.3f} s "
+              f"features -> {r['cpu_bound_system_s_per_wall_s']:.1f} system-s per wall-s if the {jobs} cores were ours alone",
+              flush=True)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1))

@@ -125,7 +125,7 @@ def test_sweep_npz_equals_parquet_and_serial_equals_parallel(local_sweep, tmp_pa
 def _same_results(a, b):
     assert set(a) == set(b)
     for k in a:
-        if k in ("sim_wall_s", "feature_wall_s"):
+        if k in ("sim_wall_s", "feature_wall_s", "sim_cpu_s", "feature_cpu_s"):
             continue
         if a[k].dtype.kind == "f":
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)

@@ -403,14 +403,21 @@ class Claims:
         f = k1["features"]
         ns_h = h["disk_x_nonsync_fraction"]
         petals = f["rub_class"] == "partial" and np.isfinite(f["contact_arcs_per_rev"]) and f["contact_arcs_per_rev"] >= 2
+        delta = self.params_of[self.keys[("rub_kc", "k1: k_c = 1e10 N/m")]]["rub.clearance_m"]
+        inside = h["disk_peak_radius_m"] < delta  # the paper's Fig 7a: the healthy ellipse stays inside the clearance
+        verdict = "yes" if (petals and inside) else ("partly" if petals else "no")
         self.rows.append(("5a", "rub makes the orbit flower-shaped (ellipse → petals)", "flower-shaped orbit (Fig 7b)",
                           f"rub class {f['rub_class']}, {f['contact_arcs_per_rev']:.2f} contact arcs per revolution, contact "
-                          f"fraction {k1['contact_fraction']:.3f}; healthy orbit peak radius {_um(h['disk_peak_radius_m'], 1)} vs δ = 9.5 µm",
-                          "yes" if petals else "no",
-                          ("criterion: partial rub with ≥ 2 separate contacts per revolution (one petal tip each). Unlike the "
-                           "paper's Fig 7a, our healthy orbit already exceeds the clearance, so the rub orbit is the clearance "
-                           "circle with inward loops between impacts rather than petals around a small ellipse") if petals else
-                          "criterion: partial rub with ≥ 2 contacts per revolution"))
+                          f"fraction {k1['contact_fraction']:.3f}; healthy orbit peak radius {_um(h['disk_peak_radius_m'], 1)} "
+                          f"vs δ = {delta * 1e6:.1f} µm",
+                          verdict,
+                          "criterion: partial rub with ≥ 2 separate contacts per revolution (one petal tip each), starting from a "
+                          "healthy orbit inside the clearance. " + (
+                              "" if verdict == "yes" else
+                              "The rub orbit does touch the stator several times per revolution, but our healthy orbit already "
+                              "exceeds the clearance (the paper's Fig 7a ellipse does not), so the rub orbit is the clearance "
+                              "circle with inward loops between impacts rather than petals grown out of a small ellipse"
+                              if petals else "fewer than 2 contacts per revolution")))
         cf = [self.m("rub_ecc", lab) for lab in ("e1: e = 0.047 mm", "e2: e = 0.05 mm", "e3: e = 0.06 mm")]
         if all(cf):
             c = [m["contact_fraction"] for m in cf]

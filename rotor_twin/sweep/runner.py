@@ -33,15 +33,40 @@ def _bar(total, desc, progress):
                 disable=(None if progress is None else not progress), smoothing=0.1)
 
 
+def _orphan_watchdog(parent_pid: int) -> None:
+    """In a worker: exit as soon as the parent process is gone (killed sweeps leave no orphans)."""
+    import threading
+    import time
+
+    def watch():
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="orphan-watchdog", daemon=True).start()
+
+
+def _worker_init(parent_pid: int, user_init: Callable | None) -> None:
+    _orphan_watchdog(parent_pid)
+    if user_init is not None:
+        user_init()
+
+
+def _executor(jobs: int, initializer: Callable | None):
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init, initargs=(os.getpid(), initializer))
+
+
 def local_pool(jobs: int | None = None, initializer: Callable | None = None):
     """A spawn-based ProcessPoolExecutor with ``jobs`` workers (default: one per core), to pass
     to several :func:`run_tasks` calls as ``executor`` (the workers then start only once)."""
-    from concurrent.futures import ProcessPoolExecutor
-
     jobs = local_cores() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"--jobs = {jobs}: allowed: an integer >= 1")
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"), initializer=initializer)
+    return _executor(jobs, initializer)
 
 
 def run_tasks(fn: Callable[[dict], Any], tasks: Sequence[dict], jobs: int | None = None, scheduler: str | None = None,
@@ -82,11 +107,10 @@ def run_tasks(fn: Callable[[dict], Any], tasks: Sequence[dict], jobs: int | None
                     on_result(i, results[i])
                 bar.update(1)
             return results
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import as_completed
 
         own = executor is None
-        ex = executor if not own else ProcessPoolExecutor(
-            max_workers=min(jobs, len(tasks)), mp_context=multiprocessing.get_context("spawn"), initializer=initializer)
+        ex = executor if not own else _executor(min(jobs, len(tasks)), initializer)
         futs: dict = {}
         try:
             futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}

@@ -63,7 +63,7 @@ def run_sweep(base, varies: Sequence[Vary], duration_s: float | None = 1.0, sett
 
     Row keys: ``run_index``, the swept parameters (dotted keys), ``status`` (``ok`` /
     ``runaway`` / ``error``), ``error``, ``sim_duration_s``, ``sim_settle_s``,
-    ``sim_wall_s``, ``feature_wall_s`` and every key of
+    ``sim_wall_s``, ``feature_wall_s``, ``sim_cpu_s``, ``feature_cpu_s`` and every key of
     :data:`rotor_twin.analysis.FEATURE_KEYS`.
     """
     _check_duration(duration_s, revs, settle_s)

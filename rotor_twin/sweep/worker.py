@@ -58,19 +58,21 @@ def simulate_features(task: dict) -> dict[str, Any]:
     from rotor_twin.analysis import FEATURE_KEYS, run_features
 
     row = _base_row(task)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     feats = {k: math.nan for k in FEATURE_KEYS}
     feats.update(rub_class=None, bearing=None, radius_reference=None)
     try:
         run = _simulate(task)
-        t1 = time.perf_counter()
-        row["sim_wall_s"] = t1 - t0
+        t1, c1 = time.perf_counter(), time.process_time()
+        row.update(sim_wall_s=t1 - t0, sim_cpu_s=c1 - c0)
         feats = run_features(run, **task.get("feature_kw", {}))
-        row["feature_wall_s"] = time.perf_counter() - t1
+        row.update(feature_wall_s=time.perf_counter() - t1, feature_cpu_s=time.process_time() - c1)
     except RunawayError as err:
-        row.update(status="runaway", error=str(err), sim_wall_s=time.perf_counter() - t0, feature_wall_s=0.0)
+        row.update(status="runaway", error=str(err), sim_wall_s=time.perf_counter() - t0,
+                   sim_cpu_s=time.process_time() - c0, feature_wall_s=0.0, feature_cpu_s=0.0)
     except RotorTwinError as err:
-        row.update(status="error", error=str(err), sim_wall_s=time.perf_counter() - t0, feature_wall_s=0.0)
+        row.update(status="error", error=str(err), sim_wall_s=time.perf_counter() - t0,
+                   sim_cpu_s=time.process_time() - c0, feature_wall_s=0.0, feature_cpu_s=0.0)
     row.update(feats)
     return row
 
