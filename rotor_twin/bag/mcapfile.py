@@ -30,6 +30,8 @@ import zlib
 from collections import defaultdict
 from dataclasses import dataclass, field
 
+import numpy as np
+
 __all__ = ["MAGIC", "McapWriter", "McapFile", "McapError", "Schema", "Channel", "ChunkInfo", "repair",
            "COMPRESSIONS"]
 
@@ -711,25 +713,12 @@ class McapFile:
 
         With ``offsets``: list of (channel, log_time, offset in the uncompressed chunk).
         """
-        rec = self._read_at(c.offset, c.length)
-        if len(rec) < c.length or rec[0] != OP_CHUNK:
-            self.problems.append(f"chunk at offset {c.offset}: not readable")
+        raw = self._decoded(c)
+        if raw is None:
             return []
-        r = _Buf(rec, 9)
-        _st, _en, usize, crc = r.u64(), r.u64(), r.u64(), r.u32()
-        comp = r.string()
-        csize = r.u64()
-        data = rec[r.i:r.i + csize]
-        try:
-            raw = _decompress(comp, data, usize)
-        except McapError:
-            raise
-        except Exception as err:  # noqa: BLE001 - a corrupt chunk is reported, not fatal
-            self.problems.append(f"chunk at offset {c.offset}: cannot decompress ({err})")
-            return []
-        if crc and zlib.crc32(raw) != crc:
-            self.problems.append(f"chunk at offset {c.offset}: CRC mismatch, skipped")
-            return []
+        return self._parse_records(c, raw, register, offsets)
+
+    def _parse_records(self, c, raw, register=False, offsets=False):
         out = []
         i, n = 0, len(raw)
         while i + 9 <= n:
@@ -759,41 +748,108 @@ class McapFile:
             out.append((cid, lt, pt, seq, b[22:]))
         return out
 
+    def _decoded(self, c: ChunkInfo):
+        """The uncompressed records of chunk ``c`` (None if unreadable; noted in problems)."""
+        rec = self._read_at(c.offset, c.length)
+        if len(rec) < c.length or rec[0] != OP_CHUNK:
+            self.problems.append(f"chunk at offset {c.offset}: not readable")
+            return None
+        r = _Buf(rec, 9)
+        _st, _en, usize, crc = r.u64(), r.u64(), r.u64(), r.u32()
+        comp = r.string()
+        csize = r.u64()
+        try:
+            raw = _decompress(comp, rec[r.i:r.i + csize], usize)
+        except McapError:
+            raise
+        except Exception as err:  # noqa: BLE001 - a corrupt chunk is reported, not fatal
+            self.problems.append(f"chunk at offset {c.offset}: cannot decompress ({err})")
+            return None
+        if crc and zlib.crc32(raw) != crc:
+            self.problems.append(f"chunk at offset {c.offset}: CRC mismatch, skipped")
+            return None
+        return raw
+
+    def _index_entries(self, c: ChunkInfo, want):
+        """``(times, offsets)`` of the chunk's messages from its Message Index records, sorted
+        by time (None when the chunk has no complete index)."""
+        if not c.index_offsets or not c.index_length:
+            return None
+        blob = self._read_at(c.offset + c.length, c.index_length)
+        if len(blob) < c.index_length:
+            return None
+        parts = []
+        i = 0
+        while i + 15 <= len(blob):
+            op, n = _REC.unpack_from(blob, i)
+            if op != OP_MESSAGE_INDEX or i + 9 + n > len(blob):
+                return None
+            cid = _U16.unpack_from(blob, i + 9)[0]
+            alen = _U32.unpack_from(blob, i + 11)[0]
+            if want is None or cid in want:
+                parts.append(np.frombuffer(blob, dtype="<u8", count=2 * (alen // 16), offset=i + 15).reshape(-1, 2))
+            i += 9 + n
+        if not parts:
+            return np.empty(0, np.uint64), np.empty(0, np.uint64)
+        e = np.concatenate(parts)
+        order = np.lexsort((e[:, 1], e[:, 0]))
+        return e[order, 0], e[order, 1]
+
+    def _chunk_stream(self, c: ChunkInfo, want, lo, hi):
+        """Messages of one chunk in time order, decoded only when first needed (the first
+        item is a placeholder at the chunk's start time) and sliced lazily."""
+        yield (None, c.start, 0, 0, None)
+        raw = self._decoded(c)
+        if raw is None:
+            return
+        idx = self._index_entries(c, want)
+        if idx is not None:
+            for t, off in zip(*idx):
+                t, off = int(t), int(off)
+                if not lo <= t < hi:
+                    continue
+                if off + 31 > len(raw) or raw[off] != OP_MESSAGE:
+                    idx = None
+                    break
+                ln = _U64.unpack_from(raw, off + 1)[0]
+                cid, seq, lt, pt = _MSG_FIELDS.unpack_from(raw, off + 9)
+                yield (cid, lt, pt, seq, raw[off + 31:off + 9 + ln])
+            else:
+                return
+            self.problems.append(f"chunk at offset {c.offset}: message index does not match the chunk; "
+                                 "rest of the chunk skipped")
+            return
+        msgs = [m for m in self._parse_records(c, raw) if (want is None or m[0] in want) and lo <= m[1] < hi]
+        msgs.sort(key=lambda m: m[1])
+        yield from msgs
+
     def messages(self, channels=None, start: int | None = None, end: int | None = None):
         """Yield ``(channel_id, log_time, publish_time, sequence, data)`` in log-time order.
 
         ``channels``: iterable of channel ids (None: all); ``start``/``end``: log-time window
-        ``[start, end)`` in ns.
+        ``[start, end)`` in ns.  Chunks are decompressed one at a time as the merge reaches
+        them (several at once only where their time ranges overlap).
         """
         want = None if channels is None else set(channels)
         lo = -1 if start is None else start
         hi = 2**64 if end is None else end
-
-        def keep(m):
-            return (want is None or m[0] in want) and lo <= m[1] < hi
-
-        sources = [c for c in self.chunks
-                   if c.end >= lo and c.start < hi
-                   and (want is None or not c.counts or any(c.counts.get(k) for k in want))]
-        sources.sort(key=lambda c: (c.start, c.offset))
-        loose = [m for m in self._loose_messages() if keep(m)] if self._loose else []
-        heap = []
-        tie = 0
-        for m in loose:
-            heap.append((m[1], tie, m))
-            tie += 1
-        heapq.heapify(heap)
-        k = 0
-        while True:
-            while k < len(sources) and (not heap or sources[k].start <= heap[0][0]):
-                for m in self._chunk_messages(sources[k]):
-                    if keep(m):
-                        heapq.heappush(heap, (m[1], tie, m))
-                        tie += 1
-                k += 1
-            if not heap:
-                return
-            yield heapq.heappop(heap)[2]
+        chunks = [c for c in self.chunks
+                  if c.end >= lo and c.start < hi
+                  and (want is None or not c.counts or any(c.counts.get(k) for k in want))]
+        chunks.sort(key=lambda c: (c.start, c.offset))
+        sources = [self._chunk_stream(c, want, lo, hi) for c in chunks]
+        if self._loose:
+            loose = [m for m in self._loose_messages() if (want is None or m[0] in want) and lo <= m[1] < hi]
+            loose.sort(key=lambda m: m[1])
+            sources.append(iter(loose))
+        if len(sources) == 1:
+            for m in sources[0]:
+                if m[0] is not None:
+                    yield m
+            return
+        for m in heapq.merge(*sources, key=lambda m: m[1]):
+            if m[0] is not None:
+                yield m
 
 
 def repair(path) -> bool:

@@ -32,7 +32,7 @@ import numpy as np
 from rotor_twin.errors import InputError
 from rotor_twin.io.recording import Recording
 
-__all__ = ["read_bag", "is_bag", "live_alarms", "SENSORS"]
+__all__ = ["read_bag", "is_bag", "live_alarms", "alarm_changes", "SENSORS"]
 
 SENSORS = ("bearing_left", "bearing_right", "disk")
 _WAVE = re.compile(r"^(?P<ns>(/[^/]+)*)/(?P<sensor>bearing_left|bearing_right|disk)/waveform$")
@@ -84,15 +84,22 @@ def live_alarms(bag, ns: str):
     """
     if "/diagnostics" not in bag.topics:
         return [], None
+    arrays = []
+    for m in bag.messages(topics=["/diagnostics"]):
+        try:
+            arrays.append(bag.decode(m))
+        except Exception:  # noqa: BLE001 - a corrupt status is skipped
+            continue
+    return alarm_changes(arrays, ns)
+
+
+def alarm_changes(arrays, ns: str):
+    """:func:`live_alarms` over decoded ``DiagnosticArray`` dicts (in publication order)."""
     level = {}
     out = []
     start = None
     stream_name = f"{ns}/monitor: stream"
-    for m in bag.messages(topics=["/diagnostics"]):
-        try:
-            arr = bag.decode(m)
-        except Exception:  # noqa: BLE001 - a corrupt status is skipped
-            continue
+    for arr in arrays:
         for st in arr.get("status", []):
             name = st.get("name", "")
             vals = {kv["key"]: kv["value"] for kv in st.get("values", [])}

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import queue
+import sys
 import threading
 import time
 
@@ -158,6 +159,9 @@ class Replayer:
     def play(self, ok=lambda: True) -> dict:
         """Publish until the end of the bag (or :meth:`stop` / ``ok()`` False); returns the report."""
         q: queue.Queue = queue.Queue(maxsize=4000)
+        # the reader thread must never hold the GIL long while a publish is due
+        old_switch = sys.getswitchinterval()
+        sys.setswitchinterval(0.0005)
         th = threading.Thread(target=self._reader_thread, args=(q,), name="bag-reader", daemon=True)
         th.start()
         clock = time.perf_counter_ns
@@ -193,6 +197,7 @@ class Replayer:
             self.published[m.topic] += 1
         self._stop.set()
         th.join(2.0)
+        sys.setswitchinterval(old_switch)
         self.elapsed_s = time.monotonic() - t_begin
         return self.report()
 

@@ -1,0 +1,230 @@
+"""rotor-twin replay: timing at rate 1 and 4, bytes unchanged, and a monitor fed by the replay
+raising the same alarms as the live monitor recorded in the bag (and rotor-twin diagnose BAG
+finding them too).  ROS_DOMAIN_ID 170-179, discovery on localhost.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import signal
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("rosbags")
+
+from test_record import NS, WAVES, RawProbe, Ros, SyntheticTwin, same_payload, stamp_of, wait_for_file  # noqa: E402
+
+from rotor_twin.bag import BagReader, BagWriter  # noqa: E402
+from rotor_twin.bag import qos as bag_qos  # noqa: E402
+from rotor_twin.ros import contract as C  # noqa: E402
+
+T0 = 1_800_000_000_000_000_000
+
+
+def _synthetic_bag(path, seconds=4.0):
+    """A bag like the recorder writes for the twin (waveforms, imu bursts, joint states),
+    with log times on the twin's schedule plus per-message jitter."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=179)
+    try:
+        twin = SyntheticTwin(ctx, NS)
+        w = BagWriter(path)
+        topics = {}
+        rng = np.random.default_rng(1)
+        n_blocks = int(seconds / twin.block_s)
+        k = 0
+        for i in range(n_blocks):
+            t_block = T0 + int((i + 1) * twin.block_s * 1e9)
+            msgs = twin._block(k, T0 + int(i * twin.block_s * 1e9))
+            for j, (_pub, topic, data, _stamp) in enumerate(msgs):
+                if topic not in topics:
+                    tname = "sensor_msgs/msg/PointCloud2" if topic.endswith("waveform") else (
+                        "sensor_msgs/msg/Imu" if topic.endswith("imu") else "sensor_msgs/msg/JointState")
+                    topics[topic] = w.add_topic(topic, tname, [bag_qos.profile_dict()])
+                lt = t_block + j * 20_000 + int(rng.integers(0, 200_000))
+                w.write(topics[topic], lt, lt, data)
+            k += twin.n
+        w.close()
+        twin.destroy()
+    finally:
+        rclpy.shutdown(context=ctx)
+    return path
+
+
+@pytest.mark.parametrize("rate,domain", [(1.0, 170), (4.0, 171)])
+def test_replay_timing_and_bytes(tmp_path, rate, domain):
+    """Replay a full-rate bag; a recorder (DDS receive time stamps, so subscriber-side
+    executor delays do not count) captures it: same messages, same bytes, recorded timing
+    scaled by the rate with p99 error under 10 ms."""
+    bag = _synthetic_bag(tmp_path / "syn")
+    with BagReader(bag) as b:
+        original = {}
+        for m in b.messages():
+            original.setdefault(m.topic, []).append((m.log_time, m.data))
+    ros = Ros(domain)
+    try:
+        out = tmp_path / "again"
+        rec = ros.popen("record", "--out", out, "--topics", *original, "--no-status", log=tmp_path / "rec.err")
+        wait_for_file(out / "metadata.yaml")
+        ros.spin_until(lambda: all(ros.subscribed(t, "recorder") for t in original), 60, "the recorder")
+        p = ros.popen("replay", bag, "--rate", rate, "--wait", "30", "--json", log=tmp_path / "replay.err")
+        ros.spin_until(lambda: p.poll() is not None, 120, "the replay to finish")
+        out_json, _ = p.communicate()
+        assert p.returncode == 0, (tmp_path / "replay.err").read_text()
+        rep = json.loads(out_json)
+        time.sleep(1.0)
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(60) == 0, (tmp_path / "rec.err").read_text()
+        with BagReader(out) as b:
+            again = {}
+            for m in b.messages():
+                again.setdefault(m.topic, []).append((m.log_time, m.data))
+        errors = []
+        base_log = min(v[0][0] for v in original.values())
+        for topic, msgs in original.items():
+            arrived = again.get(topic, [])
+            assert len(arrived) == len(msgs), f"{topic}: {len(arrived)} of {len(msgs)} arrived"
+            for (lt, data), (arr, rdata) in zip(msgs, arrived):
+                assert same_payload((hashlib.sha1(data).hexdigest(), len(data)), rdata), f"{topic}: bytes changed"
+                errors.append(arr - (lt - base_log) / rate)
+        e = np.asarray(errors, dtype=np.float64)
+        e = (e - np.median(e)) / 1e6                          # ms, relative to the common latency
+        p99 = float(np.percentile(np.abs(e), 99))
+        print(f"rate {rate:g}: {e.size} messages, |timing error| p50 {np.percentile(np.abs(e), 50):.2f} ms, "
+              f"p99 {p99:.2f} ms, max {np.abs(e).max():.2f} ms; replay lateness {rep['lateness']}")
+        assert p99 < 10.0, f"timing error p99 {p99:.2f} ms"
+        assert rep["messages"] == sum(len(v) for v in original.values())
+        span = (max(v[-1][0] for v in original.values()) - base_log) / 1e9 / rate
+        assert abs(rep["elapsed_s"] - span) < 0.5 + 0.1 * span
+    finally:
+        ros.close()
+
+
+def test_replay_options(tmp_path):
+    """--start, --topics and --remap; the waveforms go to the remapped name."""
+    bag = _synthetic_bag(tmp_path / "syn", seconds=2.0)
+    ros = Ros(172)
+    try:
+        new = "/replayed/disk/waveform"
+        probe = RawProbe(ros, [new])
+        p = ros.popen("replay", bag, "--topics", WAVES[0], "--remap", f"{WAVES[0]}:={new}", "--start", "1",
+                      "--rate", "2", "--wait", "30", "--json", log=tmp_path / "replay.err")
+        ros.spin_until(lambda: p.poll() is not None, 60, "the replay to finish")
+        ros.spin(0.3)
+        out, _ = p.communicate()
+        assert p.returncode == 0, (tmp_path / "replay.err").read_text()
+        rep = json.loads(out)
+        assert rep["published"] == {WAVES[0]: 20} and len(probe.got[new]) == 20
+        assert stamp_of(probe.got[new][0][1]) == T0 + 20 * 50_000_000
+    finally:
+        ros.close()
+
+
+# ------------------------------------------------------------------ replay into a monitor
+def _alarms_from_probe(arrays_raw, ns=NS):
+    from rotor_twin.bag.cdr import Decoder
+    from rotor_twin.bag.msgdefs import message_definition
+    from rotor_twin.io.bag import alarm_changes
+
+    dec = Decoder.from_schema("diagnostic_msgs/msg/DiagnosticArray",
+                              message_definition("diagnostic_msgs/msg/DiagnosticArray")[1])
+    return alarm_changes([dec.decode(d) for _, d in arrays_raw], ns)[0]
+
+
+def _key(alarms):
+    return [(a["sensor"], a["fault"], a["from"], a["to"], round(a["t"], 3)) for a in alarms]
+
+
+@pytest.fixture(scope="module")
+def live_bag(tmp_path_factory):
+    """12 s of the twin (outer-race fault) with the live monitor, recorded."""
+    tmp = tmp_path_factory.mktemp("live")
+    out = tmp / "live"
+    ros = Ros(173)
+    try:
+        rec = ros.popen("record", "--out", out, log=tmp / "rec.err")
+        mon = ros.popen("monitor", log=tmp / "mon.err")
+        wait_for_file(out / "metadata.yaml")
+        ros.spin_until(lambda: all(ros.subscribed(t, "recorder") and ros.subscribed(t, "monitor") for t in WAVES), 60,
+                       "the recorder's and the monitor's subscriptions")
+        twin = ros.popen("twin", "--preset", "outer", "--duration", "12", log=tmp / "twin.err")
+        ros.spin_until(lambda: twin.poll() is not None, 180, "the twin to finish")
+        ros.spin(2.0)
+        for p in (mon, rec):
+            p.send_signal(signal.SIGINT)
+        assert rec.wait(60) == 0, (tmp / "rec.err").read_text()
+        mon.wait(60)
+    finally:
+        ros.close()
+    from rotor_twin.io.bag import live_alarms
+
+    with BagReader(out) as b:
+        alarms, start = live_alarms(b, NS)
+    assert alarms, "the live monitor raised no alarm: " + (tmp / "mon.err").read_text()[-2000:]
+    return out, alarms, start
+
+
+def _replay_start(bag, live_start):
+    """--start (s) that begins the replay at the block the live monitor started with."""
+    with BagReader(bag) as b:
+        first = b.time_range()[0]
+        if live_start is None:
+            return 0.0
+        k_live = round(live_start * 25600)
+        times = []
+        for m in b.messages(topics=WAVES):
+            d = b.decode(m)
+            t0 = np.frombuffer(d["data"], dtype="<f8", count=1)[0]
+            if round(t0 * 25600) == k_live:
+                times.append(m.log_time)
+                if len(times) == len(WAVES):
+                    break
+    return max(0.0, (min(times) - first) / 1e9 - 0.001)
+
+
+@pytest.mark.parametrize("rate,domain", [(1.0, 174), (4.0, 175)])
+def test_replay_into_monitor_gives_the_live_alarms(tmp_path, live_bag, rate, domain):
+    bag, live, live_start = live_bag
+    start = _replay_start(bag, live_start)
+    ros = Ros(domain)
+    try:
+        diag = RawProbe(ros, ["/diagnostics"], "diagnostic_msgs/msg/DiagnosticArray", C.DIAGNOSTICS_QOS.profile())
+        mon = ros.popen("monitor", "--bearing", "paper", log=tmp_path / "mon.err")
+        ros.spin_until(lambda: all(ros.subscribed(t, "monitor") for t in WAVES), 60, "the monitor's subscriptions")
+        p = ros.popen("replay", bag, "--rate", rate, "--start", f"{start:.6f}", "--topics", *WAVES,
+                      C.joint_states_topic(NS), "--wait", "30", log=tmp_path / "replay.err")
+        ros.spin_until(lambda: p.poll() is not None, 120, "the replay to finish")
+        assert p.returncode == 0, (tmp_path / "replay.err").read_text()
+        ros.spin(3.0)
+        mon.send_signal(signal.SIGINT)
+        mon.wait(30)
+        ros.spin(0.2)
+        replayed = _alarms_from_probe(diag.got["/diagnostics"])
+        print("live:", _key(live))
+        print(f"replay x{rate:g}:", _key(replayed))
+        assert _key(replayed) == _key(live), (tmp_path / "mon.err").read_text()[-3000:]
+    finally:
+        ros.close()
+
+
+def test_diagnose_bag_matches_the_live_alarms(live_bag, cli):
+    bag, live, _ = live_bag
+    t0 = time.monotonic()
+    r = cli("diagnose", bag, "--json", timeout=300)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["format"] == "bag"
+    timeline = [{"t": e["t"], "sensor": e["sensor"], "fault": e["fault"], "from": e["from"], "to": e["to"]}
+                for e in rep["timeline"]]
+    assert _key(timeline) == _key(live)
+    # faster than real time (the bag holds ~12 s of signal)
+    assert time.monotonic() - t0 < rep["duration_s"] + 30
+    r = cli("diagnose", bag, timeout=300)
+    assert "alarm timeline:" in r.stdout and "outer_race" in r.stdout
