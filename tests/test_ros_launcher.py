@@ -75,3 +75,19 @@ def test_a_dying_child_makes_up_fail_and_name_it(request):
     assert "child 'twin'" in out and "exited with code -9" in out
     gone, alive = psutil.wait_procs([kids["monitor"]], timeout=3.0)
     assert not alive, "the other child must be stopped"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_node_process_exits_cleanly_on_a_signal(request, sig):
+    env = ros_env(domain_id_for(request.node.name))
+    proc = subprocess.Popen([sys.executable, "-m", "rotor_twin", "twin", "--namespace", "/sig_test"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    request.addfinalizer(lambda: proc.poll() is None and (proc.kill(), proc.wait(5)))
+    lines = []
+    threading.Thread(target=lambda: [lines.append(x) for x in proc.stdout], daemon=True).start()
+    assert wait_for(lambda: any("twin running" in x for x in lines), 60.0), "".join(lines)
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    assert proc.wait(10) == 0
+    assert time.monotonic() - t0 < 5.0

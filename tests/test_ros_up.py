@@ -90,8 +90,14 @@ def test_waveforms_full_rate_no_gap_fields_by_name(up):
         wall = np.array([r[0] for r in rx])
         cum = np.cumsum(n)
         assert wall[-1] - wall[0] > 9.5
-        rate = np.polyfit(wall - wall[0], cum, 1)[0]            # least squares over ~200 blocks
-        assert abs(rate / FS - 1) < 1e-3, f"{s}: effective rate {rate:.1f} Hz"
+        # samples per second of wall time over ~200 blocks; Theil-Sen, so that a late block
+        # (a scheduling hiccup of this shared machine, caught up by the twin) does not tilt it
+        from scipy.stats import theilslopes
+
+        rate = theilslopes(cum, wall - wall[0])[0]
+        twin = up["diag"].twin() or {}
+        assert abs(rate / FS - 1) < 1e-3, (f"{s}: effective rate {rate:.1f} Hz; twin: {twin.get('values')}; "
+                                           f"load {os.getloadavg()}")
         msg = st.msgs[s]
         names = [f.name for f in msg.fields]
         assert names == [f.name for f in C.waveform_fields(s)]

@@ -8,14 +8,14 @@ HELP = "start the twin and the monitor (separate processes), forward their logs,
 def add_arguments(p):
     from rotor_twin.cli._common import add_param_arguments
     from rotor_twin.cli.twin import add_ros_arguments
-    from rotor_twin.ros.launcher import CHILDREN
+    from rotor_twin.ros.launcher import children
 
     add_param_arguments(p)
     add_ros_arguments(p)
     p.add_argument("--block-s", metavar="S", help="waveform block length of the twin (default 0.05 s)")
     p.add_argument("--restart", action="store_true", help="restart a child that dies (default: stop all, exit 1)")
     p.add_argument("--log-dir", metavar="DIR", help="also write each child's log to DIR/<name>.log")
-    for c in CHILDREN:
+    for c in children():
         if c.add_arguments is not None:
             c.add_arguments(p)
 
@@ -37,10 +37,10 @@ def prepare(args):
 def run(args) -> int:
     import signal
 
-    from rotor_twin.ros.launcher import CHILDREN, Launcher
+    from rotor_twin.ros.launcher import Launcher, children
 
     duration = prepare(args)
-    kids = [(c.name, c.command(args)) for c in CHILDREN if c.enabled(args)]
+    kids = [(c.name, c.command(args)) for c in children() if c.enabled(args)]
     la = Launcher(kids, restart=args.restart, log_dir=args.log_dir)
     old = {s: signal.signal(s, la.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

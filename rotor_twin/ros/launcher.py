@@ -13,7 +13,8 @@ is one entry, e.g.::
         add_arguments=lambda p: p.add_argument("--record", metavar="DIR", help="also record the topics")))
 
 (``up`` calls ``add_arguments`` of every entry when it builds its parser, so the flag
-appears in ``rotor-twin up --help``.)
+appears in ``rotor-twin up --help``.) A module listed in :data:`PLUGIN_MODULES` can also
+contribute its child without touching this file (``UP_CHILD = ChildSpec(...)``).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from typing import Callable
 
 from rotor_twin.ros import safe_environment
 
-__all__ = ["ChildSpec", "CHILDREN", "register_child", "Launcher", "Child", "STOP_TIMEOUT_S"]
+__all__ = ["ChildSpec", "CHILDREN", "PLUGIN_MODULES", "children", "register_child", "Launcher", "Child",
+           "STOP_TIMEOUT_S"]
 
 #: every child is stopped within this time after a stop request (SIGINT, then SIGTERM, then SIGKILL)
 STOP_TIMEOUT_S = 4.5
@@ -76,6 +78,50 @@ CHILDREN: list[ChildSpec] = [
               enabled=lambda a: not getattr(a, "no_monitor", False),
               add_arguments=lambda p: p.add_argument("--no-monitor", action="store_true", help="start the twin only")),
 ]
+
+
+def _viewer_child() -> ChildSpec:  # `up --view`: the rerun bridge (rotor_twin.ros.viewer, no rclpy at import)
+    from rotor_twin.ros.viewer import add_up_view_arguments, up_view_command, up_view_enabled
+
+    return ChildSpec("viewer", up_view_command, enabled=up_view_enabled, add_arguments=add_up_view_arguments)
+
+
+CHILDREN.append(_viewer_child())
+
+
+#: Modules that may contribute a child (imported lazily; a missing or broken module is skipped).
+#: A module contributes by defining ``UP_CHILD = ChildSpec(...)``, or (the viewer bridge's
+#: convention) ``up_<x>_command``, ``up_<x>_enabled`` and ``add_up_<x>_arguments``.
+PLUGIN_MODULES = (("viewer", "rotor_twin.ros.viewer", "view"), ("recorder", "rotor_twin.ros.recorder", "record"))
+
+
+def _plugin_children() -> list[ChildSpec]:
+    import importlib
+    import importlib.util
+
+    out = []
+    for name, mod_name, short in PLUGIN_MODULES:
+        try:
+            if importlib.util.find_spec(mod_name) is None:
+                continue
+            mod = importlib.import_module(mod_name)
+        except Exception:  # a half-written plugin must not break `up`
+            continue
+        spec = getattr(mod, "UP_CHILD", None)
+        if isinstance(spec, ChildSpec):
+            out.append(spec)
+            continue
+        fns = [getattr(mod, f"up_{short}_command", None), getattr(mod, f"up_{short}_enabled", None),
+               getattr(mod, f"add_up_{short}_arguments", None)]
+        if all(callable(f) for f in fns):
+            out.append(ChildSpec(name, fns[0], fns[1], fns[2]))
+    return out
+
+
+def children() -> list[ChildSpec]:
+    """The registry: :data:`CHILDREN` plus the plugins' children (by name, registry first)."""
+    have = {c.name for c in CHILDREN}
+    return list(CHILDREN) + [c for c in _plugin_children() if c.name not in have]
 
 
 def register_child(spec: ChildSpec) -> None:

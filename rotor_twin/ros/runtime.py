@@ -3,23 +3,34 @@ spinning until Ctrl-C / SIGTERM / a duration."""
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 
 from rotor_twin.ros import safe_environment
 
-__all__ = ["init_context", "spin_until", "shutdown"]
+__all__ = ["init_context", "spin_until", "shutdown", "TERMINATE"]
+
+#: set by SIGTERM (installed by :func:`init_context` in the main thread): :func:`spin_until` returns
+TERMINATE = threading.Event()
+
+
+def _on_sigterm(signum, frame):
+    TERMINATE.set()
 
 
 def init_context(domain_id: int | None = None):
     """A fresh, initialised rclpy Context (after :func:`safe_environment`).
 
-    rclpy's signal handlers turn SIGINT and SIGTERM into a shutdown of the context, so
-    :func:`spin_until` returns and the caller can clean up.
+    rclpy's signal handler turns SIGINT into a shutdown of the context; SIGTERM sets
+    :data:`TERMINATE`. Either way :func:`spin_until` returns and the caller cleans up.
     """
     safe_environment()
     import rclpy
     from rclpy.context import Context
 
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
     ctx = Context()
     kw = {} if domain_id is None else {"domain_id": int(domain_id)}
     rclpy.init(args=[], context=ctx, **kw)
@@ -33,7 +44,7 @@ def spin_until(executor, context, duration_s: float | None = None, stop=None) ->
 
     end = None if duration_s is None else time.monotonic() + duration_s
     try:
-        while context.ok():
+        while context.ok() and not TERMINATE.is_set():
             if end is not None and time.monotonic() >= end:
                 break
             if stop is not None and stop():

@@ -9,7 +9,10 @@ Threads
   catches up: nothing is dropped). Parameter changes accepted by the ROS callbacks are
   applied here, between two blocks.
 * **publisher** (``_publish_loop``): turns blocks into PointCloud2 / Imu / JointState
-  messages and publishes them, so a slow subscriber never delays stepping.
+  messages and publishes them, so a slow subscriber never delays stepping. The integrator
+  (numba) holds the GIL for a whole block, so after handing a block over the stepper waits
+  until its waveforms are sent, at most ``HANDOFF_S`` (5 ms): this keeps the
+  publish-to-receive latency at a few ms instead of one block's computing time.
 * the executor (the caller's ``spin``): parameter services, the reset service, diagnostics.
 
 A runaway publishes the valid part of the block, then stops the stream, reports ERROR on
@@ -35,6 +38,8 @@ from rotor_twin.ros.resample import Resampler
 __all__ = ["TwinNode", "build_rotor", "validate_changes", "TWIN_PARAM"]
 
 TWIN_PARAM = {p.key: p for p in C.TWIN_PARAMS}
+#: longest the stepper waits for the publisher to send a block's waveforms (s)
+HANDOFF_S = 0.005
 _RUB_KEYS = ("rub.enabled", "rub.stiffness_n_per_m")
 
 
@@ -186,6 +191,7 @@ class TwinNode:
         self._speed_hz = params["speed_hz"]
         self._t_next = 0.0
         self._queue: queue.Queue = queue.Queue()
+        self._handoff = threading.Event()
         self._stop = threading.Event()
         self._reset_req = threading.Event()
         self._reset_done = threading.Condition(self._lock)
@@ -363,8 +369,12 @@ class TwinNode:
                     break
             if m:
                 stamp = anchor_ns + round((k0 - k_anchor) * 1e9 / fs)
+                self._handoff.clear()
                 self._queue.put(_Block(k0, data, stamp, fs, first))
                 self._speed_hz = float(data["speed_hz"][-1])
+                # The integrator holds the GIL for a whole block: let the publisher send the
+                # waveforms first (bounded: a slow publisher costs at most HANDOFF_S per block).
+                self._handoff.wait(HANDOFF_S)
             self._t_next = st.t
             first = False
             if failed is not None:
@@ -401,14 +411,19 @@ class TwinNode:
         msg_header.stamp.nanosec = int(ns_total % 1_000_000_000)
 
     def _publish_block(self, b: _Block, imu: Resampler, jst: Resampler):
-        for pub, msg in self._messages(b, imu, jst):
+        msgs = self._messages(b, None, None)
+        for pub, msg in msgs:                  # the waveforms first, at once
+            pub.publish(msg)
+        self._handoff.set()
+        for pub, msg in self._messages(b, imu, jst, waveforms=False):
             pub.publish(msg)
 
-    def _messages(self, b: _Block, imu: Resampler, jst: Resampler):
-        """(publisher, message) pairs of one block, in publishing order."""
+    def _messages(self, b: _Block, imu: Resampler | None, jst: Resampler | None, waveforms: bool = True):
+        """(publisher, message) pairs of one block: the waveforms (if ``waveforms``), then IMU
+        and joint states (if the resamplers are given)."""
         d = b.data
         out = []
-        for s in C.SENSORS:
+        for s in (C.SENSORS if waveforms else ()):
             cols = {"t": d["t"], "x": d[f"{s}_x"], "y": d[f"{s}_y"], "ax": d[f"{s}_ax"], "ay": d[f"{s}_ay"]}
             if s == "disk":
                 cols["shaft_angle"] = d["shaft_angle"]
@@ -418,6 +433,8 @@ class TwinNode:
             msg.header.frame_id = self._frames[s]
             to_pointcloud(msg, self._fields[s], rec, self._pfields[s])
             out.append((self._wave_pub[s], msg))
+        if imu is None:
+            return out
         # IMU: all sensors' (ax, ay) through one resampler
         x = np.stack([d[f"{s}_{a}"] for s in C.SENSORS for a in ("ax", "ay")])
         t_imu, v = imu.process(b.k0, x)
@@ -451,6 +468,7 @@ class TwinNode:
         imu = Resampler(fs, self._node_vals["imu_rate_hz"], 2 * len(C.SENSORS), antialias=True)
         jst = Resampler(fs, self._node_vals["joint_rate_hz"], 2, antialias=False)
         self._messages(_Block(0, data, 0, fs, True), imu, jst)
+        self._handoff.set()
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics_values(self) -> dict:
