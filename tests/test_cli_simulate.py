@@ -81,3 +81,12 @@ def test_python_api_in_two_lines():
     from rotor_twin import Rotor, load_preset
     run = Rotor(load_preset("outer")).simulate(0.1)
     assert run["bearing_left_ax"].shape == (2560,)
+
+
+@pytest.mark.parametrize("content", [b"", b"PK\x03\x04garbage", b"not a zip at all"])
+def test_run_load_refuses_bad_files_with_input_error(tmp_path, content):
+    from rotor_twin.errors import InputError
+    f = tmp_path / "bad.npz"
+    f.write_bytes(content)
+    with pytest.raises(InputError, match="not a rotor_twin run file"):
+        Run.load(f)

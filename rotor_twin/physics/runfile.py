@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -62,6 +63,6 @@ class Run(Mapping[str, np.ndarray]):
                 data = {k: z[k] for k in z.files if k not in ("fs", "params_json", "info_json")}
         except FileNotFoundError:
             raise InputError(f"{str(path)!r}: no such file") from None
-        except (OSError, ValueError, KeyError) as err:
-            raise InputError(f"{str(path)!r}: not a rotor_twin run file ({err})") from None
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+            raise InputError(f"{str(path)!r}: not a rotor_twin run file ({err.__class__.__name__}: {err})") from None
         return cls(fs, data, params, info)
