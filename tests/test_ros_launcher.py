@@ -52,6 +52,7 @@ def test_sigterm_stops_all_within_5_s_and_restart_revives_a_dead_child(request):
     old_pid = kids["monitor"].pid
     kids["monitor"].kill()
     assert wait_for(lambda: any("restarted monitor" in x for x in lines), 15.0), "".join(lines[-20:])
+    assert wait_for(lambda: sum("[monitor]" in x and "listening" in x for x in lines) >= 2, 60.0), "".join(lines[-20:])
     new = _children(proc)
     assert "monitor" in new and new["monitor"].pid != old_pid and new["twin"].pid == kids["twin"].pid
     all_kids = list(new.values())
@@ -63,6 +64,8 @@ def test_sigterm_stops_all_within_5_s_and_restart_revives_a_dead_child(request):
     assert rc == 0
     gone, alive = psutil.wait_procs(all_kids, timeout=1.0)
     assert not alive, alive
+    stops = [x for x in lines if "exited with code" in x and "[up]" in x and "restarting" not in x]
+    assert len(stops) == 2 and all("code 0" in x and "after" not in x for x in stops), stops   # SIGINT sufficed
 
 
 def test_a_dying_child_makes_up_fail_and_name_it(request):
@@ -77,17 +80,20 @@ def test_a_dying_child_makes_up_fail_and_name_it(request):
     assert not alive, "the other child must be stopped"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_a_node_process_exits_cleanly_on_a_signal(request, sig):
+def test_node_processes_exit_cleanly_on_sigterm_and_sigint(request):
     env = ros_env(domain_id_for(request.node.name))
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_twin", "twin", "--namespace", "/sig_test"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    request.addfinalizer(lambda: proc.poll() is None and (proc.kill(), proc.wait(5)))
-    lines = []
-    threading.Thread(target=lambda: [lines.append(x) for x in proc.stdout], daemon=True).start()
-    assert wait_for(lambda: any("twin running" in x for x in lines), 60.0), "".join(lines)
-    t0 = time.monotonic()
-    proc.send_signal(sig)
-    assert proc.wait(10) == 0
-    assert time.monotonic() - t0 < 5.0
+    procs, lines = {}, {}
+    for name, sig in (("twin", signal.SIGTERM), ("monitor", signal.SIGINT)):
+        p = subprocess.Popen([sys.executable, "-m", "rotor_twin", name, "--namespace", "/sig_test"],
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        request.addfinalizer(lambda p=p: p.poll() is None and (p.kill(), p.wait(5)))
+        procs[name], lines[name] = (p, sig), []
+        threading.Thread(target=lambda p=p, out=lines[name]: [out.append(x) for x in p.stdout], daemon=True).start()
+    assert wait_for(lambda: any("twin running" in x for x in lines["twin"])
+                    and any("listening" in x for x in lines["monitor"]), 60.0), lines
+    for name, (p, sig) in procs.items():
+        t0 = time.monotonic()
+        p.send_signal(sig)
+        assert p.wait(10) == 0, (name, "".join(lines[name][-5:]))
+        assert time.monotonic() - t0 < 5.0, name

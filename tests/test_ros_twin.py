@@ -136,3 +136,87 @@ def test_reset_while_running_returns_to_equilibrium(twin_and_probe):
     d = new[0]
     assert abs(d["y"][0] - eq[3]) < 1e-9 and abs(d["x"][0] - eq[2]) < 1e-9    # disk starts at equilibrium
     assert blocks.since(0)[-1][1] == C.frame_id(NS, "disk")
+
+
+def test_block_length_is_live_and_the_schedule_stays_contiguous(twin_and_probe):
+    twin, blocks, diag, client = twin_and_probe
+    i0 = len(blocks)
+    assert client.set({"block_s": 0.1})[0][2]
+    assert wait_for(lambda: any(len(b[2]["t"]) == 2560 for b in blocks.since(i0)), 10.0)
+    seen = blocks.since(i0 - 1)
+    ks = [(int(round(d["t"][0] * 25600)), len(d["t"])) for _, _, d in seen]
+    assert all(a + n == b for (a, n), (b, _) in zip(ks, ks[1:])), "gap in t"
+    assert {n for _, n in ks} <= {1280, 2560}
+
+
+def _synthetic_blocks(fs=25600.0, n=1280, shaft_hz=30.0):
+    """Endless (k0, {sensor: columns}) of a plausible signal (1x + noise)."""
+    rng = np.random.default_rng(5)
+    k0 = 0
+    while True:
+        k = np.arange(k0, k0 + n)
+        t = k / fs
+        phi = 2 * np.pi * shaft_hz * t
+        cols = {}
+        for s in C.SENSORS:
+            a = 0.3 * np.sin(phi) + 0.05 * rng.standard_normal(n)
+            cols[s] = {"t": t, "x": 1e-6 * np.sin(phi), "y": 1e-6 * np.cos(phi), "ax": a, "ay": a, "shaft_angle": phi}
+        yield k0, cols
+        k0 += n
+
+
+def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
+    from sensor_msgs.msg import PointCloud2
+
+    from rotor_twin.ros.client import DiagnosticsWatcher
+    from rotor_twin.ros.monitor_node import MonitorNode
+    from rotor_twin.ros.pointcloud import decode, pack, to_pointcloud
+
+    ns = "/mon_test"
+    dom = domain_id_for(request.node.name)
+    mon = Spinner(dom, lambda ctx: MonitorNode(ns, {"bearing": "paper", "window_s": 1.0, "update_s": 0.5}, context=ctx))
+    probe = Probe(dom)
+    try:
+        pubs = {s: probe.node.create_publisher(PointCloud2, C.waveform_topic(ns, s), C.WAVEFORM_QOS.profile())
+                for s in C.SENSORS}
+        spectra = []
+        probe.node.create_subscription(PointCloud2, C.spectrum_topic(ns, "bearing_left"),
+                                       lambda m: spectra.append(decode(m, copy=True)), C.SPECTRUM_QOS.profile())
+        diag = DiagnosticsWatcher(probe.node, ns)
+        assert wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0)
+        stream = C.stream_status_name(ns)
+
+        def send(k0, cols):
+            for s in C.SENSORS:
+                f = C.waveform_fields(s)
+                msg = to_pointcloud(PointCloud2(), f, pack(f, cols[s]))
+                msg.header.frame_id = C.frame_id(ns, s)
+                pubs[s].publish(msg)
+
+        gen = _synthetic_blocks()
+        for i in range(50):                       # 2.5 s, faster than real time
+            send(*next(gen))
+            time.sleep(0.01)
+        assert wait_for(lambda: len(spectra) > 0, 10.0), "no envelope spectrum"
+        assert set(spectra[-1]) == {"frequency", "amplitude", "floor"} and spectra[-1]["frequency"].size > 10
+        assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("state") == "monitoring", 5.0)
+        assert diag.latest[stream]["values"]["gaps"] == "0"
+        next(gen)                                 # one block never sent: a gap
+        for i in range(3):
+            send(*next(gen))
+            time.sleep(0.01)
+        assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("gaps") == "1", 5.0), \
+            diag.latest.get(stream)
+        st = diag.latest[stream]
+        assert st["level"] == "WARN" and st["values"]["missing_samples"] == "1280" and "gap" in st["message"]
+        gen = _synthetic_blocks()                 # t back to 0: a restart (twin reset), not a gap
+        for i in range(3):
+            send(*next(gen))
+            time.sleep(0.01)
+        assert wait_for(lambda: diag.latest[stream]["values"].get("restarts") == "1", 5.0)
+        assert diag.latest[stream]["values"]["gaps"] == "1"
+        fault = diag.latest[C.monitor_status_name(ns, "bearing_left", "inner_race")]
+        assert fault["values"]["sensor"] == "bearing_left" and fault["hardware_id"] == "bearing_left"
+    finally:
+        probe.close()
+        mon.close()

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections import deque
 
 import numpy as np
 
@@ -126,6 +127,7 @@ class MonitorNode:
         self.stats = {"gaps": 0, "missing_samples": 0, "restarts": 0, "samples": 0, "dropped": 0}
         self._last_gap = ""
         self._last_gap_wall = None
+        self._gap_keys = deque(maxlen=64)
         self._last_rx_wall = None
         self._speed_hz = None
         self._stream_t = None
@@ -189,12 +191,19 @@ class MonitorNode:
         if msg.velocity:
             self._speed_hz = float(msg.velocity[0]) / (2 * math.pi)
 
-    def _gap(self, sensor, what, missing):
+    def _gap(self, sensor, k_from, k_to, what):
+        """Report samples ``k_from .. k_to - 1`` missing (or unusable) on ``sensor``; a gap
+        seen on several sensors (the usual case: a lost block of each) counts once."""
+        key = (int(k_from), int(k_to))
+        if key in self._gap_keys:
+            return
+        self._gap_keys.append(key)
         self.stats["gaps"] += 1
-        self.stats["missing_samples"] += max(0, int(missing))
-        self._last_gap = f"{sensor}: {what}"
+        self.stats["missing_samples"] += max(0, key[1] - key[0])
+        t = key[0] / self.fs if self.fs else float("nan")
+        self._last_gap = f"{sensor}: {what} (t = {t:.6f} s)"
         self._last_gap_wall = time.monotonic()
-        self.node.get_logger().warning(f"gap in the {sensor} waveform: {what}")
+        self.node.get_logger().warning(f"gap in the {sensor} waveform: {what} at t = {t:.6f} s")
 
     def _restart_analysis(self):
         self._pending.clear()
@@ -203,8 +212,18 @@ class MonitorNode:
             self.monitor.reset()
 
     def _on_waveform(self, sensor, msg):
+        try:
+            self._on_waveform_unsafe(sensor, msg)
+        except Exception as err:  # a malformed message must not stop the monitor
+            self.stats["dropped"] += 1
+            self.node.get_logger().error(f"{sensor} waveform not usable: {err}", throttle_duration_sec=5.0)
+
+    def _on_waveform_unsafe(self, sensor, msg):
         self._last_rx_wall = time.monotonic()
         cols = decode(msg)
+        missing = {"t", "a" + self.params["axis"]} - set(cols) | ({"shaft_angle"} - set(cols) if sensor == "disk" else set())
+        if missing:
+            raise ValueError(f"fields {sorted(missing)} missing")
         if "t" not in cols or cols["t"].shape[0] == 0:
             return
         t = cols["t"]
@@ -227,8 +246,8 @@ class MonitorNode:
         d = np.diff(k)
         if n > 1 and not np.all(d == 1):
             bad = int(np.argmax(d != 1))
-            self._gap(sensor, f"inside a block at t = {t[bad]:.6f} s (step {d[bad]} samples)", int(np.sum(d[d > 1] - 1)))
-            self._restart_analysis()
+            self._gap(sensor, int(k[bad]) + 1, int(k[bad + 1]), f"t jumps by {d[bad]} samples inside a block "
+                      "(block not analysed)")
             self._next_k[sensor] = int(k[-1]) + 1
             return
         exp = self._next_k[sensor]
@@ -242,8 +261,7 @@ class MonitorNode:
                     self.node.get_logger().info(f"t restarted at {t[0]:.3f} s (twin reset): analysis restarts")
                     self._restart_analysis()
             elif k0 > exp:
-                self._gap(sensor, f"{k0 - exp} samples missing before t = {t[0]:.6f} s", k0 - exp)
-                self._restart_analysis()
+                self._gap(sensor, exp, k0, f"{k0 - exp} samples missing")
             else:
                 self.stats["dropped"] += 1
                 return                         # duplicate / out of order
@@ -265,15 +283,14 @@ class MonitorNode:
                 if newer_complete or len(self._pending) > 40:
                     del self._pending[k0]
                     missing = [s for s in C.SENSORS if s not in entry]
-                    self._gap(",".join(missing), f"block at sample {k0} never arrived", 0)
-                    self._restart_analysis()
+                    n = next(iter(entry.values()))[2]
+                    self._gap(",".join(missing), k0, k0 + n, f"{n} samples missing")
                     continue
                 return
             del self._pending[k0]
             ns_ = {len(v[0]["t"]) for v in entry.values()}
             if len(ns_) != 1:
-                self._gap("all", f"blocks at sample {k0} differ in length", 0)
-                self._restart_analysis()
+                self._gap("all", k0, k0 + min(ns_), "the sensors' blocks differ in length (not analysed)")
                 continue
             self._feed(k0, entry)
 
@@ -284,7 +301,11 @@ class MonitorNode:
         if self.monitor is None:
             self._build_monitor()
         if self._feed_next is not None and k0 != self._feed_next:
-            self._restart_analysis()
+            # the library assumes a gapless stream: start its analysis again after a gap
+            self.node.get_logger().info(f"analysis restarts at t = {k0 / self.fs:.6f} s after a gap")
+            self._pending = {kk: e for kk, e in self._pending.items() if kk > k0}
+            self.monitor.reset()
+            self._notes_seen = 0
         disk = entry["disk"][0]
         axis = "a" + self.params["axis"]
         blocks = {s: np.ascontiguousarray(entry[s][0][axis], dtype=np.float64) for s in C.SENSORS}

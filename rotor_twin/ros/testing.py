@@ -105,6 +105,7 @@ class Spinner:
 
         self.context = init_context(domain_id)
         self.obj = factory(self.context)
+        self.errors: list[BaseException] = []
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.obj.node)
         self._stop = threading.Event()
@@ -115,12 +116,13 @@ class Spinner:
         while not self._stop.is_set() and self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except Exception:
+            except Exception as err:  # a callback failed: keep spinning, report at close()
                 if self._stop.is_set():
                     break
-                raise
+                self.errors.append(err)
 
     def close(self):
+        """Stop and destroy; raises the first exception a callback raised, if any."""
         from rotor_twin.ros.runtime import shutdown
 
         self._stop.set()
@@ -132,3 +134,5 @@ class Spinner:
             self.obj.node.destroy_node()
         finally:
             shutdown(self.context)
+        if self.errors:
+            raise self.errors[0]
