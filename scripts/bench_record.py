@@ -93,13 +93,13 @@ class SyntheticTwin:
             out.append(self.js_pub)
         return out
 
-    def matched(self, n=1):
-        return all(p.get_subscription_count() >= n for p in self.publishers())
+    def matched(self, n=1, publishers=None):
+        return all(p.get_subscription_count() >= n for p in (publishers or self.publishers()))
 
-    def wait_matched(self, n=1, timeout=20.0):
+    def wait_matched(self, n=1, timeout=20.0, publishers=None):
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            if self.matched(n):
+            if self.matched(n, publishers):
                 return True
             time.sleep(0.05)
         return False
@@ -238,7 +238,14 @@ def bench_one(compression, seconds, domain_id, workdir):
         el = time.monotonic() - t0
         time.sleep(1.5)                       # let the last messages arrive before stopping
         proc.send_signal(signal.SIGINT)
-        proc.wait(60)
+        try:
+            proc.wait(300)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGUSR1)          # the recorder dumps its threads' stacks
+            time.sleep(2.0)
+            errf.flush()
+            raise RuntimeError("the recorder did not stop within 300 s after SIGINT:\n"
+                               + (Path(workdir) / f"bench_{compression}.err").read_text()[-6000:]) from None
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -196,11 +196,12 @@ def test_record_live_twin_10s(tmp_path):
         ros.close()
 
 
-def _recorder_and_synthetic(ros, tmp_path, *rec_args, imu=True, log="rec.err", preexec_fn=None):
+def _recorder_and_synthetic(ros, tmp_path, *rec_args, imu=True, log="rec.err", preexec_fn=None, waves_only=False):
     out = tmp_path / "bag"
     twin = SyntheticTwin(ros.ctx, NS, imu=imu)
     rec = ros.popen("record", "--out", out, *rec_args, log=tmp_path / log, preexec_fn=preexec_fn)
-    assert twin.wait_matched(1, 60), (tmp_path / log).read_text()
+    pubs = list(twin.wave_pub.values()) if waves_only else None
+    assert twin.wait_matched(1, 60, pubs), (tmp_path / log).read_text()
     return out, twin, rec
 
 
@@ -296,3 +297,45 @@ def test_unwritable_output_fails_at_start(tmp_path, cli):
         r = cli("record", "--out", out, "--duration", "1", timeout=60)
         assert r.returncode == 2, r.stderr
         assert r.stderr.startswith("rotor-twin: error: output") and why in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_all_topics_exclude_and_best_effort_qos(tmp_path):
+    """--all picks up any topic (here a best-effort one: the recorder adapts its QoS and stores
+    the offered profile), --exclude drops some; the recorder's status is on /diagnostics."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    ros = Ros(164)
+    try:
+        pub = ros.node.create_publisher(String, "/other/chatter",
+                                        QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        out, twin, rec = _recorder_and_synthetic(ros, tmp_path, "--all", "--exclude", "imu$", waves_only=True)
+        ros.spin_until(lambda: pub.get_subscription_count() >= 1, 30, "the recorder on /other/chatter")
+        twin.start(2.5)
+        for i in range(25):
+            pub.publish(String(data=f"hello {i}"))
+            ros.spin(0.1)
+        twin.join(30)
+        ros.spin(1.5)
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(60) == 0, (tmp_path / "rec.err").read_text()
+        from rotor_twin.bag import BagReader
+
+        with BagReader(out) as b:
+            topics = b.topics
+            assert "/other/chatter" in topics and topics["/other/chatter"].message_count >= 20
+            assert topics["/other/chatter"].offered_qos_profiles[0]["reliability"] == "best_effort"
+            assert not [t for t in topics if t.endswith("/imu")]
+            assert topics[WAVES[0]].message_count == twin.published[WAVES[0]]
+            statuses = [st for m in b.messages(topics=["/diagnostics"]) for st in b.decode(m)["status"]]
+        rs = [st for st in statuses if st["name"] == f"{NS}/recorder: bag"]
+        assert rs, [st["name"] for st in statuses]
+        vals = {kv["key"]: kv["value"] for kv in rs[-1]["values"]}
+        assert int(vals["received"]) > 0 and vals["dropped"] == "0"
+        with RosbagsReader(out) as r:
+            conn = [c for c in r.connections if c.topic == "/other/chatter"][0]
+            assert conn.ext.offered_qos_profiles[0].reliability.name == "BEST_EFFORT"
+            assert [TYPESTORE.deserialize_cdr(raw, conn.msgtype).data for _, _, raw in r.messages([conn])][0] \
+                .startswith("hello")
+    finally:
+        ros.close()

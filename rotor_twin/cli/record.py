@@ -91,12 +91,23 @@ def summary_line(rep: dict) -> str:
 
 
 def _on_sigterm(callback):
-    """SIGTERM -> ``callback()`` (a clean stop, like Ctrl-C); rclpy handles only SIGINT here."""
+    """SIGINT and SIGTERM -> ``callback()`` (a clean stop).
+
+    Installed explicitly: rclpy handles only SIGINT, and a process started in the background
+    by a non-interactive shell inherits SIGINT *ignored*.
+    """
     import signal
 
     try:
-        signal.signal(signal.SIGTERM, lambda signum, frame: callback())
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda signum, frame: callback())
     except ValueError:          # not in the main thread
+        pass
+    try:                        # `kill -USR1 PID` prints every thread's stack (a stuck process)
+        import faulthandler
+
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
+    except (AttributeError, ValueError, RuntimeError):
         pass
 
 
@@ -143,6 +154,8 @@ def run(args) -> int:
         if t["dropped"] or t["transport_gaps"]:
             print(f"rotor-twin record:   {name}: dropped {t['dropped']}, lost in transport {t['transport_gaps']}",
                   file=sys.stderr)
+    if rep.get("never_received"):
+        print(f"rotor-twin record: no message on {', '.join(rep['never_received'])}", file=sys.stderr)
     if rep.get("failed"):
         print(f"rotor-twin: error: recording stopped: {rep['failed']}", file=sys.stderr)
         return 1

@@ -203,6 +203,8 @@ class Recorder:
         elif st.sub is not None:
             self.node.destroy_subscription(st.sub)
         st.qos_key = key
+        if infos and st.offered is None:
+            self._set_offered(st, infos)
         st.sub = self.node.create_subscription(cls, name, lambda data, info, st=st: self._on_message(st, data, info),
                                                profile, raw=True)
 
@@ -264,6 +266,17 @@ class Recorder:
         c["state"] = "done"
         self.bag.set_custom(**{f"rotor_twin.{who}_params": json.dumps(params, sort_keys=True, default=str)})
 
+    @staticmethod
+    def _set_offered(st, infos):
+        """Offered QoS profiles and type hash of the topic's publishers (from discovery)."""
+        st.offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
+        st.single_publisher = len(infos) <= 1
+        for i in infos:
+            h = str(i.topic_type_hash)
+            if h.startswith("RIHS01_") and set(h[7:]) != {"0"}:
+                st.type_hash = h
+                break
+
     # ------------------------------------------------------------------ receiving (executor thread)
     def _on_message(self, st: _TopicState, data, info):
         st.received += 1
@@ -292,13 +305,7 @@ class Recorder:
                 infos = self.node.get_publishers_info_by_topic(st.name)
             except Exception:
                 infos = []
-            st.offered = [bag_qos.from_rclpy(i.qos_profile) for i in infos]
-            st.single_publisher = len(infos) <= 1
-            for i in infos:
-                h = str(i.topic_type_hash)
-                if h.startswith("RIHS01_") and set(h[7:]) != {"0"}:
-                    st.type_hash = h
-                    break
+            self._set_offered(st, infos)
         n = len(data)
         with self._qlock:
             if self._queued_bytes + n > self.max_queue_bytes:
@@ -424,7 +431,9 @@ class Recorder:
             per[name] = {"type": st.type, "received": st.received, "dropped": st.dropped, "transport_gaps": st.gaps,
                          "written": st.written_pending if self.failed is None else None,
                          "recorded": t is not None}
+        missing = [t for t in (self.explicit or []) if not (t in self.topics and self.topics[t].received)]
         return {"bag": str(self.bag.path), "files": self.bag.files, "bytes": self.bag.bytes_written,
+                "never_received": missing,
                 "duration_s": round(time.monotonic() - (self._t_start or time.monotonic()), 3),
                 "failed": None if self.failed is None else str(self.failed), **c, "topics": per,
                 "reordered": self.bag.reordered}
@@ -461,3 +470,26 @@ class Recorder:
             self.node.destroy_node()
         except Exception:
             pass
+
+
+# ---------------------------------------------------------------------- `rotor-twin up --record`
+# (picked up by rotor_twin.ros.launcher's plugin registry: up_<short>_command / _enabled /
+# add_up_<short>_arguments)
+def add_up_record_arguments(p) -> None:
+    p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
+                   help="also record the topics (rotor-twin record) into DIR "
+                        "(default recordings/rotor_twin_YYYY_MM_DD-HH_MM_SS)")
+    p.add_argument("--record-compression", choices=("zstd", "lz4", "none"), default="zstd",
+                   help="chunk compression of --record (default zstd)")
+
+
+def up_record_enabled(args) -> bool:
+    return getattr(args, "record", None) is not None
+
+
+def up_record_command(args) -> list:
+    """``rotor-twin record`` arguments for the recorder child of ``up``."""
+    out = getattr(args, "record", None) or time.strftime("recordings/rotor_twin_%Y_%m_%d-%H_%M_%S")
+    ns = C.normalize_namespace(getattr(args, "namespace", None))
+    return ["record", "--namespace", ns, "--out", out,
+            "--compression", getattr(args, "record_compression", "zstd") or "zstd"]
