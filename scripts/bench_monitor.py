@@ -91,12 +91,19 @@ def run_once(layout, seconds, block_s, data):
             "verdicts": n_verdicts}
 
 
-def jit_time():
+def jit_time(empty_cache=False):
+    """Seconds to import the monitor and get its kernels in a fresh process: from the numba
+    cache, or compiling them (``empty_cache``: a temporary NUMBA_CACHE_DIR)."""
     import subprocess
+    import tempfile
 
     code = ("import time; t=time.perf_counter(); from rotor_twin.monitor import _kernels; "
             "_kernels.warm_up(); print(time.perf_counter()-t)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(ROOT))
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as tmp:
+        if empty_cache:
+            env["NUMBA_CACHE_DIR"] = tmp
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(ROOT), env=env)
     try:
         return float(out.stdout.strip().splitlines()[-1])
     except (ValueError, IndexError):
@@ -114,10 +121,12 @@ def main(argv=None):
     from rotor_twin.monitor import _kernels
 
     load_s = jit_time()
+    compile_s = jit_time(empty_cache=True)
     _kernels.warm_up()
     results = []
     print(f"monitor cost, 6 channels at {FS:g} Hz, {args.seconds:g} s of signal, min (median) of {args.repeat} runs")
-    print(f"  numba kernels load/compile in a fresh process: {load_s if load_s is None else round(load_s, 2)} s")
+    print(f"  start-up in a fresh process (import + kernels): {load_s if load_s is None else round(load_s, 2)} s "
+          f"from the numba cache, {compile_s if compile_s is None else round(compile_s, 2)} s compiling")
     for layout in ("sim layout", "6 bearing"):
         names = (["bearing_left_ax", "bearing_left_ay", "bearing_right_ax", "bearing_right_ay", "disk_ax",
                   "disk_ay"] if layout == "sim layout" else [f"acc{i}" for i in range(6)])
@@ -136,7 +145,8 @@ def main(argv=None):
                   f"(median {100 * cpu[len(cpu) // 2]:5.2f} %), wall {100 * wall[0]:5.2f} %, "
                   f"{rec['evaluations']} evaluations  {'ok' if rec['pass'] else 'OVER BUDGET'}")
     ok = all(r["pass"] for r in results)
-    out = {"fs_hz": FS, "channels": 6, "budget_cpu_fraction": args.budget, "numba_load_s": load_s,
+    out = {"fs_hz": FS, "channels": 6, "budget_cpu_fraction": args.budget, "startup_cached_s": load_s,
+           "startup_compile_s": compile_s, "load_average": list(os.getloadavg()),
            "results": results, "pass": ok, "python": platform.python_version(), "machine": platform.machine(),
            "cpu_count": os.cpu_count(), "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
     path = Path(args.out)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["envelope_bank", "sos_sumsq"]
+__all__ = ["envelope_bank", "sos_sumsq", "disk_block"]
 
 
 @njit(cache=True, fastmath=False)
@@ -113,6 +113,65 @@ def sos_sumsq(sos, zi, x):
     return acc
 
 
+@njit(cache=True, fastmath=False)
+def disk_block(x, phi, hp, zhp, lp, zlp, D, offset, thr2, hist, ydec, phidec, scratch):
+    """Disk-channel front end for one block.
+
+    High-pass ``hp`` (states ``zhp``) -> per-block sums of y^2, y^4 and max |y|; samples with
+    ``y^2 > thr2`` (if ``thr2 < 0``: ``-thr2`` x the block's mean square) add their shaft
+    angle to ``hist`` (len(hist) bins over one turn); low-pass ``lp`` of y (states ``zlp``;
+    an empty ``lp`` passes y through), every ``D``-th sample from ``offset`` into ``ydec``
+    and ``phidec``. Returns ``(s2, s4, peak, n_dec)``.
+    """
+    n = x.shape[0]
+    ns = hp.shape[0]
+    nl = lp.shape[0]
+    s2 = 0.0
+    s4 = 0.0
+    peak = 0.0
+    k = 0
+    nxt = offset
+    for i in range(n):
+        v = x[i]
+        for s in range(ns):
+            y = hp[s, 0] * v + zhp[s, 0]
+            zhp[s, 0] = hp[s, 1] * v - hp[s, 4] * y + zhp[s, 1]
+            zhp[s, 1] = hp[s, 2] * v - hp[s, 5] * y
+            v = y
+        scratch[i] = v
+        v2 = v * v
+        s2 += v2
+        s4 += v2 * v2
+        a = abs(v)
+        if a > peak:
+            peak = a
+        u = v
+        for s in range(nl):
+            y = lp[s, 0] * u + zlp[s, 0]
+            zlp[s, 0] = lp[s, 1] * u - lp[s, 4] * y + zlp[s, 1]
+            zlp[s, 1] = lp[s, 2] * u - lp[s, 5] * y
+            u = y
+        if i == nxt:
+            ydec[k] = u
+            phidec[k] = phi[i]
+            k += 1
+            nxt += D
+    t2 = thr2 if thr2 >= 0 else -thr2 * s2 / max(n, 1)
+    nb = hist.shape[0]
+    two_pi = 2.0 * np.pi
+    if t2 > 0:
+        for i in range(n):
+            if scratch[i] * scratch[i] > t2:
+                ph = phi[i] % two_pi
+                b = int(ph * nb / two_pi)
+                if b >= nb:
+                    b = nb - 1
+                if b < 0:
+                    b = 0
+                hist[b] += 1
+    return s2, s4, peak, k
+
+
 def warm_up():
     """Compile (or load from cache) both kernels on tiny inputs."""
     x = np.zeros(4)
@@ -121,3 +180,5 @@ def warm_up():
     sos2 = np.repeat(sos, 2, axis=0)
     envelope_bank(x, sos2[None], np.zeros((1, 2, 2)), sos2, np.zeros((1, 2, 2)), 1, 0, np.zeros((1, 4)))
     sos_sumsq(sos, np.zeros((1, 2)), x)
+    disk_block(x, x.copy(), sos, np.zeros((1, 2)), sos, np.zeros((1, 2)), 1, 0, -16.0,
+               np.zeros(36, dtype=np.int64), np.zeros(4), np.zeros(4), np.zeros(4))

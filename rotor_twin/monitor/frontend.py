@@ -26,7 +26,7 @@ from collections import deque
 import numpy as np
 import scipy.signal as sig
 
-from rotor_twin.monitor._kernels import envelope_bank, sos_sumsq
+from rotor_twin.monitor._kernels import disk_block, envelope_bank, sos_sumsq
 from rotor_twin.monitor.ringbuffer import RingBuffer
 
 __all__ = ["band_plan", "EnvelopeBank", "VelocityRMS", "DiskStats", "velocity_sos"]
@@ -226,12 +226,16 @@ class DiskStats:
 
     def __init__(self, fs, n_window, f_orders_max, impact_sigma=4.0, hp_hz=2.0):
         self.fs = float(fs)
-        self.hp = sig.butter(2, hp_hz, "highpass", fs=self.fs, output="sos")
+        self.hp = np.ascontiguousarray(sig.butter(2, hp_hz, "highpass", fs=self.fs, output="sos"))
         self._zhp = None
         lp_cut = min(f_orders_max, 0.4 * self.fs)
         self.D = max(1, int(self.fs // (4 * lp_cut)))
-        self.lp = sig.butter(4, lp_cut, "lowpass", fs=self.fs, output="sos") if self.D > 1 else None
+        self._lp = np.ascontiguousarray(sig.butter(4, lp_cut, "lowpass", fs=self.fs, output="sos")) \
+            if self.D > 1 else np.zeros((0, 6))
         self._zlp = None
+        self._scratch = np.empty(0)
+        self._ydec = np.empty(0)
+        self._pdec = np.empty(0)
         n_dec = n_window // self.D + 2
         self.x_dec = RingBuffer(n_dec)
         self.phi_dec = RingBuffer(n_dec)
@@ -253,31 +257,26 @@ class DiskStats:
         n = x.shape[0]
         if n == 0:
             return
-        if self._zhp is None:
-            self._zhp = sig.sosfilt_zi(self.hp) * x[0]
-        y, self._zhp = sig.sosfilt(self.hp, x, zi=self._zhp)
-        y2 = y * y
-        self.s2 += float(y2.sum())
-        self.s4 += float((y2 * y2).sum())
-        self.peak = max(self.peak, float(np.abs(y).max()))
-        self.n += n
-        ref = self.ref_rms if self.ref_rms else math.sqrt(float(y2.mean()))
-        if ref > 0:
-            hit = y2 > (self.impact_sigma * ref) ** 2
-            if hit.any():
-                ph = np.mod(phi[hit], 2 * math.pi) * (self.N_PHASE_BINS / (2 * math.pi))
-                self.hist += np.bincount(np.minimum(ph.astype(np.int64), self.N_PHASE_BINS - 1),
-                                         minlength=self.N_PHASE_BINS)
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        phi = np.ascontiguousarray(phi, dtype=np.float64)
+        if self._zhp is None:                  # start in steady state (no step from an offset)
+            self._zhp = np.ascontiguousarray(sig.sosfilt_zi(self.hp) * x[0])
+            self._zlp = np.zeros((self._lp.shape[0], 2))
+        if self._scratch.shape[0] < n:
+            self._scratch = np.empty(n)
+            self._ydec = np.empty(n // self.D + 2)
+            self._pdec = np.empty(n // self.D + 2)
         offset = (-self.n_in) % self.D
         self.n_in += n
-        if self.lp is not None:
-            if self._zlp is None:
-                self._zlp = sig.sosfilt_zi(self.lp) * y[0]
-            yl, self._zlp = sig.sosfilt(self.lp, y, zi=self._zlp)
-        else:
-            yl = y
-        self.x_dec.extend(yl[offset::self.D])
-        self.phi_dec.extend(phi[offset::self.D])
+        thr2 = (self.impact_sigma * self.ref_rms) ** 2 if self.ref_rms else -self.impact_sigma ** 2
+        s2, s4, peak, k = disk_block(x, phi, self.hp, self._zhp, self._lp, self._zlp, self.D, offset, thr2,
+                                     self.hist, self._ydec, self._pdec, self._scratch)
+        self.s2 += s2
+        self.s4 += s4
+        self.peak = max(self.peak, peak)
+        self.n += n
+        self.x_dec.extend(self._ydec[:k])
+        self.phi_dec.extend(self._pdec[:k])
 
     def take(self) -> dict:
         out = {"s2": self.s2, "s4": self.s4, "peak": self.peak, "n": self.n, "hist": self.hist}

@@ -16,7 +16,8 @@ Strong indicators (each worth 1 point at its warn threshold, 2 at its error thre
     orders 0.25 .. 0.75).
 
 Support indicators (1 point each, only relative to a baseline of the healthy machine at
-the same speed): drop of 1 x, growth of 2 x or 3 x, growth of a subharmonic.
+the same speed): drop of 1 x, growth of 2 x or 3 x, growth of a subharmonic (which must
+also stand >= 10 dB above the order floor).
 
 Level: ``ok`` without a strong point, otherwise ``warn`` at 1 point and ``error`` at 2 or
 more. The verdict's score is the number of points.
@@ -127,7 +128,9 @@ def rub_evaluate(stats: dict, orders: dict, th, baseline: dict | None = None, or
         p_grow = 1 if math.isfinite(grow) and grow >= th.growth_db - d_db else 0
         sgrow = max(_db(orders.get("0.5x", 0.0), baseline.get("0.5x", 0.0)),
                     _db(orders.get("0.333x", 0.0), baseline.get("0.333x", 0.0)))
-        p_sg = 1 if math.isfinite(sgrow) and sgrow >= th.subharmonic_growth_db - d_db else 0
+        # a subharmonic "grows" only if it now stands out of the order floor (else: noise vs noise)
+        p_sg = 1 if (math.isfinite(sgrow) and sgrow >= th.subharmonic_growth_db - d_db
+                     and above >= SUB_ABOVE_FLOOR_DB - d_db) else 0
         ind["drop_1x"] = {"db": drop if math.isfinite(drop) else None, "threshold": th.drop_1x_db,
                           "points": p_drop, "strong": False}
         ind["growth_2x_3x"] = {"db": grow if math.isfinite(grow) else None, "threshold": th.growth_db,
