@@ -22,7 +22,15 @@ IR = CWRU / "12k_Drive_End_IR007_0_105.mat"
 OR = CWRU / "12k_Drive_End_OR007@6_0_130.mat"
 BALL = CWRU / "12k_Drive_End_B007_0_118.mat"
 NORMAL = CWRU / "normal_0_97_first_half.mat"
-needs_cwru = pytest.mark.skipif(not IR.exists(), reason=f"CWRU data not found in {CWRU}")
+# The CWRU recordings ship beside the repository (../shared/data/cwru) on every machine and in
+# CI: their absence is a broken checkout, reported as a failure rather than skipped.
+needs_cwru = pytest.mark.usefixtures("cwru_present")
+
+
+@pytest.fixture
+def cwru_present():
+    missing = [p.name for p in (IR, OR, BALL, NORMAL) if not p.exists()]
+    assert not missing, f"CWRU data missing in {CWRU}: {missing}"
 
 
 def _exe():
@@ -207,7 +215,6 @@ def test_plot_output(tmp_path, capsys):
 
 
 def test_run_file_through_the_cli(tmp_path, capsys):
-    pytest.importorskip("rotor_twin.physics.rotor")
     from rotor_twin.physics.params import load_preset
     from rotor_twin.physics.rotor import Rotor
 

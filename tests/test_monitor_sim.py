@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("rotor_twin.physics.rotor")
+import rotor_twin.physics.rotor  # noqa: F401,E402  (the simulator is part of the package)
 
 REPO = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("validate_monitor", REPO / "scripts" / "validate_monitor.py")
