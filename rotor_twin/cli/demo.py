@@ -20,6 +20,14 @@ _SCENARIO = (
 )
 
 
+def _print(*a):
+    """print that survives a closed stdout (``rotor-twin demo | head``): the outputs are still written."""
+    try:
+        print(*a, flush=True)
+    except (BrokenPipeError, OSError):
+        pass
+
+
 def run(args) -> int:
     import json
     import math
@@ -53,12 +61,12 @@ def run(args) -> int:
         return f"[{t_stream[0]:6.2f} s]" if t_stream[0] is not None else f"[wall {time.monotonic() - t_wall0:5.1f} s]"
 
     def say(msg, **rec):
-        print(f"{stamp()} {msg}", flush=True)
+        _print(f"{stamp()} {msg}")
         timeline.append({"t_s": None if t_stream[0] is None else round(t_stream[0], 3),
                          "wall_s": round(time.monotonic() - t_wall0, 3), "event": msg, **rec})
 
-    print(f"rotor-twin demo: {duration:g} s in {ns}: healthy, inner race defect at {at['inner']:g} s, "
-          f"rub at {at['rub']:g} s (outputs in {out}/)", flush=True)
+    _print(f"rotor-twin demo: {duration:g} s in {ns}: healthy, inner race defect at {at['inner']:g} s, "
+           f"rub at {at['rub']:g} s (outputs in {out}/)")
     la = Launcher([("twin", ["twin", "--namespace", ns, "--preset", "healthy"]),
                    ("monitor", ["monitor", "--namespace", ns])],
                   out=sys.stdout if args.logs else None, log_dir=out)
@@ -149,9 +157,9 @@ def run(args) -> int:
             signal.signal(s, h)
 
     # ---------------------------------------------------------------- summary + outputs
-    print("\nalarm timeline (stream time):")
+    _print("\nalarm timeline (stream time):")
     for e in timeline:
-        print(f"  {'' if e['t_s'] is None else format(e['t_s'], '7.2f')} s  {e['event']}")
+        _print(f"  {'' if e['t_s'] is None else format(e['t_s'], '7.2f')} s  {e['event']}")
     checks = []
     for key, alarm in (("inner", "bearing_left/inner_race"), ("rub", "disk/rub")):
         t_inj = injected.get(key)
@@ -162,7 +170,7 @@ def run(args) -> int:
             checks.append(f"{alarm}: no ERROR within the run")
         else:
             checks.append(f"{alarm}: ERROR {t_err - t_inj:.2f} s after the injection")
-    print("\n" + "\n".join("  " + c for c in checks))
+    _print("\n" + "\n".join("  " + c for c in checks))
     (out / "timeline.json").write_text(json.dumps({"namespace": ns, "scenario": {k: at[k] for k in at},
                                                     "injected_at_s": injected, "checks": checks,
                                                     "events": timeline}, indent=1, default=str))
@@ -172,7 +180,7 @@ def run(args) -> int:
     if spectra:
         np.savez(out / "envelope_spectra.npz", **{f"{s}_{k}": v for s, d in spectra.items() for k, v in d.items()})
     files = sorted(p.name for p in out.iterdir())
-    print(f"\noutputs in {out}/: " + ", ".join(files))
+    _print(f"\noutputs in {out}/: " + ", ".join(files))
     if la.failed:
         print(f"rotor-twin demo: child {la.failed[0]!r} died (exit code {la.failed[1]})", file=sys.stderr)
         return 1

@@ -62,7 +62,7 @@ class MonitorNode:
     """The monitor as an rclpy node (``self.node``)."""
 
     def __init__(self, namespace: str = C.DEFAULT_NAMESPACE, node_params: dict | None = None, context=None,
-                 bearing_timeout_s: float = 10.0):
+                 bearing_timeout_s: float = 10.0, check_conflict_s: float = 1.5):
         from diagnostic_msgs.msg import DiagnosticArray
         from rcl_interfaces.msg import ParameterDescriptor
         from rclpy.node import Node
@@ -80,8 +80,18 @@ class MonitorNode:
         if abs(ratio - round(ratio)) > 1e-6:
             raise ParameterError("update_s", vals["update_s"], f"allowed: a divisor of window_s = {vals['window_s']:g} s")
         self.params = vals
-        _warm_up()
         self.node = node = Node(C.MONITOR_NODE, namespace=ns, context=context)
+        t_node = time.monotonic()
+        try:
+            _warm_up()
+            if check_conflict_s > 0:
+                from rotor_twin.ros.runtime import check_no_other_publisher
+
+                check_no_other_publisher(node, C.spectrum_topic(ns, "bearing_left"), t_node, check_conflict_s,
+                                         "another monitor")
+        except Exception:
+            node.destroy_node()
+            raise
         for p in C.MONITOR_PARAMS:
             node.declare_parameter(p.key, vals[p.key], ParameterDescriptor(
                 description=f"{p.doc}; {p.allowed()}; fixed while running", dynamic_typing=True))

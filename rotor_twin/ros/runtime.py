@@ -9,7 +9,7 @@ import time
 
 from rotor_twin.ros import safe_environment
 
-__all__ = ["init_context", "spin_until", "shutdown", "TERMINATE"]
+__all__ = ["init_context", "spin_until", "shutdown", "TERMINATE", "check_no_other_publisher"]
 
 #: set by SIGTERM (installed by :func:`init_context` in the main thread): :func:`spin_until` returns
 TERMINATE = threading.Event()
@@ -62,3 +62,19 @@ def shutdown(context) -> None:
             rclpy.shutdown(context=context)
     except Exception:  # already shut down by a signal
         pass
+
+
+def check_no_other_publisher(node, topic: str, since: float, wait_s: float, what: str) -> None:
+    """Raise InputError if something already publishes ``topic`` (e.g. a second twin in the
+    same namespace), looking until ``since + wait_s`` (monotonic): discovery takes a moment,
+    so call this after the slow part of a node's start-up and before creating its publishers."""
+    from rotor_twin.errors import InputError
+
+    end = since + wait_s
+    while True:
+        if node.count_publishers(topic) > 0:
+            raise InputError(f"--namespace {node.get_namespace()}: {what} is already publishing {topic} on this ROS "
+                             "domain; stop it, or use another --namespace or ROS_DOMAIN_ID")
+        if time.monotonic() >= end:
+            return
+        time.sleep(0.05)

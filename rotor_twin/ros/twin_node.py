@@ -130,10 +130,13 @@ class TwinNode:
     node_params : dict, optional
         Values for the node parameters of :data:`contract.TWIN_PARAMS`.
     context : rclpy Context, optional
+    check_conflict_s : float
+        Refuse to start (InputError) if another twin already publishes in the namespace,
+        looking for it this long after the node is created (0 = do not look).
     """
 
     def __init__(self, params: Params, namespace: str = C.DEFAULT_NAMESPACE, node_params: dict | None = None,
-                 context=None):
+                 context=None, check_conflict_s: float = 1.5):
         from rclpy.node import Node
 
         ns = C.normalize_namespace(namespace)
@@ -158,10 +161,18 @@ class TwinNode:
         self._pending_node: dict = {}
         self._model_next = params
         self._diag_lock = threading.Lock()
-        self._rotor = build_rotor(params, node_vals["rub_ready_substeps"])
-        self._stepper = self._rotor.stepper()
-
         self.node = node = Node(C.TWIN_NODE, namespace=ns, context=context, allow_undeclared_parameters=True)
+        t_node = time.monotonic()
+        try:
+            self._rotor = build_rotor(params, node_vals["rub_ready_substeps"])
+            self._stepper = self._rotor.stepper()
+            if check_conflict_s > 0:
+                from rotor_twin.ros.runtime import check_no_other_publisher
+
+                check_no_other_publisher(node, C.waveform_topic(ns, "disk"), t_node, check_conflict_s, "another twin")
+        except Exception:
+            node.destroy_node()
+            raise
         self._declare_parameters()
         node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
@@ -196,6 +207,7 @@ class TwinNode:
         self._reset_req = threading.Event()
         self._reset_done = threading.Condition(self._lock)
         self._reset_count = 0
+        self._reset_error = None
         self._diag_timer = node.create_timer(node_vals["diagnostics_period_s"], self.publish_diagnostics)
         self._threads = [threading.Thread(target=self._step_loop, name="twin-stepper", daemon=True),
                          threading.Thread(target=self._publish_loop, name="twin-publisher", daemon=True)]
@@ -288,9 +300,13 @@ class TwinNode:
             t_before = self._t_next
             self._reset_req.set()
             ok = self._reset_done.wait_for(lambda: self._reset_count > before or self._stop.is_set(), timeout=5.0)
-        response.success = bool(ok and not self._stop.is_set())
-        response.message = (f"reset to the static equilibrium at t = 0 (was t = {t_before:.3f} s)" if response.success
-                            else "reset did not complete within 5 s")
+            failed = self._reset_error
+        response.success = bool(ok and not self._stop.is_set() and not failed)
+        if failed:
+            response.message = f"reset failed: {failed}"
+        else:
+            response.message = (f"reset to the static equilibrium at t = 0 (was t = {t_before:.3f} s)"
+                                if response.success else "reset did not complete within 5 s")
         return response
 
     # ------------------------------------------------------------------ stepping thread
@@ -310,16 +326,43 @@ class TwinNode:
             self._node_vals.update(nc)
 
     def _do_reset(self):
-        self._rotor = build_rotor(self._model, self._node_vals["rub_ready_substeps"])
-        self._stepper = self._rotor.stepper()
+        try:
+            rotor = build_rotor(self._model, self._node_vals["rub_ready_substeps"])
+            err = None
+        except Exception as e:       # e.g. the current parameters need too small a time step
+            rotor, err = None, e
         with self._lock:
-            self.stats["resets"] += 1
-            self.state = "running"
-            self.runaway_cause = ""
+            if rotor is not None:
+                self._rotor = rotor
+                self._stepper = rotor.stepper()
+                self.stats["resets"] += 1
+                self.state = "running"
+                self.runaway_cause = ""
+                self._reset_error = None
+            else:
+                self._reset_error = str(err)
+                self.state = "runaway"
+                self.runaway_cause = f"reset failed: {err}"
             self._reset_count += 1
             self._reset_done.notify_all()
+        return rotor is not None
 
     def _step_loop(self):
+        while not self._stop.is_set():
+            try:
+                self._step_loop_unsafe()
+                return
+            except Exception as err:  # never die silently: report (ERROR) and wait for a reset
+                self.node.get_logger().error(f"stepper failed: {err!r}")
+                with self._lock:
+                    self.state = "runaway"
+                    self.runaway_cause = f"internal error: {err!r}"
+                try:
+                    self.publish_diagnostics()
+                except Exception:
+                    pass
+
+    def _step_loop_unsafe(self):
         log = self.node.get_logger()
         clock = self.node.get_clock()
         first = True
@@ -331,7 +374,9 @@ class TwinNode:
                 if self._stop.is_set():
                     break
                 self._apply_pending()
-                self._do_reset()
+                if not self._do_reset():
+                    self.publish_diagnostics()
+                    continue
                 first = True
             if self.state == "runaway":
                 self._reset_req.wait(0.5)
