@@ -57,7 +57,7 @@ def test_logger_entities_rows_and_times(tmp_path):
             lg.waveform(s, t, x, y, ax, ay, shaft_angle=phi if s == "disk" else None)
         lg.joint_state(t[-1], phi[-1], 2 * math.pi * F_R)
     lg.diagnostics(1.0, [("/rotor_twin/monitor: disk/rub", 2, "rub", {"t_s": "0.9"})], namespace="/rotor_twin")
-    rec.flush()
+    lg.flush()
     rec.disconnect()
     s = rrd_summary(out)
     n = n_blocks * BLOCK
@@ -92,6 +92,7 @@ def test_poincare_waits_for_the_shaft_angle(tmp_path):
         lg.waveform("bearing_left", t, x, y, ax, ay)
         lg.waveform("bearing_right", t, x, y, ax, ay)
         lg.waveform("disk", t, x, y, ax, ay, shaft_angle=phi)
+    lg.flush()
     assert lg.counts["poincare/bearing_left"] == lg.counts["poincare/disk"] == lg.counts["poincare/bearing_right"] > 0
 
 
@@ -119,7 +120,7 @@ def test_twin_reset_keeps_the_timeline_monotonic(tmp_path):
     for blk in list(_blocks(5)) + list(_blocks(5)):          # the second run restarts at t = 0
         t, x, y, ax, ay, phi = blk
         lg.waveform("disk", t, x, y, ax, ay, shaft_angle=phi)
-    rec.flush()
+    lg.flush()
     rec.disconnect()
     s = rrd_summary(out)
     t = s[P.accel("disk")].times

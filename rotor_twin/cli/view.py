@@ -24,6 +24,9 @@ def add_arguments(p):
                      help="port of the viewer's gRPC proxy (default 9876; 0 = a free port)")
     out.add_argument("--web-port", type=int, default=None, metavar="PORT",
                      help="--serve: port of the web viewer (default 9090; 0 = a free port)")
+    out.add_argument("--memory-limit", default="25%", metavar="LIMIT",
+                     help="memory cap of the spawned viewer / the web server's buffer, e.g. 2GB or 25%% (default "
+                          "25%%); rerun drops the oldest data beyond it")
     geo = p.add_argument_group("geometry (stator circle, fault-frequency marks)",
                                "default: the twin's ROS parameters (live), the parameters stored in the bag or run "
                                "file (offline); --preset/--config replace them, --set changes them")
@@ -115,7 +118,7 @@ def _open_sinks(args):
     from rotor_twin.viz.sinks import Sinks
 
     return Sinks.open(save=args.save, spawn=args.spawn, serve=args.serve, grpc_port=args.grpc_port,
-                      web_port=args.web_port)
+                      web_port=args.web_port, memory_limit=args.memory_limit)
 
 
 def _with_sets(params, sets):

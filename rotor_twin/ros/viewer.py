@@ -119,7 +119,7 @@ class ViewerBridge:
         self._lag_n = 0
         self.geometry_source = "none"
         self.t_start = None
-        self._steady0 = None   # (cpu s, wall s) when the first waveform block was logged
+        self._steady0 = None   # (cpu s, wall s) when the start-up backlog was logged
         self._steady1 = None
 
     # ------------------------------------------------------------------ setup
@@ -292,8 +292,8 @@ class ViewerBridge:
                 msg = deserialize_message(raw, self._types[topic])
                 self.feeder.feed(topic, msg)
                 self.processed[topic] += 1
-                if self._steady0 is None and topic.endswith("/waveform"):
-                    self._steady0 = (cpu_seconds(), time.monotonic())
+                if self._steady0 is None and topic.endswith("/waveform") and len(self.queue) == 0:
+                    self._steady0 = (cpu_seconds(), time.monotonic())  # start-up backlog done
             except Exception as err:  # never let one bad message stop the viewer
                 self.errors[topic] += 1
                 if self.errors[topic] == 1:
@@ -323,13 +323,17 @@ class ViewerBridge:
         self._stop.set()
         if self._worker is not None:
             self._worker.join(max(0.5, end - time.monotonic()))
+            if not self._worker.is_alive() and self.logger is not None:
+                self.logger.flush()  # the buffered Poincaré points and shaft speeds
+            self._worker = None
         if self.node is not None:
             self.node.destroy_node()
             self.node = None
 
     def steady_cpu_fraction(self):
-        """CPU of this process (all threads, rerun's included) per wall second, from the first
-        logged waveform block to the stop (startup excluded)."""
+        """CPU of this process (all threads, rerun's included) per wall second, from the moment
+        the start-up backlog was logged (the queue ran empty after the first waveform block)
+        to the stop: the cost of keeping up with the stream."""
         if self._steady0 is None:
             return None
         c1, w1 = self._steady1 or (cpu_seconds(), time.monotonic())

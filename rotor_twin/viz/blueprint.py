@@ -13,15 +13,21 @@ from rotor_twin.viz.config import VizConfig
 
 __all__ = ["default_blueprint"]
 
-MARK_KEY = "  · grey 1x orders, red BPFO, green BPFI"
+MARK_KEY = " · grey 1x · red BPFO · green BPFI"
 _TITLE = {"disk": "disk", "bearing_left": "left bearing", "bearing_right": "right bearing"}
 
 
 def _bounds(cfg: VizConfig, sensor: str):
-    if sensor != "disk" or not cfg.has_stator:
+    """Initial 2D view (um): the disk around the stator (+-1.6 clearances), a bearing around
+    its static equilibrium (+-2.5 bearing clearances); None (auto) when unknown."""
+    if sensor == "disk" and cfg.has_stator:
+        cx, cy = (v * P.UM_PER_M for v in cfg.stator_center_m)
+        r = 1.6 * cfg.clearance_m * P.UM_PER_M
+    elif sensor != "disk" and cfg.equilibrium_m and cfg.bearing_clearance_m and sensor in cfg.equilibrium_m:
+        cx, cy = (v * P.UM_PER_M for v in cfg.equilibrium_m[sensor])
+        r = 2.5 * cfg.bearing_clearance_m * P.UM_PER_M
+    else:
         return None
-    cx, cy = (v * P.UM_PER_M for v in cfg.stator_center_m)
-    r = 1.6 * cfg.clearance_m * P.UM_PER_M
     # the view's own frame has y down (the data frame below it is flipped): bounds in -y
     return rrb.VisualBounds2D(x_range=[cx - r, cx + r], y_range=[-cy - r, -cy + r])
 
@@ -43,9 +49,9 @@ def _column(cfg: VizConfig, s: str):
         plot_legend=rrb.PlotLegend(corner="RightTop"),
     )
     ch = cfg.spectrum_channel
-    spec = rrb.BarChartView(origin=P.spectrum(s), name=f"{title} spectrum {ch} (m/s² vs Hz){MARK_KEY}",
+    spec = rrb.BarChartView(origin=P.spectrum(s), name=f"{title} spectrum {ch} (m/s²){MARK_KEY}",
                             plot_legend=rrb.PlotLegend(visible=False))
-    env = rrb.BarChartView(origin=P.envelope(s), name=f"{title} envelope spectrum {ch} ((m/s²)² vs Hz){MARK_KEY}",
+    env = rrb.BarChartView(origin=P.envelope(s), name=f"{title} envelope {ch} ((m/s²)²){MARK_KEY}",
                            plot_legend=rrb.PlotLegend(visible=False))
     return rrb.Vertical(rrb.Horizontal(orbit, poincare), wave, spec, env, row_shares=[3.2, 1.6, 1.6, 1.6], name=title)
 
@@ -66,7 +72,7 @@ def default_blueprint(cfg: VizConfig | None = None) -> rrb.Blueprint:
         column_shares=[2, 1],
     )
     return rrb.Blueprint(
-        rrb.Vertical(rrb.Horizontal(*columns), bottom, row_shares=[6, 1]),
+        rrb.Vertical(rrb.Horizontal(*columns), bottom, row_shares=[6, 1.5]),
         rrb.TimePanel(timeline=P.TIMELINE, state="collapsed", play_state="following"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),

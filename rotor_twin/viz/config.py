@@ -44,6 +44,9 @@ class VizConfig:
         marks the defect lines on the spectra.
     ``speed_hz``
         nominal shaft speed, used until the stream gives one.
+    ``equilibrium_m``, ``bearing_clearance_m``
+        static equilibrium ``{body: (x, y)}`` and the bearing radial clearance: the initial
+        view of the bearing orbits (equilibrium +- 2.5 clearances).
 
     Display settings: ``orbit_revs`` revolutions in the orbit, at most ``orbit_max_points``
     points (decimated by a stride); spectra of ``spectrum_channel`` every
@@ -62,6 +65,8 @@ class VizConfig:
     stator_center_m: tuple | None = None
     fault_orders: dict | None = None
     speed_hz: float | None = None
+    equilibrium_m: dict | None = None
+    bearing_clearance_m: float | None = None
     geometry_source: str = "none"
     orbit_revs: float = 5.0
     orbit_max_points: int = 1200
@@ -70,7 +75,7 @@ class VizConfig:
     spectrum_window_s: float = 0.5
     spectrum_max_orders: float = 12.0
     envelope_source: str = "auto"
-    envelope_period_s: float = 1.0
+    envelope_period_s: float = 2.0
     envelope_window_s: float = 1.0
     envelope_max_orders: float = 4.5
     waveform_stride: int = 1
@@ -124,6 +129,9 @@ class VizConfig:
             stator_center_m=tuple(float(v) for v in rotor.stator_center) if rub else None,
             fault_orders={k: float(v) for k, v in fault_orders(geom).items()},
             speed_hz=float(p["speed_hz"]),
+            equilibrium_m={b: (float(rotor.equilibrium[2 * i]), float(rotor.equilibrium[2 * i + 1]))
+                           for i, b in enumerate(("bearing_left", "disk", "bearing_right"))},
+            bearing_clearance_m=float(p["bearing.clearance_m"]),
             geometry_source=source,
             **settings,
         )

@@ -23,7 +23,8 @@ from rotor_twin.ros import contract as C
 from rotor_twin.viz import paths as P
 from rotor_twin.viz.config import VizConfig
 
-__all__ = ["bag_to_rrd", "run_to_rrd", "params_from_twin_values", "bag_namespace", "open_recording"]
+__all__ = ["bag_to_rrd", "run_to_rrd", "rrd_beside_bag", "params_from_twin_values", "bag_namespace",
+           "open_recording"]
 
 
 def params_from_twin_values(values: dict):
@@ -124,7 +125,7 @@ def bag_to_rrd(bag, out=None, *, params=None, namespace=None, sinks=None, settin
             n += 1
             if progress and n % 2000 == 0:
                 progress(f"{n} messages, sim time {logger.t_last or 0:.2f} s")
-        rec.flush()
+        logger.flush()
     sinks.close(rec)
     return _summary(logger, ns, cfg, out, time.perf_counter() - t_wall)
 
@@ -169,7 +170,7 @@ def run_to_rrd(path, out=None, *, params=None, sinks=None, settings=None, block_
                             shaft_angle=data["shaft_angle"][sl] if s == "disk" else None)
     step = max(1, int(fs // 100))
     logger.shaft_speed_columns(t[::step], data["speed_hz"][::step])
-    rec.flush()
+    logger.flush()
     sinks.close(rec)
     return _summary(logger, None, cfg, out, time.perf_counter() - t_wall)
 
@@ -186,3 +187,15 @@ def _summary(logger, ns, cfg, out, wall):
         "out": None if out is None else str(out),
         "open": None if out is None else f"rerun {out}",
     }
+
+
+def rrd_beside_bag(bag, out=None, log=print) -> Path:
+    """The ``rotor-twin demo`` hook: convert ``bag`` to ``<bag>.rrd`` beside it (or ``out``),
+    print how to open it, return the path."""
+    bag = Path(bag)
+    out = Path(out) if out is not None else bag.parent / (bag.name.removesuffix(".mcap") + ".rrd")
+    s = bag_to_rrd(bag, out)
+    if log is not None:
+        log(f"viewer recording: {out} ({s['sim_s']:.1f} s of simulation, converted in {s['wall_s']:.1f} s)")
+        log(f"  open it with:  rerun {out}      (or: rotor-twin view {bag} --spawn / --serve)")
+    return out

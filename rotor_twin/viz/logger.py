@@ -28,6 +28,7 @@ __all__ = ["TwinLogger", "level_of"]
 
 ORBIT_PERIOD_S = 0.1
 BAND_RESELECT_S = 10.0
+BATCH_S = 0.25          # Poincaré points and shaft speed are sent in columns every BATCH_S of sim time
 HISTORY_S = 2.0
 MAX_BARS = 2000
 
@@ -133,6 +134,9 @@ class TwinLogger:
         self._pc_last: dict[str, tuple] = {}
         self._alarm: dict[str, tuple] = {}
         self._marks_key: dict[str, tuple] = {}
+        self._pc_out: dict[str, list] = {}       # sensor -> [(times, points)] not yet sent
+        self._speed_out: list = []               # [(t, speed_hz)] not yet sent
+        self._next_batch = -math.inf
         self._band: dict[str, tuple] = {}
         self._static_done = False
         self._envelope_mode = self.cfg.envelope_source
@@ -152,11 +156,16 @@ class TwinLogger:
             rec.log(P.accel(s), rr.SeriesLines(names=["ax", "ay"], colors=[C_AX, C_AY], widths=[1.0, 1.0],
                                                aggregation_policy="MinMax"), static=True)
             rec.log(P.orbit_xy(s), flip, static=True)
+            rec.log(P.orbit_path(s), rr.LineStrips2D.from_fields(colors=[C_ORBIT], radii=rr.Radius.ui_points(1.0)),
+                    static=True)
+            rec.log(P.orbit_now(s), rr.Points2D.from_fields(colors=[C_NOW], radii=rr.Radius.ui_points(4.0)), static=True)
             rec.log(P.poincare_xy(s), flip, static=True)
             rec.log(P.poincare_points(s), rr.Points2D.from_fields(colors=[C_POINCARE], radii=rr.Radius.ui_points(2.0)),
                     static=True)
         rec.log(P.SHAFT_SPEED, rr.SeriesLines(names=["shaft speed (Hz)"], colors=[(200, 200, 200)]), static=True)
         if self.cfg.has_stator and "disk" in self.cfg.sensors:
+            rec.log(P.contact("disk"), rr.Points2D.from_fields(colors=[C_CONTACT], radii=rr.Radius.ui_points(2.5)),
+                    static=True)
             c = np.asarray(self.cfg.stator_center_m) * P.UM_PER_M
             r = self.cfg.clearance_m * P.UM_PER_M
             rec.log(P.stator("disk"), rr.LineStrips2D([_circle(c, r)], colors=[C_STATOR], radii=rr.Radius.ui_points(1.0),
@@ -268,8 +277,11 @@ class TwinLogger:
                 self._angle = _Ring(int(HISTORY_S * self.fs) + 1, 2)
             self._angle.append(np.column_stack([t, phi]))
         self._pc_pending[sensor].append(cols[:, :3].copy())
-        self._drain_poincare()
         t_end = float(t[-1])
+        if t_end >= self._next_batch:
+            self._drain_poincare()
+            self._send_batches()
+            self._next_batch = t_end + BATCH_S - 0.5 / self.fs
         if t_end >= self._next_orbit.get(sensor, -math.inf):
             self._log_orbit(sensor, t_end)
             self._next_orbit[sensor] = t_end + ORBIT_PERIOD_S - 0.5 / self.fs
@@ -293,22 +305,25 @@ class TwinLogger:
             xy = np.vstack([xy, w[-1, 1:3] * P.UM_PER_M])
         rec = self.rec
         rec.set_time(P.TIMELINE, duration=t_end)
-        rec.log(P.orbit_path(sensor), rr.LineStrips2D([xy], colors=[C_ORBIT], radii=rr.Radius.ui_points(1.0)))
-        rec.log(P.orbit_now(sensor), rr.Points2D([w[-1, 1:3] * P.UM_PER_M], colors=[C_NOW], radii=rr.Radius.ui_points(4.0)))
+        rec.log(P.orbit_path(sensor), rr.LineStrips2D.from_fields(strips=[xy.astype(np.float32)]))
+        rec.log(P.orbit_now(sensor), rr.Points2D.from_fields(positions=(w[-1:, 1:3] * P.UM_PER_M).astype(np.float32)))
         if sensor == "disk" and self.cfg.has_stator:
             c = np.asarray(self.cfg.stator_center_m)
             r = np.hypot(w[:, 1] - c[0], w[:, 2] - c[1])
             hit = w[r >= self.cfg.clearance_m, 1:3]
             if hit.shape[0] > self.cfg.orbit_max_points:
                 hit = hit[:: int(math.ceil(hit.shape[0] / self.cfg.orbit_max_points))]
-            rec.log(P.contact(sensor), rr.Points2D(hit * P.UM_PER_M, colors=[C_CONTACT], radii=rr.Radius.ui_points(2.5)))
+            rec.log(P.contact(sensor), rr.Points2D.from_fields(positions=(hit * P.UM_PER_M).astype(np.float32)))
             self.counts[f"contact_samples/{sensor}"] += int(np.count_nonzero(r[-int(ORBIT_PERIOD_S * self.fs):] >= self.cfg.clearance_m))
         self.counts[f"orbit/{sensor}"] += 1
 
     # -- Poincaré
     def _drain_poincare(self) -> None:
+        """Poincaré points of every pending block whose shaft angle is known (the disk's
+        blocks carry it; the bearings' wait for the disk block of the same time)."""
         a = self._angle
         for sensor, q in self._pc_pending.items():
+            ready = []
             while q:
                 blk = q[0]
                 if a is None or len(a) < 2:
@@ -324,8 +339,11 @@ class TwinLogger:
                 if blk[0, 0] < track[0, 0] - 0.25 / self.fs:
                     self._pc_last.pop(sensor, None)
                     continue  # older than the angle history: skip
-                phi = np.interp(blk[:, 0], track[:, 0], track[:, 1])
-                self._poincare(sensor, blk, phi)
+                ready.append(blk)
+            if ready:
+                blk = np.concatenate(ready) if len(ready) > 1 else ready[0]
+                track = a.last()
+                self._poincare(sensor, blk, np.interp(blk[:, 0], track[:, 0], track[:, 1]))
 
     def _poincare(self, sensor: str, blk: np.ndarray, phi: np.ndarray) -> None:
         from rotor_twin.analysis import poincare_section
@@ -335,14 +353,37 @@ class TwinLogger:
         if last is not None and 0 < rows[0, 0] - last[0] <= 1.5 / self.fs:
             rows = np.vstack([last, rows])
         self._pc_last[sensor] = rows[-1].copy()
-        if rows.shape[0] < 2 or np.any(np.diff(rows[:, 3]) < 0):
+        if rows.shape[0] < 2:
             return
-        ps = poincare_section(rows[:, 3], rows[:, 1], rows[:, 2], t=rows[:, 0])
-        if len(ps) == 0:
-            return
-        self.rec.send_columns(P.poincare_points(sensor), indexes=[rr.TimeColumn(P.TIMELINE, duration=ps.t)],
-                              columns=rr.Points2D.columns(positions=ps.points * P.UM_PER_M))
-        self.counts[f"poincare/{sensor}"] += len(ps)
+        if np.any(np.diff(rows[:, 0]) <= 0) or np.any(np.diff(rows[:, 3]) < 0):
+            # a gap or overlap in the blocks: section each contiguous, monotonic piece
+            cut = np.flatnonzero((np.diff(rows[:, 0]) <= 0) | (np.diff(rows[:, 3]) < 0)) + 1
+            pieces = np.split(rows, cut)
+        else:
+            pieces = [rows]
+        for r in pieces:
+            if r.shape[0] < 2:
+                continue
+            ps = poincare_section(r[:, 3], r[:, 1], r[:, 2], t=r[:, 0])
+            if len(ps):
+                self._pc_out.setdefault(sensor, []).append((ps.t, ps.points))
+                self.counts[f"poincare/{sensor}"] += len(ps)
+
+    def _send_batches(self) -> None:
+        """Send the buffered Poincaré points and shaft speeds (one send_columns each)."""
+        for sensor, parts in self._pc_out.items():
+            if not parts:
+                continue
+            t = np.concatenate([p[0] for p in parts])
+            pts = np.concatenate([p[1] for p in parts]) * P.UM_PER_M
+            self.rec.send_columns(P.poincare_points(sensor), indexes=[rr.TimeColumn(P.TIMELINE, duration=t)],
+                                  columns=rr.Points2D.columns(positions=pts.astype(np.float32)))
+            parts.clear()
+        if self._speed_out:
+            arr = np.asarray(self._speed_out)
+            self._speed_out.clear()
+            self.rec.send_columns(P.SHAFT_SPEED, indexes=[rr.TimeColumn(P.TIMELINE, duration=arr[:, 0])],
+                                  columns=rr.Scalars.columns(scalars=arr[:, 1]))
 
     # -- spectra
     def _marks(self, root: str, fmax: float, ymax: float, df: float, f_r: float | None, max_orders: int) -> None:
@@ -357,7 +398,7 @@ class TwinLogger:
         height = ymax if ymax > 0 else 1.0
         old = self._marks_key.get(root)
         if old is not None and old[1] == fmax and old[3] == (self.cfg.fault_orders is not None) and \
-                abs(old[0] - (f_r or 0.0)) <= 2e-3 * max(f_r or 0.0, 1e-9) and 0.8 * old[2] <= height <= 1.25 * old[2]:
+                abs(old[0] - (f_r or 0.0)) <= 2e-3 * max(f_r or 0.0, 1e-9) and 0.5 * old[2] <= height <= 1.25 * old[2]:
             return  # the marks logged last time still fit (speed and scale unchanged)
         self._marks_key[root] = (f_r or 0.0, fmax, height, self.cfg.fault_orders is not None)
         width = max(df, fmax / 700.0)
@@ -459,9 +500,10 @@ class TwinLogger:
         if velocity is None:
             return
         self._speed_js = float(velocity) / (2 * math.pi)
-        self.rec.set_time(P.TIMELINE, duration=float(t) + self.offset)
-        self.rec.log(P.SHAFT_SPEED, rr.Scalars(self._speed_js))
+        self._speed_out.append((float(t) + self.offset, self._speed_js))
         self.counts["joint_states"] += 1
+        if len(self._speed_out) >= 200:
+            self._send_batches()
 
     def shaft_speed_columns(self, t, speed_hz) -> None:
         """Many shaft-speed samples at once (offline)."""
@@ -524,6 +566,10 @@ class TwinLogger:
         return {k: v[0] for k, v in self._alarm.items()}
 
     def flush(self) -> None:
+        """Send what is buffered (Poincaré points of every block whose angle is known, shaft
+        speeds) and flush the recording."""
+        self._drain_poincare()
+        self._send_batches()
         self.rec.flush()
 
 

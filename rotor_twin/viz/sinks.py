@@ -11,6 +11,10 @@ recording streams to it over gRPC (``GrpcSink``):
 * ``serve``: ``rerun --serve-web --bind 127.0.0.1 --port G --web-viewer-port W`` (a gRPC proxy
   and the web viewer's files), stopped with the bridge; :attr:`Sinks.url` is the address to
   open in a browser on this machine.
+
+``memory_limit`` (default 25 % of RAM) caps the spawned viewer (``--memory-limit``) or the
+server's buffer for late-joining browsers (``--server-memory-limit``); beyond it rerun drops
+the oldest data, so a long live session cannot exhaust the memory.
 """
 
 from __future__ import annotations
@@ -95,7 +99,7 @@ class Sinks:
 
     @classmethod
     def open(cls, save=None, spawn: bool = False, serve: bool = False, grpc_port: int | None = None,
-             web_port: int | None = None, memory_limit: str = "1GiB") -> "Sinks":
+             web_port: int | None = None, memory_limit: str = "25%") -> "Sinks":
         import rerun as rr
 
         if not (save or spawn or serve):
@@ -114,7 +118,7 @@ class Sinks:
                 self.save_path = p
                 self.sinks.append(rr.FileSink(str(p)))
             if spawn:
-                self._spawn(grpc_port or 9876)
+                self._spawn(grpc_port or 9876, memory_limit)
                 self.sinks.append(rr.GrpcSink(self.grpc_url))
             if serve:
                 self._serve(grpc_port if grpc_port is not None else 9876, web_port if web_port is not None else 9090,
@@ -125,7 +129,7 @@ class Sinks:
             raise
         return self
 
-    def _spawn(self, port: int) -> None:
+    def _spawn(self, port: int, memory_limit: str) -> None:
         self.grpc_url = f"rerun+http://{HOST}:{port}/proxy"
         if port_open(port):
             self.notes.append(f"a viewer already listens on {HOST}:{port}: streaming to it")
@@ -133,7 +137,7 @@ class Sinks:
         if not has_display():
             raise InputError("--spawn: no display (DISPLAY / WAYLAND_DISPLAY unset), a local viewer cannot start; "
                              "use --serve (web viewer on 127.0.0.1) or --save FILE.rrd")
-        cmd = [rerun_binary(), "--port", str(port), "--bind", HOST, "--expect-data-soon"]
+        cmd = [rerun_binary(), "--port", str(port), "--bind", HOST, "--expect-data-soon", "--memory-limit", memory_limit]
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                 start_new_session=True)
         _wait_listening(proc, port, 15.0, "the local rerun viewer")
