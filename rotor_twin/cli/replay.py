@@ -18,7 +18,11 @@ def add_arguments(p):
                    help="wait up to S s for subscribers before starting (default 5; 0: start at once)")
     p.add_argument("--wait-for", nargs="+", metavar="TOPIC",
                    help="topics (recorded names) that must have a subscriber before starting (default: all replayed)")
-    p.add_argument("--depth", default="100", metavar="N", help="publisher history depth (default 100)")
+    p.add_argument("--depth", default="1000", metavar="N",
+                   help="publisher keep-last depth: how many messages per topic a slow reliable subscriber may lag "
+                        "before losing the oldest (default 1000)")
+    p.add_argument("--no-realtime", action="store_true",
+                   help="do not publish from a real-time priority thread (SCHED_RR 1, used where permitted)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object on stdout")
 
 
@@ -68,7 +72,7 @@ def run(args) -> int:
     try:
         node = Node("rotor_twin_replay", context=ctx, start_parameter_services=False)
         player = Replayer(node, reader, topics=args.topics, remap=remap, rate=rate, start_s=start, loop=args.loop,
-                          depth=depth)
+                          depth=depth, realtime=not args.no_realtime)
         from rotor_twin.cli.record import _on_sigterm
 
         _on_sigterm(player.stop)

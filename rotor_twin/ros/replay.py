@@ -7,13 +7,17 @@
   the middleware unchanged), so a subscriber sees exactly what the live one saw, header
   stamps included.
 * Timing: message ``i`` is due at ``t0 + (log_time_i - log_time_0) / rate`` on the monotonic
-  clock; a reader thread decodes chunks ahead so decompression never delays a publish.
-  The lateness of every publish is measured (``timing`` in the report: p50 / p99 / max).
+  clock; a reader thread decodes chunks ahead so decompression never delays a publish; the
+  publishing thread runs at the lowest real-time priority where the process may
+  (``realtime``: root or CAP_SYS_NICE), so a busy machine delays it less.
+  The lateness of every publish is measured (``lateness`` in the report: p50 / p99 / max).
 * ``/rosout`` and ``/parameter_events`` are not replayed unless named in ``topics``.
 """
 
 from __future__ import annotations
 
+import gc
+import os
 import queue
 import sys
 import threading
@@ -28,6 +32,7 @@ from rotor_twin.ros.recorder import msg_class
 __all__ = ["Replayer", "parse_remap", "NOT_REPLAYED"]
 
 NOT_REPLAYED = ("/rosout", "/parameter_events")
+PRIME_MESSAGES = 1000           # read ahead before the first publish
 _END = object()
 
 
@@ -41,6 +46,24 @@ def parse_remap(items) -> dict:
         old, new = "/" + old.strip().strip("/"), "/" + new.strip().strip("/")
         out[old] = new
     return out
+
+
+def _raise_priority() -> bool:
+    """Lowest real-time priority (SCHED_RR 1) for the calling (publishing) thread, where the
+    process may (root / CAP_SYS_NICE): on a busy machine a woken thread then gets a CPU at
+    once.  The thread sleeps between messages; the reader thread keeps the normal policy."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(1))
+        return True
+    except (AttributeError, OSError):
+        return False
+
+
+def _normal_priority():
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
 
 
 def _qos_profile(profiles, depth):
@@ -70,17 +93,20 @@ class Replayer:
     loop : bool
         Start over at the end (until :meth:`stop`).
     depth : int
-        Publisher history depth.
+        Publisher keep-last depth: how far (in messages per topic) a reliable subscriber may
+        fall behind before the oldest unacknowledged messages are overwritten.
     """
 
     def __init__(self, node, bag, topics=None, remap=None, rate: float = 1.0, start_s: float = 0.0,
-                 loop: bool = False, depth: int = 100):
+                 loop: bool = False, depth: int = 1000, realtime: bool = True):
         if not rate > 0:
             raise InputError(f"--rate = {rate!r}: allowed: a number > 0")
         self.node = node
         self.reader = bag if isinstance(bag, BagReader) else BagReader(bag)
         self.rate = float(rate)
         self.loop = bool(loop)
+        self.realtime = bool(realtime)
+        self.realtime_applied = False
         self.remap = dict(remap or {})
         names = list(self.reader.topics)
         if topics:
@@ -138,10 +164,14 @@ class Replayer:
     def stop(self):
         self._stop.set()
 
-    def _reader_thread(self, q):
+    def _reader_thread(self, q, primed):
+        n = 0
         try:
             while not self._stop.is_set():
                 for m in self.reader.messages(topics=list(self.publishers), start=self.start_ns):
+                    n += 1
+                    if n == PRIME_MESSAGES:
+                        primed.set()
                     while not self._stop.is_set():
                         try:
                             q.put(m, timeout=0.1)
@@ -151,9 +181,11 @@ class Replayer:
                     if self._stop.is_set():
                         return
                 q.put(None)                # end of one pass
+                primed.set()
                 if not self.loop:
                     return
         finally:
+            primed.set()
             q.put(_END)
 
     def play(self, ok=lambda: True) -> dict:
@@ -162,8 +194,13 @@ class Replayer:
         # the reader thread must never hold the GIL long while a publish is due
         old_switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)
-        th = threading.Thread(target=self._reader_thread, args=(q,), name="bag-reader", daemon=True)
+        primed = threading.Event()
+        th = threading.Thread(target=self._reader_thread, args=(q, primed), name="bag-reader", daemon=True)
         th.start()
+        primed.wait(30.0)            # the first chunks are decoded before the clock starts
+        gc_was = gc.isenabled()
+        gc.disable()                 # no collector pauses while publishing (the loop makes no cycles)
+        self.realtime_applied = self.realtime and _raise_priority()
         clock = time.perf_counter_ns
         rate = self.rate
         t_bag0 = None
@@ -196,6 +233,10 @@ class Replayer:
             pubs[m.topic].publish(m.data)
             self.published[m.topic] += 1
         self._stop.set()
+        if gc_was:
+            gc.enable()
+        if self.realtime_applied:
+            _normal_priority()
         th.join(2.0)
         sys.setswitchinterval(old_switch)
         self.elapsed_s = time.monotonic() - t_begin
@@ -217,7 +258,8 @@ class Replayer:
                    "max_ms": round(float(lat.max()), 3)} if lat.size else {})
         return {"bag": str(self.reader.path), "rate": self.rate, "published": dict(self.published),
                 "messages": int(sum(self.published.values())), "loops": self.loops, "skipped": dict(self.skipped),
-                "remap": dict(self.remap), "lateness": timing, "elapsed_s": round(getattr(self, "elapsed_s", 0.0), 3)}
+                "remap": dict(self.remap), "lateness": timing, "elapsed_s": round(getattr(self, "elapsed_s", 0.0), 3),
+                "realtime": self.realtime_applied}
 
     def close(self):
         self.reader.close()
