@@ -22,7 +22,6 @@ Importing this module does not import rclpy.
 from __future__ import annotations
 
 import collections
-import math
 import threading
 import time
 
@@ -404,7 +403,3 @@ def cpu_seconds() -> float:
 
     t = os.times()
     return t.user + t.system
-
-
-def _finite(v):
-    return v if isinstance(v, (int, float)) and math.isfinite(v) else None

@@ -118,7 +118,7 @@ class Sinks:
                 self.save_path = p
                 self.sinks.append(rr.FileSink(str(p)))
             if spawn:
-                self._spawn(grpc_port or 9876, memory_limit)
+                self._spawn(9876 if grpc_port is None else (grpc_port or free_port()), memory_limit)
                 self.sinks.append(rr.GrpcSink(self.grpc_url))
             if serve:
                 self._serve(grpc_port if grpc_port is not None else 9876, web_port if web_port is not None else 9090,
