@@ -210,6 +210,12 @@ class Recorder:
 
     def _discover(self):
         try:
+            self._discover_once()
+        except Exception as err:  # noqa: BLE001 - e.g. the context is shutting down
+            self._log.debug(f"discovery pass failed: {err!r}")
+
+    def _discover_once(self):
+        try:
             names_types = self.node.get_topic_names_and_types()
         except Exception:  # context shutting down
             return
@@ -396,6 +402,12 @@ class Recorder:
                 if self.failed else ("closed" if self.bag.closed else "recording")}
 
     def _publish_status(self):
+        try:
+            self._publish_status_once()
+        except Exception as err:  # noqa: BLE001 - a status glitch (e.g. a count read mid-update) is not fatal
+            self._log.debug(f"status not published: {err!r}")
+
+    def _publish_status_once(self):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
         if self._status_pub is None:
