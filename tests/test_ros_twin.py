@@ -220,3 +220,18 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
     finally:
         probe.close()
         mon.close()
+
+
+def test_rub_switched_on_live_engages_without_a_runaway(twin_and_probe):
+    """The healthy orbit is larger than the rub clearance: the twin engages the stator when
+    the disk is inside it (before this, ~1/3 of live rub injections ran away)."""
+    twin, blocks, diag, client = twin_and_probe
+    name = C.twin_status_name(NS)
+    for i in range(4):
+        assert client.set({"rub.enabled": True})[0][2]
+        assert wait_for(lambda: twin._stepper.params["rub.enabled"], 5.0), "rub never engaged"
+        n = len(blocks)
+        assert wait_for(lambda: len(blocks) >= n + 10, 5.0)
+        assert twin.state == "running", (diag.latest.get(name) or {}).get("values", {}).get("runaway_cause")
+        assert client.set({"rub.enabled": False})[0][2]
+        time.sleep(0.05 * (i + 1.37))             # a different phase each time

@@ -62,10 +62,17 @@ def up():
     probe = Probe(dom)
     streams = Streams(probe)
     diag = DiagnosticsWatcher(probe.node, NS)
+    from sensor_msgs.msg import Imu, JointState
+
+    small = {"imu": [], "js": []}
+    probe.node.create_subscription(Imu, C.imu_topic(NS, "bearing_left"),
+                                   lambda m: small["imu"].append((time.monotonic(), m)), C.IMU_QOS.profile("best_effort"))
+    probe.node.create_subscription(JointState, C.joint_states_topic(NS),
+                                   lambda m: small["js"].append((time.monotonic(), m)), C.JOINT_STATES_QOS.profile())
     try:
         ok = wait_for(lambda: all(streams.count(s) >= 2 for s in C.SENSORS), 60.0)
         assert ok, "no waveforms from `rotor-twin up`:\n" + "".join(lines[-30:])
-        yield {"proc": proc, "env": env, "streams": streams, "diag": diag, "lines": lines,
+        yield {"proc": proc, "env": env, "streams": streams, "diag": diag, "lines": lines, "small": small,
                "client": TwinClient(probe.node, None, NS)}
     finally:
         probe.close()
@@ -168,3 +175,24 @@ def test_a_second_up_in_the_same_namespace_is_refused(up):
     assert r.returncode == 1 and "already publishing" in r.stdout and "child 'twin'" in r.stdout, r.stdout + r.stderr
     s = up["diag"].latest[C.stream_status_name(NS)]
     assert s["values"]["restarts"] == "0" and s["values"]["gaps"] == "0", "the running twin was disturbed"
+
+
+def test_imu_and_joint_states(up):
+    small = up["small"]
+    i0, j0 = len(small["imu"]), len(small["js"])
+    time.sleep(3.0)
+    imu, js = small["imu"][i0:], small["js"][j0:]
+    wall = imu[-1][0] - imu[0][0]
+    assert abs(len(imu) / wall - 250.0) < 25.0, len(imu) / wall
+    st = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in imu]
+    assert np.allclose(np.diff(st), 1 / 250.0, atol=2e-6), "IMU samples must be at t = m / 250 Hz"
+    m = imu[-1][1]
+    assert m.orientation_covariance[0] == -1.0 and m.angular_velocity_covariance[0] == -1.0
+    assert m.header.frame_id == C.frame_id(NS, "bearing_left") and m.linear_acceleration.z == 0.0
+    ay = np.array([x.linear_acceleration.y for _, x in imu])
+    assert 0 < np.std(ay) < 100.0
+    assert len(js) / (js[-1][0] - js[0][0]) >= 50.0
+    j = js[-1][1]
+    assert list(j.name) == [C.SHAFT_JOINT] and abs(j.velocity[0] - 2 * np.pi * 59.94) < 1e-6
+    pos = np.array([x.position[0] for _, x in js])
+    assert np.all(np.diff(pos) > 0)

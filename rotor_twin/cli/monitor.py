@@ -35,16 +35,14 @@ def run(args) -> int:
     duration = duration_from_args(args)
     node_params = node_params_from_args(args)
 
-    from rclpy.executors import SingleThreadedExecutor
-
     from rotor_twin.ros.monitor_node import MonitorNode
-    from rotor_twin.ros.runtime import init_context, shutdown, spin_until
+    from rotor_twin.ros.runtime import init_context, make_executor, shutdown, spin_until
 
     ctx = init_context()
     mon = None
     try:
         mon = MonitorNode(ns, node_params, context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
+        ex = make_executor(ctx)
         ex.add_node(mon.node)
         mon.node.get_logger().info(f"monitor listening on {ns}/<sensor>/waveform")
         spin_until(ex, ctx, duration)

@@ -50,16 +50,14 @@ def run(args) -> int:
     duration = duration_from_args(args)
     node_params = node_params_from_args(args)
 
-    from rclpy.executors import SingleThreadedExecutor
-
-    from rotor_twin.ros.runtime import init_context, shutdown, spin_until
+    from rotor_twin.ros.runtime import init_context, make_executor, shutdown, spin_until
     from rotor_twin.ros.twin_node import TwinNode
 
     ctx = init_context()
     twin = None
     try:
         twin = TwinNode(params, ns, node_params, context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
+        ex = make_executor(ctx)
         ex.add_node(twin.node)
         twin.start()
         twin.node.get_logger().info(

@@ -13,6 +13,8 @@ def add_arguments(p):
     add_param_arguments(p)
     add_ros_arguments(p)
     p.add_argument("--block-s", metavar="S", help="waveform block length of the twin (default 0.05 s)")
+    p.add_argument("--exact-substeps", action="store_true",
+                   help="twin: time step for the starting configuration only (cheaper; see `rotor-twin twin --help`)")
     p.add_argument("--restart", action="store_true", help="restart a child that dies (default: stop all, exit 1)")
     p.add_argument("--log-dir", metavar="DIR", help="also write each child's log to DIR/<name>.log")
     for c in children():

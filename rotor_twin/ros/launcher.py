@@ -53,6 +53,8 @@ def _twin_command(a) -> list[str]:
     cmd = ["twin", "--namespace", a.namespace, *_param_args(a)]
     if getattr(a, "block_s", None):
         cmd += ["--block-s", str(a.block_s)]
+    if getattr(a, "exact_substeps", False):
+        cmd.append("--exact-substeps")
     return cmd
 
 

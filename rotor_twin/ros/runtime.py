@@ -9,7 +9,7 @@ import time
 
 from rotor_twin.ros import safe_environment
 
-__all__ = ["init_context", "spin_until", "shutdown", "TERMINATE", "check_no_other_publisher"]
+__all__ = ["init_context", "make_executor", "spin_until", "shutdown", "TERMINATE", "check_no_other_publisher"]
 
 #: set by SIGTERM (installed by :func:`init_context` in the main thread): :func:`spin_until` returns
 TERMINATE = threading.Event()
@@ -78,3 +78,17 @@ def check_no_other_publisher(node, topic: str, since: float, wait_s: float, what
         if time.monotonic() >= end:
             return
         time.sleep(0.05)
+
+
+def make_executor(context):
+    """The executor of a node process: single-threaded by default; ``ROTOR_TWIN_EXECUTOR=events``
+    selects rclpy's experimental EventsExecutor (less CPU per callback)."""
+    import os
+
+    if os.environ.get("ROTOR_TWIN_EXECUTOR", "").strip().lower() == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)

@@ -110,6 +110,12 @@ def validate_changes(model: Params, node: dict, changes: dict):
     return new, model_changes, node_changes
 
 
+def _concat(parts):
+    if len(parts) == 1:
+        return parts[0]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
 @dataclass
 class _Block:
     k0: int
@@ -160,6 +166,8 @@ class TwinNode:
         self._pending_model: dict = {}
         self._pending_node: dict = {}
         self._model_next = params
+        self._rub_engage = False                # rub.enabled requested, waiting to engage (_advance)
+        self._rub_wait = 0
         self._diag_lock = threading.Lock()
         self.node = node = Node(C.TWIN_NODE, namespace=ns, context=context, allow_undeclared_parameters=True)
         t_node = time.monotonic()
@@ -191,6 +199,8 @@ class TwinNode:
         self._pfields = {s: pointfields(self._fields[s]) for s in C.SENSORS}
         self._dtypes = {s: record_dtype(self._fields[s]) for s in C.SENSORS}
         self._frames = {s: C.frame_id(ns, s) for s in C.SENSORS}
+        self._imu_msg = {s: self._new_imu(s) for s in C.SENSORS}
+        self._js_msg = self._new_js()
 
         # state shared between threads (guarded by self._lock where it matters)
         self.state = "starting"
@@ -317,13 +327,62 @@ class TwinNode:
             if mc:
                 self._model = self._model_next
         if mc:
-            live = {k: v for k, v in mc.items()}
+            live = dict(mc)
+            if "rub.enabled" in live:
+                on = live["rub.enabled"]
+                if on and not self._stepper.params["rub.enabled"]:
+                    del live["rub.enabled"]            # engaged by _advance, see there
+                    self._rub_engage, self._rub_wait = True, 0
+                elif not on:
+                    self._rub_engage = False
+                    if not self._stepper.params["rub.enabled"]:
+                        del live["rub.enabled"]
             try:
-                self._stepper.update(live)
+                if live:
+                    self._stepper.update(live)
             except ParameterError as err:      # should not happen: validated already
                 self.node.get_logger().error(f"could not apply {live}: {err}")
         if nc:
             self._node_vals.update(nc)
+
+    def _advance(self, st, n):
+        """``st.advance(n)``, except while rub waits to engage.
+
+        Switching the stator on while the disk overlaps it (the healthy orbit, 15 um, is
+        larger than the 9.5 um clearance) is an impulse no real rub produces, and the
+        integrator runs away from it in about a third of the cases. So ``rub.enabled = true``
+        takes effect at the first sample, from this block boundary on, at which the disk is
+        inside the clearance (checked every 16 samples; at most one revolution later).
+        """
+        if not self._rub_engage:
+            return st.advance(n)
+        parts, done = [], 0
+        fs = st.params["sim.fs_hz"]
+        limit = fs / max(st.params["speed_hz"], 1.0)
+        xs, ys = self._rotor.stator_center
+        lim = 0.9 * st.params["rub.clearance_m"]
+        try:
+            while done < n:
+                if self._rub_engage:
+                    m = min(16, n - done)
+                    b = st.advance(m)
+                    parts.append(b)
+                    done += m
+                    self._rub_wait += m
+                    r = math.hypot(b["disk_x"][-1] - xs, b["disk_y"][-1] - ys)
+                    if r < lim or self._rub_wait >= limit:
+                        st.update({"rub.enabled": True})
+                        self._rub_engage = False
+                        self.node.get_logger().info(
+                            f"rub engaged at t = {st.t:.6f} s ({self._rub_wait} samples after the request; disk "
+                            f"{r * 1e6:.2f} um from the stator centre, clearance {lim / 0.9 * 1e6:.2f} um)")
+                else:
+                    parts.append(st.advance(n - done))
+                    done = n
+        except RunawayError as err:
+            err.block = _concat(parts + [err.block])
+            raise
+        return _concat(parts)
 
     def _do_reset(self):
         try:
@@ -335,6 +394,7 @@ class TwinNode:
             if rotor is not None:
                 self._rotor = rotor
                 self._stepper = rotor.stepper()
+                self._rub_engage = False
                 self.stats["resets"] += 1
                 self.state = "running"
                 self.runaway_cause = ""
@@ -394,7 +454,7 @@ class TwinNode:
             c0 = time.perf_counter()
             failed = None
             try:
-                data = st.advance(n)
+                data = self._advance(st, n)
             except RunawayError as err:
                 data, failed = err.block, err
             compute = time.perf_counter() - c0
@@ -455,20 +515,42 @@ class TwinNode:
         msg_header.stamp.sec = int(ns_total // 1_000_000_000)
         msg_header.stamp.nanosec = int(ns_total % 1_000_000_000)
 
-    def _publish_block(self, b: _Block, imu: Resampler, jst: Resampler):
-        msgs = self._messages(b, None, None)
-        for pub, msg in msgs:                  # the waveforms first, at once
-            pub.publish(msg)
+    def _publish_block(self, b: _Block, imu: Resampler, jst: Resampler, dry: bool = False):
+        """Publish one block: the waveforms first (then release the stepper), then the IMU and
+        joint-state messages (one preallocated message per publisher, refilled: ``publish``
+        serializes it at once). ``dry``: build everything, publish nothing (warm-up)."""
+        for pub, msg in self._waveform_messages(b):
+            if not dry:
+                pub.publish(msg)
         self._handoff.set()
-        for pub, msg in self._messages(b, imu, jst, waveforms=False):
-            pub.publish(msg)
+        d = b.data
+        t0 = b.k0 / b.fs
+        x = np.stack([d[f"{s}_{a}"] for s in C.SENSORS for a in ("ax", "ay")])
+        t_imu, v = imu.process(b.k0, x)
+        vals = v.tolist()
+        for j, tm in enumerate(t_imu.tolist()):
+            ns_ = b.stamp_ns + round((tm - t0) * 1e9)
+            for i, s in enumerate(C.SENSORS):
+                m = self._imu_msg[s]
+                self._stamp(m.header, ns_)
+                m.linear_acceleration.x = vals[2 * i][j]
+                m.linear_acceleration.y = vals[2 * i + 1][j]
+                if not dry:
+                    self._imu_pub[s].publish(m)
+        t_js, v = jst.process(b.k0, np.stack([d["shaft_angle"], d["speed_hz"] * (2 * math.pi)]))
+        vals = v.tolist()
+        m = self._js_msg
+        for j, tm in enumerate(t_js.tolist()):
+            self._stamp(m.header, b.stamp_ns + round((tm - t0) * 1e9))
+            m.position = [vals[0][j]]
+            m.velocity = [vals[1][j]]
+            if not dry:
+                self._js_pub.publish(m)
 
-    def _messages(self, b: _Block, imu: Resampler | None, jst: Resampler | None, waveforms: bool = True):
-        """(publisher, message) pairs of one block: the waveforms (if ``waveforms``), then IMU
-        and joint states (if the resamplers are given)."""
+    def _waveform_messages(self, b: _Block):
         d = b.data
         out = []
-        for s in (C.SENSORS if waveforms else ()):
+        for s in C.SENSORS:
             cols = {"t": d["t"], "x": d[f"{s}_x"], "y": d[f"{s}_y"], "ax": d[f"{s}_ax"], "ay": d[f"{s}_ay"]}
             if s == "disk":
                 cols["shaft_angle"] = d["shaft_angle"]
@@ -478,32 +560,19 @@ class TwinNode:
             msg.header.frame_id = self._frames[s]
             to_pointcloud(msg, self._fields[s], rec, self._pfields[s])
             out.append((self._wave_pub[s], msg))
-        if imu is None:
-            return out
-        # IMU: all sensors' (ax, ay) through one resampler
-        x = np.stack([d[f"{s}_{a}"] for s in C.SENSORS for a in ("ax", "ay")])
-        t_imu, v = imu.process(b.k0, x)
-        t0 = b.k0 / b.fs
-        for j, tm in enumerate(t_imu):
-            ns_ = b.stamp_ns + round((tm - t0) * 1e9)
-            for i, s in enumerate(C.SENSORS):
-                m = self._imu_cls()
-                self._stamp(m.header, ns_)
-                m.header.frame_id = self._frames[s]
-                m.orientation_covariance[0] = -1.0
-                m.angular_velocity_covariance[0] = -1.0
-                m.linear_acceleration.x = float(v[2 * i, j])
-                m.linear_acceleration.y = float(v[2 * i + 1, j])
-                out.append((self._imu_pub[s], m))
-        t_js, v = jst.process(b.k0, np.stack([d["shaft_angle"], d["speed_hz"] * (2 * math.pi)]))
-        for j, tm in enumerate(t_js):
-            m = self._js_cls()
-            self._stamp(m.header, b.stamp_ns + round((tm - t0) * 1e9))
-            m.name = [C.SHAFT_JOINT]
-            m.position = [float(v[0, j])]
-            m.velocity = [float(v[1, j])]
-            out.append((self._js_pub, m))
         return out
+
+    def _new_imu(self, sensor):
+        m = self._imu_cls()
+        m.header.frame_id = self._frames[sensor]
+        m.orientation_covariance[0] = -1.0          # orientation not provided (REP 145)
+        m.angular_velocity_covariance[0] = -1.0     # angular velocity not provided
+        return m
+
+    def _new_js(self):
+        m = self._js_cls()
+        m.name = [C.SHAFT_JOINT]
+        return m
 
     def _warm_up(self):
         """Load everything the first real block would (numba, scipy, message types)."""
@@ -512,8 +581,7 @@ class TwinNode:
         fs = st.params["sim.fs_hz"]
         imu = Resampler(fs, self._node_vals["imu_rate_hz"], 2 * len(C.SENSORS), antialias=True)
         jst = Resampler(fs, self._node_vals["joint_rate_hz"], 2, antialias=False)
-        self._messages(_Block(0, data, 0, fs, True), imu, jst)
-        self._handoff.set()
+        self._publish_block(_Block(0, data, 0, fs, True), imu, jst, dry=True)
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics_values(self) -> dict:
