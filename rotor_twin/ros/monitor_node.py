@@ -62,7 +62,7 @@ class MonitorNode:
     """The monitor as an rclpy node (``self.node``)."""
 
     def __init__(self, namespace: str = C.DEFAULT_NAMESPACE, node_params: dict | None = None, context=None,
-                 bearing_timeout_s: float = 10.0, check_conflict_s: float = 1.5):
+                 bearing_timeout_s: float = 10.0, check_conflict_s: float = 2.5):
         from diagnostic_msgs.msg import DiagnosticArray
         from rcl_interfaces.msg import ParameterDescriptor
         from rclpy.node import Node

@@ -64,15 +64,16 @@ def shutdown(context) -> None:
         pass
 
 
-def check_no_other_publisher(node, topic: str, since: float, wait_s: float, what: str) -> None:
+def check_no_other_publisher(node, topic: str, since: float, wait_s: float, what: str, own: int = 0) -> None:
     """Raise InputError if something already publishes ``topic`` (e.g. a second twin in the
     same namespace), looking until ``since + wait_s`` (monotonic): discovery takes a moment,
-    so call this after the slow part of a node's start-up and before creating its publishers."""
+    so call this after the slow part of a node's start-up, before publishing anything.
+    ``own``: publishers of ``topic`` the node itself has created (they are counted too)."""
     from rotor_twin.errors import InputError
 
     end = since + wait_s
     while True:
-        if node.count_publishers(topic) > 0:
+        if node.count_publishers(topic) > own:
             raise InputError(f"--namespace {node.get_namespace()}: {what} is already publishing {topic} on this ROS "
                              "domain; stop it, or use another --namespace or ROS_DOMAIN_ID")
         if time.monotonic() >= end:
@@ -81,14 +82,19 @@ def check_no_other_publisher(node, topic: str, since: float, wait_s: float, what
 
 
 def make_executor(context):
-    """The executor of a node process: single-threaded by default; ``ROTOR_TWIN_EXECUTOR=events``
-    selects rclpy's experimental EventsExecutor (less CPU per callback)."""
+    """The executor of a node process: rclpy's EventsExecutor (about half the CPU per callback
+    of the SingleThreadedExecutor: the monitor's 60 waveform + 100 joint-state callbacks a
+    second cost 5-6 % of a core instead of 10-12 %), or the SingleThreadedExecutor with
+    ``ROTOR_TWIN_EXECUTOR=single`` (or when the EventsExecutor is not available)."""
     import os
 
-    if os.environ.get("ROTOR_TWIN_EXECUTOR", "").strip().lower() == "events":
-        from rclpy.experimental import EventsExecutor
+    if os.environ.get("ROTOR_TWIN_EXECUTOR", "events").strip().lower() != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
 
-        return EventsExecutor(context=context)
+            return EventsExecutor(context=context)
+        except ImportError:
+            pass
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor(context=context)

@@ -142,7 +142,7 @@ class TwinNode:
     """
 
     def __init__(self, params: Params, namespace: str = C.DEFAULT_NAMESPACE, node_params: dict | None = None,
-                 context=None, check_conflict_s: float = 1.5):
+                 context=None, check_conflict_s: float = 2.5):
         from rclpy.node import Node
 
         ns = C.normalize_namespace(namespace)
@@ -170,14 +170,11 @@ class TwinNode:
         self._rub_wait = 0
         self._diag_lock = threading.Lock()
         self.node = node = Node(C.TWIN_NODE, namespace=ns, context=context, allow_undeclared_parameters=True)
-        t_node = time.monotonic()
+        self._t_node = time.monotonic()
+        self._check_conflict_s = check_conflict_s
         try:
             self._rotor = build_rotor(params, node_vals["rub_ready_substeps"])
             self._stepper = self._rotor.stepper()
-            if check_conflict_s > 0:
-                from rotor_twin.ros.runtime import check_no_other_publisher
-
-                check_no_other_publisher(node, C.waveform_topic(ns, "disk"), t_node, check_conflict_s, "another twin")
         except Exception:
             node.destroy_node()
             raise
@@ -223,6 +220,15 @@ class TwinNode:
                          threading.Thread(target=self._publish_loop, name="twin-publisher", daemon=True)]
         self.on_block = None          # optional hook(k0, n) for tests / benchmarks
         self._warm_up()               # before the schedule starts
+        if check_conflict_s > 0:      # discovery had the warm-up's time; before publishing anything
+            from rotor_twin.ros.runtime import check_no_other_publisher
+
+            try:
+                check_no_other_publisher(node, C.waveform_topic(ns, "disk"), self._t_node, check_conflict_s,
+                                         "another twin", own=1)
+            except Exception:
+                node.destroy_node()
+                raise
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> "TwinNode":
