@@ -38,7 +38,7 @@ def run(args) -> int:
     from rotor_twin.ros.monitor_node import MonitorNode
     from rotor_twin.ros.runtime import init_context, make_executor, shutdown, spin_until
 
-    ctx = init_context()
+    ctx = init_context(node_process=True)
     mon = None
     try:
         mon = MonitorNode(ns, node_params, context=ctx)

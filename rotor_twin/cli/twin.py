@@ -53,7 +53,7 @@ def run(args) -> int:
     from rotor_twin.ros.runtime import init_context, make_executor, shutdown, spin_until
     from rotor_twin.ros.twin_node import TwinNode
 
-    ctx = init_context()
+    ctx = init_context(node_process=True)
     twin = None
     try:
         twin = TwinNode(params, ns, node_params, context=ctx)

@@ -138,6 +138,7 @@ class MonitorNode:
         self._last_gap = ""
         self._last_gap_wall = None
         self._gap_keys = deque(maxlen=64)
+        self._backlog = deque()           # blocks that arrived before the bearing geometry was known
         self._last_rx_wall = None
         self._speed_hz = None
         self._stream_t = None
@@ -217,6 +218,7 @@ class MonitorNode:
 
     def _restart_analysis(self):
         self._pending.clear()
+        self._backlog.clear()
         self._feed_next = None
         if self.monitor is not None:
             self.monitor.reset()
@@ -305,9 +307,17 @@ class MonitorNode:
             self._feed(k0, entry)
 
     def _feed(self, k0, entry):
-        if self._geometry is None:
-            self.stats["dropped"] += 1
+        if self._geometry is None:           # keep the blocks until the bearing is known
+            self._backlog.append((k0, entry))
+            while (self._backlog[-1][0] - self._backlog[0][0]) / self.fs > self._bearing_timeout + 2.0:
+                self._backlog.popleft()
+                self.stats["dropped"] += 1
             return
+        while self._backlog:
+            self._feed_one(*self._backlog.popleft())
+        self._feed_one(k0, entry)
+
+    def _feed_one(self, k0, entry):
         if self.monitor is None:
             self._build_monitor()
         if self._feed_next is not None and k0 != self._feed_next:

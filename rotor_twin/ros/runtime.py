@@ -11,7 +11,7 @@ from rotor_twin.ros import safe_environment
 
 __all__ = ["init_context", "make_executor", "spin_until", "shutdown", "TERMINATE", "check_no_other_publisher"]
 
-#: set by SIGTERM (installed by :func:`init_context` in the main thread): :func:`spin_until` returns
+#: set by SIGTERM (and SIGINT) in the node processes (see :func:`init_context`): :func:`spin_until` returns
 TERMINATE = threading.Event()
 
 
@@ -19,20 +19,27 @@ def _on_sigterm(signum, frame):
     TERMINATE.set()
 
 
-def init_context(domain_id: int | None = None):
+def init_context(domain_id: int | None = None, node_process: bool = False):
     """A fresh, initialised rclpy Context (after :func:`safe_environment`).
 
-    rclpy's signal handler turns SIGINT into a shutdown of the context; SIGTERM sets
-    :data:`TERMINATE`. Either way :func:`spin_until` returns and the caller cleans up.
+    ``node_process`` (the twin and monitor processes): SIGINT and SIGTERM set
+    :data:`TERMINATE` instead of raising inside a callback, so :func:`spin_until` returns
+    between callbacks and the caller cleans up. Otherwise rclpy's default SIGINT handling
+    applies (KeyboardInterrupt).
     """
     safe_environment()
     import rclpy
     from rclpy.context import Context
 
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
-    ctx = Context()
     kw = {} if domain_id is None else {"domain_id": int(domain_id)}
+    if node_process and threading.current_thread() is threading.main_thread():
+        from rclpy.signals import SignalHandlerOptions
+
+        kw["signal_handler_options"] = SignalHandlerOptions.NO
+        signal.signal(signal.SIGTERM, _on_sigterm)
+        if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+            signal.signal(signal.SIGINT, _on_sigterm)
+    ctx = Context()
     rclpy.init(args=[], context=ctx, **kw)
     return ctx
 
