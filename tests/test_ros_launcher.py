@@ -97,3 +97,19 @@ def test_node_processes_exit_cleanly_on_sigterm_and_sigint(request):
         p.send_signal(sig)
         assert p.wait(10) == 0, (name, "".join(lines[name][-5:]))
         assert time.monotonic() - t0 < 5.0, name
+
+
+def test_demo_smoke(request, tmp_path):
+    env = ros_env(domain_id_for(request.node.name))
+    r = subprocess.run([sys.executable, "-m", "rotor_twin", "demo", "--duration", "3", "--inner-at", "1", "--rub-at", "2",
+                        "--namespace", "/demo_test", "--out", str(tmp_path)], capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "inject inner race defect on the left bearing" in r.stdout and "accepted" in r.stdout
+    assert "inject rotor-stator rub at the disk" in r.stdout
+    assert f"outputs in {tmp_path}/" in r.stdout
+    import json
+
+    tl = json.loads((tmp_path / "timeline.json").read_text())
+    assert set(tl["injected_at_s"]) == {"inner", "rub"} and tl["events"]
+    assert (tmp_path / "twin.log").read_text() and (tmp_path / "monitor.log").exists()
