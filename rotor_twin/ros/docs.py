@@ -109,9 +109,11 @@ def _node_params(params) -> str:
 
 def _model_params() -> str:
     from rotor_twin.physics.params import SCHEMA
+    from rotor_twin.ros.twin_node import NOT_APPLIED_LIVE, is_live
 
     return _table(("parameter", "type", "default", "unit", "live", "allowed", "meaning"), [
-        (f"`{s.key}`", _KIND[s.kind], _fmt_default(s.default), s.unit or "-", "yes" if s.live else "no",
+        (f"`{s.key}`", _KIND[s.kind], _fmt_default(s.default), s.unit or "-",
+         "yes" if is_live(s.key) else ("no (" + NOT_APPLIED_LIVE[s.key] + ")" if s.key in NOT_APPLIED_LIVE else "no"),
          s.allowed().removeprefix("allowed: "), s.doc) for s in SCHEMA])
 
 

@@ -35,9 +35,20 @@ from rotor_twin.ros import contract as C
 from rotor_twin.ros.pointcloud import pack, pointfields, record_dtype, to_pointcloud
 from rotor_twin.ros.resample import Resampler
 
-__all__ = ["TwinNode", "build_rotor", "validate_changes", "TWIN_PARAM"]
+__all__ = ["TwinNode", "build_rotor", "validate_changes", "TWIN_PARAM", "NOT_APPLIED_LIVE", "is_live"]
 
 TWIN_PARAM = {p.key: p for p in C.TWIN_PARAMS}
+#: Marked live in physics.params but not applied by Stepper.update (the stator centre is fixed
+#: when the Rotor is built): the twin refuses live changes instead of accepting a no-op.
+NOT_APPLIED_LIVE = {"rub.stator_offset_x_m": "the stator centre is fixed when the model is built",
+                    "rub.stator_offset_y_m": "the stator centre is fixed when the model is built"}
+
+
+def is_live(key: str) -> bool:
+    """Whether the twin applies a change of model parameter ``key`` while running."""
+    return SPECS[key].live and key not in NOT_APPLIED_LIVE
+
+
 #: longest the stepper waits for the publisher to send a block's waveforms (s)
 HANDOFF_S = 0.005
 _RUB_KEYS = ("rub.enabled", "rub.stiffness_n_per_m")
@@ -99,8 +110,9 @@ def validate_changes(model: Params, node: dict, changes: dict):
             continue
         v = coerce_one(key, value)              # unknown name -> "did you mean ...?"
         if v != model[key]:
-            if not SPECS[key].live:
-                raise ParameterError(key, value, "cannot change while running (restart the twin with the new value)")
+            if not is_live(key):
+                why = f" ({NOT_APPLIED_LIVE[key]})" if key in NOT_APPLIED_LIVE else ""
+                raise ParameterError(key, value, f"cannot change while running{why} (restart the twin with the new value)")
             model_changes[key] = v
     new = model.with_updates(model_changes) if model_changes else model
     if "block_s" in node_changes:
@@ -253,7 +265,7 @@ class TwinNode:
 
         decl = []
         for spec in SPECS.values():
-            live = "live: changes apply at the next block boundary" if spec.live else "not live: fixed while running"
+            live = "live: changes apply at the next block boundary" if is_live(spec.key) else "not live: fixed while running"
             unit = f" [{spec.unit}]" if spec.unit not in ("", "-") else ""
             d = ParameterDescriptor(description=f"{spec.doc}{unit}; {spec.allowed()}; {live}", dynamic_typing=True)
             decl.append((spec.key, self._model[spec.key], d))
