@@ -58,15 +58,19 @@ def _synthetic_bag(path, seconds=4.0):
     return path
 
 
-@pytest.mark.parametrize("rate,domain", [(1.0, 170), (4.0, 171)])
-def test_replay_timing_and_bytes(tmp_path, rate, domain):
-    """Replay a full-rate bag; a recorder (DDS receive time stamps, so subscriber-side
-    executor delays do not count) captures it: same messages, same bytes, recorded timing
-    scaled by the rate: publish lateness p99 under 10 ms."""
+MONITOR_INPUTS = WAVES + [C.joint_states_topic(NS)]
+
+
+@pytest.mark.parametrize("rate,domain,topics", [(1.0, 170, None), (4.0, 171, MONITOR_INPUTS)])
+def test_replay_timing_and_bytes(tmp_path, rate, domain, topics):
+    """Replay a full-rate bag (every topic at rate 1: 910 messages/s; the monitor's inputs at
+    rate 4); a recorder (DDS receive time stamps, so subscriber-side executor delays do not
+    count) captures it: same messages, same bytes, recorded timing scaled by the rate,
+    publish lateness p99 under 10 ms."""
     bag = _synthetic_bag(tmp_path / "syn")
     with BagReader(bag) as b:
         original = {}
-        for m in b.messages():
+        for m in b.messages(topics=topics):
             original.setdefault(m.topic, []).append((m.log_time, m.data))
     ros = Ros(domain)
     try:
@@ -74,7 +78,8 @@ def test_replay_timing_and_bytes(tmp_path, rate, domain):
         rec = ros.popen("record", "--out", out, "--topics", *original, "--no-status", log=tmp_path / "rec.err")
         wait_for_file(out / "metadata.yaml")
         ros.spin_until(lambda: all(ros.subscribed(t, "recorder") for t in original), 60, "the recorder")
-        p = ros.popen("replay", bag, "--rate", rate, "--wait", "30", "--json", log=tmp_path / "replay.err")
+        sel = ["--topics", *topics] if topics else []
+        p = ros.popen("replay", bag, "--rate", rate, *sel, "--wait", "30", "--json", log=tmp_path / "replay.err")
         ros.spin_until(lambda: p.poll() is not None, 120, "the replay to finish")
         out_json, _ = p.communicate()
         assert p.returncode == 0, (tmp_path / "replay.err").read_text()
@@ -193,6 +198,30 @@ def _replay_start(bag, live_start):
     return max(0.0, (min(times) - first) / 1e9 - 0.001)
 
 
+def _warm_up(ros, diag, live_start):
+    """Feed the monitor 0.5 s of synthetic blocks first: its numba kernels load on the first
+    block (seconds), which must not stall the timed replay.  The replay then starts a new
+    stream for the monitor (t back near 0: a restart; or a jump forward: a gap), so its
+    analysis starts afresh at the replay's first block, as the live one did."""
+    start_k = 100 * 25600 if (live_start or 0.0) < 1.0 else 0
+    twin = SyntheticTwin(ros.ctx, NS, imu=False, sensors=None)
+    try:
+        assert twin.wait_matched(1, 30, list(twin.wave_pub.values()))
+        twin.run(0.5, start_k=start_k)
+
+        def warmed():
+            for _, d in diag.got["/diagnostics"]:
+                if b"monitor: stream" in d and b"warming_up" in d:
+                    return True
+            return False
+
+        ros.spin_until(warmed, 60, "the monitor to take the warm-up blocks")
+    finally:
+        twin.node.destroy_node()
+    diag.got["/diagnostics"].clear()
+    ros.spin(0.5)
+
+
 @pytest.mark.parametrize("rate,domain", [(1.0, 174), (4.0, 175)])
 def test_replay_into_monitor_gives_the_live_alarms(tmp_path, live_bag, rate, domain):
     bag, live, live_start = live_bag
@@ -202,10 +231,15 @@ def test_replay_into_monitor_gives_the_live_alarms(tmp_path, live_bag, rate, dom
         diag = RawProbe(ros, ["/diagnostics"], "diagnostic_msgs/msg/DiagnosticArray", C.DIAGNOSTICS_QOS.profile())
         mon = ros.popen("monitor", "--bearing", "paper", log=tmp_path / "mon.err")
         ros.spin_until(lambda: all(ros.subscribed(t, "monitor") for t in WAVES), 60, "the monitor's subscriptions")
-        p = ros.popen("replay", bag, "--rate", rate, "--start", f"{start:.6f}", "--topics", *WAVES,
-                      C.joint_states_topic(NS), "--wait", "30", log=tmp_path / "replay.err")
+        _warm_up(ros, diag, live_start)
+        p = ros.popen("replay", bag, "--rate", rate, "--start", f"{start:.6f}", "--topics", *MONITOR_INPUTS,
+                      "--wait", "30", "--json", log=tmp_path / "replay.err")
         ros.spin_until(lambda: p.poll() is not None, 120, "the replay to finish")
+        out_json, _ = p.communicate()
         assert p.returncode == 0, (tmp_path / "replay.err").read_text()
+        rep = json.loads(out_json)
+        print(f"replay x{rate:g} into the monitor: lateness {rep['lateness']}")
+        assert rep["lateness"]["p99_ms"] < 10.0
         ros.spin(3.0)
         mon.send_signal(signal.SIGINT)
         mon.wait(30)

@@ -490,6 +490,8 @@ class McapFile:
         self.truncated = False
         self.statistics = None
         self._loose: list[tuple] = []          # (log_time, offset) of messages outside chunks
+        self._prefetched: dict = {}            # chunk offset -> Future of _decode_chunk
+        self._pool = None
         self._f = open(self.path, "rb")
         try:
             self._open()
@@ -498,6 +500,10 @@ class McapFile:
             raise
 
     def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        self._prefetched.clear()
         self._f.close()
 
     def __enter__(self):
@@ -512,8 +518,7 @@ class McapFile:
 
     # -- opening
     def _read_at(self, offset, n):
-        self._f.seek(offset)
-        return self._f.read(n)
+        return os.pread(self._f.fileno(), n, offset)          # thread-safe (no shared position)
 
     def _open(self):
         f = self._f
@@ -750,25 +755,41 @@ class McapFile:
 
     def _decoded(self, c: ChunkInfo):
         """The uncompressed records of chunk ``c`` (None if unreadable; noted in problems)."""
+        fut = self._prefetched.pop(c.offset, None)
+        raw, problem = fut.result() if fut is not None else self._decode_chunk(c)
+        if problem:
+            self.problems.append(problem)
+        return raw
+
+    def _decode_chunk(self, c: ChunkInfo):
+        """``(raw or None, problem or None)``; safe in a worker thread (read, decompression and
+        CRC run without the GIL)."""
         rec = self._read_at(c.offset, c.length)
         if len(rec) < c.length or rec[0] != OP_CHUNK:
-            self.problems.append(f"chunk at offset {c.offset}: not readable")
-            return None
+            return None, f"chunk at offset {c.offset}: not readable"
         r = _Buf(rec, 9)
         _st, _en, usize, crc = r.u64(), r.u64(), r.u64(), r.u32()
         comp = r.string()
         csize = r.u64()
+        body = memoryview(rec)[r.i:r.i + csize]
         try:
-            raw = _decompress(comp, rec[r.i:r.i + csize], usize)
+            raw = _decompress(comp, body, usize) if comp else rec[r.i:r.i + csize]
         except McapError:
             raise
         except Exception as err:  # noqa: BLE001 - a corrupt chunk is reported, not fatal
-            self.problems.append(f"chunk at offset {c.offset}: cannot decompress ({err})")
-            return None
+            return None, f"chunk at offset {c.offset}: cannot decompress ({err})"
         if crc and zlib.crc32(raw) != crc:
-            self.problems.append(f"chunk at offset {c.offset}: CRC mismatch, skipped")
-            return None
-        return raw
+            return None, f"chunk at offset {c.offset}: CRC mismatch, skipped"
+        return raw, None
+
+    def _prefetch(self, c: ChunkInfo):
+        if c.offset in self._prefetched:
+            return
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-decode")
+        self._prefetched[c.offset] = self._pool.submit(self._decode_chunk, c)
 
     def _index_entries(self, c: ChunkInfo, want):
         """``(times, offsets)`` of the chunk's messages from its Message Index records, sorted
@@ -795,10 +816,12 @@ class McapFile:
         order = np.lexsort((e[:, 1], e[:, 0]))
         return e[order, 0], e[order, 1]
 
-    def _chunk_stream(self, c: ChunkInfo, want, lo, hi):
+    def _chunk_stream(self, c: ChunkInfo, want, lo, hi, on_start=None):
         """Messages of one chunk in time order, decoded only when first needed (the first
         item is a placeholder at the chunk's start time) and sliced lazily."""
         yield (None, c.start, 0, 0, None)
+        if on_start is not None:
+            on_start()
         raw = self._decoded(c)
         if raw is None:
             return
@@ -823,12 +846,13 @@ class McapFile:
         msgs.sort(key=lambda m: m[1])
         yield from msgs
 
-    def messages(self, channels=None, start: int | None = None, end: int | None = None):
+    def messages(self, channels=None, start: int | None = None, end: int | None = None, prefetch: int = 0):
         """Yield ``(channel_id, log_time, publish_time, sequence, data)`` in log-time order.
 
         ``channels``: iterable of channel ids (None: all); ``start``/``end``: log-time window
         ``[start, end)`` in ns.  Chunks are decompressed one at a time as the merge reaches
-        them (several at once only where their time ranges overlap).
+        them (several at once only where their time ranges overlap); with ``prefetch`` > 0 a
+        worker thread decompresses that many chunks ahead (for a consumer on a schedule).
         """
         want = None if channels is None else set(channels)
         lo = -1 if start is None else start
@@ -837,7 +861,16 @@ class McapFile:
                   if c.end >= lo and c.start < hi
                   and (want is None or not c.counts or any(c.counts.get(k) for k in want))]
         chunks.sort(key=lambda c: (c.start, c.offset))
-        sources = [self._chunk_stream(c, want, lo, hi) for c in chunks]
+        self._prefetched.clear()
+        if prefetch > 0:
+            for c in chunks[:prefetch]:
+                self._prefetch(c)
+
+        def ahead(k):
+            return (lambda: self._prefetch(chunks[k + prefetch])) if prefetch > 0 and k + prefetch < len(chunks) \
+                else None
+
+        sources = [self._chunk_stream(c, want, lo, hi, ahead(k)) for k, c in enumerate(chunks)]
         if self._loose:
             loose = [m for m in self._loose_messages() if (want is None or m[0] in want) and lo <= m[1] < hi]
             loose.sort(key=lambda m: m[1])

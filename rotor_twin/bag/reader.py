@@ -208,10 +208,11 @@ class BagReader:
         }
 
     # -- messages
-    def messages(self, topics=None, start: int | None = None, end: int | None = None):
+    def messages(self, topics=None, start: int | None = None, end: int | None = None, prefetch: int = 0):
         """Yield :class:`BagMessage` in log-time order over all files.
 
-        ``topics``: names to keep (None: all); ``start``/``end``: absolute log times in ns.
+        ``topics``: names to keep (None: all); ``start``/``end``: absolute log times in ns;
+        ``prefetch``: chunks decompressed ahead by a worker thread (see McapFile.messages).
         """
         want = None if topics is None else set(topics)
         gens = []
@@ -220,16 +221,16 @@ class BagReader:
             ids = [cid for cid, (tp, _) in cmap.items() if want is None or tp in want]
             if not ids:
                 continue
-            gens.append(self._file_messages(mf, cmap, ids, start, end, fi))
+            gens.append(self._file_messages(mf, cmap, ids, start, end, fi, prefetch))
         if len(gens) == 1:
             yield from gens[0]
             return
         for _key, m in heapq.merge(*gens, key=None):
             yield m
 
-    def _file_messages(self, mf, cmap, ids, start, end, fi):
+    def _file_messages(self, mf, cmap, ids, start, end, fi, prefetch=0):
         single = len(self._files) == 1
-        for k, (cid, lt, pt, seq, data) in enumerate(mf.messages(ids, start, end)):
+        for k, (cid, lt, pt, seq, data) in enumerate(mf.messages(ids, start, end, prefetch)):
             topic, tname = cmap[cid]
             m = BagMessage(topic, tname, lt, pt, data, seq)
             yield m if single else ((lt, fi, k), m)

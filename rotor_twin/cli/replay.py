@@ -16,6 +16,9 @@ def add_arguments(p):
                    help="publish recorded topic OLD as NEW (repeatable)")
     p.add_argument("--wait", default="5", metavar="S",
                    help="wait up to S s for subscribers before starting (default 5; 0: start at once)")
+    p.add_argument("--delay", default="0.5", metavar="S",
+                   help="after the subscribers matched, wait S s more before the first message (discovery "
+                        "completes on the subscribers' side too; default 0.5)")
     p.add_argument("--wait-for", nargs="+", metavar="TOPIC",
                    help="topics (recorded names) that must have a subscriber before starting (default: all replayed)")
     p.add_argument("--depth", default="1000", metavar="N",
@@ -43,6 +46,7 @@ def _number(name, value, lo=0.0, lo_open=False):
 def run(args) -> int:
     import json
     import sys
+    import time
 
     from rotor_twin.bag.reader import BagReader
     from rotor_twin.errors import InputError
@@ -51,6 +55,7 @@ def run(args) -> int:
     rate = _number("--rate", args.rate, 0.0, lo_open=True)
     start = _number("--start", args.start)
     wait = _number("--wait", args.wait)
+    delay = _number("--delay", args.delay)
     depth = int(_number("--depth", args.depth, 1.0))
     remap = parse_remap(args.remap)
     reader = BagReader(args.bag)                       # InputError before any ROS set-up
@@ -81,6 +86,9 @@ def run(args) -> int:
         left = player.wait_for_subscribers(wait, wait_for, ok=ctx.ok)
         if left and wait > 0:
             print(f"rotor-twin replay: no subscriber after {wait:g} s on: {', '.join(left)}", file=sys.stderr)
+        end = time.monotonic() + delay
+        while delay > 0 and time.monotonic() < end and ctx.ok() and not player.stopped:
+            time.sleep(0.02)
         print(f"rotor-twin replay: {reader.path} at rate {rate:g}" + (" (loop)" if args.loop else ""),
               file=sys.stderr, flush=True)
         try:

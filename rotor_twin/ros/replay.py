@@ -7,7 +7,8 @@
   the middleware unchanged), so a subscriber sees exactly what the live one saw, header
   stamps included.
 * Timing: message ``i`` is due at ``t0 + (log_time_i - log_time_0) / rate`` on the monotonic
-  clock; a reader thread decodes chunks ahead so decompression never delays a publish; the
+  clock; a worker thread decompresses chunks ahead (the publishing thread slices messages
+  out of them between publishes, so no other Python thread competes for the GIL); the
   publishing thread runs at the lowest real-time priority where the process may
   (``realtime``: root or CAP_SYS_NICE), so a busy machine delays it less.
   The lateness of every publish is measured (``lateness`` in the report: p50 / p99 / max).
@@ -18,8 +19,6 @@ from __future__ import annotations
 
 import gc
 import os
-import queue
-import sys
 import threading
 import time
 
@@ -32,8 +31,7 @@ from rotor_twin.ros.recorder import msg_class
 __all__ = ["Replayer", "parse_remap", "NOT_REPLAYED"]
 
 NOT_REPLAYED = ("/rosout", "/parameter_events")
-PRIME_MESSAGES = 1000           # read ahead before the first publish
-_END = object()
+PREFETCH_CHUNKS = 2             # chunks decompressed ahead of the publishing thread
 
 
 def parse_remap(items) -> dict:
@@ -164,40 +162,24 @@ class Replayer:
     def stop(self):
         self._stop.set()
 
-    def _reader_thread(self, q, primed):
-        n = 0
-        try:
-            while not self._stop.is_set():
-                for m in self.reader.messages(topics=list(self.publishers), start=self.start_ns):
-                    n += 1
-                    if n == PRIME_MESSAGES:
-                        primed.set()
-                    while not self._stop.is_set():
-                        try:
-                            q.put(m, timeout=0.1)
-                            break
-                        except queue.Full:
-                            continue
-                    if self._stop.is_set():
-                        return
-                q.put(None)                # end of one pass
-                primed.set()
-                if not self.loop:
-                    return
-        finally:
-            primed.set()
-            q.put(_END)
+    @property
+    def stopped(self) -> bool:
+        return self._stop.is_set()
+
+    def _passes(self):
+        """Messages of every pass (None between passes), decoded in this thread: a worker
+        thread only decompresses chunks ahead (without the GIL), so no Python thread
+        competes with the publishing one."""
+        while not self._stop.is_set():
+            yield from self.reader.messages(topics=list(self.publishers), start=self.start_ns, prefetch=PREFETCH_CHUNKS)
+            yield None
+            if not self.loop:
+                return
 
     def play(self, ok=lambda: True) -> dict:
         """Publish until the end of the bag (or :meth:`stop` / ``ok()`` False); returns the report."""
-        q: queue.Queue = queue.Queue(maxsize=4000)
-        # the reader thread must never hold the GIL long while a publish is due
-        old_switch = sys.getswitchinterval()
-        sys.setswitchinterval(0.0005)
-        primed = threading.Event()
-        th = threading.Thread(target=self._reader_thread, args=(q, primed), name="bag-reader", daemon=True)
-        th.start()
-        primed.wait(30.0)            # the first chunks are decoded before the clock starts
+        it = self._passes()
+        m = next(it, None)           # the first chunk is decoded before the clock starts
         gc_was = gc.isenabled()
         gc.disable()                 # no collector pauses while publishing (the loop makes no cycles)
         self.realtime_applied = self.realtime and _raise_priority()
@@ -208,37 +190,41 @@ class Replayer:
         pubs = self.publishers
         late = self.lateness_ns
         t_begin = time.monotonic()
-        while True:
-            m = q.get()
-            if m is _END:
-                break
-            if m is None:                  # a pass ended
-                self.loops += 1
-                t_bag0 = None
-                continue
-            if t_bag0 is None:
-                t_bag0 = m.log_time
-                t_wall0 = clock() + 20_000_000          # 20 ms lead: the first sleeps are on time
-            due = t_wall0 + int((m.log_time - t_bag0) / rate)
-            while True:
-                wait = due - clock()
-                if wait <= 0:
-                    break
+        try:
+            while not self._stop.is_set() and ok():
+                if m is None:                  # a pass ended
+                    self.loops += 1
+                    if not self.loop:
+                        break
+                    t_bag0 = None
+                    m = next(it, None)
+                    if m is None:
+                        break
+                    continue
+                if t_bag0 is None:
+                    t_bag0 = m.log_time
+                    t_wall0 = clock() + 5_000_000           # 5 ms lead: the first sleeps are on time
+                due = t_wall0 + int((m.log_time - t_bag0) / rate)
+                while True:
+                    wait = due - clock()
+                    if wait <= 0 or self._stop.is_set():
+                        break
+                    time.sleep(min(wait, 100_000_000) / 1e9)
+                    if not ok():
+                        break
                 if self._stop.is_set() or not ok():
                     break
-                time.sleep(min(wait, 100_000_000) / 1e9)
-            if self._stop.is_set() or not ok():
-                break
-            late.append(clock() - due)
-            pubs[m.topic].publish(m.data)
-            self.published[m.topic] += 1
+                late.append(clock() - due)
+                pubs[m.topic].publish(m.data)
+                self.published[m.topic] += 1
+                m = next(it, None)             # read the next one while there is time
+        finally:
+            it.close()
+            if gc_was:
+                gc.enable()
+            if self.realtime_applied:
+                _normal_priority()
         self._stop.set()
-        if gc_was:
-            gc.enable()
-        if self.realtime_applied:
-            _normal_priority()
-        th.join(2.0)
-        sys.setswitchinterval(old_switch)
         self.elapsed_s = time.monotonic() - t_begin
         return self.report()
 
