@@ -223,3 +223,27 @@ def test_runaway_stops_with_a_clear_error_and_keeps_the_valid_samples():
         st.advance(10)
     st.reset()
     assert st.k == 0 and st.failed is None
+
+
+def test_rub_switched_on_live_engages_inside_the_clearance_without_runaway():
+    # the healthy orbit (15 um) exceeds the 9.5 um clearance: the stator must not appear
+    # around a disk that is already beyond it
+    rotor = Rotor(load_preset("healthy").with_updates({"sim.substeps": 4}))
+    for phase in range(6):
+        st = rotor.stepper()
+        st.advance(12800 + 37 * phase)
+        st.update({"rub.enabled": True})
+        assert st.params["rub.enabled"]
+        b = st.advance(25600)
+        assert not st.rub_pending and st.rub_engaged_at is not None
+        assert st.rub_engaged_at - (12800 + 37 * phase) / 25600 < 1 / 59.94 + 1e-9
+        assert b["disk_contact"].mean() > 0.01 and np.all(np.isfinite(b["disk_ax"]))
+    # the engagement instant does not depend on how the run is cut into blocks
+    def run(block):
+        st = rotor.stepper()
+        st.advance(12800)
+        st.update({"rub.enabled": True})
+        return np.concatenate([st.advance(block)["disk_x"] for _ in range(25600 // block)]), st.rub_engaged_at
+    a, ta = run(1280)
+    c, tc = run(100)
+    assert ta == tc and np.array_equal(a, c)

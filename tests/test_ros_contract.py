@@ -166,7 +166,7 @@ def _validate(changes, model=None):
     ({"inner_defect.width_m": 0.03}, "smaller than the ball diameter"),
     ({"inner_defect.bearing": "middle"}, "'left', 'right'"),
     ({"block_s": 0.001}, "[0.01, 1]"),
-    ({"rub.stator_offset_x_m": 1e-6}, "the stator centre is fixed"),     # live in SPECS, not applied live
+    ({"rub.stator_offset_x_m": 1e-6}, "the stator centre is fixed"),     # fixed when the Rotor is built
 ])
 def test_invalid_changes_are_refused_with_the_reason(changes, words):
     with pytest.raises(ParameterError) as e:

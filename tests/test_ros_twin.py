@@ -229,7 +229,7 @@ def test_rub_switched_on_live_engages_without_a_runaway(twin_and_probe):
     name = C.twin_status_name(NS)
     for i in range(4):
         assert client.set({"rub.enabled": True})[0][2]
-        assert wait_for(lambda: twin._stepper.params["rub.enabled"], 5.0), "rub never engaged"
+        assert wait_for(lambda: twin._stepper.params["rub.enabled"] and not twin._stepper.rub_pending, 5.0), "rub never engaged"
         n = len(blocks)
         assert wait_for(lambda: len(blocks) >= n + 10, 5.0)
         assert twin.state == "running", (diag.latest.get(name) or {}).get("values", {}).get("runaway_cause")

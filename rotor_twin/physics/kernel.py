@@ -492,7 +492,7 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
         y[j] = ytrial[j]
 
 
-@njit(**JIT)
+@njit(nogil=True, **JIT)
 def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
     """Emit samples k0 .. k0+n_samples-1 into ``out`` (N_OUT, n) and leave y at sample k0+n_samples.
 

@@ -132,8 +132,8 @@ SCHEMA: tuple[Spec, ...] = (
     _s("rub.stiffness_n_per_m", float, 1.0e10, "N/m", "stator contact stiffness k_c", lo=0.0, hi=1e13),
     _s("rub.clearance_m", float, 9.5e-6, "m", "radial rotor-stator clearance delta", lo=0.0, lo_open=True, hi=1e-2),
     _s("rub.friction", float, 0.1, "-", "Coulomb friction coefficient f", lo=0.0, hi=2.0),
-    _s("rub.stator_offset_x_m", float, 0.0, "m", "stator centre minus the disk's static equilibrium, x (misalignment)", lo=-1e-2, hi=1e-2),
-    _s("rub.stator_offset_y_m", float, 0.0, "m", "stator centre minus the disk's static equilibrium, y (misalignment)", lo=-1e-2, hi=1e-2),
+    _s("rub.stator_offset_x_m", float, 0.0, "m", "stator centre minus the disk's static equilibrium, x (misalignment)", lo=-1e-2, hi=1e-2, live=False),
+    _s("rub.stator_offset_y_m", float, 0.0, "m", "stator centre minus the disk's static equilibrium, y (misalignment)", lo=-1e-2, hi=1e-2, live=False),
     # local race defects
     _s("inner_defect.enabled", bool, False, "", "local defect on the inner race"),
     _s("inner_defect.bearing", str, "left", "", "bearing carrying the inner-race defect", choices=("left", "right")),

@@ -27,6 +27,13 @@ from rotor_twin.physics.randomness import sensor_noise
 from rotor_twin.physics.speed import SpeedProfile
 
 BODIES = ("bearing_left", "disk", "bearing_right")  # kernel order
+#: Rub switched on while running engages at the first check (every RUB_ENGAGE_CHECK samples,
+#: on the absolute sample grid) at which the disk is inside this fraction of the clearance,
+#: or after one revolution at the latest: a stator that appears around a disk already beyond
+#: the clearance would hit it with an impulse no real rub produces (the default healthy orbit,
+#: 15 um, is larger than the 9.5 um clearance), and friction then makes such runs run away.
+RUB_ENGAGE_FRACTION = 0.9
+RUB_ENGAGE_CHECK = 16
 CHANNELS = tuple(f"{b}_{q}" for b in ("disk", "bearing_left", "bearing_right") for q in ("x", "y", "vx", "vy", "ax", "ay"))
 _BODY_INDEX = {"bearing_left": 0, "disk": 1, "bearing_right": 2}
 
@@ -250,6 +257,9 @@ class Stepper:
         K.slip_reset(self._P, self._W)
         K.init_modes(0.0, self.y, self._P, self.modes, self._W)
         self.failed: RunawayError | None = None
+        self._rub_wait = 0
+        self.rub_pending = False  # rub requested live, waiting for the disk to be inside the clearance
+        self.rub_engaged_at: float | None = None  # sim time of the last live engagement
 
     @property
     def t(self) -> float:
@@ -263,17 +273,28 @@ class Stepper:
         Only parameters marked live may change (speed, unbalance, damping, rub, defects, slip,
         noise, runaway bound); the rest need a new Rotor. Raises ParameterError and changes
         nothing if any value is invalid. Returns the new parameter set.
+
+        ``rub.enabled = True`` while the disk is beyond the clearance engages the stator at the
+        first instant the disk is inside it (``rub_pending`` until then, at most one revolution;
+        ``rub_engaged_at`` gives the time), see RUB_ENGAGE_FRACTION.
         """
         for key in changes:
             spec = SPECS.get(key)
             if spec is not None and not spec.live and changes[key] != self.params[key]:
                 raise ParameterError(key, changes[key], "cannot change while running (restart the twin with the new value)")
         new = self.params.with_updates(changes)
+        rub_request = new["rub.enabled"] and not self.params["rub.enabled"]
         speed_keys = ("speed_hz", "speed.ramp_to_hz", "speed.ramp_start_s", "speed.ramp_duration_s")
         speed_changed = any(new[k] != self.params[k] for k in speed_keys)
         self.params = new
         fill_live(self._P, new, self.rotor.geometry)
         # (the cage-slip random walk in self._W is state: it carries on with the new values)
+        if not new["rub.enabled"]:
+            self.rub_pending = False
+        elif rub_request and self.k > 0 and self._disk_radius() >= RUB_ENGAGE_FRACTION * new["rub.clearance_m"]:
+            self.rub_pending = True
+        if self.rub_pending:
+            self._P[K.I_RUB] = 0.0
         # modes must describe the current state under the new geometry
         K.init_modes(self.t, self.y, self._P, self.modes, self._W)
         if speed_changed:
@@ -281,6 +302,19 @@ class Stepper:
             target = new["speed.ramp_to_hz"] if ramp > 0 else new["speed_hz"]
             self.speed.change(self.k, target, ramp)
         return new
+
+    def _disk_radius(self) -> float:
+        xs, ys = self.rotor.stator_center
+        return math.hypot(self.y[2] - xs, self.y[3] - ys)
+
+    def _engage_rub_if_inside(self, waited: int) -> None:
+        p = self.params
+        limit = p["sim.fs_hz"] / max(p["speed_hz"], 1.0)  # one revolution
+        if self._disk_radius() < RUB_ENGAGE_FRACTION * p["rub.clearance_m"] or waited >= limit:
+            self._P[K.I_RUB] = 1.0
+            K.init_modes(self.t, self.y, self._P, self.modes, self._W)
+            self.rub_pending = False
+            self.rub_engaged_at = self.t
 
     def set_speed(self, speed_hz: float, ramp_s: float = 0.0) -> None:
         """Change the speed from the next sample on: a step, or a linear ramp over ``ramp_s``."""
@@ -302,6 +336,8 @@ class Stepper:
         while done < n:
             k_a, k_b, om_a, alpha, phi_a = self.speed.segment(self.k)
             chunk = n - done if k_b is None else min(n - done, k_b - self.k)
+            if self.rub_pending:  # check on an absolute sample grid, so blocks do not matter
+                chunk = min(chunk, RUB_ENGAGE_CHECK - self.k % RUB_ENGAGE_CHECK)
             self._P[K.I_TA] = k_a / fs
             self._P[K.I_OMA] = om_a
             self._P[K.I_ALPHA] = alpha
@@ -311,6 +347,12 @@ class Stepper:
             done += m
             if status != K.STATUS_OK:
                 break
+            if self.rub_pending:
+                self._rub_wait += m
+                if self.k % RUB_ENGAGE_CHECK == 0:
+                    self._engage_rub_if_inside(self._rub_wait)
+            else:
+                self._rub_wait = 0
         block = out if raw else self._channels(out[:, :done], self.k - done)
         if status != K.STATUS_OK:
             err = RunawayError(self._runaway_message(status), t=self.t)

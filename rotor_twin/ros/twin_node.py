@@ -38,8 +38,7 @@ from rotor_twin.ros.resample import Resampler
 __all__ = ["TwinNode", "build_rotor", "validate_changes", "TWIN_PARAM", "NOT_APPLIED_LIVE", "is_live"]
 
 TWIN_PARAM = {p.key: p for p in C.TWIN_PARAMS}
-#: Marked live in physics.params but not applied by Stepper.update (the stator centre is fixed
-#: when the Rotor is built): the twin refuses live changes instead of accepting a no-op.
+#: Extra reasons given when a live change of these (non-live) model parameters is refused.
 NOT_APPLIED_LIVE = {"rub.stator_offset_x_m": "the stator centre is fixed when the model is built",
                     "rub.stator_offset_y_m": "the stator centre is fixed when the model is built"}
 
@@ -178,8 +177,6 @@ class TwinNode:
         self._pending_model: dict = {}
         self._pending_node: dict = {}
         self._model_next = params
-        self._rub_engage = False                # rub.enabled requested, waiting to engage (_advance)
-        self._rub_wait = 0
         self._diag_lock = threading.Lock()
         self.node = node = Node(C.TWIN_NODE, namespace=ns, context=context, allow_undeclared_parameters=True)
         self._t_node = time.monotonic()
@@ -345,16 +342,7 @@ class TwinNode:
             if mc:
                 self._model = self._model_next
         if mc:
-            live = dict(mc)
-            if "rub.enabled" in live:
-                on = live["rub.enabled"]
-                if on and not self._stepper.params["rub.enabled"]:
-                    del live["rub.enabled"]            # engaged by _advance, see there
-                    self._rub_engage, self._rub_wait = True, 0
-                elif not on:
-                    self._rub_engage = False
-                    if not self._stepper.params["rub.enabled"]:
-                        del live["rub.enabled"]
+            live = dict(mc)  # (rub switched on live engages inside the clearance: Stepper.update)
             try:
                 if live:
                     self._stepper.update(live)
@@ -364,43 +352,12 @@ class TwinNode:
             self._node_vals.update(nc)
 
     def _advance(self, st, n):
-        """``st.advance(n)``, except while rub waits to engage.
-
-        Switching the stator on while the disk overlaps it (the healthy orbit, 15 um, is
-        larger than the 9.5 um clearance) is an impulse no real rub produces, and the
-        integrator runs away from it in about a third of the cases. So ``rub.enabled = true``
-        takes effect at the first sample, from this block boundary on, at which the disk is
-        inside the clearance (checked every 16 samples; at most one revolution later).
-        """
-        if not self._rub_engage:
-            return st.advance(n)
-        parts, done = [], 0
-        fs = st.params["sim.fs_hz"]
-        limit = fs / max(st.params["speed_hz"], 1.0)
-        xs, ys = self._rotor.stator_center
-        lim = 0.9 * st.params["rub.clearance_m"]
-        try:
-            while done < n:
-                if self._rub_engage:
-                    m = min(16, n - done)
-                    b = st.advance(m)
-                    parts.append(b)
-                    done += m
-                    self._rub_wait += m
-                    r = math.hypot(b["disk_x"][-1] - xs, b["disk_y"][-1] - ys)
-                    if r < lim or self._rub_wait >= limit:
-                        st.update({"rub.enabled": True})
-                        self._rub_engage = False
-                        self.node.get_logger().info(
-                            f"rub engaged at t = {st.t:.6f} s ({self._rub_wait} samples after the request; disk "
-                            f"{r * 1e6:.2f} um from the stator centre, clearance {lim / 0.9 * 1e6:.2f} um)")
-                else:
-                    parts.append(st.advance(n - done))
-                    done = n
-        except RunawayError as err:
-            err.block = _concat(parts + [err.block])
-            raise
-        return _concat(parts)
+        """``st.advance(n)``, logging when a live rub request engages (see Stepper.update)."""
+        before = st.rub_engaged_at
+        data = st.advance(n)
+        if st.rub_engaged_at is not None and st.rub_engaged_at != before:
+            self.node.get_logger().info(f"rub engaged at t = {st.rub_engaged_at:.6f} s (disk inside the clearance)")
+        return data
 
     def _do_reset(self):
         try:
@@ -412,7 +369,6 @@ class TwinNode:
             if rotor is not None:
                 self._rotor = rotor
                 self._stepper = rotor.stepper()
-                self._rub_engage = False
                 self.stats["resets"] += 1
                 self.state = "running"
                 self.runaway_cause = ""
