@@ -172,7 +172,9 @@ def test_monitor_stream_has_no_gaps_and_up_logs_are_prefixed(up):
 def test_a_second_up_in_the_same_namespace_is_refused(up):
     r = subprocess.run([sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "30"],
                        capture_output=True, text=True, env=up["env"], timeout=60)
-    assert r.returncode == 1 and "already publishing" in r.stdout and "child 'twin'" in r.stdout, r.stdout + r.stderr
+    # both children detect their running counterparts; whichever exits first is the one named
+    assert r.returncode == 1 and "already publishing" in r.stdout, r.stdout + r.stderr
+    assert "child 'twin'" in r.stdout or "child 'monitor'" in r.stdout, r.stdout + r.stderr
     s = up["diag"].latest[C.stream_status_name(NS)]
     assert s["values"]["restarts"] == "0" and s["values"]["gaps"] == "0", "the running twin was disturbed"
 

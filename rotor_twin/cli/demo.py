@@ -12,6 +12,8 @@ def add_arguments(p):
     p.add_argument("--namespace", default=None, metavar="NS", help="namespace (default /rotor_twin)")
     p.add_argument("--out", default="recordings/demo", metavar="DIR", help="output directory (default recordings/demo)")
     p.add_argument("--logs", action="store_true", help="also forward the nodes' logs to the console")
+    p.add_argument("--no-record", action="store_true", help="do not record the scenario (default: a bag in OUT/bag, "
+                   "and a rerun recording OUT/bag.rrd beside it)")
 
 
 _SCENARIO = (
@@ -50,8 +52,15 @@ def run(args) -> int:
             raise InputError(f"--{k}-at = {v!r}: allowed: a finite number >= 0 (seconds)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for f in ("twin.log", "monitor.log"):
+    for f in ("twin.log", "monitor.log", "recorder.log"):
         (out / f).unlink(missing_ok=True)
+    bag = out / "bag"
+    if not args.no_record:
+        import shutil
+
+        if bag.exists():  # the demo's own previous bag: replaced, as the rest of OUT is
+            shutil.rmtree(bag)
+        (out / "bag.rrd").unlink(missing_ok=True)
 
     timeline = []
     t_stream = [None]            # latest stream time (s)
@@ -67,9 +76,10 @@ def run(args) -> int:
 
     _print(f"rotor-twin demo: {duration:g} s in {ns}: healthy, inner race defect at {at['inner']:g} s, "
            f"rub at {at['rub']:g} s (outputs in {out}/)")
-    la = Launcher([("twin", ["twin", "--namespace", ns, "--preset", "healthy"]),
-                   ("monitor", ["monitor", "--namespace", ns])],
-                  out=sys.stdout if args.logs else None, log_dir=out)
+    kids = [("twin", ["twin", "--namespace", ns, "--preset", "healthy"]), ("monitor", ["monitor", "--namespace", ns])]
+    if not args.no_record:  # the recorder first, so that it is subscribed before the twin's first block
+        kids.insert(0, ("recorder", ["record", "--namespace", ns, "--out", str(bag)]))
+    la = Launcher(kids, out=sys.stdout if args.logs else None, log_dir=out)
     import signal
 
     old = {s: signal.signal(s, la.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -179,6 +189,14 @@ def run(args) -> int:
     (out / "diagnostics.json").write_text(json.dumps(list(diag_last.values()), indent=1, default=str))
     if spectra:
         np.savez(out / "envelope_spectra.npz", **{f"{s}_{k}": v for s, d in spectra.items() for k, v in d.items()})
+    if not args.no_record and (bag / "metadata.yaml").exists():
+        try:
+            from rotor_twin.viz.convert import rrd_beside_bag
+
+            rrd_beside_bag(bag, log=_print)
+        except Exception as err:  # the bag is the primary output; say why the .rrd is missing
+            _print(f"(no rerun recording: {err.__class__.__name__}: {err})")
+        _print(f"bag: {bag}/  (rotor-twin inspect {bag}; rotor-twin replay {bag}; rotor-twin diagnose {bag})")
     files = sorted(p.name for p in out.iterdir())
     _print(f"\noutputs in {out}/: " + ", ".join(files))
     if la.failed:

@@ -121,9 +121,11 @@ def _plugin_children() -> list[ChildSpec]:
 
 
 def children() -> list[ChildSpec]:
-    """The registry: :data:`CHILDREN` plus the plugins' children (by name, registry first)."""
+    """The registry: :data:`CHILDREN` plus the plugins' children (by name, registry first),
+    the recorder first of all so that it is subscribed before the twin's first block."""
     have = {c.name for c in CHILDREN}
-    return list(CHILDREN) + [c for c in _plugin_children() if c.name not in have]
+    kids = list(CHILDREN) + [c for c in _plugin_children() if c.name not in have]
+    return sorted(kids, key=lambda c: c.name != "recorder")
 
 
 def register_child(spec: ChildSpec) -> None:
