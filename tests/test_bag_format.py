@@ -16,7 +16,7 @@ from rotor_twin.bag import mcapfile, msgdefs
 from rotor_twin.bag import qos as bag_qos
 from rotor_twin.errors import InputError
 
-rosbags_rosbag2 = pytest.importorskip("rosbags.rosbag2")
+import rosbags.rosbag2 as rosbags_rosbag2  # a dependency: missing means a broken install
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.rosbag2 import Reader as RosbagsReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
-pytest.importorskip("rosbags")
+import rclpy  # noqa: F401  (a dependency: missing means a broken install)
+import rosbags  # noqa: F401  (a dependency: missing means a broken install)
 from rosbags.rosbag2 import Reader as RosbagsReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 

@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
-pytest.importorskip("rosbags")
+import rclpy  # noqa: F401  (a dependency: missing means a broken install)
+import rosbags  # noqa: F401  (a dependency: missing means a broken install)
 
 from test_record import NS, WAVES, RawProbe, Ros, SyntheticTwin, same_payload, stamp_of, wait_for_file  # noqa: E402
 

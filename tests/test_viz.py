@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pytest
 
-rr = pytest.importorskip("rerun")
+import rerun as rr  # a dependency: missing means a broken install
 
 from rotor_twin.viz import TwinLogger, VizConfig, default_blueprint  # noqa: E402
 from rotor_twin.viz import paths as P  # noqa: E402
@@ -198,7 +198,7 @@ def _tiny_npz(tmp_path):
 
 
 def test_serve_binds_localhost_only():
-    psutil = pytest.importorskip("psutil")
+    import psutil as psutil  # a dependency: missing means a broken install
     from rotor_twin.viz.sinks import Sinks
 
     sinks = Sinks.open(serve=True, grpc_port=0, web_port=0)

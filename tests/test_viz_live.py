@@ -15,8 +15,8 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
-pytest.importorskip("rerun")
+import rclpy  # noqa: F401  (a dependency: missing means a broken install)
+import rerun  # noqa: F401  (a dependency: missing means a broken install)
 
 from rotor_twin.viz import paths as P  # noqa: E402
 from rotor_twin.viz.rrd import rrd_summary  # noqa: E402
