@@ -231,7 +231,7 @@ def test_up_registry_adds_options(tmp_path):
         launcher.register_child(spec)
         args = build_parser().parse_args(["up", "--record", str(tmp_path), "--namespace", "/x"])
         kids = [(c.name, c.command(args)) for c in launcher.children() if c.enabled(args)]
-        assert [k[0] for k in kids] == ["twin", "monitor", "recorder"]
+        assert [k[0] for k in kids] == ["recorder", "twin", "monitor"]  # the recorder starts first
     finally:
         launcher.CHILDREN[:] = saved
 

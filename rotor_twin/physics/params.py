@@ -41,6 +41,8 @@ class Spec:
             return "allowed: true or false"
         if self.choices:
             return "allowed: " + ", ".join(repr(c) for c in self.choices)
+        if self.kind is str:
+            return "allowed: a string"
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
         hi = "inf" if self.hi is None else f"{self.hi:g}"
         left = "(" if (self.lo is None or self.lo_open) else "["
@@ -61,8 +63,10 @@ class Spec:
         if self.kind is str:
             if not isinstance(value, str):
                 raise ParameterError(k, value, self.allowed())
+            if not self.choices:
+                return value
             v = value.strip().lower()
-            if self.choices and v not in self.choices:
+            if v not in self.choices:
                 raise ParameterError(k, value, self.allowed())
             return v
         # numeric

@@ -21,7 +21,6 @@ docs generator and by tools that read bags offline); :meth:`Qos.profile` and
 from __future__ import annotations
 
 import importlib
-import math
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -168,52 +167,18 @@ class NodeParam:
     choices: tuple = ()
     live: bool = False          # may change while the node runs
 
+    def _spec(self):
+        from rotor_twin.physics.params import Spec  # one coercion for model and node parameters
+
+        return Spec(self.key, self.kind, self.default, self.unit, self.doc, lo=self.lo, hi=self.hi,
+                    choices=tuple(self.choices) or None, live=self.live)
+
     def allowed(self) -> str:
-        if self.kind is bool:
-            return "allowed: true or false"
-        if self.kind is str:
-            return ("allowed: " + ", ".join(repr(c) for c in self.choices)) if self.choices else "allowed: a string"
-        kind = "an integer" if self.kind is int else "a finite number"
-        lo = "-inf" if self.lo is None else f"{self.lo:g}"
-        hi = "inf" if self.hi is None else f"{self.hi:g}"
-        return f"allowed: {kind} in [{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
+        return self._spec().allowed()
 
     def coerce(self, value: Any) -> Any:
         """``value`` converted to this parameter's type, or ParameterError."""
-        from rotor_twin.errors import ParameterError
-
-        k = self.key
-        if self.kind is bool:
-            if isinstance(value, bool):
-                return value
-            if isinstance(value, str) and value.strip().lower() in ("true", "false", "1", "0", "yes", "no", "on", "off"):
-                return value.strip().lower() in ("true", "1", "yes", "on")
-            raise ParameterError(k, value, self.allowed())
-        if self.kind is str:
-            if not isinstance(value, str):
-                raise ParameterError(k, value, self.allowed())
-            if self.choices and value.strip().lower() not in self.choices:
-                raise ParameterError(k, value, self.allowed())
-            return value.strip().lower() if self.choices else value
-        if isinstance(value, bool):
-            raise ParameterError(k, value, self.allowed())
-        if isinstance(value, str):
-            try:
-                value = float(value) if self.kind is float else int(value, 0)
-            except ValueError:
-                raise ParameterError(k, value, self.allowed()) from None
-        if self.kind is int:
-            if isinstance(value, float) and math.isfinite(value) and value == int(value):
-                value = int(value)
-            if not isinstance(value, int):
-                raise ParameterError(k, value, self.allowed())
-        else:
-            if not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-                raise ParameterError(k, value, self.allowed())
-            value = float(value)
-        if (self.lo is not None and value < self.lo) or (self.hi is not None and value > self.hi):
-            raise ParameterError(k, value, self.allowed())
-        return value
+        return self._spec().coerce(value)
 
 
 # ----------------------------------------------------------------------------- names
