@@ -27,11 +27,18 @@ def params_from_args(args: argparse.Namespace):
     return base.with_updates(parse_set(args.overrides))
 
 
-def positive_seconds(name: str, value: str) -> float:
+def number(name: str, value, lo: float = 0.0, lo_open: bool = True, unit: str = "") -> float:
+    """A command-line number: finite and above ``lo`` (``>`` if ``lo_open`` else ``>=``), or an
+    InputError naming the option, the value and what is allowed."""
+    what = f"a finite number {'>' if lo_open else '>='} {lo:g}{unit}"
     try:
         v = float(value)
-    except ValueError:
-        raise InputError(f"{name} = {value!r}: allowed: a finite number > 0 (seconds)") from None
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(f"{name} = {value!r}: allowed: a finite number > 0 (seconds)")
+    except (TypeError, ValueError):
+        raise InputError(f"{name} = {value!r}: allowed: {what}") from None
+    if not math.isfinite(v) or v < lo or (lo_open and v == lo):
+        raise InputError(f"{name} = {value!r}: allowed: {what}")
     return v
+
+
+def positive_seconds(name: str, value: str) -> float:
+    return number(name, value, 0.0, True, " (seconds)")

@@ -36,18 +36,9 @@ def _int(name, value, lo):
 
 
 def _float(name, value, lo, open_lo=False):
-    import math
+    from rotor_twin.cli._common import number
 
-    from rotor_twin.errors import InputError
-
-    what = f"a finite number {'>' if open_lo else '>='} {lo:g}"
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} = {value!r}: allowed: {what}") from None
-    if not math.isfinite(v) or v < lo or (open_lo and v == lo):
-        raise InputError(f"{name} = {value!r}: allowed: {what}")
-    return v
+    return number(name, value, lo, open_lo)
 
 
 def run(args) -> int:

@@ -30,17 +30,9 @@ def add_arguments(p):
 
 
 def _number(name, value, lo=0.0, lo_open=False):
-    import math
+    from rotor_twin.cli._common import number
 
-    from rotor_twin.errors import InputError
-
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} = {value!r}: allowed: a number {'>' if lo_open else '>='} {lo:g}") from None
-    if not math.isfinite(v) or (v <= lo if lo_open else v < lo):
-        raise InputError(f"{name} = {value!r}: allowed: a number {'>' if lo_open else '>='} {lo:g}")
-    return v
+    return number(name, value, lo, lo_open)
 
 
 def run(args) -> int:

@@ -18,20 +18,12 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from rotor_twin.cli._common import params_from_args, positive_seconds
-    from rotor_twin.errors import InputError
+    from rotor_twin.cli._common import number, params_from_args, positive_seconds
     from rotor_twin.physics.rotor import Rotor
 
     params = params_from_args(args)
     duration = positive_seconds("--duration", args.duration)
-    settle = None
-    if args.settle is not None:
-        try:
-            settle = float(args.settle)
-        except ValueError:
-            raise InputError(f"--settle = {args.settle!r}: allowed: a finite number >= 0 (seconds)") from None
-        if not (settle >= 0 and settle < float("inf")):
-            raise InputError(f"--settle = {args.settle!r}: allowed: a finite number >= 0 (seconds)")
+    settle = None if args.settle is None else number("--settle", args.settle, 0.0, False, " (seconds)")
     rotor = Rotor(params)
     show = not args.quiet and sys.stderr.isatty() and duration > 3
     run_ = rotor.simulate(duration, settle_s=settle, progress=show)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 
 
 def add_common(p, vary_help: str, default_preset: str = "healthy", default_duration: str = "1.0") -> None:
@@ -25,18 +24,10 @@ def add_common(p, vary_help: str, default_preset: str = "healthy", default_durat
 
 
 def number(name, value, lo=0.0, lo_open=True):
-    from rotor_twin.errors import InputError
+    """``None`` passes through (an option not given); otherwise cli._common.number."""
+    from rotor_twin.cli._common import number as _number
 
-    if value is None:
-        return None
-    what = f"a finite number {'>' if lo_open else '>='} {lo:g}"
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} = {value!r}: allowed: {what}") from None
-    if not math.isfinite(v) or v < lo or (lo_open and v == lo):
-        raise InputError(f"{name} = {value!r}: allowed: {what}")
-    return v
+    return None if value is None else _number(name, value, lo, lo_open)
 
 
 def jobs(value):
