@@ -305,16 +305,29 @@ def _rel_from_phi(phi, P, W, n, d):
     return rel
 
 
+EV_DEFECT_GAP, EV_DEFECT_CENTRE, EV_RUB = 0, 1, 2
+
+
 @njit(**JIT)
-def _defect_root(lo, hi, glo, ghi, wrap_only, theta_e, H, t0, P, W, n, d, i):
-    """Illinois root of g(s) on [lo, hi]; g = theta_e - |wrap(rel)|, or wrap(rel) if wrap_only."""
+def _event_g(kind, s, theta_e, H, t0, P, W, n, d, i, y0, y1):
+    """Switching function at fraction s of the step: the defect gap theta_e - |wrap(rel)|,
+    the wrapped angle to the defect centre, or the rub gap on the Hermite interpolant."""
+    if kind == EV_RUB:
+        return _rub_gap_hermite(s, H, y0, y1, P)
+    w = wrap_angle(_defect_rel(s, H, t0, P, W, n, d, i))
+    return w if kind == EV_DEFECT_CENTRE else theta_e - abs(w)
+
+
+@njit(**JIT)
+def _illinois(kind, lo, hi, glo, ghi, tol, theta_e, H, t0, P, W, n, d, i, y0, y1):
+    """Illinois root of the switching function on [lo, hi]; returns the bracket end on the
+    new side, the first instant at which the new mode holds."""
     side = 0
     for _ in range(100):
         s = (lo * ghi - hi * glo) / (ghi - glo)
         if not (lo < s < hi):
             s = 0.5 * (lo + hi)
-        w = wrap_angle(_defect_rel(s, H, t0, P, W, n, d, i))
-        g = w if wrap_only else theta_e - abs(w)
+        g = _event_g(kind, s, theta_e, H, t0, P, W, n, d, i, y0, y1)
         if (g > 0.0) == (ghi > 0.0):
             hi, ghi = s, g
             if side == 1:
@@ -325,9 +338,16 @@ def _defect_root(lo, hi, glo, ghi, wrap_only, theta_e, H, t0, P, W, n, d, i):
             if side == -1:
                 ghi *= 0.5
             side = -1
-        if hi - lo < 1e-13 or g == 0.0:
+        if hi - lo < tol or g == 0.0:
             break
-    return hi  # the first instant at which the new mode holds
+    return hi
+
+
+@njit(**JIT)
+def _defect_root(lo, hi, glo, ghi, wrap_only, theta_e, H, t0, P, W, n, d, i, y):
+    """Defect edge (or, with wrap_only, the defect centre) within the step."""
+    kind = EV_DEFECT_CENTRE if wrap_only else EV_DEFECT_GAP
+    return _illinois(kind, lo, hi, glo, ghi, 1e-13, theta_e, H, t0, P, W, n, d, i, y, y)
 
 
 @njit(**JIT)
@@ -342,27 +362,9 @@ def _rub_gap_hermite(s, H, y0, y1, P):
 
 
 @njit(**JIT)
-def _rub_root(H, y0, y1, P, g0, g1):
-    lo, hi, glo, ghi = 0.0, 1.0, g0, g1
-    side = 0
-    for _ in range(100):
-        s = (lo * ghi - hi * glo) / (ghi - glo)
-        if not (lo < s < hi):
-            s = 0.5 * (lo + hi)
-        g = _rub_gap_hermite(s, H, y0, y1, P)
-        if (g > 0.0) == (ghi > 0.0):
-            hi, ghi = s, g
-            if side == 1:
-                glo *= 0.5
-            side = 1
-        else:
-            lo, glo = s, g
-            if side == -1:
-                ghi *= 0.5
-            side = -1
-        if hi - lo < 1e-12 or g == 0.0:
-            break
-    return hi
+def _rub_root(H, y0, y1, P, W, g0, g1):
+    """Rub contact change within the step, on the Hermite interpolant of the disk position."""
+    return _illinois(EV_RUB, 0.0, 1.0, g0, g1, 1e-12, 0.0, H, 0.0, P, W, 0, 0, 0, y0, y1)
 
 
 @njit(**JIT)
@@ -428,13 +430,13 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
                             rel_start = _rel_from_phi(y[12], P, W, n, d)
                             have_start = True
                         g0 = te - abs(wrap_angle(rel_start + i * spacing))
-                        s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i)
+                        s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i, y)
                 elif g1 >= 0.0:
                     if not have_start:
                         rel_start = _rel_from_phi(y[12], P, W, n, d)
                         have_start = True
                     g0 = te - abs(wrap_angle(rel_start + i * spacing))
-                    s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i)
+                    s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i, y)
                 elif abs(w1) < 0.5 * math.pi:
                     if not have_start:
                         rel_start = _rel_from_phi(y[12], P, W, n, d)
@@ -443,9 +445,9 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
                     if abs(w0) < 0.5 * math.pi and (w0 > 0.0) != (w1 > 0.0):
                         # jumped over the whole defect within the step: find its centre,
                         # then the entry edge before it
-                        sc = _defect_root(0.0, 1.0, w0, w1, True, te, remaining, tt, P, W, n, d, i)
+                        sc = _defect_root(0.0, 1.0, w0, w1, True, te, remaining, tt, P, W, n, d, i, y)
                         g0 = te - abs(w0)
-                        s = _defect_root(0.0, sc, g0, te, False, te, remaining, tt, P, W, n, d, i)
+                        s = _defect_root(0.0, sc, g0, te, False, te, remaining, tt, P, W, n, d, i, y)
                 if s <= 1.0:
                     E[0, n_ev] = d * n + i
                     E[1, n_ev] = s
@@ -461,7 +463,7 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
                 if (g0 > 0.0) == (g1 > 0.0):  # mode and state disagree at the start: flip now
                     s = 0.0
                 else:
-                    s = _rub_root(remaining, y, ytrial, P, g0, g1)
+                    s = _rub_root(remaining, y, ytrial, P, W, g0, g1)
                 E[0, n_ev] = 2 * n
                 E[1, n_ev] = s
                 n_ev += 1
