@@ -61,13 +61,15 @@ def _synthetic_bag(path, seconds=4.0):
 MONITOR_INPUTS = WAVES + [C.joint_states_topic(NS)]
 
 
-@pytest.mark.parametrize("rate,domain,topics", [(1.0, 170, None), (4.0, 171, MONITOR_INPUTS)])
-def test_replay_timing_and_bytes(tmp_path, rate, domain, topics):
-    """Replay a full-rate bag (every topic at rate 1: 910 messages/s; the monitor's inputs at
-    rate 4); a recorder (DDS receive time stamps, so subscriber-side executor delays do not
-    count) captures it: same messages, same bytes, recorded timing scaled by the rate,
-    publish lateness p99 under 10 ms."""
-    bag = _synthetic_bag(tmp_path / "syn")
+@pytest.mark.parametrize("rate,domain,topics,seconds", [(1.0, 170, None, 4.0), (4.0, 171, MONITOR_INPUTS, 16.0)])
+def test_replay_timing_and_bytes(tmp_path, rate, domain, topics, seconds):
+    """Replay a full-rate bag (every topic at rate 1: 910 messages/s, 4 s; the monitor's inputs
+    at rate 4, 16 s of bag in 4 s); a recorder (DDS receive time stamps, so subscriber-side
+    executor delays do not count) captures it: same messages, same bytes, recorded timing
+    scaled by the rate, publish lateness p99 under 10 ms.  Each case has >= 2500 messages, so
+    p99 is not decided by the handful of messages that one scheduling hiccup of a loaded
+    machine delays (the messages due during it go out together right after)."""
+    bag = _synthetic_bag(tmp_path / "syn", seconds=seconds)
     with BagReader(bag) as b:
         original = {}
         for m in b.messages(topics=topics):

@@ -492,6 +492,7 @@ class McapFile:
         self._loose: list[tuple] = []          # (log_time, offset) of messages outside chunks
         self._prefetched: dict = {}            # chunk offset -> Future of _decode_chunk
         self._pool = None
+        self.worker_init = None                # callable run first in the prefetch thread
         self._f = open(self.path, "rb")
         try:
             self._open()
@@ -788,7 +789,8 @@ class McapFile:
         if self._pool is None:
             from concurrent.futures import ThreadPoolExecutor
 
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-decode")
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-decode",
+                                            initializer=self.worker_init)
         self._prefetched[c.offset] = self._pool.submit(self._decode_chunk, c)
 
     def _index_entries(self, c: ChunkInfo, want):
@@ -852,7 +854,8 @@ class McapFile:
         ``channels``: iterable of channel ids (None: all); ``start``/``end``: log-time window
         ``[start, end)`` in ns.  Chunks are decompressed one at a time as the merge reaches
         them (several at once only where their time ranges overlap); with ``prefetch`` > 0 a
-        worker thread decompresses that many chunks ahead (for a consumer on a schedule).
+        worker thread decompresses that many chunks ahead (for a consumer on a schedule;
+        ``self.worker_init``, if set before the first prefetch, runs first in that thread).
         """
         want = None if channels is None else set(channels)
         lo = -1 if start is None else start

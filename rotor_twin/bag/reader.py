@@ -208,11 +208,14 @@ class BagReader:
         }
 
     # -- messages
-    def messages(self, topics=None, start: int | None = None, end: int | None = None, prefetch: int = 0):
+    def messages(self, topics=None, start: int | None = None, end: int | None = None, prefetch: int = 0,
+                 worker_init=None):
         """Yield :class:`BagMessage` in log-time order over all files.
 
         ``topics``: names to keep (None: all); ``start``/``end``: absolute log times in ns;
-        ``prefetch``: chunks decompressed ahead by a worker thread (see McapFile.messages).
+        ``prefetch``: chunks decompressed ahead by a worker thread (see McapFile.messages);
+        ``worker_init``: a callable run first in each file's worker thread (e.g. to set its
+        scheduling policy).
         """
         want = None if topics is None else set(topics)
         gens = []
@@ -221,6 +224,8 @@ class BagReader:
             ids = [cid for cid, (tp, _) in cmap.items() if want is None or tp in want]
             if not ids:
                 continue
+            if worker_init is not None:
+                mf.worker_init = worker_init
             gens.append(self._file_messages(mf, cmap, ids, start, end, fi, prefetch))
         if len(gens) == 1:
             yield from gens[0]

@@ -8,9 +8,12 @@
   stamps included.
 * Timing: message ``i`` is due at ``t0 + (log_time_i - log_time_0) / rate`` on the monotonic
   clock; a worker thread decompresses chunks ahead (the publishing thread slices messages
-  out of them between publishes, so no other Python thread competes for the GIL); the
-  publishing thread runs at the lowest real-time priority where the process may
-  (``realtime``: root or CAP_SYS_NICE), so a busy machine delays it less.
+  out of them between publishes).  Where the process may (``realtime``: root or
+  CAP_SYS_NICE) the publishing thread runs at real-time priority 2 and the worker at 1, so
+  a busy machine delays neither: a worker preempted by an ordinary process while it holds
+  the GIL would otherwise stall the publisher for that process's time slice (tens to
+  hundreds of ms, measured with two CPU hogs).  While playing, the interpreter's GIL switch
+  interval is 0.5 ms (default 5 ms), so a woken publisher waits at most that for the GIL.
   The lateness of every publish is measured (``lateness`` in the report: p50 / p99 / max).
 * ``/rosout`` and ``/parameter_events`` are not replayed unless named in ``topics``.
 """
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import gc
 import os
+import sys
 import threading
 import time
 
@@ -46,15 +50,32 @@ def parse_remap(items) -> dict:
     return out
 
 
-def _raise_priority() -> bool:
-    """Lowest real-time priority (SCHED_RR 1) for the calling (publishing) thread, where the
-    process may (root / CAP_SYS_NICE): on a busy machine a woken thread then gets a CPU at
-    once.  The thread sleeps between messages; the reader thread keeps the normal policy."""
+PUBLISHER_PRIORITY = 2          # SCHED_RR priority of the publishing thread (where allowed)
+WORKER_PRIORITY = 1             # ... and of the chunk-decompressing worker (below the publisher)
+GIL_SWITCH_S = 0.0005           # the interpreter's switch interval while playing
+
+
+def _raise_priority(priority: int = PUBLISHER_PRIORITY) -> bool:
+    """Real-time priority (SCHED_RR) for the calling thread, where the process may (root /
+    CAP_SYS_NICE): on a busy machine a woken thread then gets a CPU at once.  Both threads
+    sleep or wait most of the time, so they cannot starve the machine."""
     try:
-        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(priority))
         return True
     except (AttributeError, OSError):
         return False
+
+
+def _worker_priority():
+    _raise_priority(WORKER_PRIORITY)
+
+
+def realtime_allowed() -> bool:
+    """Whether this process may use real-time scheduling (tried and undone on this thread)."""
+    ok = _raise_priority(WORKER_PRIORITY)
+    if ok:
+        _normal_priority()
+    return ok
 
 
 def _normal_priority():
@@ -105,6 +126,7 @@ class Replayer:
         self.loop = bool(loop)
         self.realtime = bool(realtime)
         self.realtime_applied = False
+        self._rt = False
         self.remap = dict(remap or {})
         names = list(self.reader.topics)
         if topics:
@@ -171,18 +193,22 @@ class Replayer:
         thread only decompresses chunks ahead (without the GIL), so no Python thread
         competes with the publishing one."""
         while not self._stop.is_set():
-            yield from self.reader.messages(topics=list(self.publishers), start=self.start_ns, prefetch=PREFETCH_CHUNKS)
+            yield from self.reader.messages(topics=list(self.publishers), start=self.start_ns, prefetch=PREFETCH_CHUNKS,
+                                            worker_init=_worker_priority if self._rt else None)
             yield None
             if not self.loop:
                 return
 
     def play(self, ok=lambda: True) -> dict:
         """Publish until the end of the bag (or :meth:`stop` / ``ok()`` False); returns the report."""
+        self._rt = self.realtime and realtime_allowed()
         it = self._passes()
         m = next(it, None)           # the first chunk is decoded before the clock starts
         gc_was = gc.isenabled()
         gc.disable()                 # no collector pauses while publishing (the loop makes no cycles)
-        self.realtime_applied = self.realtime and _raise_priority()
+        switch_was = sys.getswitchinterval()
+        sys.setswitchinterval(GIL_SWITCH_S)
+        self.realtime_applied = self._rt and _raise_priority(PUBLISHER_PRIORITY)
         clock = time.perf_counter_ns
         rate = self.rate
         t_bag0 = None
@@ -220,6 +246,7 @@ class Replayer:
                 m = next(it, None)             # read the next one while there is time
         finally:
             it.close()
+            sys.setswitchinterval(switch_was)
             if gc_was:
                 gc.enable()
             if self.realtime_applied:
