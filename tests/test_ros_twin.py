@@ -235,3 +235,40 @@ def test_rub_switched_on_live_engages_without_a_runaway(twin_and_probe):
         assert twin.state == "running", (diag.latest.get(name) or {}).get("values", {}).get("runaway_cause")
         assert client.set({"rub.enabled": False})[0][2]
         time.sleep(0.05 * (i + 1.37))             # a different phase each time
+
+
+def test_final_status_counts_every_published_sample_and_the_last_blocks_arrive(request):
+    """The twin's samples_<sensor> counters, and the final status (state stopped) its stop()
+    publishes after the reliable subscribers acknowledged the last waveforms: a subscriber's
+    stream ends exactly at the published count (k starts at 0, no reset)."""
+    from rotor_twin.ros.client import DiagnosticsWatcher
+    from rotor_twin.ros.twin_node import TwinNode
+
+    dom = domain_id_for(request.node.name)
+    twin = Spinner(dom, lambda ctx: TwinNode(load_preset("healthy"), NS, context=ctx, check_conflict_s=0).start())
+    probe = Probe(dom)
+    closed = False
+    try:
+        got = {s: Blocks(probe, sensor=s) for s in C.SENSORS}
+        diag = DiagnosticsWatcher(probe.node, NS)
+        name = C.twin_status_name(NS)
+        assert wait_for(lambda: all(len(b) >= 10 for b in got.values()), 30.0), "no waveforms from the twin"
+        assert wait_for(lambda: int((diag.twin() or {}).get("values", {}).get("samples_disk", 0)) >= 10 * 1280, 5.0)
+        v = diag.twin()["values"]
+        assert {k for k, _ in C.TWIN_DIAG_VALUES} == set(v), "twin status keys differ from the contract"
+        twin.close()
+        closed = True
+        assert wait_for(lambda: (diag.twin() or {}).get("values", {}).get("state") == "stopped", 5.0), diag.twin()
+        final = diag.twin()
+        assert final["level"] == "OK" and final["message"].startswith("stopped after"), final
+        for s, b in got.items():
+            items = b.since(0)
+            ks = [(int(round(d["t"][0] * 25600)), len(d["t"])) for _, _, d in items]
+            assert all(a + n == c for (a, n), (c, _) in zip(ks, ks[1:])), f"{s}: gap in t"
+            end = ks[-1][0] + ks[-1][1]
+            assert int(final["values"][f"samples_{s}"]) == end, (s, final["values"], end)
+        assert int(final["values"]["blocks"]) * 1280 == end
+    finally:
+        probe.close()
+        if not closed:
+            twin.close()

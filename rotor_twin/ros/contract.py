@@ -380,7 +380,7 @@ MONITOR_PARAMS: tuple[NodeParam, ...] = (
 
 # ----------------------------------------------------------------------------- diagnostics values
 TWIN_DIAG_VALUES = (
-    ("state", "running | runaway | starting"),
+    ("state", "running | runaway | starting | stopped (the final status, published once when the node stops)"),
     ("real_time_factor", "simulated seconds per wall-clock second over the last period (1.0 = on schedule)"),
     ("overruns", "blocks ready after their deadline since start (caught up, never dropped)"),
     ("overruns_last_period", "overruns in the last diagnostics period"),
@@ -398,6 +398,8 @@ TWIN_DIAG_VALUES = (
     ("last_change", "the last accepted parameter change"),
     ("last_refusal", "the last refused parameter change and why"),
     ("runaway_cause", "the RunawayError message (state runaway only)"),
+    *((f"samples_{s}", f"waveform samples published on <ns>/{s}/waveform since start (resets included)")
+      for s in SENSORS),
 )
 MONITOR_DIAG_VALUES = (
     ("fault", "the fault of this status"),

@@ -85,7 +85,7 @@ def _topic_docs() -> str:
 
 def _diagnostics() -> str:
     names = _table(("status name", "hardware_id", "levels"), [
-        (f"`<ns>/{C.TWIN_NODE}: simulator`", "`<ns>`", "OK running / WARN overruns in the last period / ERROR runaway"),
+        (f"`<ns>/{C.TWIN_NODE}: simulator`", "`<ns>`", "OK running (or stopped: the final status) / WARN overruns in the last period / ERROR runaway"),
         *[(f"`<ns>/{C.MONITOR_NODE}: {s}/{f}`", f"`{s}`", "OK / WARN / ERROR")
           for s in C.SENSORS for f in C.FAULTS_OF[s]],
         (f"`<ns>/{C.MONITOR_NODE}: stream`", "`<ns>`", "OK / WARN (gap in the last 10 s) / STALE (no waveform for 2 s)"),

@@ -17,6 +17,11 @@ Threads
 
 A runaway publishes the valid part of the block, then stops the stream, reports ERROR on
 /diagnostics with the cause and waits for ``<ns>/twin/reset``.
+
+:meth:`TwinNode.stop` waits (at most ``FINAL_ACK_S`` per step) until the reliable
+subscribers have acknowledged the last waveforms, then publishes one final status (state
+``stopped``) with the final counters (``blocks``, ``samples_<sensor>``, ``overruns``), so a
+recorder or a soak test can compare what the twin published with what it received.
 """
 
 from __future__ import annotations
@@ -50,6 +55,8 @@ def is_live(key: str) -> bool:
 
 #: longest the stepper waits for the publisher to send a block's waveforms (s)
 HANDOFF_S = 0.005
+#: at stop: longest wait for the acknowledgement of the last waveforms, then of the final status (s)
+FINAL_ACK_S = 1.0
 _RUB_KEYS = ("rub.enabled", "rub.stiffness_n_per_m")
 
 
@@ -211,7 +218,9 @@ class TwinNode:
         # state shared between threads (guarded by self._lock where it matters)
         self.state = "starting"
         self.runaway_cause = ""
-        self.stats = {"blocks": 0, "overruns": 0, "max_lateness_s": 0.0, "resets": 0}
+        self.stats = {"blocks": 0, "overruns": 0, "max_lateness_s": 0.0, "resets": 0,
+                      **{f"samples_{s}": 0 for s in C.SENSORS}}
+        self._final_sent = False
         self._period = {"sim_s": 0.0, "wall0": time.monotonic(), "compute_s": 0.0, "overruns": 0}
         self._last_change = ""
         self._last_refusal = ""
@@ -246,11 +255,34 @@ class TwinNode:
         return self
 
     def stop(self, timeout: float = 2.0) -> None:
+        """Stop stepping and publishing; the first call then flushes the last waveforms and
+        publishes the final status (state ``stopped``, see the module docstring)."""
         self._stop.set()
         self._reset_req.set()
         for t in self._threads:
             if t.is_alive():
                 t.join(timeout)
+        if not self._final_sent:
+            self._final_sent = True
+            self._publish_final()
+
+    def _publish_final(self):
+        from rclpy.duration import Duration
+
+        if not any(t.ident is not None for t in self._threads):
+            return                    # never started: nothing published, nothing to report
+        try:
+            for pub in self._wave_pub.values():
+                pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_S / len(self._wave_pub)))
+            with self._lock:
+                self.state = "stopped"
+            self.publish_diagnostics()
+            self._diag_pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_S))
+        except Exception as err:  # noqa: BLE001 - e.g. the context is already shut down
+            try:
+                self.node.get_logger().debug(f"final status not published: {err!r}")
+            except Exception:
+                pass
 
     def destroy(self) -> None:
         self.stop()
@@ -493,9 +525,12 @@ class TwinNode:
         """Publish one block: the waveforms first (then release the stepper), then the IMU and
         joint-state messages (one preallocated message per publisher, refilled: ``publish``
         serializes it at once). ``dry``: build everything, publish nothing (warm-up)."""
-        for pub, msg in self._waveform_messages(b):
+        n = int(b.data["t"].shape[0])
+        for s, (pub, msg) in zip(C.SENSORS, self._waveform_messages(b)):
             if not dry:
                 pub.publish(msg)
+                with self._lock:
+                    self.stats[f"samples_{s}"] += n
         self._handoff.set()
         d = b.data
         t0 = b.k0 / b.fs
@@ -580,7 +615,7 @@ class TwinNode:
             "block_s": f"{self._node_vals['block_s']:g}", "substeps": str(self._rotor.substeps),
             "faults": ", ".join(faults) or "none", "publish_queue": str(self._queue.qsize()),
             "resets": str(st["resets"]), "last_change": self._last_change, "last_refusal": self._last_refusal,
-            "runaway_cause": cause,
+            "runaway_cause": cause, **{f"samples_{s}": str(st[f"samples_{s}"]) for s in C.SENSORS},
         }
         return vals
 
@@ -594,6 +629,9 @@ class TwinNode:
         if vals["state"] == "runaway":
             st.level = DiagnosticStatus.ERROR
             st.message = "runaway: " + vals["runaway_cause"]
+        elif vals["state"] == "stopped":
+            st.level = DiagnosticStatus.OK
+            st.message = f"stopped after {vals['blocks']} blocks ({vals['overruns']} overruns)"
         elif vals["overruns_last_period"] != "0":
             st.level = DiagnosticStatus.WARN
             st.message = f"running late: {vals['overruns_last_period']} overruns in the last period (caught up)"
