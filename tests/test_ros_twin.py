@@ -199,16 +199,21 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
             time.sleep(0.01)
         assert wait_for(lambda: len(spectra) > 0, 10.0), "no envelope spectrum"
         assert set(spectra[-1]) == {"frequency", "amplitude", "floor"} and spectra[-1]["frequency"].size > 10
-        assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("state") == "monitoring", 5.0)
-        assert diag.latest[stream]["values"]["gaps"] == "0"
+        assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("state") == "monitoring", 15.0), \
+            diag.latest.get(stream)
+        assert diag.latest[stream]["values"]["gaps"] == "0" and diag.latest[stream]["values"]["dropped"] == "0"
         next(gen)                                 # one block never sent: a gap
         for i in range(3):
-            send(*next(gen))
+            last = next(gen)
+            send(*last)
             time.sleep(0.01)
         assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("gaps") == "1", 5.0), \
             diag.latest.get(stream)
         st = diag.latest[stream]
         assert st["level"] == "WARN" and st["values"]["missing_samples"] == "1280" and "gap" in st["message"]
+        send(*last)                               # a duplicated block: not analysed, reported as dropped
+        assert wait_for(lambda: diag.latest[stream]["values"].get("dropped") == "1", 5.0), diag.latest[stream]
+        assert diag.latest[stream]["values"]["gaps"] == "1"
         gen = _synthetic_blocks()                 # t back to 0: a restart (twin reset), not a gap
         for i in range(3):
             send(*next(gen))

@@ -425,6 +425,8 @@ STREAM_DIAG_VALUES = (
     ("missing_samples", "samples missing in those gaps"),
     ("last_gap", "where the last gap was"),
     ("restarts", "times the stream restarted at t ~ 0 (twin reset)"),
+    ("dropped", "blocks received but not analysed: unusable (bad fields), duplicated or out of order, or "
+                "beyond the backlog kept while the bearing geometry was unknown"),
     ("lag_s", "ROS time now minus stamp of the last sample analysed"),
     ("speed_hz", "shaft speed from joint_states"),
     ("bearing", "bearing geometry used for the fault frequencies"),

@@ -66,12 +66,15 @@ class ChildSpec:
     command : parsed ``up`` args -> arguments of ``python -m rotor_twin`` (a subcommand)
     enabled : parsed args -> whether to start it (default: always)
     add_arguments : adds this child's options to the ``up`` parser (optional)
+    on_restart : ``(argv, n) -> argv`` for the ``n``-th restart (optional; default: the same
+        arguments).  The recorder uses it to write a restart into a new bag directory.
     """
 
     name: str
     command: Callable
     enabled: Callable = field(default=lambda a: True)
     add_arguments: Callable | None = None
+    on_restart: Callable | None = None
 
 
 CHILDREN: list[ChildSpec] = [
@@ -116,7 +119,8 @@ def _plugin_children() -> list[ChildSpec]:
         fns = [getattr(mod, f"up_{short}_command", None), getattr(mod, f"up_{short}_enabled", None),
                getattr(mod, f"add_up_{short}_arguments", None)]
         if all(callable(f) for f in fns):
-            out.append(ChildSpec(name, fns[0], fns[1], fns[2]))
+            again = getattr(mod, f"up_{short}_restart", None)
+            out.append(ChildSpec(name, fns[0], fns[1], fns[2], again if callable(again) else None))
     return out
 
 
@@ -149,8 +153,10 @@ def _pdeathsig():  # children die with the launcher, even if it is killed
 class Child:
     """A running child: the process, a thread forwarding its output with a prefix."""
 
-    def __init__(self, name: str, argv: list[str], env: dict, out, log_dir: Path | None):
-        self.name, self.argv, self.env, self.out, self.log_dir = name, argv, env, out, log_dir
+    def __init__(self, name: str, argv: list[str], env: dict, out, log_dir: Path | None, on_restart=None):
+        self.name, self.argv, self.env, self.out, self.log_dir = name, list(argv), env, out, log_dir
+        self.first_argv = list(argv)
+        self.on_restart = on_restart
         self.proc: subprocess.Popen | None = None
         self.restarts = 0
         self.restart_times: list[float] = []
@@ -211,7 +217,7 @@ class Launcher:
 
     Parameters
     ----------
-    children : list of (name, argv)
+    children : list of (name, argv) or (name, argv, on_restart) (see :class:`ChildSpec`)
     restart : bool
         Restart a child that dies (at most 5 times a minute) instead of stopping everything.
     out : text stream for the prefixed logs (default sys.stdout; None = silent)
@@ -231,7 +237,7 @@ class Launcher:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         self.out = out
-        self.children = [Child(n, a, env, out, self.log_dir) for n, a in children]
+        self.children = [Child(k[0], k[1], env, out, self.log_dir, k[2] if len(k) > 2 else None) for k in children]
         self.restart = restart
         self.failed: tuple | None = None        # (name, returncode) of a child that died
         self._stop = threading.Event()
@@ -266,8 +272,10 @@ class Launcher:
                 c.restarts += 1
                 c.restart_times.append(now)
                 self.say(f"{c.name} (pid {c.pid}) exited with code {rc}; restarting it (restart {c.restarts})")
+                if c.on_restart is not None:
+                    c.argv = list(c.on_restart(list(c.first_argv), c.restarts))
                 c.start()
-                self.say(f"restarted {c.name} (pid {c.pid})")
+                self.say(f"restarted {c.name} (pid {c.pid}): rotor-twin {' '.join(c.argv)}")
                 continue
             why = " (restarted 5 times within a minute: giving up)" if self.restart else ""
             self.say(f"error: child {c.name!r} (pid {c.pid}) exited with code {rc}{why}; stopping the others")

@@ -459,7 +459,8 @@ class MonitorNode:
         vals = {"state": state, "fs_hz": _fmt(self.fs, 8), "stream_time_s": _fmt(self._stream_t, 8),
                 "samples": str(self.stats["samples"]), "gaps": str(self.stats["gaps"]),
                 "missing_samples": str(self.stats["missing_samples"]), "last_gap": self._last_gap,
-                "restarts": str(self.stats["restarts"]), "lag_s": _fmt(self._lag, 3),
+                "restarts": str(self.stats["restarts"]), "dropped": str(self.stats["dropped"]),
+                "lag_s": _fmt(self._lag, 3),
                 "speed_hz": _fmt(self._speed_hz, 6), "bearing": self._geometry_note or "waiting for the twin",
                 "evaluations": str(self.monitor.n_evaluations if self.monitor is not None else 0)}
         st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]

@@ -499,6 +499,16 @@ def up_record_enabled(args) -> bool:
     return getattr(args, "record", None) is not None
 
 
+def up_record_restart(argv: list, n: int) -> list:
+    """The recorder restarted by ``up --restart`` (after a crash) writes a new bag directory
+    beside the first, ``<DIR>.restart-<n>``: a bag directory is never reopened, so the bag the
+    dead recorder left stays as it was (readable up to its last committed chunk)."""
+    out = list(argv)
+    i = out.index("--out") + 1
+    out[i] = f"{out[i]}.restart-{n}"
+    return out
+
+
 def up_record_command(args) -> list:
     """``rotor-twin record`` arguments for the recorder child of ``up``."""
     out = getattr(args, "record", None) or time.strftime("recordings/rotor_twin_%Y_%m_%d-%H_%M_%S")

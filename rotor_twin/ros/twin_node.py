@@ -18,7 +18,8 @@ Threads
 A runaway publishes the valid part of the block, then stops the stream, reports ERROR on
 /diagnostics with the cause and waits for ``<ns>/twin/reset``.
 
-:meth:`TwinNode.stop` waits (at most ``FINAL_ACK_S`` per step) until the reliable
+:meth:`TwinNode.stop` waits (at most ``FINAL_ACK_S`` in all: a reader that died without
+leaving, e.g. a recorder killed with SIGKILL, never acknowledges) until the reliable
 subscribers have acknowledged the last waveforms, then publishes one final status (state
 ``stopped``) with the final counters (``blocks``, ``samples_<sensor>``, ``overruns``), so a
 recorder or a soak test can compare what the twin published with what it received.
@@ -55,8 +56,11 @@ def is_live(key: str) -> bool:
 
 #: longest the stepper waits for the publisher to send a block's waveforms (s)
 HANDOFF_S = 0.005
-#: at stop: longest wait for the acknowledgement of the last waveforms, then of the final status (s)
+#: at stop: longest wait for the acknowledgement of the last waveforms and of the final status, in
+#: all (s): well inside the launcher's SIGINT -> SIGTERM grace (60 % of STOP_TIMEOUT_S = 2.7 s)
 FINAL_ACK_S = 1.0
+#: ... of which the final status gets at least this much
+FINAL_STATUS_ACK_S = 0.3
 _RUB_KEYS = ("rub.enabled", "rub.stiffness_n_per_m")
 
 
@@ -271,13 +275,17 @@ class TwinNode:
 
         if not any(t.ident is not None for t in self._threads):
             return                    # never started: nothing published, nothing to report
+        end = time.monotonic() + FINAL_ACK_S
         try:
             for pub in self._wave_pub.values():
-                pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_S / len(self._wave_pub)))
+                left = end - FINAL_STATUS_ACK_S - time.monotonic()
+                if left <= 0:
+                    break
+                pub.wait_for_all_acked(Duration(seconds=left))
             with self._lock:
                 self.state = "stopped"
             self.publish_diagnostics()
-            self._diag_pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_S))
+            self._diag_pub.wait_for_all_acked(Duration(seconds=max(0.05, end - time.monotonic())))
         except Exception as err:  # noqa: BLE001 - e.g. the context is already shut down
             try:
                 self.node.get_logger().debug(f"final status not published: {err!r}")
