@@ -258,3 +258,28 @@ def test_disk_order_amplitudes_agree_with_the_batch_order_analysis():
     for o, a in zip(ORDERS, (0.1, 0.4, 2.0, 0.3, 0.2)):
         assert mine[o] == pytest.approx(a, rel=0.02), o
         assert mine[o] == pytest.approx(ref[o], rel=0.03), o
+
+
+def test_disk_order_amplitudes_leave_no_reference_cycle():
+    """The memoised complex exponentials are freed at once (no cycle waiting for the garbage
+    collector: that made the monitor process's RSS rise by ~100 MB between collections)."""
+    import gc
+
+    from rotor_twin.monitor.frontend import DiskStats
+    from rotor_twin.monitor.rub import ORDERS
+
+    fs, fr = 25600.0, 50.0
+    n = int(fs * 4)
+    phi = 2 * np.pi * fr * np.arange(n) / fs
+    d = DiskStats(fs, n, 5.0 * 1.25 * fr)
+    d.process(np.cos(phi), phi)
+    gc.collect()
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(3):
+            d.order_amplitudes(ORDERS, n // d.D)
+        assert gc.collect() == 0, "order_amplitudes left garbage in reference cycles"
+    finally:
+        if was:
+            gc.enable()

@@ -215,6 +215,17 @@ class VelocityRMS:
         return out
 
 
+def _power(powers: dict, k: int):
+    """``powers[1] ** k`` by halving, memoised in ``powers``.  A module-level function, not a
+    recursive closure: a closure that refers to itself is a reference cycle, and the cycle kept
+    every memoised array (megabytes per evaluation) alive until the garbage collector's next
+    full pass -- the monitor's RSS rose by ~100 MB between passes."""
+    if k not in powers:
+        h = k // 2
+        powers[k] = _power(powers, h) * _power(powers, k - h)
+    return powers[k]
+
+
 class DiskStats:
     """Per-period statistics of a disk acceleration channel for the rub indicators.
 
@@ -301,16 +312,8 @@ class DiskStats:
             raise ValueError("orders must be multiples of 1/24")
         base = np.exp(-1j * (phi - phi[0]) / 24.0)
         powers = {1: base}
-
-        def power(k):
-            if k not in powers:
-                h = k // 2
-                p = power(h) * power(k - h)
-                powers[k] = p
-            return powers[k]
-
         out = {}
         for o, k in ks.items():
-            z = (xw * power(k)).sum() if k else xw.sum()
+            z = (xw * _power(powers, k)).sum() if k else xw.sum()
             out[o] = float(2.0 * abs(z) / g)
         return out
