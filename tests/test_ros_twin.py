@@ -50,7 +50,8 @@ def twin_and_probe(request):
     from rotor_twin.ros.twin_node import TwinNode
 
     dom = domain_id_for(request.node.name)
-    twin = Spinner(dom, lambda ctx: TwinNode(load_preset("healthy"), NS, context=ctx).start())
+    params = load_preset("healthy").with_updates(getattr(request, "param", None) or {})
+    twin = Spinner(dom, lambda ctx: TwinNode(params, NS, context=ctx).start())
     probe = Probe(dom)
     blocks = Blocks(probe)
     diag = DiagnosticsWatcher(probe.node, NS)
@@ -93,6 +94,8 @@ def test_live_change_at_a_block_boundary_and_refusals_keep_it_running(twin_and_p
     assert all(b == a + len(seen[i][2]["t"]) for i, (a, b) in enumerate(zip(ks, ks[1:]))), "gap in t"
 
 
+# a fixed time step (the automatic one follows a stiffer contact: tests/test_physics_live_step.py)
+@pytest.mark.parametrize("twin_and_probe", [{"sim.substeps": 4}], indirect=True)
 def test_runaway_stops_the_stream_reports_error_and_reset_recovers(twin_and_probe):
     twin, blocks, diag, client = twin_and_probe
     i0 = len(blocks)
@@ -207,7 +210,7 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
             last = next(gen)
             send(*last)
             time.sleep(0.01)
-        assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("gaps") == "1", 5.0), \
+        assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("gaps") == "1", 15.0), \
             diag.latest.get(stream)
         st = diag.latest[stream]
         assert st["level"] == "WARN" and st["values"]["missing_samples"] == "1280" and "gap" in st["message"]

@@ -45,6 +45,10 @@ def _fault_frequencies(geom: BearingGeometry, f_r: float) -> dict:
     return {f"{k}_hz": float(v) for k, v in fault_frequencies(kin, f_r).items()}
 
 
+#: most RK4 steps per output sample (automatic step)
+MAX_SUBSTEPS = 256
+
+
 def auto_substeps(omega_max: float, fs_hz: float, omega_h: float = 0.2, minimum: int = 2) -> int:
     """Steps per sample so that omega_max * h <= omega_h (RK4), at least ``minimum``."""
     return max(minimum, math.ceil(omega_max / (fs_hz * omega_h)))
@@ -82,7 +86,9 @@ class Rotor:
     params : Params or mapping of dotted keys (validated), default: all defaults (healthy).
     """
 
-    def __init__(self, params: Params | Mapping[str, Any] | None = None):
+    def __init__(self, params: Params | Mapping[str, Any] | None = None, min_substeps: int = 0):
+        """``min_substeps``: with automatic substeps (``sim.substeps = 0``), at least this many
+        (the twin asks for the rub-ready step when rub may be switched on live)."""
         self.params = params if isinstance(params, Params) else Params(params or {})
         p = self.params
         self.geometry = BearingGeometry.from_params(p)
@@ -148,13 +154,41 @@ class Rotor:
         kb_lin = max(np.max(np.abs(bearing_jacobian(P_h, modes0, self._S, self._W, self.healthy_equilibrium, s)[1])) for s in (0, 1))
         w_bearing = math.sqrt((kb_lin + p["shaft.stiffness_n_per_m"]) / p["bearing.mass_kg"])
         w_disk = math.sqrt(2 * p["shaft.stiffness_n_per_m"] / p["disk.mass_kg"])
-        w_rub = math.sqrt((p["rub.stiffness_n_per_m"] + 2 * p["shaft.stiffness_n_per_m"]) / p["disk.mass_kg"]) if p["rub.enabled"] else 0.0
-        self.omega_max = max(w_bearing, w_disk, w_rub)
-        self.substeps = p["sim.substeps"] or auto_substeps(self.omega_max, p["sim.fs_hz"])
-        if self.substeps > 256:
+        self._omega_fixed = max(w_bearing, w_disk)       # of the parameters that cannot change live
+        self.omega_max = max(self._omega_fixed, self.live_rate(p)[0])
+        self.auto_step = p["sim.substeps"] == 0
+        self.substeps = p["sim.substeps"] or max(int(min_substeps), auto_substeps(self.omega_max, p["sim.fs_hz"]))
+        if self.substeps > MAX_SUBSTEPS:
             raise ParameterError("sim.substeps", p["sim.substeps"], f"auto step needs {self.substeps} RK4 steps per sample for the stiffest mode "
-                                 f"({self.omega_max:.3g} rad/s); allowed at most 256: raise sim.fs_hz or check the masses and stiffnesses")
+                                 f"({self.omega_max:.3g} rad/s); allowed at most {MAX_SUBSTEPS}: raise sim.fs_hz or check the masses and stiffnesses")
         P[K.I_NSUB] = self.substeps
+
+    @staticmethod
+    def live_rate(p: Params) -> tuple[float, str]:
+        """The fastest rate (rad/s or 1/s) set by parameters that may change while running, and
+        the parameter responsible: the rub contact frequency sqrt((k_c + 2k)/m_r) when rub is
+        on, and the damping rates c/m (an overdamped mode decays at about c/m; RK4 needs
+        |lambda| h <= 2.8 to stay stable, and the same omega h <= 0.2 keeps it accurate)."""
+        rates = [(p["disk.damping_n_s_per_m"] / p["disk.mass_kg"], "disk.damping_n_s_per_m"),
+                 (p["bearing.damping_n_s_per_m"] / p["bearing.mass_kg"], "bearing.damping_n_s_per_m")]
+        if p["rub.enabled"]:
+            rates.append((math.sqrt((p["rub.stiffness_n_per_m"] + 2 * p["shaft.stiffness_n_per_m"]) / p["disk.mass_kg"]),
+                          "rub.stiffness_n_per_m"))
+        return max(rates)
+
+    def substeps_for(self, p: Params) -> int:
+        """RK4 steps per sample the live parameters ``p`` need (automatic step: never fewer
+        than this rotor was built with; fixed ``sim.substeps``: that number).  Raises
+        ParameterError naming the responsible parameter if more than MAX_SUBSTEPS are needed."""
+        if not self.auto_step:
+            return self.substeps
+        rate, key = self.live_rate(p)
+        need = max(self.substeps, auto_substeps(max(self._omega_fixed, rate), p["sim.fs_hz"]))
+        if need > MAX_SUBSTEPS:
+            raise ParameterError(key, p[key], f"needs {need} RK4 steps per sample (rate {rate:.3g} 1/s at "
+                                 f"{p['sim.fs_hz']:g} Hz); allowed: at most {MAX_SUBSTEPS}, i.e. a rate up to "
+                                 f"{0.2 * p['sim.fs_hz'] * MAX_SUBSTEPS:.3g} 1/s")
+        return need
 
     def info(self) -> dict:
         """Derived values (reported in run files and by `rotor-twin params`)."""
@@ -262,6 +296,11 @@ class Stepper:
         self.rub_engaged_at: float | None = None  # sim time of the last live engagement
 
     @property
+    def substeps(self) -> int:
+        """RK4 steps per sample now (the automatic step follows live changes, see Rotor.substeps_for)."""
+        return int(self._P[K.I_NSUB])
+
+    @property
     def t(self) -> float:
         """Simulation time of the next sample (s)."""
         return self.k / self.params["sim.fs_hz"]
@@ -283,11 +322,13 @@ class Stepper:
             if spec is not None and not spec.live and changes[key] != self.params[key]:
                 raise ParameterError(key, changes[key], "cannot change while running (restart the twin with the new value)")
         new = self.params.with_updates(changes)
+        substeps = self.rotor.substeps_for(new)          # ParameterError: too stiff for any step
         rub_request = new["rub.enabled"] and not self.params["rub.enabled"]
         speed_keys = ("speed_hz", "speed.ramp_to_hz", "speed.ramp_start_s", "speed.ramp_duration_s")
         speed_changed = any(new[k] != self.params[k] for k in speed_keys)
         self.params = new
         fill_live(self._P, new, self.rotor.geometry)
+        self._P[K.I_NSUB] = substeps                      # automatic step: follows the stiffest live mode
         # (the cage-slip random walk in self._W is state: it carries on with the new values)
         if not new["rub.enabled"]:
             self.rub_pending = False
@@ -392,11 +433,11 @@ class Stepper:
         what = "the state became non-finite" if status == K.STATUS_NONFINITE else \
             f"a displacement left the bound of {self._P[K.I_BOUND] * 1e3:.3g} mm from equilibrium ({p['sim.runaway_clearances']:g} clearances, sim.runaway_clearances)"
         if p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
-            h = 1.0 / (p["sim.fs_hz"] * self.rotor.substeps)
+            h = 1.0 / (p["sim.fs_hz"] * self.substeps)
             w = math.sqrt(p["rub.stiffness_n_per_m"] / p["disk.mass_kg"])
             if w * h > 2.0:
                 cause = (f"the rub contact is too stiff for the time step (sqrt(k_c/m_r) * h = {w * h:.2f} > 2): "
-                         f"set sim.substeps above {self.rotor.substeps} or lower rub.stiffness_n_per_m")
+                         f"set sim.substeps above {self.substeps} or lower rub.stiffness_n_per_m")
             else:
                 cause = (f"friction-driven rub instability (rub.friction = {p['rub.friction']:g}, rub.stiffness_n_per_m = "
                          f"{p['rub.stiffness_n_per_m']:g}, stator offset {p['rub.stator_offset_x_m']:g}, {p['rub.stator_offset_y_m']:g} m): "

@@ -67,14 +67,14 @@ _RUB_KEYS = ("rub.enabled", "rub.stiffness_n_per_m")
 def build_rotor(params: Params, rub_ready: bool = True):
     """A Rotor for ``params``; with ``rub_ready`` and automatic substeps, the time step is
     chosen as if rub were enabled (rub can be switched on live)."""
-    from rotor_twin.physics.rotor import Rotor, auto_substeps
+    from rotor_twin.physics.rotor import MAX_SUBSTEPS, Rotor, auto_substeps
 
     rotor = Rotor(params)
     if rub_ready and params["sim.substeps"] == 0 and not params["rub.enabled"] and params["rub.stiffness_n_per_m"] > 0:
         w_rub = math.sqrt((params["rub.stiffness_n_per_m"] + 2 * params["shaft.stiffness_n_per_m"]) / params["disk.mass_kg"])
-        need = min(256, auto_substeps(max(w_rub, rotor.omega_max), params["sim.fs_hz"]))
+        need = min(MAX_SUBSTEPS, auto_substeps(max(w_rub, rotor.omega_max), params["sim.fs_hz"]))
         if need > rotor.substeps:
-            rotor = Rotor(params.with_updates({"sim.substeps": need}))
+            rotor = Rotor(params, min_substeps=need)
     return rotor
 
 
@@ -315,20 +315,21 @@ class TwinNode:
             self.node.declare_parameter(key, value, d)
 
     def _pre_set(self, params):
-        """Convert values of a compatible type to the canonical one (60 -> 60.0 for a double)."""
+        """Canonical values before validation, so the node stores what the model uses: an
+        integer for a double becomes a double (60 -> 60.0), a choice is stripped and
+        lower-cased ('LEFT' -> 'left').  Nothing else is converted: 0 / 1 for a bool, 2.0
+        for an integer or '60' for a double are refused as wrong types by :meth:`_on_set`."""
         from rclpy.parameter import Parameter
 
         out = []
         for p in params:
             spec = TWIN_PARAM.get(p.name) or SPECS.get(p.name)
             v = p.value
-            if spec is not None and v is not None and not isinstance(v, str) and _ros_kind(v) != _KIND_NAME[spec.kind]:
-                try:
-                    v2 = spec.coerce(v)
-                    if _ros_kind(v2) == _KIND_NAME[spec.kind]:
-                        p = Parameter(p.name, value=v2)
-                except ParameterError:
-                    pass
+            if spec is not None and spec.kind is float and isinstance(v, int) and not isinstance(v, bool):
+                p = Parameter(p.name, value=float(v))
+            elif spec is not None and getattr(spec, "choices", None) and isinstance(v, str) \
+                    and v.strip().lower() in spec.choices and v != v.strip().lower():
+                p = Parameter(p.name, value=v.strip().lower())
             out.append(p)
         return out
 
@@ -341,6 +342,8 @@ class TwinNode:
             node = {**self._node_vals, **self._pending_node}
             try:
                 new, model_changes, node_changes = validate_changes(model, node, changes)
+                if model_changes and self._rotor is not None:
+                    self._rotor.substeps_for(new)    # a live change the time step cannot follow
             except ParameterError as err:
                 self._last_refusal = str(err)
                 self.node.get_logger().warning(f"refused: {err}")
@@ -620,7 +623,7 @@ class TwinNode:
             "overruns_last_period": str(ov_last), "max_lateness_s": f"{st['max_lateness_s']:.4f}",
             "compute_load": f"{load:.4f}", "blocks": str(st["blocks"]), "sim_time_s": f"{self._t_next:.4f}",
             "speed_hz": f"{self._speed_hz:.4f}", "fs_hz": f"{p['sim.fs_hz']:g}",
-            "block_s": f"{self._node_vals['block_s']:g}", "substeps": str(self._rotor.substeps),
+            "block_s": f"{self._node_vals['block_s']:g}", "substeps": str(self._stepper.substeps),
             "faults": ", ".join(faults) or "none", "publish_queue": str(self._queue.qsize()),
             "resets": str(st["resets"]), "last_change": self._last_change, "last_refusal": self._last_refusal,
             "runaway_cause": cause, **{f"samples_{s}": str(st[f"samples_{s}"]) for s in C.SENSORS},
