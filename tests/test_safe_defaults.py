@@ -1,0 +1,83 @@
+"""Safe defaults (issue #8): DDS discovery on localhost unless the user opts out, no node
+parameter that can name a file, and every file a command writes inside the output it was
+given.  (rerun servers bound to 127.0.0.1: tests/test_viz.py.)"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from rotor_twin.physics.params import SPECS
+from rotor_twin.ros import contract as C
+from rotor_twin.ros import safe_environment
+from rotor_twin.ros.testing import domain_id_for, ros_env
+
+
+def test_discovery_is_localhost_unless_the_user_chose():
+    assert safe_environment({})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert safe_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": ""})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert safe_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+
+
+def test_launcher_children_get_localhost_discovery():
+    from rotor_twin.ros.launcher import Launcher
+
+    env = {k: v for k, v in os.environ.items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}
+    la = Launcher([("twin", ["twin"])], out=None, env=env)
+    assert la.children[0].env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    la = Launcher([("twin", ["twin"])], out=None, env={**env, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert la.children[0].env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+
+
+def test_no_node_parameter_can_name_a_file():
+    """Every string parameter of the nodes is an enumeration, a catalog key or read-only:
+    none is used as a path, so setting parameters cannot make a node write anywhere."""
+    free = []
+    for p in list(C.TWIN_PARAMS) + list(C.MONITOR_PARAMS):
+        if p.kind is str and not p.choices and p.key not in ("namespace", "bearing"):
+            free.append(p.key)
+    for s in SPECS.values():
+        if s.kind is str and not s.choices:
+            free.append(s.key)
+    assert not free, free
+    # the monitor's `bearing` is a key of the bearing catalog (or 'twin'), never opened as a file
+    from rotor_twin.analysis.bearing_frequencies import get_bearing
+    from rotor_twin.errors import ParameterError
+
+    with pytest.raises(ParameterError):
+        get_bearing("../../etc/passwd")
+
+
+@pytest.mark.parametrize("ns", ["../../tmp/x", "/a/../b", "a b", "/rotor_twin/.."])
+def test_path_like_namespaces_are_refused(ns):
+    from rotor_twin.errors import ParameterError
+
+    with pytest.raises(ParameterError):
+        C.normalize_namespace(ns)
+
+
+def _tree(root):
+    return {os.path.relpath(os.path.join(d, f), root) for d, _, fs in os.walk(root) for f in fs}
+
+
+def test_recorder_writes_only_inside_its_output_directory(request, tmp_path):
+    """`record --out DIR` with split files and `up --log-dir` create files under DIR only
+    (the working directory is tmp_path, so a stray default path would show up there)."""
+    env = ros_env(domain_id_for(request.node.name))
+    out = tmp_path / "nested" / "bag"
+    r = subprocess.run([sys.executable, "-m", "rotor_twin", "record", "--out", str(out), "--duration", "1",
+                        "--split-duration", "0.3", "--namespace", "/confined"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    created = _tree(tmp_path)
+    assert created and all(p.startswith(os.path.join("nested", "bag") + os.sep) for p in created), created
+    logs = tmp_path / "logs"
+    r = subprocess.run([sys.executable, "-m", "rotor_twin", "up", "--namespace", "/confined", "--duration", "1",
+                        "--no-monitor", "--log-dir", str(logs)], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    new = _tree(tmp_path) - created
+    assert new == {os.path.join("logs", "twin.log")}, new
