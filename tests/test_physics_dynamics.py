@@ -145,6 +145,31 @@ def test_blocks_give_the_same_samples_as_one_call_and_runs_are_deterministic():
     assert not np.array_equal(other_seed["bearing_left_ax"], one["bearing_left_ax"][:25600])
 
 
+@pytest.mark.parametrize("preset", ["rub_inner", "outer"])
+def test_blocks_equal_one_call_exactly_at_constant_speed(preset):
+    # constant speed without slip: the kernel takes the unbalance and cage angles of every
+    # step from a per-sample grid (no trigonometric calls); blocks must not matter
+    rotor = Rotor(load_preset(preset))
+    one = rotor.stepper().advance(2 * 25600)
+    for block in (1280, 997, 1):
+        st = rotor.stepper()
+        n = 8000 if block == 1 else 2 * 25600
+        parts = [st.advance(min(block, n - i)) for i in range(0, n, block)]
+        for ch in ("disk_x", "disk_ax", "bearing_left_ay", "bearing_right_ax", "shaft_angle", "disk_contact"):
+            assert np.array_equal(np.concatenate([b[ch] for b in parts]), one[ch][:n]), (block, ch)
+
+
+def test_angle_grid_equals_direct_evaluation():
+    # a vanishing cage slip switches the kernel to evaluating every angle directly; over a
+    # short, non-chaotic window the two agree to rounding
+    p = load_preset("inner")
+    a = Rotor(p).stepper().advance(5120)
+    b = Rotor(p.with_updates({"slip.fraction": 1e-300})).stepper().advance(5120)
+    for ch in ("bearing_left_ax", "bearing_right_ay", "disk_ax", "disk_x"):
+        assert np.max(np.abs(a[ch] - b[ch])) <= 1e-9 * np.max(np.abs(a[ch])), ch
+    assert not np.array_equal(a["bearing_left_ax"], b["bearing_left_ax"])  # two code paths
+
+
 def test_sample_times_and_accelerations_from_the_equations_of_motion():
     st = Rotor(load_preset("inner")).stepper()
     b = st.advance(4000)

@@ -109,10 +109,10 @@ def hertz_stiffness(geom: BearingGeometry) -> dict:
 # ----------------------------------------------------------------------------- compiled force
 from numba import njit  # noqa: E402
 
-from rotor_twin.physics._jit import JIT  # noqa: E402
+from rotor_twin.physics._jit import INLINE, JIT  # noqa: E402
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def bearing_force(x, y, S, row, ic, is_, n_balls, kb, gamma, dh_row):
     """Hertz force (fx, fy) on a journal at (x, y), restoring.
 

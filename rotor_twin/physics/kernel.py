@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-from rotor_twin.physics._jit import JIT
+from rotor_twin.physics._jit import INLINE, JIT
 
 from rotor_twin.physics.bearing import bearing_force
 from rotor_twin.physics.defects import defect_gap, wrap_angle
@@ -58,14 +58,30 @@ MAX_EVENTS_PER_STEP = 64
 N_STATE = 13
 
 
+MAX_SUBSTEPS = 256
+# rows of the scratch array S (see scratch_arrays)
+R_GRID_T = 4      # times of the half-step grid of the current sample
+R_GRID = 5        # cos(phi+u), sin(phi+u), cos(theta_c), sin(theta_c) on that grid (4 rows)
+R_ROT = 9         # rotations by the grid offsets: cos/sin of omega*dt, cos/sin of rho*omega*dt (4 rows)
+R_BALL = 13       # cos, sin of the ball offsets 2 pi i / N_b (2 rows)
+N_ROWS_S = 15
+
+
 def scratch_arrays(n_balls: int):
-    """Work arrays for the kernel (their contents never change results, only speed):
-    S (2 + 2, 3 + 4 n): rows 0-1 extra clearance per ball (left, right), rows 2-3 a two-slot
-    cache of the kinematics at one time [t, cos(phi+u), sin(phi+u), cos/sin of every ball
-    angle, left then right]; W the cage-slip random-walk state (see slip_reset); B step
-    buffers; E event list."""
-    S = np.zeros((4, 3 + 4 * n_balls))
-    S[2:, 0] = np.nan
+    """Work arrays for the kernel:
+    S (15, max(3 + 4 n, 2 * 256 + 1)): rows 0-1 extra clearance per ball (left, right), rows
+    2-3 a two-slot cache of the kinematics at one time [t, cos(phi+u), sin(phi+u), cos/sin of
+    every ball angle, left then right (without cage slip: left only, read for both)], rows
+    4-12 the unbalance and cage angles on the half-step grid of the current sample and the
+    rotations that produce them (see _fill_grid), rows 13-14 cos/sin of the ball offsets
+    2 pi i / N_b (set here; everything else is cache and work space); W the cage-slip
+    random-walk state (see slip_reset); B step buffers; E event list."""
+    S = np.zeros((N_ROWS_S, max(3 + 4 * n_balls, 2 * MAX_SUBSTEPS + 1)))
+    S[2:4, 0] = np.nan
+    S[R_GRID_T, 0] = np.nan
+    off = 2.0 * np.pi * np.arange(n_balls) / n_balls
+    S[R_BALL, :n_balls] = np.cos(off)
+    S[R_BALL + 1, :n_balls] = np.sin(off)
     W = np.zeros(8)
     B = np.zeros((7, N_STATE))
     E = np.zeros((2, 2 * n_balls + 1))
@@ -129,62 +145,115 @@ def _ball_angle(thc, P, W, n, b, i):
     return a
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def shaft_angle(t, P):
     """phi(t): exact integral of the (linear within a segment) speed."""
     tau = t - P[I_TA]
     return P[I_PHIA] + P[I_OMA] * tau + 0.5 * P[I_ALPHA] * tau * tau
 
 
-@njit(**JIT)
+@njit(**INLINE)
+def _balls(S, row, col, c, sn, n):
+    """cos/sin of the n ball angles theta_c + 2 pi i / n into S[row, col:col + 2n], from
+    cos/sin of theta_c by angle addition with the tabulated offsets (independent products,
+    no recurrence along the balls)."""
+    for i in range(n):
+        co = S[R_BALL, i]
+        so = S[R_BALL + 1, i]
+        S[row, col + i] = c * co - sn * so
+        S[row, col + n + i] = sn * co + c * so
+
+
+@njit(**INLINE)
 def _kinematics(t, P, S, W):
     """Row of S holding cos/sin of the unbalance angle and of every ball angle at time t
     (computed once per distinct time: RK4 stages share t + h/2, and a step's end is the next
-    step's start)."""
+    step's start). Times on the current sample's half-step grid take the unbalance and cage
+    angles from the grid (no trigonometric calls, see _fill_grid); other times (steps cut at
+    an event, speed ramps, cage slip) evaluate them directly."""
     if S[2, 0] == t:
         return 2
     if S[3, 0] == t:
         return 3
     row = 2 if S[2, 0] < S[3, 0] or S[2, 0] != S[2, 0] else 3
     n = int(P[I_NB])
+    t0 = S[R_GRID_T, 0]
+    if t0 == t0:  # grid valid (not nan): constant speed, no slip
+        j = int(round((t - t0) * (2.0 * P[I_FS] * P[I_NSUB])))
+        if 0 <= j <= 2 * int(P[I_NSUB]) and S[R_GRID_T, j] == t:
+            S[row, 1] = S[R_GRID, j]
+            S[row, 2] = S[R_GRID + 1, j]
+            _balls(S, row, 3, S[R_GRID + 2, j], S[R_GRID + 3, j], n)
+            S[row, 0] = t
+            return row
     phi = shaft_angle(t, P)
     ph = phi + P[I_UPH]
     S[row, 1] = math.cos(ph)
     S[row, 2] = math.sin(ph)
     thc = P[I_RHO] * phi
-    c = math.cos(thc)
-    sn = math.sin(thc)
-    cd = P[I_CD]
-    sd = P[I_SD]
     if P[I_SLIP_SIG] > 0.0:
         for b in range(2):
             a = thc + _slip_psi(thc, P, W, n, b)
-            c = math.cos(a)
-            sn = math.sin(a)
-            for i in range(n):
-                S[row, 3 + 2 * b * n + i] = c
-                S[row, 3 + (2 * b + 1) * n + i] = sn
-                cn = c * cd - sn * sd
-                sn = sn * cd + c * sd
-                c = cn
+            _balls(S, row, 3 + 2 * b * n, math.cos(a), math.sin(a), n)
     else:
-        for i in range(n):
-            S[row, 3 + i] = c
-            S[row, 3 + n + i] = sn
-            S[row, 3 + 2 * n + i] = c
-            S[row, 3 + 3 * n + i] = sn
-            cn = c * cd - sn * sd
-            sn = sn * cd + c * sd
-            c = cn
+        _balls(S, row, 3, math.cos(thc), math.sin(thc), n)
     S[row, 0] = t
     return row
 
 
 @njit(**JIT)
+def _grid_rotations(P, S):
+    """Rotations from a sample instant to its half-step grid (advance() at constant speed
+    without cage slip): cos/sin of omega j h/2 and of rho omega j h/2, j = 0 .. 2 nsub."""
+    nsub = int(P[I_NSUB])
+    dt = 0.5 / (P[I_FS] * nsub)
+    om = P[I_OMA]
+    for j in range(2 * nsub + 1):
+        a = om * (j * dt)
+        S[R_ROT, j] = math.cos(a)
+        S[R_ROT + 1, j] = math.sin(a)
+        a = P[I_RHO] * a
+        S[R_ROT + 2, j] = math.cos(a)
+        S[R_ROT + 3, j] = math.sin(a)
+
+
+@njit(**JIT)
+def _fill_grid(k, P, S):
+    """Unbalance and cage angles (cos, sin) at the half-step grid times of sample k -- the
+    instants _substep and _rk4 evaluate for steps without events: one direct evaluation at
+    the sample instant, rotated by the tabulated offsets. The grid is a function of the
+    sample index alone, so blocks give the same values as one call."""
+    nsub = int(P[I_NSUB])
+    fsn = P[I_FS] * nsub
+    phi = shaft_angle(k / P[I_FS], P)
+    cu = math.cos(phi + P[I_UPH])
+    su = math.sin(phi + P[I_UPH])
+    thc = P[I_RHO] * phi
+    cc = math.cos(thc)
+    sc = math.sin(thc)
+    for j in range(2 * nsub + 1):
+        m = j // 2
+        ts = (k * nsub + m) / fsn
+        if j % 2:  # the midpoint exactly as _rk4 forms it
+            te = (k * nsub + m + 1) / fsn
+            ts = ts + 0.5 * (te - ts)
+        S[R_GRID_T, j] = ts
+        r1 = S[R_ROT, j]
+        r2 = S[R_ROT + 1, j]
+        S[R_GRID, j] = cu * r1 - su * r2
+        S[R_GRID + 1, j] = su * r1 + cu * r2
+        r1 = S[R_ROT + 2, j]
+        r2 = S[R_ROT + 3, j]
+        S[R_GRID + 2, j] = cc * r1 - sc * r2
+        S[R_GRID + 3, j] = sc * r1 + cc * r2
+
+
+@njit(**JIT)
 def invalidate(S):
-    """Forget the cached kinematics (call whenever P changes)."""
+    """Forget the cached kinematics and the grid (call whenever P changes)."""
     S[2, 0] = np.nan
     S[3, 0] = np.nan
+    S[R_GRID_T, 0] = np.nan
 
 
 @njit(**JIT)
@@ -206,7 +275,7 @@ def set_clearances(P, modes, S):
                 S[b, i] += P[I_OUT_DH]
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def rhs(t, y, P, modes, S, W, dy):
     """dy = f(t, y) with the modes frozen; S[0:2] must hold the clearances (set_clearances)."""
     n = int(P[I_NB])
@@ -224,7 +293,8 @@ def rhs(t, y, P, modes, S, W, dy):
         fby2 = P[I_F0 + 3] - P[I_KLIN + 6] * d2x - P[I_KLIN + 7] * d2y
     else:
         fbx1, fby1 = bearing_force(y[0], y[1], S, row, 3, 3 + n, n, P[I_KB], P[I_GAM], 0)
-        fbx2, fby2 = bearing_force(y[4], y[5], S, row, 3 + 2 * n, 3 + 3 * n, n, P[I_KB], P[I_GAM], 1)
+        c2 = 3 + 2 * n if P[I_SLIP_SIG] > 0.0 else 3  # without slip both bearings share the ball angles
+        fbx2, fby2 = bearing_force(y[4], y[5], S, row, c2, c2 + n, n, P[I_KB], P[I_GAM], 1)
     cp = S[row, 1]
     sp = S[row, 2]
     me = P[I_MR] * P[I_E]
@@ -253,26 +323,29 @@ def rhs(t, y, P, modes, S, W, dy):
 
 
 @njit(**JIT)
-def _rk4(t, h, t_end, y, P, modes, S, W, B, yout):
+def _rk4(t, h, t_end, y, P, modes, S, W, B, yout, have_k1):
     """One classical RK4 step from t to t_end = t + h (t_end passed exactly so that the
-    step's last stage shares its kinematics with the next step's first)."""
+    step's last stage shares its kinematics with the next step's first). The stages run in
+    one loop, so the inlined right-hand side is compiled once. ``have_k1``: B[0] already
+    holds f(t, y) with these modes (the output sample's evaluation, or the trial step's
+    when a step is cut at an event), so the first stage is not evaluated again."""
+    yt = B[4]
+    tm = t + 0.5 * h
+    for j in range(N_STATE):
+        yt[j] = y[j]
+    for st in range(4):
+        ts = t if st == 0 else (t_end if st == 3 else tm)
+        kk = B[st]
+        if st > 0 or not have_k1:
+            rhs(ts, yt, P, modes, S, W, kk)
+        if st < 3:
+            c = h if st == 2 else 0.5 * h
+            for j in range(12):
+                yt[j] = y[j] + c * kk[j]
     k1 = B[0]
     k2 = B[1]
     k3 = B[2]
     k4 = B[3]
-    yt = B[4]
-    # (row views of B are created once per step, not per stage)
-    tm = t + 0.5 * h
-    rhs(t, y, P, modes, S, W, k1)
-    for j in range(12):
-        yt[j] = y[j] + 0.5 * h * k1[j]
-    rhs(tm, yt, P, modes, S, W, k2)
-    for j in range(12):
-        yt[j] = y[j] + 0.5 * h * k2[j]
-    rhs(tm, yt, P, modes, S, W, k3)
-    for j in range(12):
-        yt[j] = y[j] + h * k3[j]
-    rhs(t_end, yt, P, modes, S, W, k4)
     for j in range(12):
         yout[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     yout[12] = shaft_angle(t_end, P)
@@ -389,15 +462,16 @@ def init_modes(t, y, P, modes, W):
 
 
 @njit(**JIT)
-def _substep(t, t_end, y, P, modes, S, W, B, E):
-    """Advance y from t to t_end, cutting the step at every event."""
+def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
+    """Advance y from t to t_end, cutting the step at every event (``have_k1``: B[0] holds
+    f(t, y), see _rk4)."""
     n = int(P[I_NB])
     ytrial = B[5]
     h = t_end - t
     remaining = h
     tt = t
     for _ in range(MAX_EVENTS_PER_STEP):
-        _rk4(tt, remaining, t_end, y, P, modes, S, W, B, ytrial)
+        _rk4(tt, remaining, t_end, y, P, modes, S, W, B, ytrial, have_k1)
         n_ev = 0
         s_best = 2.0
         # --- defect edges (kinematic)
@@ -475,7 +549,7 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
             return
         hs = s_best * remaining
         if hs > 0.0:
-            _rk4(tt, hs, tt + hs, y, P, modes, S, W, B, ytrial)
+            _rk4(tt, hs, tt + hs, y, P, modes, S, W, B, ytrial, True)  # same start as the trial
             for j in range(N_STATE):
                 y[j] = ytrial[j]
         tol = 1e-9
@@ -484,12 +558,13 @@ def _substep(t, t_end, y, P, modes, S, W, B, E):
                 m = int(E[0, e])
                 modes[m] = 1 - modes[m]
         set_clearances(P, modes, S)
+        have_k1 = False
         tt += hs
         remaining -= hs
         if remaining <= h * 1e-12:
             return
     # too many events in one step (chattering): finish the step with the modes as they are
-    _rk4(tt, remaining, t_end, y, P, modes, S, W, B, ytrial)
+    _rk4(tt, remaining, t_end, y, P, modes, S, W, B, ytrial, False)
     for j in range(N_STATE):
         y[j] = ytrial[j]
 
@@ -504,12 +579,21 @@ def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
     fs = P[I_FS]
     nsub = int(P[I_NSUB])
     bound = P[I_BOUND]
-    dy = B[6]
+    dy = B[0]  # f at the sample: output, and the first stage of the sample's first step
     invalidate(S)
     set_clearances(P, modes, S)
+    grid = P[I_ALPHA] == 0.0 and P[I_SLIP_SIG] <= 0.0 and nsub <= MAX_SUBSTEPS
+    if grid:
+        _grid_rotations(P, S)
     for j in range(n_samples):
         k = k0 + j
         t = k / fs
+        if grid:
+            # the cached end of the previous sample was rotated from that sample's instant:
+            # drop it so that sample k depends on its own grid only (blocks == one call)
+            _fill_grid(k, P, S)
+            S[2, 0] = np.nan
+            S[3, 0] = np.nan
         for q in range(N_STATE):
             if not math.isfinite(y[q]):
                 return j, STATUS_NONFINITE
@@ -531,7 +615,7 @@ def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
         for m in range(nsub):
             ts = (k * nsub + m) / (fs * nsub)
             te = (k * nsub + m + 1) / (fs * nsub)
-            _substep(ts, te, y, P, modes, S, W, B, E)
+            _substep(ts, te, y, P, modes, S, W, B, E, m == 0)  # ts == t for m == 0
     return n_samples, STATUS_OK
 
 

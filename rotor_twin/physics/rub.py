@@ -24,16 +24,16 @@ import math
 
 from numba import njit
 
-from rotor_twin.physics._jit import JIT
+from rotor_twin.physics._jit import INLINE, JIT
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def rub_gap(dx, dy, delta):
     """Signed gap function r - delta (m): positive in contact."""
     return math.sqrt(dx * dx + dy * dy) - delta
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def rub_force(dx, dy, kc, delta, friction_signed):
     """Contact force (P_x, P_y) on the disk, evaluated as if in contact.
 
