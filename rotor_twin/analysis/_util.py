@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -51,3 +52,18 @@ def check_angle(shaft_angle, n=None, name="shaft_angle") -> np.ndarray:
                              "direction (e.g. -shaft_angle)")
         raise InputError(f"{name}: must be unwrapped and non-decreasing (rad)")
     return a
+
+
+@lru_cache(maxsize=256)
+def _butter_sos_cached(order, wn, btype, fs):
+    import scipy.signal as sig
+
+    return sig.butter(order, wn, btype, fs=fs, output="sos")
+
+
+def butter_sos(order, wn, btype, fs=None) -> np.ndarray:
+    """``scipy.signal.butter(order, wn, btype, fs=fs, output="sos")``, memoised (a copy of
+    the cached design is returned): designing the filter (zpk2sos) costs more than filtering
+    a few seconds of data, and a sweep designs the same few filters for every run."""
+    wn = tuple(float(v) for v in wn) if np.ndim(wn) else float(wn)
+    return _butter_sos_cached(int(order), wn, str(btype), None if fs is None else float(fs)).copy()

@@ -39,9 +39,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.fft as sp_fft
 import scipy.signal as sig
 
-from rotor_twin.analysis._util import as_signal, check_fs
+from rotor_twin.analysis._util import as_signal, butter_sos, check_fs
 from rotor_twin.analysis.spectrum import welch_amplitude
 from rotor_twin.errors import InputError, ParameterError
 
@@ -108,11 +109,11 @@ def bandpass(x, fs, band, order=4, zero_phase=True, axis=-1):
     if lo >= nyq:
         raise ParameterError("band", band, f"lo_hz below the Nyquist frequency {nyq:g} Hz")
     if lo <= 0:
-        sos = sig.butter(order, hi, "lowpass", fs=fs, output="sos")
+        sos = butter_sos(order, hi, "lowpass", fs=fs)
     elif hi >= nyq:
-        sos = sig.butter(order, lo, "highpass", fs=fs, output="sos")
+        sos = butter_sos(order, lo, "highpass", fs=fs)
     else:
-        sos = sig.butter(order, (lo, hi), "bandpass", fs=fs, output="sos")
+        sos = butter_sos(order, (lo, hi), "bandpass", fs=fs)
     if zero_phase:
         n = x.shape[axis]
         padlen = min(n - 1, 3 * (2 * sos.shape[0] + 1))
@@ -121,17 +122,23 @@ def bandpass(x, fs, band, order=4, zero_phase=True, axis=-1):
 
 
 def _stft_sk(x, fs, nperseg, noverlap=None, window="hann"):
+    """SK per bin of the STFT that ``scipy.signal.stft(x, fs, window, nperseg, noverlap,
+    detrend=False, boundary=None, padded=False)`` computes (frames from sample 0, hop
+    ``nperseg - noverlap``), without its scaling, which SK does not depend on: the frames
+    are windowed views of ``x`` transformed by ``scipy.fft.rfft`` in one call, so the
+    kurtogram's short windows (down to 4 samples, hop 1) cost no per-frame overhead."""
     if noverlap is None:
         noverlap = (3 * nperseg) // 4
-    f, _, z = sig.stft(x, fs=fs, window=window, nperseg=nperseg, noverlap=noverlap,
-                       detrend=False, return_onesided=True, boundary=None, padded=False)
-    p = np.abs(z) ** 2
-    m2 = p.mean(axis=-1)
-    m4 = (p * p).mean(axis=-1)
+    hop = nperseg - noverlap
+    frames = np.lib.stride_tricks.sliding_window_view(x, nperseg)[::hop]
+    z = sp_fft.rfft(frames * sig.get_window(window, nperseg), axis=-1)
+    p = z.real * z.real + z.imag * z.imag
+    m2 = p.mean(axis=0)
+    m4 = (p * p).mean(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         sk = m4 / (m2 * m2) - 2.0
     sk = np.where(m2 > 0, sk, 0.0)
-    return f, sk, z.shape[-1]
+    return sp_fft.rfftfreq(nperseg, 1.0 / fs), sk, frames.shape[0]
 
 
 def spectral_kurtosis(x, fs, nperseg=256, noverlap=None, window="hann"):

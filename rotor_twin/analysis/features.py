@@ -70,10 +70,11 @@ def signal_stats(x):
     """
     x = np.asarray(x, dtype=float)
     d = x - x.mean()
-    m2 = float(np.mean(d * d))
+    d *= d  # squared deviations (d ** 4 would go through pow, several times slower)
+    m2 = float(np.mean(d))
     if m2 <= 0:
         return 0.0, _NAN
-    return math.sqrt(m2), float(np.mean(d ** 4) / (m2 * m2))
+    return math.sqrt(m2), float(np.mean(d * d) / (m2 * m2))
 
 
 class _RunView:

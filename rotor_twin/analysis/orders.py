@@ -22,7 +22,7 @@ from fractions import Fraction
 import numpy as np
 import scipy.signal as sig
 
-from rotor_twin.analysis._util import as_signal, check_angle, check_fs
+from rotor_twin.analysis._util import as_signal, butter_sos, check_angle, check_fs
 from rotor_twin.errors import InputError, ParameterError
 
 __all__ = ["angular_resample", "order_amplitudes", "OrderAmplitudes", "DEFAULT_ORDERS"]
@@ -112,7 +112,7 @@ def angular_resample(x, shaft_angle, samples_per_rev=64, anti_alias=True, interp
             dmin = float(np.percentile(d, 1.0))          # rad per input sample, lowest speed
             wc = 0.4 * spr * dmin / _TWO_PI / 0.5         # cutoff / input Nyquist
             if wc < 0.9:
-                sos = sig.butter(8, max(wc, 1e-6), "lowpass", output="sos")
+                sos = butter_sos(8, max(wc, 1e-6), "lowpass")
                 # odd extension over ~5 cutoff periods keeps the edge transient small
                 padlen = min(x.size - 1, max(27, int(10.0 / max(wc, 1e-6))))
                 x = sig.sosfiltfilt(sos, x, padlen=padlen)
