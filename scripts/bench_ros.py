@@ -42,16 +42,9 @@ NS = "/bench"
 
 
 def _children(proc):
-    out = {}
-    for c in psutil.Process(proc.pid).children():
-        try:
-            cmd = c.cmdline()
-        except psutil.Error:
-            continue
-        for name in ("twin", "monitor"):
-            if len(cmd) > 3 and cmd[3] == name:
-                out[name] = c
-    return out
+    from rotor_twin.ros.testing import up_children
+
+    return {k: v for k, v in up_children(proc.pid).items() if k in ("twin", "monitor")}
 
 
 def _cpu(procs, seconds):

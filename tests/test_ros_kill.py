@@ -21,7 +21,7 @@ import psutil
 
 from rotor_twin.bag import BagReader
 from rotor_twin.ros import contract as C
-from rotor_twin.ros.testing import domain_id_for, ros_env, wait_for
+from rotor_twin.ros.testing import domain_id_for, ros_env, up_children, wait_for
 
 NS = "/kill_test"
 DISK = C.waveform_topic(NS, "disk")
@@ -38,17 +38,7 @@ def _start_up(request, bag, *extra):
 
 
 def _children(proc) -> dict:
-    kids = {}
-    for c in psutil.Process(proc.pid).children():
-        try:
-            cmd = c.cmdline()
-        except psutil.Error:
-            continue
-        sub = cmd[3] if len(cmd) > 3 else ""
-        name = {"twin": "twin", "monitor": "monitor", "record": "recorder"}.get(sub)
-        if name and c.is_running():
-            kids[name] = c
-    return kids
+    return up_children(proc.pid)
 
 
 def _count(lines, *words) -> int:

@@ -11,7 +11,7 @@ import time
 import psutil
 import pytest
 
-from rotor_twin.ros.testing import domain_id_for, ros_env, wait_for
+from rotor_twin.ros.testing import domain_id_for, ros_env, up_children, wait_for
 
 
 def _start_up(request, *extra):
@@ -25,16 +25,7 @@ def _start_up(request, *extra):
 
 
 def _children(proc):
-    kids = {}
-    for c in psutil.Process(proc.pid).children():
-        try:
-            cmd = c.cmdline()
-        except psutil.Error:
-            continue
-        for name in ("twin", "monitor"):
-            if cmd[-1:] and name in cmd[3:4]:
-                kids[name] = c
-    return kids
+    return {k: v for k, v in up_children(proc.pid).items() if k in ("twin", "monitor")}
 
 
 def _wait_running(proc, lines, timeout=60.0):

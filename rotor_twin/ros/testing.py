@@ -7,7 +7,7 @@ import threading
 import time
 import zlib
 
-__all__ = ["domain_id_for", "ros_env", "wait_for", "Probe", "Spinner"]
+__all__ = ["domain_id_for", "ros_env", "wait_for", "up_children", "Probe", "Spinner"]
 
 _USED: set[int] = set()
 _LOCK = threading.Lock()
@@ -50,6 +50,28 @@ def wait_for(cond, timeout: float, spin=None, step: float = 0.05) -> bool:
         else:
             time.sleep(step)
     return bool(cond())
+
+
+#: ``rotor-twin`` subcommand of a child of ``up`` -> the name ``up`` gives it
+UP_CHILD_NAMES = {"twin": "twin", "monitor": "monitor", "record": "recorder", "view": "viewer"}
+
+
+def up_children(pid: int) -> dict:
+    """``{name: psutil.Process}`` of the running children of the ``rotor-twin up`` process
+    ``pid`` (twin, monitor, recorder, viewer), recognised by their ``python -m rotor_twin
+    SUBCOMMAND`` command line."""
+    import psutil
+
+    kids = {}
+    for c in psutil.Process(pid).children():
+        try:
+            cmd = c.cmdline()
+        except psutil.Error:
+            continue
+        name = UP_CHILD_NAMES.get(cmd[3]) if len(cmd) > 3 and cmd[1:3] == ["-m", "rotor_twin"] else None
+        if name is not None and c.is_running():
+            kids[name] = c
+    return kids
 
 
 class Probe:
