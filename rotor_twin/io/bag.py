@@ -37,7 +37,6 @@ __all__ = ["read_bag", "is_bag", "live_alarms", "alarm_changes", "SENSORS"]
 SENSORS = ("bearing_left", "bearing_right", "disk")
 _WAVE = re.compile(r"^(?P<ns>(/[^/]+)*)/(?P<sensor>bearing_left|bearing_right|disk)/waveform$")
 _STATUS = re.compile(r"^(?P<ns>/\S*)/monitor: (?P<sensor>\w+)/(?P<fault>\w+)$")
-_NP = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 _LEVELS = {0: "ok", 1: "warn", 2: "error", 3: "stale"}
 
 
@@ -50,24 +49,17 @@ def is_bag(path) -> bool:
 
 
 def _columns(msg: dict) -> dict:
-    """``{field: array}`` of a decoded PointCloud2 dict."""
-    step = int(msg["point_step"])
-    n = int(msg["width"]) * int(msg["height"])
-    order = ">" if msg["is_bigendian"] else "<"
-    names, formats, offsets = [], [], []
-    for f in msg["fields"]:
-        code = _NP.get(int(f["datatype"]))
-        if code is None or int(f.get("count", 1) or 1) != 1:
-            continue
-        names.append(f["name"])
-        formats.append(order + code)
-        offsets.append(int(f["offset"]))
-    data = msg["data"]
-    if len(data) < n * step:
-        raise InputError(f"PointCloud2: {len(data)} bytes of data, {n * step} expected")
-    rec = np.frombuffer(data, dtype=np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                                              "itemsize": step}), count=n)
-    return {k: np.asarray(rec[k], dtype=np.float64) for k in names}
+    """``{field: float64 array}`` of a decoded PointCloud2 dict (the bag's CDR decoder): the
+    layout is read by :func:`rotor_twin.ros.pointcloud.decode`, the one PointCloud2 reader."""
+    from types import SimpleNamespace
+
+    from rotor_twin.ros.pointcloud import decode
+
+    view = SimpleNamespace(point_step=msg["point_step"], width=msg["width"], height=msg["height"],
+                           is_bigendian=msg["is_bigendian"], data=msg["data"],
+                           fields=[SimpleNamespace(name=f["name"], offset=f["offset"], datatype=f["datatype"],
+                                                   count=f.get("count", 1)) for f in msg["fields"]])
+    return {k: np.asarray(v, dtype=np.float64) for k, v in decode(view).items() if v.ndim == 1}
 
 
 def _stamp(msg):
