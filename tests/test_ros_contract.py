@@ -242,3 +242,17 @@ def test_cli_errors_are_one_line_exit_2(cli, argv):
     r = cli(*argv, timeout=60)
     assert r.returncode == 2, r.stderr
     assert r.stderr.startswith("rotor-twin: error:") and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_stream_publishers_keep_5_s_at_the_default_rates_and_none_is_keep_all():
+    """Reliable repair of a sample the transport dropped needs the writer to still hold it:
+    up to 2 s on a loaded machine (docs/reliability.md), so each stream keeps 5 s; and a
+    keep-last writer never waits for a stalled reader."""
+    node = {p.key: p.default for p in C.TWIN_PARAMS}
+    assert C.WAVEFORM_QOS.depth * node["block_s"] >= 5.0
+    assert C.IMU_QOS.depth / node["imu_rate_hz"] >= 5.0
+    assert C.JOINT_STATES_QOS.depth / node["joint_rate_hz"] >= 5.0
+    from rclpy.qos import HistoryPolicy
+
+    for q in (C.WAVEFORM_QOS, C.IMU_QOS, C.JOINT_STATES_QOS, C.SPECTRUM_QOS, C.DIAGNOSTICS_QOS):
+        assert q.profile().history == HistoryPolicy.KEEP_LAST

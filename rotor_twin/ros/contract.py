@@ -263,8 +263,14 @@ def spectrum_fields() -> tuple[Field, ...]:
 #: 100 messages cover >= 1 s for any block_s >= 0.01 s (5 s at the default 0.05 s).
 WAVEFORM_QOS = Qos("reliable", "volatile", 100,
                    "covers >= 1 s of blocks (block_s >= 0.01 s); viewers may subscribe best-effort")
-IMU_QOS = Qos("reliable", "volatile", 250, "1 s at the default 250 Hz; sensor-data (best-effort) subscribers are compatible")
-JOINT_STATES_QOS = Qos("reliable", "volatile", 100, "1 s at the default 100 Hz")
+#: IMU and joint states keep 5 s too: a sample the transport dropped (e.g. a shared-memory
+#: segment full on a loaded machine) is resent by the reliable protocol only as long as the
+#: writer still holds it, and repairs took up to 2 s in the 10-minute soak (docs/reliability.md);
+#: with 1 s (the former depth) 10 IMU messages were lost in transport.
+IMU_QOS = Qos("reliable", "volatile", 1250,
+              "5 s at the default 250 Hz, so that the reliable protocol can still resend a sample the transport "
+              "dropped; sensor-data (best-effort) subscribers are compatible")
+JOINT_STATES_QOS = Qos("reliable", "volatile", 500, "5 s at the default 100 Hz (see imu)")
 SPECTRUM_QOS = Qos("reliable", "volatile", 10, "5 s of updates at the default update_s = 0.5 s")
 DIAGNOSTICS_QOS = Qos("reliable", "transient_local", 1,
                       "publishers keep their latest array, so a transient-local subscriber (rotor-twin status) gets it "
