@@ -117,7 +117,7 @@ def bearing_force(x, y, S, row, ic, is_, n_balls, kb, gamma, dh_row):
     """Hertz force (fx, fy) on a journal at (x, y), restoring.
 
     ``S[row, ic + i]`` and ``S[row, is_ + i]`` are cos and sin of ball i's angle (computed
-    once per time by the kernel, with an angle-addition recurrence); ``S[dh_row, i]`` is the
+    once per time by the kernel, by angle addition from the cage angle); ``S[dh_row, i]`` is the
     extra clearance of ball i (in a defect). Only loaded balls (positive deflection) carry
     load. (Indices rather than array views keep the compiled loop free of reference counting.)
     """

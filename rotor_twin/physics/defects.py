@@ -14,7 +14,7 @@ import math
 
 from numba import njit
 
-from rotor_twin.physics._jit import INLINE, JIT
+from rotor_twin.physics._jit import JIT
 
 
 def half_angle(width_m: float, race_radius_m: float) -> float:
@@ -27,7 +27,7 @@ def extra_clearance(width_m: float, depth_m: float, ball_radius_m: float) -> flo
     return min(depth_m, ball_radius_m - math.sqrt(ball_radius_m**2 - (width_m / 2) ** 2))
 
 
-@njit(**INLINE)
+@njit(**JIT)
 def wrap_angle(a):
     """Wrap an angle to (-pi, pi]."""
     two_pi = 2.0 * math.pi

@@ -145,7 +145,7 @@ def _ball_angle(thc, P, W, n, b, i):
     return a
 
 
-@njit(**INLINE)
+@njit(**JIT)
 def shaft_angle(t, P):
     """phi(t): exact integral of the (linear within a segment) speed."""
     tau = t - P[I_TA]
@@ -275,7 +275,7 @@ def set_clearances(P, modes, S):
                 S[b, i] += P[I_OUT_DH]
 
 
-@njit(**INLINE)
+@njit(**JIT)
 def rhs(t, y, P, modes, S, W, dy):
     """dy = f(t, y) with the modes frozen; S[0:2] must hold the clearances (set_clearances)."""
     n = int(P[I_NB])
@@ -322,6 +322,11 @@ def rhs(t, y, P, modes, S, W, dy):
     dy[12] = om
 
 
+# the same right-hand side, spliced into the RK4 stage loop (the called version above serves
+# the output samples and the static equilibrium; one inlined copy keeps the compile time down)
+_rhs_inline = njit(**INLINE)(rhs.py_func)
+
+
 @njit(**JIT)
 def _rk4(t, h, t_end, y, P, modes, S, W, B, yout, have_k1):
     """One classical RK4 step from t to t_end = t + h (t_end passed exactly so that the
@@ -337,7 +342,7 @@ def _rk4(t, h, t_end, y, P, modes, S, W, B, yout, have_k1):
         ts = t if st == 0 else (t_end if st == 3 else tm)
         kk = B[st]
         if st > 0 or not have_k1:
-            rhs(ts, yt, P, modes, S, W, kk)
+            _rhs_inline(ts, yt, P, modes, S, W, kk)
         if st < 3:
             c = h if st == 2 else 0.5 * h
             for j in range(12):

@@ -27,7 +27,7 @@ from numba import njit
 from rotor_twin.physics._jit import INLINE, JIT
 
 
-@njit(**INLINE)
+@njit(**JIT)
 def rub_gap(dx, dy, delta):
     """Signed gap function r - delta (m): positive in contact."""
     return math.sqrt(dx * dx + dy * dy) - delta
