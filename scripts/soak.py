@@ -1,0 +1,507 @@
+#!/usr/bin/env python
+"""Soak: twin + monitor + recorder at 25.6 kHz for a while, then check that nothing was lost.
+
+The three node processes are the ones ``rotor-twin up --record DIR`` starts (the launcher's
+child registry and :class:`rotor_twin.ros.launcher.Launcher`; nothing of the nodes is
+reimplemented here).  This process only watches: a diagnostics subscriber (the twin's,
+the monitor's and the recorder's statuses) and psutil (RSS and CPU of each child every
+``--rss-period`` s).  Stopping is ordered (the twin first, then the monitor and the
+recorder once the twin's final status is in), so that the bag can be compared with
+everything the twin published.
+
+Checks (exit code 1 if any fails, 0 if all pass, 2 on bad arguments):
+
+* per sensor: the samples in the bag = the samples the twin published (its final status,
+  ``samples_<sensor>``), and the bag's ``t`` is contiguous (every step exactly one sample,
+  ``round(t * fs)`` within 1e-3 samples of ``t * fs``, no missing and no duplicated block);
+* the twin kept real time: samples per second of receive time over the measured period
+  within ``--max-rate-error`` of fs (the twin's overruns and worst lateness are reported);
+* the monitor saw no gap, no missing sample, no restart and dropped nothing;
+* the recorder dropped nothing, lost nothing in transport and wrote what it received;
+* no child died; each child's RSS grew by at most ``--max-rss-growth-mb`` between the start
+  of the measured period (after ``--warmup`` s of monitoring) and its end, and, for periods of
+  at least 5 min, its least-squares slope is at most ``--max-rss-slope`` MB/min.
+
+The figures and the checks are printed and written as JSON (``--json-out``, default
+``recordings/soak.json``).  The bag is deleted after a passing run unless ``--keep-bag``.
+
+    python scripts/soak.py --minutes 10
+    python scripts/soak.py --minutes 0.5 --out /tmp/soak --json-out /tmp/soak.json   # the CI version
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+MB = 1e6
+PROCS = ("twin", "monitor", "recorder")
+
+
+# ---------------------------------------------------------------------- the children
+def up_children(namespace: str, bag: Path, sets=()):
+    """``[(name, argv)]`` of ``rotor-twin up --record BAG --namespace NS [--set ...]``
+    (the recorder also prints its final report as JSON)."""
+    from rotor_twin.cli import build_parser
+    from rotor_twin.cli.up import prepare
+    from rotor_twin.ros.launcher import children
+
+    argv = ["up", "--namespace", namespace, "--record", str(bag)]
+    for s in sets:
+        argv += ["--set", s]
+    args = build_parser().parse_args(argv)
+    prepare(args)
+    kids = []
+    for c in children():
+        if c.enabled(args):
+            cmd = list(c.command(args))
+            if c.name == "recorder":
+                cmd.append("--json")
+            kids.append((c.name, cmd))
+    names = [k[0] for k in kids]
+    if sorted(names) != sorted(PROCS):
+        raise RuntimeError(f"`up --record` starts {names}, expected {list(PROCS)}")
+    return kids
+
+
+class Watch:
+    """Diagnostics of the namespace's twin, monitor and recorder, as they arrive."""
+
+    def __init__(self, node, ns):
+        from rotor_twin.ros import contract as C
+        from rotor_twin.ros.client import DiagnosticsWatcher
+
+        self.ns = ns
+        self.lock = threading.Lock()
+        self.twin_name = C.twin_status_name(ns)
+        self.stream_name = C.stream_status_name(ns)
+        self.recorder_name = f"{ns}/recorder: bag"
+        self.twin_history = []          # (monotonic, values) of every twin status
+        self.latest = {}
+        self._w = DiagnosticsWatcher(node, None, self._on)
+
+    def _on(self, d, prev):
+        if d["name"] not in (self.twin_name, self.stream_name, self.recorder_name):
+            return
+        now = time.monotonic()
+        with self.lock:
+            self.latest[d["name"]] = dict(d, t=now)
+            if d["name"] == self.twin_name:
+                self.twin_history.append((now, d["values"]))
+
+    def get(self, name):
+        with self.lock:
+            return self.latest.get(name)
+
+    def twin(self):
+        return self.get(self.twin_name)
+
+    def stream(self):
+        return self.get(self.stream_name)
+
+    def recorder(self):
+        return self.get(self.recorder_name)
+
+
+class Sampler(threading.Thread):
+    """RSS and CPU time of the children every ``period`` s (psutil), plus the load average."""
+
+    def __init__(self, pids: dict, period: float):
+        super().__init__(daemon=True, name="rss-sampler")
+        import psutil
+
+        self.procs = {n: psutil.Process(p) for n, p in pids.items()}
+        self.period = period
+        self.samples = []               # (monotonic, {name: (rss_bytes, cpu_s)}, loadavg1)
+        self._halt = threading.Event()
+
+    def sample(self):
+        row = {}
+        for n, p in self.procs.items():
+            try:
+                ct = p.cpu_times()
+                row[n] = (p.memory_info().rss, ct.user + ct.system)
+            except Exception:           # the process is gone
+                row[n] = None
+        self.samples.append((time.monotonic(), row, os.getloadavg()[0]))
+
+    def run(self):
+        while not self._halt.is_set():
+            self.sample()
+            self._halt.wait(self.period)
+
+    def stop(self):
+        self._halt.set()
+        self.join(5.0)
+
+
+# ---------------------------------------------------------------------- the bag
+def bag_waveforms(path: Path, ns: str, fs: float):
+    """Per sensor: blocks, samples, the contiguity of ``t`` (missing / duplicated samples,
+    bad steps) and ``(log_time_ns, k0, n)`` of every block."""
+    from rotor_twin.bag import BagReader
+    from rotor_twin.ros import contract as C
+
+    out = {}
+    with BagReader(path) as bag:
+        info = bag.info()
+        for s in C.SENSORS:
+            topic = C.waveform_topic(ns, s)
+            blocks, bad_steps, off_grid = [], 0, 0
+            missing = duplicated = gaps = dups = 0
+            next_k = None
+            first_k = None
+            if topic in bag.topics:
+                for m in bag.messages(topics=[topic]):
+                    d = bag.decode(m)
+                    n, step = int(d["width"]) * int(d["height"]), int(d["point_step"])
+                    off = next(int(f["offset"]) for f in d["fields"] if f["name"] == "t")
+                    t = np.ndarray((n,), "<f8" if not d["is_bigendian"] else ">f8", buffer=d["data"], offset=off,
+                                   strides=(step,))
+                    kf = t * fs
+                    k = np.rint(kf).astype(np.int64)
+                    off_grid += int(np.count_nonzero(np.abs(kf - k) > 1e-3))
+                    bad_steps += int(np.count_nonzero(np.diff(k) != 1))
+                    if n == 0:
+                        continue
+                    k0 = int(k[0])
+                    if first_k is None:
+                        first_k = k0
+                    if next_k is not None and k0 != next_k:
+                        if k0 > next_k:
+                            gaps += 1
+                            missing += k0 - next_k
+                        else:
+                            dups += 1
+                            duplicated += next_k - k0
+                    next_k = int(k[-1]) + 1 if next_k is None else max(next_k, int(k[-1]) + 1)
+                    blocks.append((m.log_time, k0, n))
+            samples = sum(b[2] for b in blocks)
+            out[s] = {"topic": topic, "blocks": len(blocks), "samples": samples, "first_k": first_k,
+                      "end_k": next_k, "gaps": gaps, "missing_samples": missing, "duplicate_blocks": dups,
+                      "duplicated_samples": duplicated, "bad_steps_in_blocks": bad_steps,
+                      "off_grid_samples": off_grid, "_blocks": blocks}
+    return out, info
+
+
+def receive_rate(blocks, t0: float, t1: float, wall0_ns: int):
+    """Samples per second of receive time (least squares of the cumulative sample count
+    against the log time) over the blocks received between t0 and t1 s after wall0_ns."""
+    if len(blocks) < 3:
+        return None
+    lt = np.array([b[0] for b in blocks], dtype=np.float64)
+    cum = np.cumsum([b[2] for b in blocks]).astype(np.float64)
+    rel = (lt - wall0_ns) / 1e9
+    sel = (rel >= t0) & (rel <= t1)
+    if np.count_nonzero(sel) < 3:
+        return None
+    x, y = rel[sel], cum[sel]
+    return float(np.polyfit(x - x[0], y, 1)[0])
+
+
+# ---------------------------------------------------------------------- RSS
+def rss_figures(samples, t_start: float, t_end: float):
+    out = {}
+    for name in PROCS:
+        pts = [(t, row[name][0], row[name][1]) for t, row, _ in samples
+               if t_start <= t <= t_end and row.get(name) is not None]
+        if len(pts) < 2:
+            out[name] = None
+            continue
+        t = np.array([p[0] for p in pts])
+        rss = np.array([p[1] for p in pts]) / MB
+        cpu = np.array([p[2] for p in pts])
+        slope = float(np.polyfit((t - t[0]) / 60.0, rss, 1)[0])
+        out[name] = {"start_mb": round(float(rss[0]), 2), "end_mb": round(float(rss[-1]), 2),
+                     "min_mb": round(float(rss.min()), 2), "max_mb": round(float(rss.max()), 2),
+                     "growth_mb": round(float(rss[-1] - rss[0]), 2), "slope_mb_per_min": round(slope, 3),
+                     "samples": len(pts), "cpu_percent_of_one_core": round(100 * float((cpu[-1] - cpu[0]) /
+                                                                                       (t[-1] - t[0])), 1)}
+    return out
+
+
+# ---------------------------------------------------------------------- the run
+def _wait(cond, timeout, la=None, step=0.1):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        if la is not None and not la.check():
+            return False
+        time.sleep(step)
+    return bool(cond())
+
+
+def _recorder_report(log_dir: Path):
+    try:
+        lines = (log_dir / "recorder.log").read_text().splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        if line.startswith("{") and '"received"' in line:
+            try:
+                return json.loads(line)
+            except ValueError:
+                return None
+    return None
+
+
+def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s: float = 10.0,
+             rss_period_s: float | None = None, sets=(), echo=None) -> dict:
+    """Run, stop in order, read the bag; returns the raw figures (see :func:`evaluate`)."""
+    from rotor_twin.ros import contract as C
+    from rotor_twin.ros.launcher import Launcher
+    from rotor_twin.ros.testing import Probe
+
+    ns = C.normalize_namespace(namespace)
+    out.mkdir(parents=True, exist_ok=True)
+    bag, log_dir = out / "bag", out / "logs"
+    if bag.exists() and any(bag.iterdir()):
+        raise SystemExit(f"soak: {bag} exists and is not empty (choose another --out)")
+    kids = up_children(ns, bag, sets)
+    measured_s = minutes * 60.0
+    period = rss_period_s or max(1.0, min(5.0, measured_s / 60.0))      # >= 60 samples up to 5 min
+    fig = {"minutes": minutes, "namespace": ns, "bag": str(bag), "log_dir": str(log_dir), "children": kids,
+           "warmup_s": warmup_s, "rss_period_s": period, "events": []}
+
+    def event(msg):
+        fig["events"].append((round(time.monotonic() - t_launch, 3), msg))
+        if echo:
+            echo(f"[soak] {msg}")
+
+    dom = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    probe = Probe(dom, "soak_watch")
+    watch = Watch(probe.node, ns)
+    la = Launcher(kids, out=None, log_dir=log_dir)
+    t_launch = time.monotonic()
+    wall0_ns = time.time_ns()
+    sampler = None
+    died = None
+    try:
+        la.start()
+        pids = {c.name: c.pid for c in la.children}
+        fig["pids"] = pids
+        event(f"started {', '.join(f'{n} (pid {p})' for n, p in pids.items())}")
+        sampler = Sampler(pids, period)
+        sampler.start()
+        ok = _wait(lambda: (watch.stream() or {}).get("values", {}).get("state") == "monitoring", 120.0, la)
+        if not ok:
+            died = la.failed
+            raise RuntimeError(f"the monitor never reached state monitoring (children: {la.failed or 'alive'}; "
+                               f"stream: {watch.stream()}; twin: {watch.twin()})")
+        event("monitor monitoring")
+        _wait(lambda: la.failed is not None, warmup_s, la)
+        if la.failed:
+            died = la.failed
+            raise RuntimeError(f"child {la.failed[0]} died during the warm-up (exit code {la.failed[1]})")
+        t_start = time.monotonic()
+        sampler.sample()
+        event(f"measured period starts (load average {os.getloadavg()[0]:.2f})")
+        fig["load_start"] = os.getloadavg()
+        _wait(lambda: la.failed is not None, measured_s, la, step=0.5)
+        if la.failed:
+            died = la.failed
+            event(f"child {la.failed[0]} died (exit code {la.failed[1]})")
+        t_end = time.monotonic()
+        sampler.sample()
+        fig["load_end"] = os.getloadavg()
+        event(f"measured period ends (load average {fig['load_end'][0]:.2f})")
+        # ordered stop: the twin first (its final status carries the published counts)
+        twin = next(c for c in la.children if c.name == "twin")
+        t_stop = time.monotonic()
+        twin.signal(signal.SIGTERM)     # (SIGINT is ignored by a node process started with SIGINT ignored)
+        if not _wait(lambda: twin.poll() is not None, 10.0):
+            twin.signal(signal.SIGKILL)
+        fig["twin_exit_code"] = twin.poll()
+        got_final = _wait(lambda: (watch.twin() or {}).get("values", {}).get("state") == "stopped", 5.0)
+        event(f"twin exited with code {twin.poll()}; final status {'received' if got_final else 'MISSING'}")
+        final = watch.twin() if got_final else None
+
+        def monitor_done():          # the monitor analysed the last block (or the twin's count is unknown)
+            st = watch.stream()
+            if final is None or st is None or st["t"] < t_stop:
+                return False
+            end_t = (int(final["values"]["samples_disk"]) - 1) / float(final["values"]["fs_hz"])
+            return float(st["values"].get("stream_time_s") or 0) >= end_t - 1e-6
+
+        got_mon = _wait(monitor_done, 5.0)
+        event(f"monitor's last stream status {'covers the last block' if got_mon else 'does NOT cover the last block'}")
+        fig["twin_final"] = final
+        fig["twin_history"] = [(round(t - t_start, 3), v) for t, v in watch.twin_history]
+        fig["stream_final"] = watch.stream()
+        fig["recorder_status"] = watch.recorder()
+        fig["monitor_covers_last_block"] = got_mon
+    finally:
+        if sampler is not None:
+            sampler.stop()
+        la.stop()
+        codes = {c.name: c.poll() for c in la.children}
+        probe.close()
+    fig["exit_codes"] = codes
+    fig["died"] = died
+    fig["recorder_report"] = _recorder_report(log_dir)
+    fig["t_start_s"], fig["t_end_s"] = t_start - t_launch, t_end - t_launch
+    fig["rss"] = rss_figures(sampler.samples, t_start, t_end)
+    fig["load_samples"] = [round(s[2], 2) for s in sampler.samples if t_start <= s[0] <= t_end]
+    fig["rss_series_mb"] = {"columns": ["t_s", *PROCS], "rows": [
+        [round(t - t_start, 2), *[None if row.get(n) is None else round(row[n][0] / MB, 2) for n in PROCS]]
+        for t, row, _ in sampler.samples]}
+    fs = float((fig.get("twin_final") or {}).get("values", {}).get("fs_hz") or 25600.0)
+    fig["fs_hz"] = fs
+    t_read = time.monotonic()
+    fig["bag_waveforms"], info = bag_waveforms(bag, ns, fs)
+    fig["bag_info"] = {k: info[k] for k in ("message_count", "size_bytes", "complete", "custom_data", "problems")}
+    fig["bag_info"]["custom_data"] = {k: v for k, v in info["custom_data"].items() if not k.endswith("_params")}
+    # receive rate over the measured period (log times are wall-clock ns)
+    t0 = t_start - t_launch
+    t1 = t_end - t_launch
+    for s, w in fig["bag_waveforms"].items():
+        w["receive_rate_hz"] = receive_rate(w.pop("_blocks"), t0, t1, wall0_ns)
+    fig["bag_read_s"] = round(time.monotonic() - t_read, 1)
+    return fig
+
+
+def evaluate(fig: dict, max_rss_growth_mb: float, max_rss_slope: float, max_rate_error: float) -> list:
+    """``[(check, ok, detail)]``."""
+    checks = []
+
+    def add(name, ok, detail):
+        checks.append((name, bool(ok), detail))
+
+    add("children ran to the end", fig["died"] is None and all(c == 0 for c in fig["exit_codes"].values()),
+        f"died: {fig['died']}; exit codes {fig['exit_codes']}")
+    final = fig.get("twin_final")
+    add("twin final status received", final is not None,
+        "state stopped with the published counts" if final else "no final status from the twin")
+    fv = (final or {}).get("values", {})
+    for s, w in fig["bag_waveforms"].items():
+        pub = int(fv.get(f"samples_{s}", -1))
+        add(f"{s}: bag holds every published sample", pub == w["samples"] and w["first_k"] == 0,
+            f"published {pub}, in the bag {w['samples']} ({w['blocks']} blocks), first k {w['first_k']}")
+        add(f"{s}: t contiguous", w["gaps"] == 0 and w["duplicate_blocks"] == 0 and w["bad_steps_in_blocks"] == 0
+            and w["off_grid_samples"] == 0,
+            f"gaps {w['gaps']} ({w['missing_samples']} samples), duplicated blocks {w['duplicate_blocks']}, "
+            f"bad steps {w['bad_steps_in_blocks']}, off-grid {w['off_grid_samples']}")
+        rate = w.get("receive_rate_hz")
+        add(f"{s}: real time kept", rate is not None and abs(rate / fig["fs_hz"] - 1) <= max_rate_error,
+            f"{rate:.2f} samples/s received (fs {fig['fs_hz']:g})" if rate else "too few blocks")
+    st = (fig.get("stream_final") or {}).get("values", {})
+    add("monitor: no gap, nothing missing or dropped",
+        st and fig.get("monitor_covers_last_block") and all(st.get(k) == "0" for k in ("gaps", "missing_samples",
+                                                                                        "restarts", "dropped")),
+        f"gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts {st.get('restarts')}, "
+        f"dropped {st.get('dropped')}, samples {st.get('samples')}, last status covers the last block: "
+        f"{fig.get('monitor_covers_last_block')}")
+    rep = fig.get("recorder_report") or {}
+    add("recorder: nothing dropped or lost", rep and rep.get("dropped") == 0 and rep.get("transport_gaps") == 0
+        and rep.get("received") == rep.get("written") and not rep.get("failed"),
+        f"received {rep.get('received')}, written {rep.get('written')}, dropped {rep.get('dropped')}, "
+        f"transport gaps {rep.get('transport_gaps')}, failed {rep.get('failed')}")
+    long_run = fig["minutes"] >= 5
+    for name in PROCS:
+        r = fig["rss"].get(name)
+        if r is None:
+            add(f"{name}: RSS flat", False, "no RSS samples")
+            continue
+        ok = r["growth_mb"] <= max_rss_growth_mb and (not long_run or r["slope_mb_per_min"] <= max_rss_slope)
+        lim = f"limits: growth <= {max_rss_growth_mb:g} MB" + (f", slope <= {max_rss_slope:g} MB/min" if long_run else "")
+        add(f"{name}: RSS flat", ok, f"{r['start_mb']:.1f} -> {r['end_mb']:.1f} MB ({r['growth_mb']:+.1f} MB, "
+            f"{r['slope_mb_per_min']:+.2f} MB/min); {lim}")
+    return checks
+
+
+def summary(fig: dict, checks) -> str:
+    fv = (fig.get("twin_final") or {}).get("values", {})
+    hist = [v for _, v in fig.get("twin_history", []) if v.get("state") == "running"]
+    rtf = [float(v["real_time_factor"]) for v in hist[1:]] or [float("nan")]
+    lines = [f"soak: {fig['minutes']:g} min measured after a {fig['warmup_s']:g} s warm-up; load average "
+             f"{fig.get('load_start', [float('nan')])[0]:.2f} at start, {fig.get('load_end', [float('nan')])[0]:.2f} at end"
+             f" (mean {np.mean(fig['load_samples']) if fig['load_samples'] else float('nan'):.2f}); "
+             f"{os.cpu_count()} CPUs",
+             f"twin: {fv.get('blocks')} blocks, overruns {fv.get('overruns')}, max lateness {fv.get('max_lateness_s')} s,"
+             f" real-time factor per period min {min(rtf):.4f} max {max(rtf):.4f}",
+             "sensor          published   in bag      blocks  gaps  dup  receive rate (Hz)"]
+    for s, w in fig["bag_waveforms"].items():
+        rate = w.get("receive_rate_hz")
+        lines.append(f"{s:15s} {fv.get(f'samples_{s}', '?'):>10}  {w['samples']:>10}  {w['blocks']:>6}  {w['gaps']:>4}  "
+                     f"{w['duplicate_blocks']:>3}  {rate if rate is None else round(rate, 2)}")
+    st = (fig.get("stream_final") or {}).get("values", {})
+    rep = fig.get("recorder_report") or {}
+    lines.append(f"monitor: gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts {st.get('restarts')}, "
+                 f"dropped {st.get('dropped')}")
+    lines.append(f"recorder: received {rep.get('received')}, written {rep.get('written')}, dropped {rep.get('dropped')}, "
+                 f"transport gaps {rep.get('transport_gaps')}; bag {fig['bag_info']['size_bytes'] / MB:.1f} MB, "
+                 f"{fig['bag_info']['message_count']} messages")
+    lines.append("process   RSS start   end (MB)  growth  slope (MB/min)  CPU (% of a core)")
+    for name in PROCS:
+        r = fig["rss"].get(name)
+        if r:
+            lines.append(f"{name:9s} {r['start_mb']:9.1f} {r['end_mb']:9.1f} {r['growth_mb']:+7.1f} "
+                         f"{r['slope_mb_per_min']:+14.3f} {r['cpu_percent_of_one_core']:10.1f}")
+    for name, ok, detail in checks:
+        lines.append(f"{'PASS' if ok else 'FAIL'}  {name}: {detail}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--minutes", type=float, default=10.0, help="measured period (default 10)")
+    ap.add_argument("--warmup", type=float, default=10.0, help="seconds of monitoring before the measured period")
+    ap.add_argument("--out", default=None, help="directory for the bag and the logs (default recordings/soak_<time>)")
+    ap.add_argument("--json-out", default=str(REPO / "recordings" / "soak.json"), help="JSON report")
+    ap.add_argument("--namespace", default="/rotor_twin")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="twin parameter (repeatable)")
+    ap.add_argument("--rss-period", type=float, default=None, help="RSS sampling period (default 5 s, less for short runs)")
+    ap.add_argument("--max-rss-growth-mb", type=float, default=20.0)
+    ap.add_argument("--max-rss-slope", type=float, default=1.0, help="MB/min, checked for runs of >= 5 min")
+    ap.add_argument("--max-rate-error", type=float, default=1e-3, help="relative error of the received sample rate")
+    ap.add_argument("--keep-bag", action="store_true", help="keep the bag after a passing run")
+    ap.add_argument("--quiet", action="store_true")
+    a = ap.parse_args(argv)
+    if not (a.minutes > 0 and a.warmup >= 0):
+        ap.error("--minutes must be > 0 and --warmup >= 0")
+    out = Path(a.out) if a.out else REPO / "recordings" / time.strftime("soak_%Y%m%d-%H%M%S")
+    echo = None if a.quiet else (lambda m: print(m, flush=True))
+    jp = Path(a.json_out)
+    jp.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fig = run_soak(a.minutes, out, a.namespace, a.warmup, a.rss_period, a.set, echo)
+    except RuntimeError as err:           # a child died before the measured period, or never started
+        jp.write_text(json.dumps({"passed": False, "error": str(err), "out": str(out)}, indent=1))
+        print(f"soak: FAILED: {err}; logs in {out / 'logs'}", flush=True)
+        return 1
+    checks = evaluate(fig, a.max_rss_growth_mb, a.max_rss_slope, a.max_rate_error)
+    passed = all(ok for _, ok, _ in checks)
+    fig["checks"] = [{"check": n, "ok": ok, "detail": d} for n, ok, d in checks]
+    fig["passed"] = passed
+    fig["limits"] = {"max_rss_growth_mb": a.max_rss_growth_mb, "max_rss_slope_mb_per_min": a.max_rss_slope,
+                     "slope_checked": a.minutes >= 5, "max_rate_error": a.max_rate_error}
+    fig["machine"] = {"node": platform.node(), "cpus": os.cpu_count(), "platform": platform.platform(),
+                      "python": platform.python_version()}
+    fig["date"] = time.strftime("%Y-%m-%d %H:%M:%S %z")
+    text = summary(fig, checks)
+    print(text, flush=True)
+    jp.write_text(json.dumps(fig, indent=1, default=str))
+    if passed and not a.keep_bag:
+        shutil.rmtree(fig["bag"], ignore_errors=True)
+    print(f"soak: {'PASSED' if passed else 'FAILED'}; report {jp}" +
+          ("" if passed and not a.keep_bag else f"; bag kept in {fig['bag']}"), flush=True)
+    return 0 if passed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
