@@ -53,7 +53,7 @@ PROCS = ("twin", "monitor", "recorder")
 
 
 # ---------------------------------------------------------------------- the children
-def up_children(namespace: str, bag: Path, sets=()):
+def up_argvs(namespace: str, bag: Path, sets=()):
     """``[(name, argv)]`` of ``rotor-twin up --record BAG --namespace NS [--set ...]``
     (the recorder also prints its final report as JSON)."""
     from rotor_twin.cli import build_parser
@@ -272,7 +272,7 @@ def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s
     bag, log_dir = out / "bag", out / "logs"
     if bag.exists() and any(bag.iterdir()):
         raise SystemExit(f"soak: {bag} exists and is not empty (choose another --out)")
-    kids = up_children(ns, bag, sets)
+    kids = up_argvs(ns, bag, sets)
     measured_s = minutes * 60.0
     period = rss_period_s or max(1.0, min(5.0, measured_s / 60.0))      # >= 60 samples up to 5 min
     fig = {"minutes": minutes, "namespace": ns, "bag": str(bag), "log_dir": str(log_dir), "children": kids,
