@@ -92,6 +92,7 @@ def main(argv=None):
     ap.add_argument("--no-scipy", action="store_true", help="skip the solve_ivp comparison")
     ap.add_argument("--out", default=str(ROOT / "recordings" / "bench_sim.json"))
     args = ap.parse_args(argv)
+    load0 = list(os.getloadavg())
     cold, warm = jit_times()
     print(f"JIT compile (empty cache, rub_inner): {cold:.1f} s; load from cache: {warm:.1f} s")
     res = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "python": platform.python_version()},
@@ -109,6 +110,9 @@ def main(argv=None):
             print(f"{c:10s} {ns:5d} {rate:10.1f} {sc['rate']:11.3f} {rate / sc['rate']:8.0f}x  {sc['our_error']:.1e} / {sc['error']:.1e}, {sc['rtol']:g}")
         else:
             print(f"{c:10s} {ns:5d} {rate:10.1f} {'-':>11s}")
+    res["load_average_before"], res["load_average_after"] = load0, list(os.getloadavg())
+    print("load average before/after: " + " / ".join("/".join(f"{x:.1f}" for x in v)
+                                                  for v in (res["load_average_before"], res["load_average_after"])))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2))
     print(f"wrote {args.out}")
