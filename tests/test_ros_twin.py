@@ -215,7 +215,8 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
         st = diag.latest[stream]
         assert st["level"] == "WARN" and st["values"]["missing_samples"] == "1280" and "gap" in st["message"]
         send(*last)                               # a duplicated block: not analysed, reported as dropped
-        assert wait_for(lambda: diag.latest[stream]["values"].get("dropped") == "1", 5.0), diag.latest[stream]
+        # (one sensor block each: 3)
+        assert wait_for(lambda: diag.latest[stream]["values"].get("dropped") == "3", 5.0), str(diag.latest[stream]["values"])
         assert diag.latest[stream]["values"]["gaps"] == "1"
         gen = _synthetic_blocks()                 # t back to 0: a restart (twin reset), not a gap
         for i in range(3):
