@@ -161,3 +161,30 @@ def test_kill_without_restart_names_the_child_stops_the_others_and_keeps_the_bag
     blocks = _disk_t(bag)
     assert len(blocks) >= 30 and _contiguous(blocks), len(blocks)
     assert _rosbags_count(bag, DISK) == len(blocks)
+
+
+def _final_twin_status(bag) -> dict:
+    """The twin's last status recorded in the bag (values as a dict)."""
+    last = None
+    with BagReader(bag) as b:
+        for m in b.messages(topics=["/diagnostics"]):
+            for st in b.decode(m)["status"]:
+                if st["name"] == C.twin_status_name(NS):
+                    last = {kv["key"]: kv["value"] for kv in st["values"]}
+    return last or {}
+
+
+def test_a_clean_stop_records_the_twins_last_block_and_final_status(request, tmp_path):
+    """`up --record` stops the recorder after the twin: the bag holds every sample the twin
+    says (in its final status, recorded too) it published."""
+    bag = tmp_path / "bag"
+    proc, lines = _start_up(request, bag)
+    _wait_all(proc, lines)
+    assert wait_for(lambda: _recorded(bag) >= 20, 30.0), _tail(lines)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(15) == 0, _tail(lines)
+    final = _final_twin_status(bag)
+    assert final.get("state") == "stopped", final
+    blocks = _disk_t(bag)
+    assert _contiguous(blocks)
+    assert sum(len(b) for b in blocks) == int(final["samples_disk"]), (sum(len(b) for b in blocks), final)

@@ -78,7 +78,7 @@ def run(args) -> int:
            f"rub at {at['rub']:g} s (outputs in {out}/)")
     kids = [("twin", ["twin", "--namespace", ns, "--preset", "healthy"]), ("monitor", ["monitor", "--namespace", ns])]
     if not args.no_record:  # the recorder first, so that it is subscribed before the twin's first block
-        kids.insert(0, ("recorder", ["record", "--namespace", ns, "--out", str(bag)]))
+        kids.insert(0, ("recorder", ["record", "--namespace", ns, "--out", str(bag)], None, True))   # stopped last
     la = Launcher(kids, out=sys.stdout if args.logs else None, log_dir=out)
     import signal
 

@@ -42,7 +42,7 @@ def run(args) -> int:
     from rotor_twin.ros.launcher import Launcher, children
 
     duration = prepare(args)
-    kids = [(c.name, c.command(args), c.on_restart) for c in children() if c.enabled(args)]
+    kids = [c.launch_entry(args) for c in children() if c.enabled(args)]
     la = Launcher(kids, restart=args.restart, log_dir=args.log_dir)
     old = {s: signal.signal(s, la.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

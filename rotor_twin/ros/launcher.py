@@ -68,6 +68,8 @@ class ChildSpec:
     add_arguments : adds this child's options to the ``up`` parser (optional)
     on_restart : ``(argv, n) -> argv`` for the ``n``-th restart (optional; default: the same
         arguments).  The recorder uses it to write a restart into a new bag directory.
+    stop_last : stopped after the others have exited (the recorder: it records the twin's
+        last block and final status)
     """
 
     name: str
@@ -75,6 +77,11 @@ class ChildSpec:
     enabled: Callable = field(default=lambda a: True)
     add_arguments: Callable | None = None
     on_restart: Callable | None = None
+    stop_last: bool = False
+
+    def launch_entry(self, args) -> tuple:
+        """``(name, argv, on_restart, stop_last)`` for :class:`Launcher`."""
+        return (self.name, self.command(args), self.on_restart, self.stop_last)
 
 
 CHILDREN: list[ChildSpec] = [
@@ -120,7 +127,8 @@ def _plugin_children() -> list[ChildSpec]:
                getattr(mod, f"add_up_{short}_arguments", None)]
         if all(callable(f) for f in fns):
             again = getattr(mod, f"up_{short}_restart", None)
-            out.append(ChildSpec(name, fns[0], fns[1], fns[2], again if callable(again) else None))
+            out.append(ChildSpec(name, fns[0], fns[1], fns[2], again if callable(again) else None,
+                                 bool(getattr(mod, f"up_{short}_stop_last", False))))
     return out
 
 
@@ -153,10 +161,12 @@ def _pdeathsig():  # children die with the launcher, even if it is killed
 class Child:
     """A running child: the process, a thread forwarding its output with a prefix."""
 
-    def __init__(self, name: str, argv: list[str], env: dict, out, log_dir: Path | None, on_restart=None):
+    def __init__(self, name: str, argv: list[str], env: dict, out, log_dir: Path | None, on_restart=None,
+                 stop_last: bool = False):
         self.name, self.argv, self.env, self.out, self.log_dir = name, list(argv), env, out, log_dir
         self.first_argv = list(argv)
         self.on_restart = on_restart
+        self.stop_last = bool(stop_last)
         self.proc: subprocess.Popen | None = None
         self.restarts = 0
         self.restart_times: list[float] = []
@@ -217,7 +227,7 @@ class Launcher:
 
     Parameters
     ----------
-    children : list of (name, argv) or (name, argv, on_restart) (see :class:`ChildSpec`)
+    children : list of (name, argv[, on_restart[, stop_last]]) (see :class:`ChildSpec`)
     restart : bool
         Restart a child that dies (at most 5 times a minute) instead of stopping everything.
     out : text stream for the prefixed logs (default sys.stdout; None = silent)
@@ -237,7 +247,7 @@ class Launcher:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         self.out = out
-        self.children = [Child(k[0], k[1], env, out, self.log_dir, k[2] if len(k) > 2 else None) for k in children]
+        self.children = [Child(k[0], k[1], env, out, self.log_dir, *k[2:4]) for k in children]
         self.restart = restart
         self.failed: tuple | None = None        # (name, returncode) of a child that died
         self._stop = threading.Event()
@@ -302,14 +312,22 @@ class Launcher:
         return 0
 
     def stop(self, timeout: float = STOP_TIMEOUT_S) -> None:
-        """SIGINT every child, then SIGTERM at 60 % of ``timeout``, SIGKILL at ``timeout``."""
+        """SIGINT every child — the ``stop_last`` ones (the recorder) once the others have
+        exited, or at 40 % of ``timeout`` — then SIGTERM at 60 % of ``timeout``, SIGKILL at
+        ``timeout``."""
         t0 = time.monotonic()
         alive = [c for c in self.children if c.poll() is None]
-        for c in alive:
+        first = [c for c in alive if not c.stop_last]
+        last = [c for c in alive if c.stop_last]
+        for c in first:
             c.signal(signal.SIGINT)
         stage = 0
         while any(c.poll() is None for c in alive):
             el = time.monotonic() - t0
+            if last and (all(c.poll() is not None for c in first) or el > 0.4 * timeout):
+                for c in last:
+                    c.signal(signal.SIGINT)
+                last = []
             if stage == 0 and el > 0.6 * timeout:
                 for c in alive:
                     c.signal(signal.SIGTERM)

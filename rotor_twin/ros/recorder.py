@@ -499,6 +499,10 @@ def up_record_enabled(args) -> bool:
     return getattr(args, "record", None) is not None
 
 
+#: ``up`` stops the recorder after the twin and the monitor, so it records their last messages
+up_record_stop_last = True
+
+
 def up_record_restart(argv: list, n: int) -> list:
     """The recorder restarted by ``up --restart`` (after a crash) writes a new bag directory
     beside the first, ``<DIR>.restart-<n>``: a bag directory is never reopened, so the bag the
