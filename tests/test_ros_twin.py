@@ -197,6 +197,9 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
                 pubs[s].publish(msg)
 
         gen = _synthetic_blocks()
+        k0, cols = next(gen)                      # joining: the first block reaches one subscription only
+        f = C.waveform_fields("disk")
+        pubs["disk"].publish(to_pointcloud(PointCloud2(), f, pack(f, cols["disk"])))
         for i in range(50):                       # 2.5 s, faster than real time
             send(*next(gen))
             time.sleep(0.01)

@@ -10,7 +10,9 @@ fed together. Every block's ``t`` is checked: a discontinuity inside a block or 
 consecutive blocks of a sensor is a *gap* (counted, reported, WARN on the stream status
 for 10 s); since the monitor library assumes a gapless stream, its analysis then restarts
 from the next block. ``t`` going back to near 0 is a *restart* (the twin was reset): the
-analysis restarts too, without a gap.
+analysis restarts too, without a gap.  Joining a running stream, the three subscriptions
+match one by one, so the first blocks may reach only some of them: blocks before the first
+one every sensor delivered are skipped (logged), not counted as a gap.
 """
 
 from __future__ import annotations
@@ -132,6 +134,7 @@ class MonitorNode:
         self._epoch = {s: 0 for s in C.SENSORS}
         self._analysis_epoch = 0
         self._pending: dict[int, dict] = {}
+        self._joined = False          # a block of every sensor arrived (the stream is joined)
         self._feed_next = None
         self._block_stamp = None      # (t0, stamp_ns) of the last block fed
         self.stats = {"gaps": 0, "missing_samples": 0, "restarts": 0, "samples": 0, "dropped": 0}
@@ -296,10 +299,17 @@ class MonitorNode:
                     del self._pending[k0]
                     missing = [s for s in C.SENSORS if s not in entry]
                     n = next(iter(entry.values()))[2]
+                    if not self._joined:
+                        # joining a running stream: the subscriptions match one by one, so the
+                        # first blocks may reach only some of them; not a loss of the stream
+                        self.node.get_logger().info(f"joining the stream: block at t = {k0 / self.fs:.3f} s "
+                                                    f"arrived without {', '.join(missing)} (not analysed)")
+                        continue
                     self._gap(",".join(missing), k0, k0 + n, f"{n} samples missing")
                     continue
                 return
             del self._pending[k0]
+            self._joined = True
             ns_ = {len(v[0]["t"]) for v in entry.values()}
             if len(ns_) != 1:
                 self._gap("all", k0, k0 + min(ns_), "the sensors' blocks differ in length (not analysed)")
