@@ -11,8 +11,11 @@ consecutive blocks of a sensor is a *gap* (counted, reported, WARN on the stream
 for 10 s); since the monitor library assumes a gapless stream, its analysis then restarts
 from the next block. ``t`` going back to near 0 is a *restart* (the twin was reset): the
 analysis restarts too, without a gap.  Joining a running stream, the three subscriptions
-match one by one, so the first blocks may reach only some of them: blocks before the first
-one every sensor delivered are skipped (logged), not counted as a gap.
+match one by one, so the first blocks may reach only some of them: a block some sensor
+missed is skipped (logged), not counted as a gap, until ``JOIN_BLOCKS`` blocks have arrived
+complete (discovery of a DDS reader by a writer and of the writer by the
+reader are separate events, so the first blocks of one topic can be irregular); after that
+every missing sample is a gap.
 """
 
 from __future__ import annotations
@@ -28,7 +31,11 @@ from rotor_twin.errors import ParameterError
 from rotor_twin.ros import contract as C
 from rotor_twin.ros.pointcloud import decode, pack, pointfields, to_pointcloud
 
-__all__ = ["MonitorNode", "MONITOR_PARAM"]
+__all__ = ["MonitorNode", "MONITOR_PARAM", "JOIN_BLOCKS"]
+
+#: complete blocks (every sensor) after which the stream counts as joined: before, blocks that
+#: some sensor missed are skipped as part of joining, not reported as gaps
+JOIN_BLOCKS = 10
 
 MONITOR_PARAM = {p.key: p for p in C.MONITOR_PARAMS}
 _SCORE_UNIT = {"inner_race": "dB", "outer_race": "dB", "ball": "dB", "cage": "dB", "rub": "points", "severity": "mm/s"}
@@ -134,7 +141,7 @@ class MonitorNode:
         self._epoch = {s: 0 for s in C.SENSORS}
         self._analysis_epoch = 0
         self._pending: dict[int, dict] = {}
-        self._joined = False          # a block of every sensor arrived (the stream is joined)
+        self._complete_blocks = 0     # blocks every sensor delivered (JOIN_BLOCKS: the stream is joined)
         self._feed_next = None
         self._block_stamp = None      # (t0, stamp_ns) of the last block fed
         self.stats = {"gaps": 0, "missing_samples": 0, "restarts": 0, "samples": 0, "dropped": 0}
@@ -275,6 +282,9 @@ class MonitorNode:
                     self.stats["restarts"] += 1
                     self.node.get_logger().info(f"t restarted at {t[0]:.3f} s (twin reset): analysis restarts")
                     self._restart_analysis()
+            elif k0 > exp and self._complete_blocks < JOIN_BLOCKS:
+                self.node.get_logger().info(f"joining the stream: {sensor} skipped {k0 - exp} samples at "
+                                            f"t = {exp / fs:.3f} s (not analysed)")
             elif k0 > exp:
                 self._gap(sensor, exp, k0, f"{k0 - exp} samples missing")
             else:
@@ -299,7 +309,7 @@ class MonitorNode:
                     del self._pending[k0]
                     missing = [s for s in C.SENSORS if s not in entry]
                     n = next(iter(entry.values()))[2]
-                    if not self._joined:
+                    if self._complete_blocks < JOIN_BLOCKS:
                         # joining a running stream: the subscriptions match one by one, so the
                         # first blocks may reach only some of them; not a loss of the stream
                         self.node.get_logger().info(f"joining the stream: block at t = {k0 / self.fs:.3f} s "
@@ -309,7 +319,7 @@ class MonitorNode:
                     continue
                 return
             del self._pending[k0]
-            self._joined = True
+            self._complete_blocks += 1
             ns_ = {len(v[0]["t"]) for v in entry.values()}
             if len(ns_) != 1:
                 self._gap("all", k0, k0 + min(ns_), "the sensors' blocks differ in length (not analysed)")
