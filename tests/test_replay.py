@@ -178,6 +178,13 @@ def live_bag(tmp_path_factory):
 
     with BagReader(out) as b:
         alarms, start = live_alarms(b, NS)
+        first = {}
+        for m in b.messages(topics=WAVES):
+            first.setdefault(m.topic, np.frombuffer(b.decode(m)["data"], dtype="<f8", count=1)[0])
+            if len(first) == len(WAVES):
+                break
+    # the recorder was subscribed first: the twin waits for the match, the bag starts at t = 0
+    assert first == {w: 0.0 for w in WAVES}, first
     assert alarms, "the live monitor raised no alarm: " + (tmp / "mon.err").read_text()[-2000:]
     return out, alarms, start
 

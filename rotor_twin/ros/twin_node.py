@@ -15,6 +15,10 @@ Threads
   publish-to-receive latency at a few ms instead of one block's computing time.
 * the executor (the caller's ``spin``): parameter services, the reset service, diagnostics.
 
+Before the first block :meth:`TwinNode.start` waits until the subscriptions that discovery
+knows of on the waveform topics are matched (counts stable for ``START_SETTLE_S``, at most
+``START_MATCH_S``), so a recorder or monitor started first gets the stream from t = 0.
+
 A runaway publishes the valid part of the block, then stops the stream, reports ERROR on
 /diagnostics with the cause and waits for ``<ns>/twin/reset``.
 
@@ -54,6 +58,10 @@ def is_live(key: str) -> bool:
     return SPECS[key].live and key not in NOT_APPLIED_LIVE
 
 
+#: at start: the waveform subscriptions' match counts must stay unchanged this long (s) ...
+START_SETTLE_S = 0.5
+#: ... waiting at most this long for discovered subscriptions to be matched (s)
+START_MATCH_S = 3.0
 #: longest the stepper waits for the publisher to send a block's waveforms (s)
 HANDOFF_S = 0.005
 #: at stop: longest wait for the acknowledgement of the last waveforms and of the final status, in
@@ -253,7 +261,30 @@ class TwinNode:
                 raise
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self) -> "TwinNode":
+    def await_subscribers(self, settle_s: float = START_SETTLE_S, timeout_s: float = START_MATCH_S) -> dict:
+        """Before the first block: wait until every subscription discovery knows of on the
+        waveform topics is matched, the counts unchanged for ``settle_s``, at most
+        ``timeout_s``.  Samples published before a reader is matched never reach it
+        (volatile): without this, a recorder or monitor started before the twin lost the
+        twin's first blocks whenever discovery was slower than the twin's start.  Returns
+        ``{topic: matched}``."""
+        pubs = list(self._wave_pub.values())
+        t0 = time.monotonic()
+        last, since = None, t0
+        while True:
+            now = time.monotonic()
+            matched = tuple(p.get_subscription_count() for p in pubs)
+            known = tuple(self.node.count_subscribers(p.topic_name) for p in pubs)
+            if matched != last:
+                last, since = matched, now
+            if (all(m >= k for m, k in zip(matched, known)) and now - since >= settle_s) or now - t0 >= timeout_s:
+                return {p.topic_name: m for p, m in zip(pubs, matched)}
+            time.sleep(0.02)
+
+    def start(self, await_subscribers: bool = True) -> "TwinNode":
+        """Start stepping and publishing (after :meth:`await_subscribers`, unless told not to)."""
+        if await_subscribers:
+            self.await_subscribers()
         for t in self._threads:
             t.start()
         return self
