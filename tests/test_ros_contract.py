@@ -217,6 +217,10 @@ def test_inject_value_typing():
                    "block_s": 0.1, "bogus": "x"}
     assert isinstance(got["speed_hz"], float)
     assert parse_assignments(["speed_hz=abc"]) == {"speed_hz": "abc"}   # sent as is; the twin refuses it
+    # a bool key takes 1 / 0 on the command line as --set does; the ROS value is a bool
+    assert parse_assignments(["rub.enabled=1", "inner_defect.enabled=0"]) == {"rub.enabled": True,
+                                                                              "inner_defect.enabled": False}
+    assert parse_assignments(["rub.enabled=2"]) == {"rub.enabled": "2"}
 
 
 def test_up_registry_adds_options(tmp_path):

@@ -65,8 +65,8 @@ def typed_value(key: str, text: str):
                 return int(f) if math.isfinite(f) and f == int(f) else f
             except ValueError:
                 return text
-    if kind is bool:
-        return _BOOL.get(s.lower(), text)
+    if kind is bool:                 # as --set / TOML accept them (Spec.coerce): also 1 / 0
+        return _BOOL.get(s.lower(), {"1": True, "0": False}.get(s, text))
     if kind is str:
         return text
     return _guess(text)
