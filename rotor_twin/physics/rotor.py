@@ -86,9 +86,10 @@ class Rotor:
     params : Params or mapping of dotted keys (validated), default: all defaults (healthy).
     """
 
-    def __init__(self, params: Params | Mapping[str, Any] | None = None, min_substeps: int = 0):
-        """``min_substeps``: with automatic substeps (``sim.substeps = 0``), at least this many
-        (the twin asks for the rub-ready step when rub may be switched on live)."""
+    def __init__(self, params: Params | Mapping[str, Any] | None = None, rub_ready: bool = False):
+        """``rub_ready``: with automatic substeps (``sim.substeps = 0``), choose the step as if
+        rub were on even when it starts off (the twin: rub may be switched on live), at most
+        MAX_SUBSTEPS."""
         self.params = params if isinstance(params, Params) else Params(params or {})
         p = self.params
         self.geometry = BearingGeometry.from_params(p)
@@ -157,10 +158,13 @@ class Rotor:
         self._omega_fixed = max(w_bearing, w_disk)       # of the parameters that cannot change live
         self.omega_max = max(self._omega_fixed, self.live_rate(p)[0])
         self.auto_step = p["sim.substeps"] == 0
-        self.substeps = p["sim.substeps"] or max(int(min_substeps), auto_substeps(self.omega_max, p["sim.fs_hz"]))
+        self.substeps = p["sim.substeps"] or auto_substeps(self.omega_max, p["sim.fs_hz"])
         if self.substeps > MAX_SUBSTEPS:
             raise ParameterError("sim.substeps", p["sim.substeps"], f"auto step needs {self.substeps} RK4 steps per sample for the stiffest mode "
                                  f"({self.omega_max:.3g} rad/s); allowed at most {MAX_SUBSTEPS}: raise sim.fs_hz or check the masses and stiffnesses")
+        if rub_ready and self.auto_step and not p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
+            w_rub = self.live_rate(p.with_updates({"rub.enabled": True}))[0]
+            self.substeps = max(self.substeps, min(MAX_SUBSTEPS, auto_substeps(max(w_rub, self.omega_max), p["sim.fs_hz"])))
         P[K.I_NSUB] = self.substeps
 
     @staticmethod

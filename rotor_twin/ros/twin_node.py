@@ -75,15 +75,9 @@ _RUB_KEYS = ("rub.enabled", "rub.stiffness_n_per_m")
 def build_rotor(params: Params, rub_ready: bool = True):
     """A Rotor for ``params``; with ``rub_ready`` and automatic substeps, the time step is
     chosen as if rub were enabled (rub can be switched on live)."""
-    from rotor_twin.physics.rotor import MAX_SUBSTEPS, Rotor, auto_substeps
+    from rotor_twin.physics.rotor import Rotor
 
-    rotor = Rotor(params)
-    if rub_ready and params["sim.substeps"] == 0 and not params["rub.enabled"] and params["rub.stiffness_n_per_m"] > 0:
-        w_rub = math.sqrt((params["rub.stiffness_n_per_m"] + 2 * params["shaft.stiffness_n_per_m"]) / params["disk.mass_kg"])
-        need = min(MAX_SUBSTEPS, auto_substeps(max(w_rub, rotor.omega_max), params["sim.fs_hz"]))
-        if need > rotor.substeps:
-            rotor = Rotor(params, min_substeps=need)
-    return rotor
+    return Rotor(params, rub_ready=rub_ready)
 
 
 def _ros_kind(value) -> str:
