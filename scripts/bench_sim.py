@@ -46,8 +46,10 @@ def jit_times():
     return cold, warm
 
 
-def ours_rate(preset, seconds):
-    rotor = Rotor(load_preset(preset))
+def ours_rate(preset, seconds, updates=None):
+    """(simulated s per wall s, contact steps, free-flight steps, fraction of samples at the
+    contact step) of the default (or ``updates``) configuration."""
+    rotor = Rotor(load_preset(preset).with_updates(updates or {}))
     st = rotor.stepper()
     st.advance(2560)
     fs = rotor.params["sim.fs_hz"]
@@ -56,7 +58,8 @@ def ours_rate(preset, seconds):
     for _ in range(int(round(seconds * 2))):
         st.advance(block)
     wall = time.perf_counter() - t0
-    return seconds / wall, rotor.substeps
+    s = st.step_stats()
+    return seconds / wall, rotor.substeps, rotor.substeps_free, s["contact_step_samples"] / max(s["samples"], 1)
 
 
 def rel(a, b):
@@ -97,19 +100,24 @@ def main(argv=None):
     print(f"JIT compile (empty cache, rub_inner): {cold:.1f} s; load from cache: {warm:.1f} s")
     res = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "python": platform.python_version()},
            "jit_compile_s": cold, "jit_cached_load_s": warm, "fs_hz": 25600, "cases": {}}
-    print(f"{'case':10s} {'steps':>5s} {'ours x RT':>10s} {'scipy x RT':>11s} {'speed-up':>9s}  accuracy (ours / scipy, rtol)")
+    print("steps: RK4 steps per sample at contact / in free flight (contact-refined step, docs/convergence.md);")
+    print("refined: samples run at the contact step; uniform: the contact step everywhere (sim.substeps fixed)")
+    print(f"{'case':10s} {'steps':>5s} {'refined':>8s} {'ours x RT':>10s} {'uniform':>8s} {'scipy x RT':>11s} {'speed-up':>9s}  accuracy (ours / scipy, rtol)")
     for c in CASES:
-        rate, ns = ours_rate(c, args.seconds)
-        row = {"substeps": ns, "ours_sim_s_per_wall_s": rate}
+        rate, ns, nf, frac = ours_rate(c, args.seconds)
+        uni = ours_rate(c, args.seconds, {"sim.substeps": ns})[0] if nf != ns else rate
+        row = {"substeps": ns, "substeps_free": nf, "contact_step_fraction": frac, "ours_sim_s_per_wall_s": rate,
+               "uniform_step_sim_s_per_wall_s": uni}
         if not args.no_scipy:
             sc = scipy_equal_accuracy(c)
             row["scipy_rk45"] = sc
         res["cases"][c] = row
         sc = row.get("scipy_rk45")
         if sc and sc["rate"]:
-            print(f"{c:10s} {ns:5d} {rate:10.1f} {sc['rate']:11.3f} {rate / sc['rate']:8.0f}x  {sc['our_error']:.1e} / {sc['error']:.1e}, {sc['rtol']:g}")
+            print(f"{c:10s} {f'{ns}/{nf}':>5s} {frac:8.1%} {rate:10.1f} {uni:8.1f} {sc['rate']:11.3f} {rate / sc['rate']:8.0f}x  "
+                  f"{sc['our_error']:.1e} / {sc['error']:.1e}, {sc['rtol']:g}")
         else:
-            print(f"{c:10s} {ns:5d} {rate:10.1f} {'-':>11s}")
+            print(f"{c:10s} {f'{ns}/{nf}':>5s} {frac:8.1%} {rate:10.1f} {uni:8.1f} {'-':>11s}")
     res["load_average_before"], res["load_average_after"] = load0, list(os.getloadavg())
     print("load average before/after: " + " / ".join("/".join(f"{x:.1f}" for x in v)
                                                   for v in (res["load_average_before"], res["load_average_after"])))

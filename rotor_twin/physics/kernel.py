@@ -46,7 +46,8 @@ I_PHIA = I_EQ + 6  # shaft angle at the start of the current speed segment (rad)
 I_LIN = I_PHIA + 1  # 1: bearings replaced by their linearisation at the static equilibrium
 I_KLIN = I_LIN + 1  # 2 x (2x2) stiffness matrices, row-major, left then right (N/m)
 I_F0 = I_KLIN + 8   # static bearing forces at equilibrium (fx1, fy1, fx2, fy2) (N)
-N_P = I_F0 + 4
+I_NSUBF = I_F0 + 4  # steps per sample while the disk is clear of the stator (0: always I_NSUB)
+N_P = I_NSUBF + 1
 
 # output columns of advance()
 N_OUT = 21
@@ -64,7 +65,13 @@ R_GRID_T = 4      # times of the half-step grid of the current sample
 R_GRID = 5        # cos(phi+u), sin(phi+u), cos(theta_c), sin(theta_c) on that grid (4 rows)
 R_ROT = 9         # rotations by the grid offsets: cos/sin of omega*dt, cos/sin of rho*omega*dt (4 rows)
 R_BALL = 13       # cos, sin of the ball offsets 2 pi i / N_b (2 rows)
-N_ROWS_S = 15
+R_ROT_F = 15      # the rotations of R_ROT for the free-flight step count P[I_NSUBF] (4 rows)
+R_META = 19       # [steps per sample of the current sample, coarse contact onsets, fine samples, all samples]
+N_ROWS_S = 20
+#: a sample runs at the contact step when the disk is in contact at its start or could reach
+#: the stator within it; the acceleration bound of that estimate is multiplied by this (see
+#: _near_contact)
+CONTACT_REACH_SAFETY = 2.0
 
 
 def scratch_arrays(n_balls: int):
@@ -74,7 +81,8 @@ def scratch_arrays(n_balls: int):
     every ball angle, left then right (without cage slip: left only, read for both)], rows
     4-12 the unbalance and cage angles on the half-step grid of the current sample and the
     rotations that produce them (see _fill_grid), rows 13-14 cos/sin of the ball offsets
-    2 pi i / N_b (set here; everything else is cache and work space); W the cage-slip
+    2 pi i / N_b (set here), rows 15-18 the rotations for the free-flight step count, row 19
+    step counters (see step_stats; everything else is cache and work space); W the cage-slip
     random-walk state (see slip_reset); B step buffers; E event list."""
     S = np.zeros((N_ROWS_S, max(3 + 4 * n_balls, 2 * MAX_SUBSTEPS + 1)))
     S[2:4, 0] = np.nan
@@ -179,8 +187,9 @@ def _kinematics(t, P, S, W):
     n = int(P[I_NB])
     t0 = S[R_GRID_T, 0]
     if t0 == t0:  # grid valid (not nan): constant speed, no slip
-        j = int(round((t - t0) * (2.0 * P[I_FS] * P[I_NSUB])))
-        if 0 <= j <= 2 * int(P[I_NSUB]) and S[R_GRID_T, j] == t:
+        nsub = S[R_META, 0]
+        j = int(round((t - t0) * (2.0 * P[I_FS] * nsub)))
+        if 0 <= j <= 2 * int(nsub) and S[R_GRID_T, j] == t:
             S[row, 1] = S[R_GRID, j]
             S[row, 2] = S[R_GRID + 1, j]
             _balls(S, row, 3, S[R_GRID + 2, j], S[R_GRID + 3, j], n)
@@ -202,28 +211,28 @@ def _kinematics(t, P, S, W):
 
 
 @njit(**JIT)
-def _grid_rotations(P, S):
+def _grid_rotations(P, S, nsub, rot):
     """Rotations from a sample instant to its half-step grid (advance() at constant speed
-    without cage slip): cos/sin of omega j h/2 and of rho omega j h/2, j = 0 .. 2 nsub."""
-    nsub = int(P[I_NSUB])
+    without cage slip) for ``nsub`` steps per sample, into rows rot .. rot+3 of S: cos/sin of
+    omega j h/2 and of rho omega j h/2, j = 0 .. 2 nsub."""
     dt = 0.5 / (P[I_FS] * nsub)
     om = P[I_OMA]
     for j in range(2 * nsub + 1):
         a = om * (j * dt)
-        S[R_ROT, j] = math.cos(a)
-        S[R_ROT + 1, j] = math.sin(a)
+        S[rot, j] = math.cos(a)
+        S[rot + 1, j] = math.sin(a)
         a = P[I_RHO] * a
-        S[R_ROT + 2, j] = math.cos(a)
-        S[R_ROT + 3, j] = math.sin(a)
+        S[rot + 2, j] = math.cos(a)
+        S[rot + 3, j] = math.sin(a)
 
 
 @njit(**JIT)
-def _fill_grid(k, P, S):
-    """Unbalance and cage angles (cos, sin) at the half-step grid times of sample k -- the
-    instants _substep and _rk4 evaluate for steps without events: one direct evaluation at
-    the sample instant, rotated by the tabulated offsets. The grid is a function of the
-    sample index alone, so blocks give the same values as one call."""
-    nsub = int(P[I_NSUB])
+def _fill_grid(k, P, S, nsub, rot):
+    """Unbalance and cage angles (cos, sin) at the half-step grid times of sample k with
+    ``nsub`` steps (rotations in rows rot .. rot+3) -- the instants _substep and _rk4 evaluate
+    for steps without events: one direct evaluation at the sample instant, rotated by the
+    tabulated offsets. The grid is a function of the sample index and its step count alone,
+    so blocks give the same values as one call."""
     fsn = P[I_FS] * nsub
     phi = shaft_angle(k / P[I_FS], P)
     cu = math.cos(phi + P[I_UPH])
@@ -238,12 +247,12 @@ def _fill_grid(k, P, S):
             te = (k * nsub + m + 1) / fsn
             ts = ts + 0.5 * (te - ts)
         S[R_GRID_T, j] = ts
-        r1 = S[R_ROT, j]
-        r2 = S[R_ROT + 1, j]
+        r1 = S[rot, j]
+        r2 = S[rot + 1, j]
         S[R_GRID, j] = cu * r1 - su * r2
         S[R_GRID + 1, j] = su * r1 + cu * r2
-        r1 = S[R_ROT + 2, j]
-        r2 = S[R_ROT + 3, j]
+        r1 = S[rot + 2, j]
+        r2 = S[rot + 3, j]
         S[R_GRID + 2, j] = cc * r1 - sc * r2
         S[R_GRID + 3, j] = sc * r1 + cc * r2
 
@@ -562,6 +571,8 @@ def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
             if E[1, e] <= s_best + tol:
                 m = int(E[0, e])
                 modes[m] = 1 - modes[m]
+                if m == 2 * n and modes[m] and S[R_META, 0] < P[I_NSUB]:
+                    S[R_META, 1] += 1.0  # contact began in a sample running at the free-flight step
         set_clearances(P, modes, S)
         have_k1 = False
         tt += hs
@@ -574,37 +585,111 @@ def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
         y[j] = ytrial[j]
 
 
+@njit(**INLINE)
+def _near_contact(t, y, P, modes, n):
+    """True if the disk is in contact with the stator, or could reach it within one sample.
+
+    Over the sample (length T) the disk centre p(s) = p0 + v s + e(s) with |e(s)| <= A s^2 / 2,
+    A the largest acceleration over the sample; |p0 + v s| is convex in s, so the disk stays
+    clear if max(|p0|, |p0 + v T|) + A T^2 / 2 < delta. A is estimated from the free-flight
+    acceleration a0 at the sample start and a bound J on its rate of change (shaft spring
+    times relative velocities, unbalance, damping), times CONTACT_REACH_SAFETY:
+    A = CONTACT_REACH_SAFETY * (|a0| + J T). A contact the estimate misses is still located
+    exactly (it is counted, see step_stats); only the rest of that sample runs at the coarser
+    step."""
+    if P[I_RUB] <= 0.0 or P[I_KC] <= 0.0:
+        return False
+    if modes[2 * n]:
+        return True
+    T = 1.0 / P[I_FS]
+    dx = y[2] - P[I_XS]
+    dy = y[3] - P[I_YS]
+    vx = y[8]
+    vy = y[9]
+    r0 = math.sqrt(dx * dx + dy * dy)
+    ex = dx + vx * T
+    ey = dy + vy * T
+    r1 = math.sqrt(ex * ex + ey * ey)
+    om = P[I_OMA] + P[I_ALPHA] * (t - P[I_TA])
+    mr = P[I_MR]
+    k = P[I_K]
+    me = mr * P[I_E]
+    ph = shaft_angle(t, P) + P[I_UPH]
+    cp = math.cos(ph)
+    sp = math.sin(ph)
+    ax = (me * (om * om * cp + P[I_ALPHA] * sp) - P[I_CR] * vx - k * (2.0 * y[2] - y[0] - y[4])) / mr
+    ay = (me * (om * om * sp - P[I_ALPHA] * cp) - P[I_CR] * vy - k * (2.0 * y[3] - y[1] - y[5])) / mr - P[I_G]
+    a0 = math.sqrt(ax * ax + ay * ay)
+    vr = math.sqrt(vx * vx + vy * vy)
+    vrel = 2.0 * vr + math.sqrt(y[6] * y[6] + y[7] * y[7]) + math.sqrt(y[10] * y[10] + y[11] * y[11])
+    jerk = k / mr * vrel + P[I_E] * abs(om) * (om * om + 3.0 * abs(P[I_ALPHA])) + P[I_CR] / mr * a0
+    A = CONTACT_REACH_SAFETY * (a0 + jerk * T)
+    return max(r0, r1) + 0.5 * A * T * T >= P[I_DELTA]
+
+
+@njit(**JIT)
+def step_stats(S):
+    """(contact onsets inside a sample at the free-flight step, samples at the contact step,
+    samples) since the counters were last cleared (clear_step_stats)."""
+    return S[R_META, 1], S[R_META, 2], S[R_META, 3]
+
+
+@njit(**JIT)
+def clear_step_stats(S):
+    S[R_META, 1] = 0.0
+    S[R_META, 2] = 0.0
+    S[R_META, 3] = 0.0
+
+
 @njit(nogil=True, **JIT)
 def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
     """Emit samples k0 .. k0+n_samples-1 into ``out`` (N_OUT, n) and leave y at sample k0+n_samples.
+
+    Steps per sample: P[I_NSUB], or P[I_NSUBF] (when > 0) for a sample whose start finds the
+    disk clear of the stator and unable to reach it within the sample (_near_contact): the
+    contact mode is the stiffest, and it acts only in contact. The choice is a function of
+    the state at the sample, so blocks still give the same samples as one call.
 
     Returns (samples emitted, status). On a runaway (non-finite state, or a displacement
     farther than P[I_BOUND] from the static equilibrium) the offending sample is not emitted.
     """
     fs = P[I_FS]
-    nsub = int(P[I_NSUB])
+    n = int(P[I_NB])
+    nsub_c = int(P[I_NSUB])
+    nsub_f = int(P[I_NSUBF]) if P[I_NSUBF] > 0.0 else nsub_c
+    if nsub_f > nsub_c:
+        nsub_f = nsub_c
     bound = P[I_BOUND]
     dy = B[0]  # f at the sample: output, and the first stage of the sample's first step
     invalidate(S)
     set_clearances(P, modes, S)
-    grid = P[I_ALPHA] == 0.0 and P[I_SLIP_SIG] <= 0.0 and nsub <= MAX_SUBSTEPS
+    grid = P[I_ALPHA] == 0.0 and P[I_SLIP_SIG] <= 0.0 and nsub_c <= MAX_SUBSTEPS
     if grid:
-        _grid_rotations(P, S)
+        _grid_rotations(P, S, nsub_c, R_ROT)
+        if nsub_f != nsub_c:
+            _grid_rotations(P, S, nsub_f, R_ROT_F)
     for j in range(n_samples):
         k = k0 + j
         t = k / fs
-        if grid:
-            # the cached end of the previous sample was rotated from that sample's instant:
-            # drop it so that sample k depends on its own grid only (blocks == one call)
-            _fill_grid(k, P, S)
-            S[2, 0] = np.nan
-            S[3, 0] = np.nan
         for q in range(N_STATE):
             if not math.isfinite(y[q]):
                 return j, STATUS_NONFINITE
         for q in range(6):
             if abs(y[q] - P[I_EQ + q]) > bound:
                 return j, STATUS_BOUND
+        nsub = nsub_c
+        if nsub_f != nsub_c and not _near_contact(t, y, P, modes, n):
+            nsub = nsub_f
+        else:
+            S[R_META, 2] += 1.0
+        S[R_META, 3] += 1.0
+        S[R_META, 0] = nsub
+        if grid:
+            # the cached end of the previous sample was rotated from that sample's instant:
+            # drop it so that sample k depends on its own grid only (blocks == one call)
+            _fill_grid(k, P, S, nsub, R_ROT if nsub == nsub_c else R_ROT_F)
+            S[2, 0] = np.nan
+            S[3, 0] = np.nan
         y[12] = shaft_angle(t, P)
         rhs(t, y, P, modes, S, W, dy)
         for q in range(12):

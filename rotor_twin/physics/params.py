@@ -158,6 +158,7 @@ SCHEMA: tuple[Spec, ...] = (
     # numerics and output
     _s("sim.fs_hz", float, 25600.0, "Hz", "output sample rate", lo=1000.0, hi=1e6, live=False),
     _s("sim.substeps", int, 0, "-", "RK4 steps per output sample; 0 = auto: the stiffest active mode gets omega*h <= 0.2, at least 2 (docs/convergence.md)", lo=0, hi=256, live=False),
+    _s("sim.substeps_free", int, 0, "-", "RK4 steps per sample while the disk is clear of the stator (rub on) and cannot reach it within the sample; 0 = auto: the modes except the rub contact's get omega*h <= 0.2, at least 2 (with a fixed sim.substeps: the same number, one step everywhere); at most sim.substeps (docs/convergence.md)", lo=0, hi=256, live=False),
     _s("sim.settle_s", float, 0.5, "s", "transient dropped from the start of simulate() (from the static equilibrium)", lo=0.0, hi=1e4, live=False),
     _s("sim.runaway_clearances", float, 300.0, "-", "a displacement beyond this many rub (or bearing) clearances from equilibrium stops the run", lo=2.0, hi=1e6),
 )
@@ -294,6 +295,8 @@ def _cross_check(v: dict[str, Any]) -> None:
         for part in ("inner_defect", "outer_defect"):
             if v[f"{part}.enabled"]:
                 raise ParameterError(f"{part}.enabled", True, "a race defect acts through the Hertz contact: it needs bearing.model = 'hertz'")
+    if v["sim.substeps"] and v["sim.substeps_free"] > v["sim.substeps"]:
+        raise ParameterError("sim.substeps_free", v["sim.substeps_free"], f"allowed: 0 (auto) or at most sim.substeps = {v['sim.substeps']}")
     if v["sim.settle_s"] * v["sim.fs_hz"] > 1e9:
         raise ParameterError("sim.settle_s", v["sim.settle_s"], "settling time times sample rate must stay below 1e9 samples")
 

@@ -165,7 +165,15 @@ class Rotor:
         if rub_ready and self.auto_step and not p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
             w_rub = self.live_rate(p.with_updates({"rub.enabled": True}))[0]
             self.substeps = max(self.substeps, min(MAX_SUBSTEPS, auto_substeps(max(w_rub, self.omega_max), p["sim.fs_hz"])))
+        # steps per sample while the disk is clear of the stator: the contact mode does not act there
+        self._free_fixed = p["sim.substeps_free"] or (0 if self.auto_step else self.substeps)
+        self.substeps_free = min(self.substeps, self._free_fixed or self._auto_free(p))
         P[K.I_NSUB] = self.substeps
+        P[K.I_NSUBF] = self.substeps_free
+
+    def _auto_free(self, p: Params) -> int:
+        rate = self.live_rate(p.with_updates({"rub.enabled": False}))[0]
+        return auto_substeps(max(self._omega_fixed, rate), p["sim.fs_hz"])
 
     @staticmethod
     def live_rate(p: Params) -> tuple[float, str]:
@@ -194,6 +202,13 @@ class Rotor:
                                  f"{0.2 * p['sim.fs_hz'] * MAX_SUBSTEPS:.3g} 1/s")
         return need
 
+    def substeps_free_for(self, p: Params, substeps: int) -> int:
+        """RK4 steps per sample away from the stator for the live parameters ``p`` (at most
+        ``substeps``, the contact step; automatic: never fewer than this rotor was built with)."""
+        if self._free_fixed:
+            return min(substeps, self._free_fixed)
+        return min(substeps, max(self.substeps_free, self._auto_free(p)))
+
     def info(self) -> dict:
         """Derived values (reported in run files and by `rotor-twin params`)."""
         g = self.geometry
@@ -212,7 +227,9 @@ class Rotor:
             "outer_defect_extra_clearance_m": extra_clearance(p["outer_defect.width_m"], p["outer_defect.depth_m"], g.ball_diameter_m / 2),
             "runaway_bound_m": float(self._P[K.I_BOUND]),
             "substeps": int(self.substeps),
+            "substeps_free": int(self.substeps_free),
             "step_s": 1.0 / (p["sim.fs_hz"] * self.substeps),
+            "step_free_s": 1.0 / (p["sim.fs_hz"] * self.substeps_free),
             "omega_max_rad_per_s": float(self.omega_max),
         }
         return out
@@ -294,6 +311,7 @@ class Stepper:
         self.modes = np.zeros(2 * self.rotor.n_balls + 1, dtype=np.int8)
         K.slip_reset(self._P, self._W)
         K.init_modes(0.0, self.y, self._P, self.modes, self._W)
+        K.clear_step_stats(self._S)
         self.failed: RunawayError | None = None
         self._rub_wait = 0
         self.rub_pending = False  # rub requested live, waiting for the disk to be inside the clearance
@@ -303,6 +321,19 @@ class Stepper:
     def substeps(self) -> int:
         """RK4 steps per sample now (the automatic step follows live changes, see Rotor.substeps_for)."""
         return int(self._P[K.I_NSUB])
+
+    @property
+    def substeps_free(self) -> int:
+        """RK4 steps per sample now for samples that start clear of the stator (see kernel.advance)."""
+        return int(self._P[K.I_NSUBF])
+
+    def step_stats(self) -> dict:
+        """Counters of the contact-refined step since the last reset: ``samples``,
+        ``contact_step_samples`` (run at the contact step), ``coarse_contact_onsets`` (contacts
+        that began inside a sample at the free-flight step: the reach estimate missed them; the
+        event is still located exactly, the rest of that sample runs at the coarser step)."""
+        onsets, fine, total = K.step_stats(self._S)
+        return {"samples": int(total), "contact_step_samples": int(fine), "coarse_contact_onsets": int(onsets)}
 
     @property
     def t(self) -> float:
@@ -333,6 +364,7 @@ class Stepper:
         self.params = new
         fill_live(self._P, new, self.rotor.geometry)
         self._P[K.I_NSUB] = substeps                      # automatic step: follows the stiffest live mode
+        self._P[K.I_NSUBF] = self.rotor.substeps_free_for(new, substeps)
         # (the cage-slip random walk in self._W is state: it carries on with the new values)
         if not new["rub.enabled"]:
             self.rub_pending = False
