@@ -132,9 +132,14 @@ def _stft_sk(x, fs, nperseg, noverlap=None, window="hann"):
     hop = nperseg - noverlap
     frames = np.lib.stride_tricks.sliding_window_view(x, nperseg)[::hop]
     z = sp_fft.rfft(frames * sig.get_window(window, nperseg), axis=-1)
-    p = z.real * z.real + z.imag * z.imag
-    m2 = p.mean(axis=0)
-    m4 = (p * p).mean(axis=0)
+    p = z.real ** 2
+    p += z.imag ** 2
+    # moments over the frames: one bin's frames made contiguous, so that the sums are
+    # pairwise along a row (faster, and more accurate than summing down a column)
+    p = np.ascontiguousarray(p.T)
+    nf = p.shape[1]
+    m2 = p.sum(axis=1) / nf
+    m4 = np.einsum("ij,ij->i", p, p) / nf
     with np.errstate(invalid="ignore", divide="ignore"):
         sk = m4 / (m2 * m2) - 2.0
     sk = np.where(m2 > 0, sk, 0.0)
