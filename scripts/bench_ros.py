@@ -172,7 +172,8 @@ def main(argv=None) -> int:
         print(f"alarm latency {k}: {v['wall_latency_s']} s wall, {v['stream_latency_s']} s stream")
     tw = result.get("twin_status_end") or {}
     print(f"twin: real-time factor {tw.get('real_time_factor')}, overruns {tw.get('overruns')}, "
-          f"substeps {tw.get('substeps')}; load average {result['loadavg_start']} -> {result['loadavg_end']} "
+          f"substeps {tw.get('substeps')} at contact / {tw.get('substeps_free')} in free flight "
+          f"(contact step in {tw.get('contact_step_fraction')} of the samples); load average {result['loadavg_start']} -> {result['loadavg_end']} "
           f"on {result['cpu_count']} CPUs")
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -629,8 +629,9 @@ def _near_contact(t, y, P, modes, n):
 
 @njit(**JIT)
 def step_stats(S):
-    """(contact onsets inside a sample at the free-flight step, samples at the contact step,
-    samples) since the counters were last cleared (clear_step_stats)."""
+    """(contact onsets inside a sample at the free-flight step, samples in which the disk
+    touched or could reach the stator -- run at the contact step --, samples) since the
+    counters were last cleared (clear_step_stats)."""
     return S[R_META, 1], S[R_META, 2], S[R_META, 3]
 
 
@@ -677,10 +678,9 @@ def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
         for q in range(6):
             if abs(y[q] - P[I_EQ + q]) > bound:
                 return j, STATUS_BOUND
-        nsub = nsub_c
-        if nsub_f != nsub_c and not _near_contact(t, y, P, modes, n):
-            nsub = nsub_f
-        else:
+        nsub = nsub_f
+        if _near_contact(t, y, P, modes, n):  # (counted also when both step counts are equal)
+            nsub = nsub_c
             S[R_META, 2] += 1.0
         S[R_META, 3] += 1.0
         S[R_META, 0] = nsub

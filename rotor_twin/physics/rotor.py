@@ -329,7 +329,8 @@ class Stepper:
 
     def step_stats(self) -> dict:
         """Counters of the contact-refined step since the last reset: ``samples``,
-        ``contact_step_samples`` (run at the contact step), ``coarse_contact_onsets`` (contacts
+        ``contact_step_samples`` (samples in which the disk touched or could reach the stator,
+        run at the contact step ``substeps``; 0 with rub off), ``coarse_contact_onsets`` (contacts
         that began inside a sample at the free-flight step: the reach estimate missed them; the
         event is still located exactly, the rest of that sample runs at the coarser step)."""
         onsets, fine, total = K.step_stats(self._S)
