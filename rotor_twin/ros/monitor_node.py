@@ -71,7 +71,7 @@ class MonitorNode:
     """The monitor as an rclpy node (``self.node``)."""
 
     def __init__(self, namespace: str = C.DEFAULT_NAMESPACE, node_params: dict | None = None, context=None,
-                 bearing_timeout_s: float = 10.0, check_conflict_s: float = 2.5):
+                 bearing_timeout_s: float = 10.0, check_conflict_s: float | None = None):
         from diagnostic_msgs.msg import DiagnosticArray
         from rcl_interfaces.msg import ParameterDescriptor
         from rclpy.node import Node
@@ -91,6 +91,8 @@ class MonitorNode:
         self.params = vals
         self.node = node = Node(C.MONITOR_NODE, namespace=ns, context=context)
         t_node = time.monotonic()
+        if check_conflict_s is None:
+            from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
         try:
             _warm_up()
             if check_conflict_s > 0:

@@ -71,6 +71,14 @@ def shutdown(context) -> None:
         pass
 
 
+#: How long a starting twin or monitor looks for a running one in its namespace (s, from the
+#: node's creation). Endpoint discovery on localhost usually takes well under a second, but on
+#: a busy machine a lost initial exchange is repeated only at the next heartbeat of the
+#: built-in discovery writers (3 s): a second `up` started beside a running one found it after
+#: 2.6-2.9 s in a fresh-clone test run, past the 2.5 s this was before.
+CONFLICT_CHECK_S = 4.0
+
+
 def check_no_other_publisher(node, topic: str, since: float, wait_s: float, what: str, own: int = 0) -> None:
     """Raise InputError if something already publishes ``topic`` (e.g. a second twin in the
     same namespace), looking until ``since + wait_s`` (monotonic): discovery takes a moment,

@@ -162,11 +162,12 @@ class TwinNode:
     context : rclpy Context, optional
     check_conflict_s : float
         Refuse to start (InputError) if another twin already publishes in the namespace,
-        looking for it this long after the node is created (0 = do not look).
+        looking for it this long after the node is created (0 = do not look; default
+        runtime.CONFLICT_CHECK_S).
     """
 
     def __init__(self, params: Params, namespace: str = C.DEFAULT_NAMESPACE, node_params: dict | None = None,
-                 context=None, check_conflict_s: float = 2.5):
+                 context=None, check_conflict_s: float | None = None):
         from rclpy.node import Node
 
         ns = C.normalize_namespace(namespace)
@@ -193,6 +194,8 @@ class TwinNode:
         self._diag_lock = threading.Lock()
         self.node = node = Node(C.TWIN_NODE, namespace=ns, context=context, allow_undeclared_parameters=True)
         self._t_node = time.monotonic()
+        if check_conflict_s is None:
+            from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
         self._check_conflict_s = check_conflict_s
         try:
             self._rotor = build_rotor(params, node_vals["rub_ready_substeps"])
