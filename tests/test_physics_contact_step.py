@@ -103,3 +103,10 @@ def test_refined_blocks_equal_one_call():
     parts = [st.advance(min(997, FS - i)) for i in range(0, FS, 997)]
     for ch in ("disk_x", "disk_ax", "bearing_left_ay", "disk_contact"):
         assert np.array_equal(np.concatenate([b[ch] for b in parts]), one[ch]), ch
+
+
+def test_step_text_names_both_steps():
+    from rotor_twin.physics.rotor import step_text
+
+    assert step_text(Rotor(load_preset("rub")).info()) == "9.77 us (4 per sample) near the stator, 19.5 us (2) elsewhere"
+    assert step_text(Rotor(load_preset("healthy")).info()) == "19.5 us (2 per sample)"

@@ -28,7 +28,7 @@ def run(args) -> int:
     if args.toml:
         print(params.to_toml(), end="")
         return 0
-    from rotor_twin.physics.rotor import Rotor
+    from rotor_twin.physics.rotor import Rotor, step_text
 
     info = Rotor(params).info()
     if args.json:
@@ -41,7 +41,7 @@ def run(args) -> int:
     print()
     print("derived:")
     print(f"  {'Hertz constant k_b':34s} {info['hertz_stiffness_n_per_m1_5']:.6g} N/m^1.5 (computed {info['hertz_stiffness_computed_n_per_m1_5']:.6g})")
-    print(f"  {'RK4 step':34s} {info['step_s'] * 1e6:.4g} us ({info['substeps']} per sample)")
+    print(f"  {'RK4 step':34s} {step_text(info)}")
     sc = info["stator_center_m"]
     print(f"  {'stator centre (x, y)':34s} {sc[0] * 1e6:.4g}, {sc[1] * 1e6:.4g} um")
     for body, (x, y) in info["equilibrium_m"].items():

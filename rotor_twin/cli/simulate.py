@@ -19,7 +19,7 @@ def add_arguments(p):
 
 def run(args) -> int:
     from rotor_twin.cli._common import number, params_from_args, positive_seconds
-    from rotor_twin.physics.rotor import Rotor
+    from rotor_twin.physics.rotor import Rotor, step_text
 
     params = params_from_args(args)
     duration = positive_seconds("--duration", args.duration)
@@ -38,13 +38,14 @@ def summary(run, path=None) -> str:
     import numpy as np
 
     from rotor_twin.analysis import envelope_spectrum, order_amplitudes, peak_near
+    from rotor_twin.physics.rotor import step_text
 
     info = run.info
     fs = run.fs
     lines = []
     if path is not None:
         lines.append(f"wrote {path} ({run.duration_s:g} s at {fs:g} Hz, {len(run['t'])} samples)")
-    lines.append(f"k_b = {info['hertz_stiffness_n_per_m1_5']:.4g} N/m^1.5, RK4 step {info['step_s'] * 1e6:.3g} us ({info['substeps']} per sample)")
+    lines.append(f"k_b = {info['hertz_stiffness_n_per_m1_5']:.4g} N/m^1.5, RK4 step {step_text(info)}")
     for body in ("disk", "bearing_left", "bearing_right"):
         ox = order_amplitudes(run[f"{body}_x"], run["shaft_angle"], fs=fs)
         oy = order_amplitudes(run[f"{body}_y"], run["shaft_angle"], fs=fs)

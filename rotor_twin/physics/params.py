@@ -157,7 +157,7 @@ SCHEMA: tuple[Spec, ...] = (
     _s("noise.seed", int, 2, "-", "seed of the sensor noise", lo=0, hi=2**31 - 1),
     # numerics and output
     _s("sim.fs_hz", float, 25600.0, "Hz", "output sample rate", lo=1000.0, hi=1e6, live=False),
-    _s("sim.substeps", int, 0, "-", "RK4 steps per output sample; 0 = auto: the stiffest active mode gets omega*h <= 0.2, at least 2 (docs/convergence.md)", lo=0, hi=256, live=False),
+    _s("sim.substeps", int, 0, "-", "RK4 steps per output sample (with rub on: in the samples where the disk touches or can reach the stator, see sim.substeps_free); 0 = auto: the stiffest active mode gets omega*h <= 0.2, at least 2 (docs/convergence.md)", lo=0, hi=256, live=False),
     _s("sim.substeps_free", int, 0, "-", "RK4 steps per sample while the disk is clear of the stator (rub on) and cannot reach it within the sample; 0 = auto: the modes except the rub contact's get omega*h <= 0.2, at least 2 (with a fixed sim.substeps: the same number, one step everywhere); at most sim.substeps (docs/convergence.md)", lo=0, hi=256, live=False),
     _s("sim.settle_s", float, 0.5, "s", "transient dropped from the start of simulate() (from the static equilibrium)", lo=0.0, hi=1e4, live=False),
     _s("sim.runaway_clearances", float, 300.0, "-", "a displacement beyond this many rub (or bearing) clearances from equilibrium stops the run", lo=2.0, hi=1e6),

@@ -54,6 +54,15 @@ def auto_substeps(omega_max: float, fs_hz: float, omega_h: float = 0.2, minimum:
     return max(minimum, math.ceil(omega_max / (fs_hz * omega_h)))
 
 
+def step_text(info: Mapping[str, Any]) -> str:
+    """The RK4 step of ``Rotor.info()`` in words, e.g. "9.77 us (4 per sample) near the stator,
+    19.5 us (2) elsewhere"."""
+    text = f"{info['step_s'] * 1e6:.3g} us ({info['substeps']} per sample)"
+    if info.get("substeps_free", info["substeps"]) != info["substeps"]:
+        text += f" near the stator, {info['step_free_s'] * 1e6:.3g} us ({info['substeps_free']}) elsewhere"
+    return text
+
+
 def fill_live(P: np.ndarray, p: Params, g: BearingGeometry) -> None:
     """Write the parameters that may change while running into the kernel vector P."""
     P[K.I_CR] = p["disk.damping_n_s_per_m"]
