@@ -272,3 +272,17 @@ def test_rub_switched_on_live_engages_inside_the_clearance_without_runaway():
     a, ta = run(1280)
     c, tc = run(100)
     assert ta == tc and np.array_equal(a, c)
+
+
+def test_simulate_writes_the_same_samples_as_the_stepper():
+    # simulate() lets the kernel write the record into one array and hands out its rows;
+    # settling, noise (keyed by sample index) and chunking must not change any sample
+    p = load_preset("rub_inner").with_updates({"noise.accel_rms_m_per_s2": 0.3, "noise.disp_rms_m": 1e-8})
+    run = Rotor(p).simulate(1.3, settle_s=0.37)
+    st = Rotor(p).stepper()
+    st.advance(round(0.37 * 25600))
+    ref = st.advance(round(1.3 * 25600))
+    assert set(ref) <= set(run.data)
+    for k, v in ref.items():
+        assert np.array_equal(run[k], v), k
+    assert run["t"][0] == pytest.approx(0.37, abs=1 / 25600)

@@ -274,24 +274,26 @@ class Rotor:
             bar = tqdm(total=round((n_settle + n) / fs, 3), unit="sim s", desc="simulating", leave=False, dynamic_ncols=True)
         try:
             left = n_settle
+            scratch = np.empty((K.N_OUT, min(chunk, n_settle))) if n_settle else None
             while left > 0:
                 m = min(chunk, left)
-                st.advance(m, raw=True)
+                st.advance(m, raw=True, out=scratch)
                 left -= m
                 if bar:
                     bar.update(round(m / fs, 3))
-            parts = []
-            left = n
-            while left > 0:
-                m = min(chunk, left)
-                parts.append(st.advance(m))
-                left -= m
+            k0 = st.k
+            raw = np.empty((K.N_OUT, n))          # the kernel writes the record in place
+            done = 0
+            while done < n:
+                m = min(chunk, n - done)
+                st.advance(m, raw=True, out=raw[:, done:done + m])
+                done += m
                 if bar:
                     bar.update(round(m / fs, 3))
         finally:
             if bar:
                 bar.close()
-        data = {k: np.concatenate([b[k] for b in parts]) for k in parts[0]}
+        data = st._channels(raw, k0, copy=False)  # rows of ``raw``: no copy of the record
         return Run(fs=fs, data=data, params=self.params, info=self.info())
 
 
@@ -409,14 +411,15 @@ class Stepper:
         self.params = self.params.with_updates({"speed_hz": float(speed_hz), "speed.ramp_duration_s": 0.0})
 
     # -- integration
-    def advance(self, n: int, raw: bool = False):
+    def advance(self, n: int, raw: bool = False, out: np.ndarray | None = None):
         """Integrate ``n`` samples. Returns the dict of channels (or the raw (21, n) array if
-        ``raw``). On a runaway raises RunawayError carrying the valid samples in ``.block``;
+        ``raw``; ``out``: a (21, >= n) array to write them into, returned as its first n
+        columns). On a runaway raises RunawayError carrying the valid samples in ``.block``;
         the stepper then refuses to advance until :meth:`reset`."""
         if self.failed is not None:
             raise self.failed
         n = int(n)
-        out = np.empty((K.N_OUT, n))
+        out = np.empty((K.N_OUT, n)) if out is None else out[:, :n]
         done = 0
         fs = self.params["sim.fs_hz"]
         status = K.STATUS_OK
@@ -448,20 +451,23 @@ class Stepper:
             raise err
         return block
 
-    def _channels(self, out: np.ndarray, k0: int) -> dict:
+    def _channels(self, out: np.ndarray, k0: int, copy: bool = True) -> dict:
+        """Channels of the raw kernel output ``out`` (samples k0 ..); ``copy=False``: rows of
+        ``out`` itself (it must be C-contiguous, and is then owned by the result)."""
         p = self.params
         fs = p["sim.fs_hz"]
         n = out.shape[1]
+        row = (lambda r: out[r].copy()) if copy else (lambda r: out[r])
         d = {"t": (np.arange(k0, k0 + n, dtype=np.float64)) / fs,
-             "shaft_angle": out[K.COL_PHI].copy(),
+             "shaft_angle": row(K.COL_PHI),
              "speed_hz": out[K.COL_OMEGA] / (2 * math.pi)}
         for body, i in _BODY_INDEX.items():
-            d[f"{body}_x"] = out[K.COL_POS + 2 * i].copy()
-            d[f"{body}_y"] = out[K.COL_POS + 2 * i + 1].copy()
-            d[f"{body}_vx"] = out[K.COL_VEL + 2 * i].copy()
-            d[f"{body}_vy"] = out[K.COL_VEL + 2 * i + 1].copy()
-            d[f"{body}_ax"] = out[K.COL_ACC + 2 * i].copy()
-            d[f"{body}_ay"] = out[K.COL_ACC + 2 * i + 1].copy()
+            d[f"{body}_x"] = row(K.COL_POS + 2 * i)
+            d[f"{body}_y"] = row(K.COL_POS + 2 * i + 1)
+            d[f"{body}_vx"] = row(K.COL_VEL + 2 * i)
+            d[f"{body}_vy"] = row(K.COL_VEL + 2 * i + 1)
+            d[f"{body}_ax"] = row(K.COL_ACC + 2 * i)
+            d[f"{body}_ay"] = row(K.COL_ACC + 2 * i + 1)
         d["disk_contact"] = out[K.COL_CONTACT].astype(np.uint8)
         a_rms, x_rms = p["noise.accel_rms_m_per_s2"], p["noise.disp_rms_m"]
         if (a_rms > 0 or x_rms > 0) and n:
