@@ -59,7 +59,7 @@ def ours_rate(preset, seconds, updates=None):
         st.advance(block)
     wall = time.perf_counter() - t0
     s = st.step_stats()
-    return seconds / wall, rotor.substeps, rotor.substeps_free, s["contact_step_samples"] / max(s["samples"], 1)
+    return seconds / wall, rotor.substeps, rotor.substeps_free, s["contact_step_fraction"]
 
 
 def rel(a, b):

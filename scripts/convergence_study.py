@@ -100,7 +100,7 @@ def ensemble_stats(cases, members, duration=2.0, settle=0.5):
         schemes = {"uniform": (c, c), "refined": (c, f), "uniform_2x": (2 * c, 2 * c)}
         vals = {}
         cpu = {}
-        onsets = 0
+        onsets = 0  # contact onsets the reach estimate missed, over the refined ensemble
         for lab, (cs, fs_) in schemes.items():
             rows = []
             t0 = time.process_time()
@@ -108,13 +108,10 @@ def ensemble_stats(cases, members, duration=2.0, settle=0.5):
                 st_params = params.with_updates({"sim.substeps": cs, "sim.substeps_free": fs_, "unbalance.phase_rad": 1e-7 * i})
                 run = Rotor(st_params).simulate(duration, settle_s=settle)
                 rows.append(run_features(run))
+                if lab == "refined":
+                    onsets += run.info["step_stats"]["coarse_contact_onsets"]
             cpu[lab] = (time.process_time() - t0) / members
             vals[lab] = {k: np.array([r[k] for r in rows], dtype=float) for k in STAT_KEYS}
-        # contact onsets the reach estimate missed, over the refined ensemble's recorded runs
-        for i in range(members):
-            st = Rotor(params.with_updates({"unbalance.phase_rad": 1e-7 * i})).stepper()
-            st.advance(int((duration + settle) * params["sim.fs_hz"]), raw=True)
-            onsets += st.step_stats()["coarse_contact_onsets"]
         u = vals["uniform"]
 
         def welch_t(a, b):

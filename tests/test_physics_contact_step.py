@@ -53,6 +53,7 @@ def test_every_contact_runs_at_the_contact_step(preset, kc):
     in_contact = int(d["disk_contact"].sum())
     assert in_contact > 0.02 * s["samples"]             # the case does rub
     assert in_contact <= s["contact_step_samples"] < 0.25 * s["samples"]   # and refinement is sparse
+    assert s["contact_step_fraction"] == s["contact_step_samples"] / s["samples"]
 
 
 def test_rub_off_never_refines():
@@ -110,3 +111,13 @@ def test_step_text_names_both_steps():
 
     assert step_text(Rotor(load_preset("rub")).info()) == "9.77 us (4 per sample) near the stator, 19.5 us (2) elsewhere"
     assert step_text(Rotor(load_preset("healthy")).info()) == "19.5 us (2 per sample)"
+
+
+def test_simulate_reports_the_step_counters(tmp_path):
+    from rotor_twin.physics.runfile import Run
+
+    run = Rotor(load_preset("rub")).simulate(0.2, settle_s=0.1)
+    s = run.info["step_stats"]
+    assert s["samples"] == round(0.3 * FS) and 0 < s["contact_step_samples"] < s["samples"]
+    run.save(tmp_path / "r.npz")
+    assert Run.load(tmp_path / "r.npz").info["step_stats"] == s

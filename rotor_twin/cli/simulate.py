@@ -19,7 +19,7 @@ def add_arguments(p):
 
 def run(args) -> int:
     from rotor_twin.cli._common import number, params_from_args, positive_seconds
-    from rotor_twin.physics.rotor import Rotor, step_text
+    from rotor_twin.physics.rotor import Rotor
 
     params = params_from_args(args)
     duration = positive_seconds("--duration", args.duration)

@@ -251,7 +251,8 @@ class Rotor:
     def simulate(self, duration_s: float, settle_s: float | None = None, progress: bool = False):
         """Simulate ``duration_s`` seconds after dropping ``settle_s`` (default ``sim.settle_s``).
 
-        Returns a :class:`rotor_twin.physics.runfile.Run`.
+        Returns a :class:`rotor_twin.physics.runfile.Run` (its ``info``: :meth:`info` plus
+        ``step_stats``, the stepper's counters over settling and record).
         """
         from rotor_twin.physics.runfile import Run
 
@@ -294,7 +295,7 @@ class Rotor:
             if bar:
                 bar.close()
         data = st._channels(raw, k0, copy=False)  # rows of ``raw``: no copy of the record
-        return Run(fs=fs, data=data, params=self.params, info=self.info())
+        return Run(fs=fs, data=data, params=self.params, info={**self.info(), "step_stats": st.step_stats()})
 
 
 class Stepper:
@@ -343,9 +344,11 @@ class Stepper:
         ``contact_step_samples`` (samples in which the disk touched or could reach the stator,
         run at the contact step ``substeps``; 0 with rub off), ``coarse_contact_onsets`` (contacts
         that began inside a sample at the free-flight step: the reach estimate missed them; the
-        event is still located exactly, the rest of that sample runs at the coarser step)."""
+        event is still located exactly, the rest of that sample runs at the coarser step) and
+        ``contact_step_fraction``."""
         onsets, fine, total = K.step_stats(self._S)
-        return {"samples": int(total), "contact_step_samples": int(fine), "coarse_contact_onsets": int(onsets)}
+        return {"samples": int(total), "contact_step_samples": int(fine), "coarse_contact_onsets": int(onsets),
+                "contact_step_fraction": fine / total if total else 0.0}
 
     @property
     def t(self) -> float:

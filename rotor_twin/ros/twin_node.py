@@ -654,7 +654,7 @@ class TwinNode:
             "speed_hz": f"{self._speed_hz:.4f}", "fs_hz": f"{p['sim.fs_hz']:g}",
             "block_s": f"{self._node_vals['block_s']:g}", "substeps": str(self._stepper.substeps),
             "substeps_free": str(self._stepper.substeps_free),
-            "contact_step_fraction": f"{ss['contact_step_samples'] / max(ss['samples'], 1):.4f}",
+            "contact_step_fraction": f"{ss['contact_step_fraction']:.4f}",
             "faults": ", ".join(faults) or "none", "publish_queue": str(self._queue.qsize()),
             "resets": str(st["resets"]), "last_change": self._last_change, "last_refusal": self._last_refusal,
             "runaway_cause": cause, **{f"samples_{s}": str(st[f"samples_{s}"]) for s in C.SENSORS},
