@@ -15,8 +15,10 @@ __all__ = ["Rotor", "load_preset", "Params", "__version__"]
 def __getattr__(name):  # lazy: importing rotor_twin must not compile numba kernels
     if name == "Rotor":
         from rotor_twin.physics.rotor import Rotor
+
         return Rotor
     if name in ("load_preset", "Params"):
         from rotor_twin.physics import params
+
         return getattr(params, name)
     raise AttributeError(name)

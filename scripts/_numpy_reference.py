@@ -16,7 +16,11 @@ def make_rhs(rotor):
     g = rotor.geometry
     n = g.n_balls
     mb, mr, k = p["bearing.mass_kg"], p["disk.mass_kg"], p["shaft.stiffness_n_per_m"]
-    cb, cr, grav = p["bearing.damping_n_s_per_m"], p["disk.damping_n_s_per_m"], p["gravity_m_per_s2"]
+    cb, cr, grav = (
+        p["bearing.damping_n_s_per_m"],
+        p["disk.damping_n_s_per_m"],
+        p["gravity_m_per_s2"],
+    )
     kb, gam = rotor.hertz_stiffness, p["bearing.clearance_m"]
     rho = g.cage_ratio
     om = 2 * math.pi * p["speed_hz"]
@@ -26,8 +30,15 @@ def make_rhs(rotor):
     defects = []
     for part, key in (("inner_defect", "inner"), ("outer_defect", "outer")):
         if p[f"{part}.enabled"]:
-            defects.append((key, 0 if p[f"{part}.bearing"] == "left" else 1, info[f"{part}_half_angle_rad"],
-                            info[f"{part}_extra_clearance_m"], p[f"{part}.angle_rad"]))
+            defects.append(
+                (
+                    key,
+                    0 if p[f"{part}.bearing"] == "left" else 1,
+                    info[f"{part}_half_angle_rad"],
+                    info[f"{part}_extra_clearance_m"],
+                    p[f"{part}.angle_rad"],
+                )
+            )
     rub = p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0
     kc, dlt, fr = p["rub.stiffness_n_per_m"], p["rub.clearance_m"], p["rub.friction"]
     xs, ys = rotor.stator_center
@@ -58,7 +69,9 @@ def make_rhs(rotor):
         out[6] = (F[0][0] - cb * y[6] - k * (y[0] - y[2])) / mb
         out[7] = (F[0][1] - cb * y[7] - k * (y[1] - y[3])) / mb - grav
         out[8] = (me * om**2 * math.cos(phi) + px - cr * y[8] - k * (2 * y[2] - y[0] - y[4])) / mr
-        out[9] = (me * om**2 * math.sin(phi) + py - cr * y[9] - k * (2 * y[3] - y[1] - y[5])) / mr - grav
+        out[9] = (
+            me * om**2 * math.sin(phi) + py - cr * y[9] - k * (2 * y[3] - y[1] - y[5])
+        ) / mr - grav
         out[10] = (F[1][0] - cb * y[10] - k * (y[4] - y[2])) / mb
         out[11] = (F[1][1] - cb * y[11] - k * (y[5] - y[3])) / mb - grav
         return out

@@ -49,8 +49,12 @@ def signals(names, seconds, seed=0):
     train = np.convolve(imp, np.exp(-th / 0.0008) * np.sin(2 * np.pi * 4000 * th))[:n]
     out = {}
     for k, nm in enumerate(names):
-        out[nm] = (2.0 * np.sin(2 * np.pi * FR * t + k) + 0.5 * np.sin(2 * np.pi * 3 * FR * t)
-                   + 2.0 * rng.standard_normal(n) + 3.0 * train)
+        out[nm] = (
+            2.0 * np.sin(2 * np.pi * FR * t + k)
+            + 0.5 * np.sin(2 * np.pi * 3 * FR * t)
+            + 2.0 * rng.standard_normal(n)
+            + 3.0 * train
+        )
     phi = 2 * np.pi * FR * t
     return out, phi
 
@@ -59,12 +63,19 @@ def make(layout):
     from rotor_twin.monitor import ChannelConfig, Monitor, MonitorConfig
 
     if layout == "sim layout":
-        chans = [ChannelConfig(c) for c in ("bearing_left_ax", "bearing_left_ay", "bearing_right_ax",
-                                            "bearing_right_ay")]
-        chans += [ChannelConfig(c, role="disk", displacement=("disk_x", "disk_y")) for c in ("disk_ax", "disk_ay")]
+        chans = [
+            ChannelConfig(c)
+            for c in ("bearing_left_ax", "bearing_left_ay", "bearing_right_ax", "bearing_right_ay")
+        ]
+        chans += [
+            ChannelConfig(c, role="disk", displacement=("disk_x", "disk_y"))
+            for c in ("disk_ax", "disk_ay")
+        ]
         cfg = MonitorConfig(fs=FS, channels=chans, bearing="paper", clearance_m=9.5e-6)
     else:
-        cfg = MonitorConfig(fs=FS, channels=[ChannelConfig(f"acc{i}") for i in range(6)], bearing="paper")
+        cfg = MonitorConfig(
+            fs=FS, channels=[ChannelConfig(f"acc{i}") for i in range(6)], bearing="paper"
+        )
     return Monitor(cfg)
 
 
@@ -77,18 +88,22 @@ def run_once(layout, seconds, block_s, data):
     blk = int(round(block_s * FS))
     blocks = []
     for i in range(0, n, blk):
-        b = {k: x[k][i:i + blk] for k in keys}
+        b = {k: x[k][i : i + blk] for k in keys}
         if disp:
-            b["disk_x"] = 5e-6 * np.cos(phi[i:i + blk])
-            b["disk_y"] = 5e-6 * np.sin(phi[i:i + blk])
-        blocks.append((b, phi[i:i + blk]))
+            b["disk_x"] = 5e-6 * np.cos(phi[i : i + blk])
+            b["disk_y"] = 5e-6 * np.sin(phi[i : i + blk])
+        blocks.append((b, phi[i : i + blk]))
     c0, w0 = time.process_time(), time.perf_counter()
     n_verdicts = 0
     for b, p in blocks:
         n_verdicts += len(mon.feed(b, shaft_angle=p))
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-    return {"cpu_fraction": cpu / seconds, "wall_fraction": wall / seconds, "evaluations": mon.n_evaluations,
-            "verdicts": n_verdicts}
+    return {
+        "cpu_fraction": cpu / seconds,
+        "wall_fraction": wall / seconds,
+        "evaluations": mon.n_evaluations,
+        "verdicts": n_verdicts,
+    }
 
 
 def jit_time(empty_cache=False):
@@ -97,13 +112,17 @@ def jit_time(empty_cache=False):
     import subprocess
     import tempfile
 
-    code = ("import time; t=time.perf_counter(); from rotor_twin.monitor import _kernels; "
-            "_kernels.warm_up(); print(time.perf_counter()-t)")
+    code = (
+        "import time; t=time.perf_counter(); from rotor_twin.monitor import _kernels; "
+        "_kernels.warm_up(); print(time.perf_counter()-t)"
+    )
     env = dict(os.environ)
     with tempfile.TemporaryDirectory() as tmp:
         if empty_cache:
             env["NUMBA_CACHE_DIR"] = tmp
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(ROOT), env=env)
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, cwd=str(ROOT), env=env
+        )
     try:
         return float(out.stdout.strip().splitlines()[-1])
     except (ValueError, IndexError):
@@ -114,7 +133,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="signal per run (default 60 s)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per configuration (default 3)")
-    ap.add_argument("--budget", type=float, default=0.05, help="allowed CPU fraction of one core (default 0.05)")
+    ap.add_argument(
+        "--budget", type=float, default=0.05, help="allowed CPU fraction of one core (default 0.05)"
+    )
     ap.add_argument("--out", default=str(ROOT / "recordings" / "bench_monitor.json"))
     args = ap.parse_args(argv)
 
@@ -124,31 +145,69 @@ def main(argv=None):
     compile_s = jit_time(empty_cache=True)
     _kernels.warm_up()
     results = []
-    print(f"monitor cost, 6 channels at {FS:g} Hz, {args.seconds:g} s of signal, min (median) of {args.repeat} runs")
-    print(f"  start-up in a fresh process (import + kernels): {load_s if load_s is None else round(load_s, 2)} s "
-          f"from the numba cache, {compile_s if compile_s is None else round(compile_s, 2)} s compiling")
+    print(
+        f"monitor cost, 6 channels at {FS:g} Hz, {args.seconds:g} s of signal, min (median) of {args.repeat} runs"
+    )
+    print(
+        f"  start-up in a fresh process (import + kernels): {load_s if load_s is None else round(load_s, 2)} s "
+        f"from the numba cache, {compile_s if compile_s is None else round(compile_s, 2)} s compiling"
+    )
     for layout in ("sim layout", "6 bearing"):
-        names = (["bearing_left_ax", "bearing_left_ay", "bearing_right_ax", "bearing_right_ay", "disk_ax",
-                  "disk_ay"] if layout == "sim layout" else [f"acc{i}" for i in range(6)])
+        names = (
+            [
+                "bearing_left_ax",
+                "bearing_left_ay",
+                "bearing_right_ax",
+                "bearing_right_ay",
+                "disk_ax",
+                "disk_ay",
+            ]
+            if layout == "sim layout"
+            else [f"acc{i}" for i in range(6)]
+        )
         data = signals(names, args.seconds)
-        run_once(layout, 5.0, 0.5, ({k: v[: int(5 * FS)] for k, v in data[0].items()}, data[1][: int(5 * FS)]))
+        run_once(
+            layout,
+            5.0,
+            0.5,
+            ({k: v[: int(5 * FS)] for k, v in data[0].items()}, data[1][: int(5 * FS)]),
+        )
         for block_s in (0.1, 0.5):
             runs = [run_once(layout, args.seconds, block_s, data) for _ in range(args.repeat)]
             cpu = sorted(r["cpu_fraction"] for r in runs)
             wall = sorted(r["wall_fraction"] for r in runs)
-            rec = {"layout": layout, "block_s": block_s, "seconds": args.seconds,
-                   "cpu_fraction_min": cpu[0], "cpu_fraction_median": cpu[len(cpu) // 2],
-                   "wall_fraction_min": wall[0], "evaluations": runs[0]["evaluations"],
-                   "verdicts": runs[0]["verdicts"], "pass": cpu[0] <= args.budget}
+            rec = {
+                "layout": layout,
+                "block_s": block_s,
+                "seconds": args.seconds,
+                "cpu_fraction_min": cpu[0],
+                "cpu_fraction_median": cpu[len(cpu) // 2],
+                "wall_fraction_min": wall[0],
+                "evaluations": runs[0]["evaluations"],
+                "verdicts": runs[0]["verdicts"],
+                "pass": cpu[0] <= args.budget,
+            }
             results.append(rec)
-            print(f"  {layout:10s} block {block_s:.1f} s: CPU {100 * cpu[0]:5.2f} % of one core "
-                  f"(median {100 * cpu[len(cpu) // 2]:5.2f} %), wall {100 * wall[0]:5.2f} %, "
-                  f"{rec['evaluations']} evaluations  {'ok' if rec['pass'] else 'OVER BUDGET'}")
+            print(
+                f"  {layout:10s} block {block_s:.1f} s: CPU {100 * cpu[0]:5.2f} % of one core "
+                f"(median {100 * cpu[len(cpu) // 2]:5.2f} %), wall {100 * wall[0]:5.2f} %, "
+                f"{rec['evaluations']} evaluations  {'ok' if rec['pass'] else 'OVER BUDGET'}"
+            )
     ok = all(r["pass"] for r in results)
-    out = {"fs_hz": FS, "channels": 6, "budget_cpu_fraction": args.budget, "startup_cached_s": load_s,
-           "startup_compile_s": compile_s, "load_average": list(os.getloadavg()),
-           "results": results, "pass": ok, "python": platform.python_version(), "machine": platform.machine(),
-           "cpu_count": os.cpu_count(), "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
+    out = {
+        "fs_hz": FS,
+        "channels": 6,
+        "budget_cpu_fraction": args.budget,
+        "startup_cached_s": load_s,
+        "startup_compile_s": compile_s,
+        "load_average": list(os.getloadavg()),
+        "results": results,
+        "pass": ok,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+    }
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1))

@@ -45,14 +45,25 @@ class SyntheticTwin:
     up to 3 zero bytes of alignment padding to what it delivers).
     """
 
-    def __init__(self, context, namespace="/rotor_twin", fs=25600.0, block_s=0.05, imu_hz=250.0, joint_hz=100.0,
-                 sensors=None, imu=True, seed=0, tone_hz=185.0):
+    def __init__(
+        self,
+        context,
+        namespace="/rotor_twin",
+        fs=25600.0,
+        block_s=0.05,
+        imu_hz=250.0,
+        joint_hz=100.0,
+        sensors=None,
+        imu=True,
+        seed=0,
+        tone_hz=185.0,
+    ):
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
         from sensor_msgs.msg import Imu, JointState, PointCloud2
 
-        from rotor_twin.ros import contract as C
-        from rotor_twin.ros.pointcloud import pointfields
+        from rotor_twin import contract as C
+        from rotor_twin.contract.pointcloud import pointfields
 
         self.C = C
         self.ns = C.normalize_namespace(namespace)
@@ -62,13 +73,30 @@ class SyntheticTwin:
         self.sensors = tuple(sensors or C.SENSORS)
         self.imu_hz, self.joint_hz = imu_hz, joint_hz
         self.tone_hz = tone_hz
-        self.wave_pub = {s: self.node.create_publisher(PointCloud2, C.waveform_topic(self.ns, s),
-                                                       C.WAVEFORM_QOS.profile()) for s in self.sensors}
-        self.imu_pub = {s: self.node.create_publisher(Imu, C.imu_topic(self.ns, s), C.IMU_QOS.profile())
-                        for s in self.sensors} if imu else {}
-        self.js_pub = self.node.create_publisher(JointState, C.joint_states_topic(self.ns), C.JOINT_STATES_QOS.profile()) \
-            if imu else None
-        self.diag_pub = self.node.create_publisher(DiagnosticArray, C.DIAGNOSTICS_TOPIC, C.DIAGNOSTICS_QOS.profile())
+        self.wave_pub = {
+            s: self.node.create_publisher(
+                PointCloud2, C.waveform_topic(self.ns, s), C.WAVEFORM_QOS.profile()
+            )
+            for s in self.sensors
+        }
+        self.imu_pub = (
+            {
+                s: self.node.create_publisher(Imu, C.imu_topic(self.ns, s), C.IMU_QOS.profile())
+                for s in self.sensors
+            }
+            if imu
+            else {}
+        )
+        self.js_pub = (
+            self.node.create_publisher(
+                JointState, C.joint_states_topic(self.ns), C.JOINT_STATES_QOS.profile()
+            )
+            if imu
+            else None
+        )
+        self.diag_pub = self.node.create_publisher(
+            DiagnosticArray, C.DIAGNOSTICS_TOPIC, C.DIAGNOSTICS_QOS.profile()
+        )
         self._pf = {s: pointfields(C.waveform_fields(s)) for s in self.sensors}
         self._cls = (PointCloud2, Imu, JointState, DiagnosticArray)
         self.published = Counter()
@@ -84,7 +112,9 @@ class SyntheticTwin:
     def topics(self):
         names = list(self.digests)
         if self.imu_pub:
-            names += [self.C.imu_topic(self.ns, s) for s in self.sensors] + [self.C.joint_states_topic(self.ns)]
+            names += [self.C.imu_topic(self.ns, s) for s in self.sensors] + [
+                self.C.joint_states_topic(self.ns)
+            ]
         return names
 
     def publishers(self):
@@ -107,7 +137,7 @@ class SyntheticTwin:
     def _block(self, k0, stamp_ns):
         from rclpy.serialization import serialize_message
 
-        from rotor_twin.ros.pointcloud import pack, to_pointcloud
+        from rotor_twin.contract.pointcloud import pack, to_pointcloud
 
         PointCloud2, Imu, JointState, _ = self._cls
         C, n, fs = self.C, self.n, self.fs
@@ -116,13 +146,22 @@ class SyntheticTwin:
         out = []
         for i, s in enumerate(self.sensors):
             j = (k0 * (i + 1)) % ((1 << 16) - n)
-            noise = self._noise[i, j:j + n]
+            noise = self._noise[i, j : j + n]
             ay = np.sin(2 * math.pi * self.tone_hz * t) + 0.3 * noise
-            cols = {"t": t, "x": 1e-5 * np.cos(phi), "y": 1e-5 * np.sin(phi), "ax": 0.5 * noise, "ay": ay,
-                    "shaft_angle": phi}
+            cols = {
+                "t": t,
+                "x": 1e-5 * np.cos(phi),
+                "y": 1e-5 * np.sin(phi),
+                "ax": 0.5 * noise,
+                "ay": ay,
+                "shaft_angle": phi,
+            }
             rec = pack(C.waveform_fields(s), cols)
             msg = PointCloud2()
-            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
+            msg.header.stamp.sec, msg.header.stamp.nanosec = (
+                stamp_ns // 1_000_000_000,
+                stamp_ns % 1_000_000_000,
+            )
             msg.header.frame_id = C.frame_id(self.ns, s)
             to_pointcloud(msg, C.waveform_fields(s), rec, self._pf[s])
             data = serialize_message(msg)
@@ -134,25 +173,39 @@ class SyntheticTwin:
                 for m in range(m0, m1):
                     msg = Imu()
                     ts = stamp_ns + int(round((m / self.imu_hz - k0 / fs) * 1e9))
-                    msg.header.stamp.sec, msg.header.stamp.nanosec = ts // 1_000_000_000, ts % 1_000_000_000
+                    msg.header.stamp.sec, msg.header.stamp.nanosec = (
+                        ts // 1_000_000_000,
+                        ts % 1_000_000_000,
+                    )
                     msg.header.frame_id = C.frame_id(self.ns, s)
                     msg.linear_acceleration.y = float(self._noise[i, m % (1 << 16)])
                     msg.orientation_covariance[0] = -1.0
-                    out.append((self.imu_pub[s], C.imu_topic(self.ns, s), serialize_message(msg), None))
+                    out.append(
+                        (self.imu_pub[s], C.imu_topic(self.ns, s), serialize_message(msg), None)
+                    )
             j0 = math.ceil(k0 / fs * self.joint_hz - 1e-9)
             j1 = math.ceil((k0 + n) / fs * self.joint_hz - 1e-9)
             for m in range(j0, j1):
-                msg = JointState(name=["shaft"], position=[2 * math.pi * 59.94 * m / self.joint_hz],
-                                 velocity=[2 * math.pi * 59.94])
-                out.append((self.js_pub, C.joint_states_topic(self.ns), serialize_message(msg), None))
+                msg = JointState(
+                    name=["shaft"],
+                    position=[2 * math.pi * 59.94 * m / self.joint_hz],
+                    velocity=[2 * math.pi * 59.94],
+                )
+                out.append(
+                    (self.js_pub, C.joint_states_topic(self.ns), serialize_message(msg), None)
+                )
         return out
 
     def _diag(self):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
         from rclpy.serialization import serialize_message
 
-        st = DiagnosticStatus(name=self.C.twin_status_name(self.ns), hardware_id=self.ns, message="running",
-                              values=[KeyValue(key="blocks", value=str(self.blocks))])
+        st = DiagnosticStatus(
+            name=self.C.twin_status_name(self.ns),
+            hardware_id=self.ns,
+            message="running",
+            values=[KeyValue(key="blocks", value=str(self.blocks))],
+        )
         return serialize_message(DiagnosticArray(status=[st]))
 
     def run(self, duration_s, start_k=0):
@@ -224,8 +277,22 @@ def bench_one(compression, seconds, domain_id, workdir):
     rclpy.init(context=ctx, domain_id=domain_id)
     twin = SyntheticTwin(ctx)
     errf = open(Path(workdir) / f"bench_{compression}.err", "w")
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_twin", "record", "--out", str(out), "--compression",
-                             compression, "--no-status"], env=env, stderr=errf, stdout=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "rotor_twin",
+            "record",
+            "--out",
+            str(out),
+            "--compression",
+            compression,
+            "--no-status",
+        ],
+        env=env,
+        stderr=errf,
+        stdout=subprocess.DEVNULL,
+    )
     try:
         if not twin.wait_matched(1, 60.0):
             raise RuntimeError("the recorder did not subscribe")
@@ -236,16 +303,18 @@ def bench_one(compression, seconds, domain_id, workdir):
         twin.run(seconds)
         c1 = ps.cpu_times()
         el = time.monotonic() - t0
-        time.sleep(1.5)                       # let the last messages arrive before stopping
+        time.sleep(1.5)  # let the last messages arrive before stopping
         proc.send_signal(signal.SIGINT)
         try:
             proc.wait(300)
         except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGUSR1)          # the recorder dumps its threads' stacks
+            proc.send_signal(signal.SIGUSR1)  # the recorder dumps its threads' stacks
             time.sleep(2.0)
             errf.flush()
-            raise RuntimeError("the recorder did not stop within 300 s after SIGINT:\n"
-                               + (Path(workdir) / f"bench_{compression}.err").read_text()[-6000:]) from None
+            raise RuntimeError(
+                "the recorder did not stop within 300 s after SIGINT:\n"
+                + (Path(workdir) / f"bench_{compression}.err").read_text()[-6000:]
+            ) from None
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -257,20 +326,32 @@ def bench_one(compression, seconds, domain_id, workdir):
         info = b.info()
     size = info["size_bytes"]
     md = info["custom_data"]
-    res = {"compression": compression, "seconds": round(el, 2), "recorder_cpu_percent_of_one_core": round(100 * cpu / el, 1),
-           "input_mb_per_s": round(twin.bytes / el / 1e6, 3), "written_mb_per_s": round(size / el / 1e6, 3),
-           "written_mb_per_min": round(60 * size / el / 1e6, 1), "ratio": round(twin.bytes / max(1, size), 3),
-           "published": int(sum(twin.published.values())), "received": int(md.get("rotor_twin.received", -1)),
-           "written": int(md.get("rotor_twin.written", -1)), "dropped": int(md.get("rotor_twin.dropped", -1)),
-           "messages_in_bag": info["message_count"],
-           "publisher_late_p99_ms": round(1e3 * float(np.percentile(twin.lateness, 99)), 2)}
+    res = {
+        "compression": compression,
+        "seconds": round(el, 2),
+        "recorder_cpu_percent_of_one_core": round(100 * cpu / el, 1),
+        "input_mb_per_s": round(twin.bytes / el / 1e6, 3),
+        "written_mb_per_s": round(size / el / 1e6, 3),
+        "written_mb_per_min": round(60 * size / el / 1e6, 1),
+        "ratio": round(twin.bytes / max(1, size), 3),
+        "published": int(sum(twin.published.values())),
+        "received": int(md.get("rotor_twin.received", -1)),
+        "written": int(md.get("rotor_twin.written", -1)),
+        "dropped": int(md.get("rotor_twin.dropped", -1)),
+        "messages_in_bag": info["message_count"],
+        "publisher_late_p99_ms": round(1e3 * float(np.percentile(twin.lateness, 99)), 2),
+    }
     return res
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seconds", type=float, default=60.0, help="recording length per setting (default 60)")
-    ap.add_argument("--compression", nargs="+", default=["none", "zstd", "lz4"], choices=["none", "zstd", "lz4"])
+    ap.add_argument(
+        "--seconds", type=float, default=60.0, help="recording length per setting (default 60)"
+    )
+    ap.add_argument(
+        "--compression", nargs="+", default=["none", "zstd", "lz4"], choices=["none", "zstd", "lz4"]
+    )
     ap.add_argument("--domain", type=int, default=197, help="ROS_DOMAIN_ID to use (default 197)")
     ap.add_argument("--out", default=str(REPO / "recordings" / "bench_record.json"))
     args = ap.parse_args(argv)
@@ -279,12 +360,19 @@ def main(argv=None):
         for comp in args.compression:
             r = bench_one(comp, args.seconds, args.domain, tmp)
             results.append(r)
-            print(f"{comp:5s}: recorder CPU {r['recorder_cpu_percent_of_one_core']:5.1f} % of a core, input "
-                  f"{r['input_mb_per_s']:.2f} MB/s, written {r['written_mb_per_s']:.2f} MB/s "
-                  f"({r['written_mb_per_min']:.0f} MB/min, ratio {r['ratio']:.2f}); published {r['published']}, "
-                  f"received {r['received']}, written {r['written']}, dropped {r['dropped']}", flush=True)
-    doc = {"benchmark": "rotor-twin record at the twin's full rate (synthetic twin, contract layout)",
-           "cpu_count": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2), "results": results}
+            print(
+                f"{comp:5s}: recorder CPU {r['recorder_cpu_percent_of_one_core']:5.1f} % of a core, input "
+                f"{r['input_mb_per_s']:.2f} MB/s, written {r['written_mb_per_s']:.2f} MB/s "
+                f"({r['written_mb_per_min']:.0f} MB/min, ratio {r['ratio']:.2f}); published {r['published']}, "
+                f"received {r['received']}, written {r['written']}, dropped {r['dropped']}",
+                flush=True,
+            )
+    doc = {
+        "benchmark": "rotor-twin record at the twin's full rate (synthetic twin, contract layout)",
+        "cpu_count": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "results": results,
+    }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=2))
     print(f"wrote {args.out}")

@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
-from rotor_twin.ros import contract as C  # noqa: E402
+from rotor_twin import contract as C  # noqa: E402
 from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for  # noqa: E402
 
 NS = "/bench"
@@ -53,7 +53,9 @@ def _cpu(procs, seconds):
     time.sleep(seconds)
     t1 = {n: p.cpu_times() for n, p in procs.items()}
     dw = time.monotonic() - w0
-    res = {n: 100.0 * ((t1[n].user + t1[n].system) - (t0[n].user + t0[n].system)) / dw for n in procs}
+    res = {
+        n: 100.0 * ((t1[n].user + t1[n].system) - (t0[n].user + t0[n].system)) / dw for n in procs
+    }
     res["total"] = sum(res[n] for n in procs)
     res["rss_mb"] = {n: round(p.memory_info().rss / 1e6, 1) for n, p in procs.items()}
     res["window_s"] = round(dw, 2)
@@ -66,20 +68,27 @@ def _pct(a, q):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--window", type=float, default=20.0, help="CPU measurement window per phase (s, default 20)")
+    ap.add_argument(
+        "--window",
+        type=float,
+        default=20.0,
+        help="CPU measurement window per phase (s, default 20)",
+    )
     ap.add_argument("--out", default=str(ROOT / "recordings" / "bench_ros.json"))
     ap.add_argument("up_args", nargs="*", help="extra `rotor-twin up` arguments (after --)")
     a = ap.parse_args(argv)
 
     from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient
-    from rotor_twin.ros.pointcloud import decode
+    from rotor_twin.contract.pointcloud import decode
     from sensor_msgs.msg import PointCloud2
 
     dom = domain_id_for(f"bench_ros:{time.time()}")
     env = ros_env(dom)
     cmd = [sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, *a.up_args]
     print(f"starting {' '.join(cmd[2:])} on ROS_DOMAIN_ID={dom}", flush=True)
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True
+    )
     logs = []
     threading.Thread(target=lambda: [logs.append(x) for x in proc.stdout], daemon=True).start()
     probe = Probe(dom, "bench_probe")
@@ -100,16 +109,26 @@ def main(argv=None) -> int:
             lat.append((now - due) * 1e-9)
             last_t[0] = float(t[-1])
 
-    probe.node.create_subscription(PointCloud2, C.waveform_topic(NS, "disk"), on_wave, C.WAVEFORM_QOS.profile())
+    probe.node.create_subscription(
+        PointCloud2, C.waveform_topic(NS, "disk"), on_wave, C.WAVEFORM_QOS.profile()
+    )
     diag = DiagnosticsWatcher(probe.node, NS)
     client = TwinClient(probe.node, None, NS)
-    result = {"namespace": NS, "ros_domain_id": dom, "up_args": a.up_args, "cpu_count": psutil.cpu_count(),
-              "loadavg_start": [round(x, 2) for x in os.getloadavg()]}
+    result = {
+        "namespace": NS,
+        "ros_domain_id": dom,
+        "up_args": a.up_args,
+        "cpu_count": psutil.cpu_count(),
+        "loadavg_start": [round(x, 2) for x in os.getloadavg()],
+    }
     try:
         if not wait_for(lambda: last_t[0] is not None, 90.0):
             raise SystemExit("no waveform within 90 s:\n" + "".join(logs[-30:]))
         stream = C.stream_status_name(NS)
-        if not wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("state") == "monitoring", 60.0):
+        if not wait_for(
+            lambda: (diag.latest.get(stream) or {}).get("values", {}).get("state") == "monitoring",
+            60.0,
+        ):
             raise SystemExit("the monitor did not start evaluating:\n" + "".join(logs[-30:]))
         kids = _children(proc)
         with lock:
@@ -118,14 +137,21 @@ def main(argv=None) -> int:
         result["cpu_healthy_pct_of_one_core"] = _cpu(kids, a.window)
         with lock:
             lh = np.array(lat)
-        result["latency_ms"] = {"n": int(lh.size), "p50": _pct(lh, 50), "p99": _pct(lh, 99),
-                                "max": _pct(lh, 100), "min": _pct(lh, 0)}
+        result["latency_ms"] = {
+            "n": int(lh.size),
+            "p50": _pct(lh, 50),
+            "p99": _pct(lh, 99),
+            "max": _pct(lh, 100),
+            "min": _pct(lh, 0),
+        }
         twin_st = diag.twin()
         result["twin_status_healthy"] = twin_st["values"] if twin_st else None
 
         alarms = {}
-        for key, changes, sensor, fault in (("inner_race", {"inner_defect.enabled": True}, "bearing_left", "inner_race"),
-                                            ("rub", {"inner_defect.enabled": False, "rub.enabled": True}, "disk", "rub")):
+        for key, changes, sensor, fault in (
+            ("inner_race", {"inner_defect.enabled": True}, "bearing_left", "inner_race"),
+            ("rub", {"inner_defect.enabled": False, "rub.enabled": True}, "disk", "rub"),
+        ):
             name = C.monitor_status_name(NS, sensor, fault)
             time.sleep(2.0)
             t_stream = last_t[0]
@@ -137,12 +163,19 @@ def main(argv=None) -> int:
             w2 = time.monotonic()
             st = diag.latest.get(name) or {}
             since = st.get("values", {}).get("since_t_s")
-            alarms[key] = {"detected": ok, "wall_latency_s": round(w2 - w0, 3) if ok else None,
-                           "set_call_s": round(w1 - w0, 3),
-                           "stream_latency_s": round(float(since) - t_stream, 3) if ok and since else None,
-                           "score": st.get("values", {}).get("score"), "message": st.get("message")}
-            print(f"{key}: ERROR after {alarms[key]['wall_latency_s']} s (wall), "
-                  f"{alarms[key]['stream_latency_s']} s (stream)", flush=True)
+            alarms[key] = {
+                "detected": ok,
+                "wall_latency_s": round(w2 - w0, 3) if ok else None,
+                "set_call_s": round(w1 - w0, 3),
+                "stream_latency_s": round(float(since) - t_stream, 3) if ok and since else None,
+                "score": st.get("values", {}).get("score"),
+                "message": st.get("message"),
+            }
+            print(
+                f"{key}: ERROR after {alarms[key]['wall_latency_s']} s (wall), "
+                f"{alarms[key]['stream_latency_s']} s (stream)",
+                flush=True,
+            )
         result["alarm_latency"] = alarms
         print(f"rub: measuring CPU for {a.window:g} s ...", flush=True)
         result["cpu_rub_pct_of_one_core"] = _cpu(kids, a.window)
@@ -163,18 +196,26 @@ def main(argv=None) -> int:
     h, r = result["cpu_healthy_pct_of_one_core"], result["cpu_rub_pct_of_one_core"]
     L = result["latency_ms"]
     print("\n== bench_ros ==")
-    print(f"CPU healthy (% of one core): twin {h['twin']:.1f}, monitor {h['monitor']:.1f}, total {h['total']:.1f} "
-          f"(target <= 30)")
-    print(f"CPU with rub               : twin {r['twin']:.1f}, monitor {r['monitor']:.1f}, total {r['total']:.1f}")
-    print(f"waveform publish-to-receive latency: p50 {L['p50']} ms, p99 {L['p99']} ms, max {L['max']} ms "
-          f"({L['n']} blocks)")
+    print(
+        f"CPU healthy (% of one core): twin {h['twin']:.1f}, monitor {h['monitor']:.1f}, total {h['total']:.1f} "
+        f"(target <= 30)"
+    )
+    print(
+        f"CPU with rub               : twin {r['twin']:.1f}, monitor {r['monitor']:.1f}, total {r['total']:.1f}"
+    )
+    print(
+        f"waveform publish-to-receive latency: p50 {L['p50']} ms, p99 {L['p99']} ms, max {L['max']} ms "
+        f"({L['n']} blocks)"
+    )
     for k, v in result["alarm_latency"].items():
         print(f"alarm latency {k}: {v['wall_latency_s']} s wall, {v['stream_latency_s']} s stream")
     tw = result.get("twin_status_end") or {}
-    print(f"twin: real-time factor {tw.get('real_time_factor')}, overruns {tw.get('overruns')}, "
-          f"substeps {tw.get('substeps')} at contact / {tw.get('substeps_free')} in free flight "
-          f"(contact step in {tw.get('contact_step_fraction')} of the samples); load average {result['loadavg_start']} -> {result['loadavg_end']} "
-          f"on {result['cpu_count']} CPUs")
+    print(
+        f"twin: real-time factor {tw.get('real_time_factor')}, overruns {tw.get('overruns')}, "
+        f"substeps {tw.get('substeps')} at contact / {tw.get('substeps_free')} in free flight "
+        f"(contact step in {tw.get('contact_step_fraction')} of the samples); load average {result['loadavg_start']} -> {result['loadavg_end']} "
+        f"on {result['cpu_count']} CPUs"
+    )
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1))

@@ -37,12 +37,22 @@ HORIZON_S = 0.05
 
 
 def jit_times():
-    code = ("import time; t=time.perf_counter(); from rotor_twin import Rotor, load_preset; "
-            "r=Rotor(load_preset('rub_inner')); r.stepper().advance(10); print(time.perf_counter()-t)")
+    code = (
+        "import time; t=time.perf_counter(); from rotor_twin import Rotor, load_preset; "
+        "r=Rotor(load_preset('rub_inner')); r.stepper().advance(10); print(time.perf_counter()-t)"
+    )
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=d, PYTHONPATH=str(ROOT))
-        cold = float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout)
-        warm = float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout)
+        cold = float(
+            subprocess.run(
+                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+            ).stdout
+        )
+        warm = float(
+            subprocess.run(
+                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+            ).stdout
+        )
     return cold, warm
 
 
@@ -71,7 +81,11 @@ def scipy_equal_accuracy(preset):
 
     fs = 25600
     n = int(HORIZON_S * fs)
-    ref = Rotor(load_preset(preset).with_updates({"sim.substeps": 64})).stepper().advance(n)["bearing_left_ax"]
+    ref = (
+        Rotor(load_preset(preset).with_updates({"sim.substeps": 64}))
+        .stepper()
+        .advance(n)["bearing_left_ax"]
+    )
     ours = Rotor(load_preset(preset)).stepper().advance(n)["bearing_left_ax"]
     target = rel(ours, ref)
     rotor = Rotor(load_preset(preset))
@@ -84,43 +98,86 @@ def scipy_equal_accuracy(preset):
         err = rel(acc, ref[: len(acc)])
         tried.append({"rtol": rtol, "error": err, "wall_s": wall})
         if err <= target:
-            return {"rate": HORIZON_S / wall, "rtol": rtol, "error": err, "our_error": target, "tried": tried}
-    return {"rate": None, "rtol": None, "error": tried[-1]["error"], "our_error": target, "tried": tried,
-            "note": "did not reach our accuracy at rtol 1e-10"}
+            return {
+                "rate": HORIZON_S / wall,
+                "rtol": rtol,
+                "error": err,
+                "our_error": target,
+                "tried": tried,
+            }
+    return {
+        "rate": None,
+        "rtol": None,
+        "error": tried[-1]["error"],
+        "our_error": target,
+        "tried": tried,
+        "note": "did not reach our accuracy at rtol 1e-10",
+    }
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per case for our kernel")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--seconds", type=float, default=10.0, help="simulated seconds per case for our kernel"
+    )
     ap.add_argument("--no-scipy", action="store_true", help="skip the solve_ivp comparison")
     ap.add_argument("--out", default=str(ROOT / "recordings" / "bench_sim.json"))
     args = ap.parse_args(argv)
     load0 = list(os.getloadavg())
     cold, warm = jit_times()
     print(f"JIT compile (empty cache, rub_inner): {cold:.1f} s; load from cache: {warm:.1f} s")
-    res = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "python": platform.python_version()},
-           "jit_compile_s": cold, "jit_cached_load_s": warm, "fs_hz": 25600, "cases": {}}
-    print("steps: RK4 steps per sample at contact / in free flight (contact-refined step, docs/convergence.md);")
-    print("refined: samples run at the contact step; uniform: the contact step everywhere (sim.substeps fixed)")
-    print(f"{'case':10s} {'steps':>5s} {'refined':>8s} {'ours x RT':>10s} {'uniform':>8s} {'scipy x RT':>11s} {'speed-up':>9s}  accuracy (ours / scipy, rtol)")
+    res = {
+        "machine": {
+            "cpu": platform.processor() or platform.machine(),
+            "cores": os.cpu_count(),
+            "python": platform.python_version(),
+        },
+        "jit_compile_s": cold,
+        "jit_cached_load_s": warm,
+        "fs_hz": 25600,
+        "cases": {},
+    }
+    print(
+        "steps: RK4 steps per sample at contact / in free flight (contact-refined step, docs/convergence.md);"
+    )
+    print(
+        "refined: samples run at the contact step; uniform: the contact step everywhere (sim.substeps fixed)"
+    )
+    print(
+        f"{'case':10s} {'steps':>5s} {'refined':>8s} {'ours x RT':>10s} {'uniform':>8s} {'scipy x RT':>11s} {'speed-up':>9s}  accuracy (ours / scipy, rtol)"
+    )
     for c in CASES:
         rate, ns, nf, frac = ours_rate(c, args.seconds)
         uni = ours_rate(c, args.seconds, {"sim.substeps": ns})[0] if nf != ns else rate
-        row = {"substeps": ns, "substeps_free": nf, "contact_step_fraction": frac, "ours_sim_s_per_wall_s": rate,
-               "uniform_step_sim_s_per_wall_s": uni}
+        row = {
+            "substeps": ns,
+            "substeps_free": nf,
+            "contact_step_fraction": frac,
+            "ours_sim_s_per_wall_s": rate,
+            "uniform_step_sim_s_per_wall_s": uni,
+        }
         if not args.no_scipy:
             sc = scipy_equal_accuracy(c)
             row["scipy_rk45"] = sc
         res["cases"][c] = row
         sc = row.get("scipy_rk45")
         if sc and sc["rate"]:
-            print(f"{c:10s} {f'{ns}/{nf}':>5s} {frac:8.1%} {rate:10.1f} {uni:8.1f} {sc['rate']:11.3f} {rate / sc['rate']:8.0f}x  "
-                  f"{sc['our_error']:.1e} / {sc['error']:.1e}, {sc['rtol']:g}")
+            print(
+                f"{c:10s} {f'{ns}/{nf}':>5s} {frac:8.1%} {rate:10.1f} {uni:8.1f} {sc['rate']:11.3f} {rate / sc['rate']:8.0f}x  "
+                f"{sc['our_error']:.1e} / {sc['error']:.1e}, {sc['rtol']:g}"
+            )
         else:
             print(f"{c:10s} {f'{ns}/{nf}':>5s} {frac:8.1%} {rate:10.1f} {uni:8.1f} {'-':>11s}")
     res["load_average_before"], res["load_average_after"] = load0, list(os.getloadavg())
-    print("load average before/after: " + " / ".join("/".join(f"{x:.1f}" for x in v)
-                                                  for v in (res["load_average_before"], res["load_average_after"])))
+    print(
+        "load average before/after: "
+        + " / ".join(
+            "/".join(f"{x:.1f}" for x in v)
+            for v in (res["load_average_before"], res["load_average_after"])
+        )
+    )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2))
     print(f"wrote {args.out}")

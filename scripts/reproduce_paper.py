@@ -27,22 +27,58 @@ def _positive(name):
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {text!r}: allowed: a finite number > 0") from None
+            raise argparse.ArgumentTypeError(
+                f"{name} = {text!r}: allowed: a finite number > 0"
+            ) from None
         if not (math.isfinite(v) and v > 0):
             raise argparse.ArgumentTypeError(f"{name} = {text!r}: allowed: a finite number > 0")
         return v
+
     return conv
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="short records (CI smoke run, < 2 minutes)")
-    ap.add_argument("--out", default=str(ROOT / "recordings" / "paper"), metavar="DIR", help="output directory (default recordings/paper)")
-    ap.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: one per core)")
-    ap.add_argument("--duration", type=_positive("--duration"), default=None, metavar="S", help="recorded seconds per run (default 20, quick 1)")
-    ap.add_argument("--settle", type=_positive("--settle"), default=None, metavar="S", help="settling seconds per run (default 1, quick 0.3)")
-    ap.add_argument("--dpi", type=int, default=None, metavar="N", help="figure resolution (default 80, quick 50)")
-    ap.add_argument("--no-figures", action="store_true", help="skip the figures (report tables only)")
+    ap.add_argument(
+        "--quick", action="store_true", help="short records (CI smoke run, < 2 minutes)"
+    )
+    ap.add_argument(
+        "--out",
+        default=str(ROOT / "recordings" / "paper"),
+        metavar="DIR",
+        help="output directory (default recordings/paper)",
+    )
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="worker processes (default: one per core)",
+    )
+    ap.add_argument(
+        "--duration",
+        type=_positive("--duration"),
+        default=None,
+        metavar="S",
+        help="recorded seconds per run (default 20, quick 1)",
+    )
+    ap.add_argument(
+        "--settle",
+        type=_positive("--settle"),
+        default=None,
+        metavar="S",
+        help="settling seconds per run (default 1, quick 0.3)",
+    )
+    ap.add_argument(
+        "--dpi",
+        type=int,
+        default=None,
+        metavar="N",
+        help="figure resolution (default 80, quick 50)",
+    )
+    ap.add_argument(
+        "--no-figures", action="store_true", help="skip the figures (report tables only)"
+    )
     args = ap.parse_args(argv)
     if args.jobs is not None and args.jobs < 1:
         ap.error(f"--jobs = {args.jobs}: allowed: an integer >= 1")
@@ -59,7 +95,9 @@ def main(argv=None) -> int:
     dpi = args.dpi or (50 if args.quick else 80)
     t0 = time.perf_counter()
     try:
-        path = reproduce(args.out, st, jobs=args.jobs, figures=not args.no_figures, dpi=dpi, repo_root=ROOT)
+        path = reproduce(
+            args.out, st, jobs=args.jobs, figures=not args.no_figures, dpi=dpi, repo_root=ROOT
+        )
     except RotorTwinError as err:
         print(f"reproduce_paper: error: {err}", file=sys.stderr)
         return 2

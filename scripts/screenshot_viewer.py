@@ -40,11 +40,20 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("rrd", nargs="?", help="the .rrd to show")
     ap.add_argument("--bag", help="convert this bag first (rotor-twin view BAG --save)")
-    ap.add_argument("--rrd-out", default=None, help="where the bag conversion writes (default: a temp file)")
+    ap.add_argument(
+        "--rrd-out", default=None, help="where the bag conversion writes (default: a temp file)"
+    )
     ap.add_argument("--out", default=str(ROOT / "docs" / "images" / "viewer_rub.png"))
     ap.add_argument("--size", default="1920x1080", help="viewer size in points (default 1920x1080)")
-    ap.add_argument("--at", type=float, default=None, help="simulation time of the cursor (default: the end)")
-    ap.add_argument("--settle", type=float, default=20.0, help="seconds to let the views fetch and paint (default 20)")
+    ap.add_argument(
+        "--at", type=float, default=None, help="simulation time of the cursor (default: the end)"
+    )
+    ap.add_argument(
+        "--settle",
+        type=float,
+        default=20.0,
+        help="seconds to let the views fetch and paint (default 20)",
+    )
     a = ap.parse_args(argv)
 
     from rerun.experimental import ViewerClient
@@ -73,16 +82,36 @@ def main(argv=None) -> int:
     out = Path(a.out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     port = free_port()
-    viewer = subprocess.Popen([rerun_binary(), "--headless", "--port", str(port), "--bind", "127.0.0.1",
-                               "--window-size", a.size, "--hide-welcome-screen"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    viewer = subprocess.Popen(
+        [
+            rerun_binary(),
+            "--headless",
+            "--port",
+            str(port),
+            "--bind",
+            "127.0.0.1",
+            "--window-size",
+            a.size,
+            "--hide-welcome-screen",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     try:
         end = time.monotonic() + 30
         while not port_open(port):
             if viewer.poll() is not None or time.monotonic() > end:
-                err = viewer.stderr.read().decode("utf-8", "replace").strip().splitlines() if viewer.poll() is not None else []
-                sys.exit("screenshot_viewer: the headless viewer did not start" + (f": {err[-1]}" if err else "")
-                         + " (no Vulkan adapter? apt-get install -y mesa-vulkan-drivers)")
+                err = (
+                    viewer.stderr.read().decode("utf-8", "replace").strip().splitlines()
+                    if viewer.poll() is not None
+                    else []
+                )
+                sys.exit(
+                    "screenshot_viewer: the headless viewer did not start"
+                    + (f": {err[-1]}" if err else "")
+                    + " (no Vulkan adapter? apt-get install -y mesa-vulkan-drivers)"
+                )
             time.sleep(0.1)
         client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
         client.open(str(rrd))
@@ -90,7 +119,9 @@ def main(argv=None) -> int:
         while client.get_state().loading and time.monotonic() < end:
             time.sleep(1.0)
         client.set_time(P.TIMELINE, duration=float(t_at), play_state="paused")
-        print(f"viewer loaded {rrd.name}; cursor at sim_time {t_at:.3f} s; letting it paint for {a.settle:g} s")
+        print(
+            f"viewer loaded {rrd.name}; cursor at sim_time {t_at:.3f} s; letting it paint for {a.settle:g} s"
+        )
         time.sleep(a.settle)
         client.save_screenshot(str(out))
     finally:

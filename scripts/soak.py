@@ -82,7 +82,7 @@ class Watch:
     """Diagnostics of the namespace's twin, monitor and recorder, as they arrive."""
 
     def __init__(self, node, ns):
-        from rotor_twin.ros import contract as C
+        from rotor_twin import contract as C
         from rotor_twin.ros.client import DiagnosticsWatcher
 
         self.ns = ns
@@ -90,7 +90,7 @@ class Watch:
         self.twin_name = C.twin_status_name(ns)
         self.stream_name = C.stream_status_name(ns)
         self.recorder_name = f"{ns}/recorder: bag"
-        self.twin_history = []          # (monotonic, values) of every twin status
+        self.twin_history = []  # (monotonic, values) of every twin status
         self.latest = {}
         self._w = DiagnosticsWatcher(node, None, self._on)
 
@@ -126,7 +126,7 @@ class Sampler(threading.Thread):
 
         self.procs = {n: psutil.Process(p) for n, p in pids.items()}
         self.period = period
-        self.samples = []               # (monotonic, {name: (rss_bytes, cpu_s)}, loadavg1)
+        self.samples = []  # (monotonic, {name: (rss_bytes, cpu_s)}, loadavg1)
         self._halt = threading.Event()
 
     def sample(self):
@@ -135,7 +135,7 @@ class Sampler(threading.Thread):
             try:
                 ct = p.cpu_times()
                 row[n] = (p.memory_info().rss, ct.user + ct.system)
-            except Exception:           # the process is gone
+            except Exception:  # the process is gone
                 row[n] = None
         self.samples.append((time.monotonic(), row, os.getloadavg()[0]))
 
@@ -154,7 +154,7 @@ def bag_waveforms(path: Path, ns: str, fs: float):
     """Per sensor: blocks, samples, the contiguity of ``t`` (missing / duplicated samples,
     bad steps) and ``(log_time_ns, k0, n)`` of every block."""
     from rotor_twin.bag import BagReader
-    from rotor_twin.ros import contract as C
+    from rotor_twin import contract as C
 
     out = {}
     with BagReader(path) as bag:
@@ -170,8 +170,13 @@ def bag_waveforms(path: Path, ns: str, fs: float):
                     d = bag.decode(m)
                     n, step = int(d["width"]) * int(d["height"]), int(d["point_step"])
                     off = next(int(f["offset"]) for f in d["fields"] if f["name"] == "t")
-                    t = np.ndarray((n,), "<f8" if not d["is_bigendian"] else ">f8", buffer=d["data"], offset=off,
-                                   strides=(step,))
+                    t = np.ndarray(
+                        (n,),
+                        "<f8" if not d["is_bigendian"] else ">f8",
+                        buffer=d["data"],
+                        offset=off,
+                        strides=(step,),
+                    )
                     kf = t * fs
                     k = np.rint(kf).astype(np.int64)
                     off_grid += int(np.count_nonzero(np.abs(kf - k) > 1e-3))
@@ -191,10 +196,20 @@ def bag_waveforms(path: Path, ns: str, fs: float):
                     next_k = int(k[-1]) + 1 if next_k is None else max(next_k, int(k[-1]) + 1)
                     blocks.append((m.log_time, k0, n))
             samples = sum(b[2] for b in blocks)
-            out[s] = {"topic": topic, "blocks": len(blocks), "samples": samples, "first_k": first_k,
-                      "end_k": next_k, "gaps": gaps, "missing_samples": missing, "duplicate_blocks": dups,
-                      "duplicated_samples": duplicated, "bad_steps_in_blocks": bad_steps,
-                      "off_grid_samples": off_grid, "_blocks": blocks}
+            out[s] = {
+                "topic": topic,
+                "blocks": len(blocks),
+                "samples": samples,
+                "first_k": first_k,
+                "end_k": next_k,
+                "gaps": gaps,
+                "missing_samples": missing,
+                "duplicate_blocks": dups,
+                "duplicated_samples": duplicated,
+                "bad_steps_in_blocks": bad_steps,
+                "off_grid_samples": off_grid,
+                "_blocks": blocks,
+            }
     return out, info
 
 
@@ -217,8 +232,11 @@ def receive_rate(blocks, t0: float, t1: float, wall0_ns: int):
 def rss_figures(samples, t_start: float, t_end: float):
     out = {}
     for name in PROCS:
-        pts = [(t, row[name][0], row[name][1]) for t, row, _ in samples
-               if t_start <= t <= t_end and row.get(name) is not None]
+        pts = [
+            (t, row[name][0], row[name][1])
+            for t, row, _ in samples
+            if t_start <= t <= t_end and row.get(name) is not None
+        ]
         if len(pts) < 2:
             out[name] = None
             continue
@@ -226,11 +244,16 @@ def rss_figures(samples, t_start: float, t_end: float):
         rss = np.array([p[1] for p in pts]) / MB
         cpu = np.array([p[2] for p in pts])
         slope = float(np.polyfit((t - t[0]) / 60.0, rss, 1)[0])
-        out[name] = {"start_mb": round(float(rss[0]), 2), "end_mb": round(float(rss[-1]), 2),
-                     "min_mb": round(float(rss.min()), 2), "max_mb": round(float(rss.max()), 2),
-                     "growth_mb": round(float(rss[-1] - rss[0]), 2), "slope_mb_per_min": round(slope, 3),
-                     "samples": len(pts), "cpu_percent_of_one_core": round(100 * float((cpu[-1] - cpu[0]) /
-                                                                                       (t[-1] - t[0])), 1)}
+        out[name] = {
+            "start_mb": round(float(rss[0]), 2),
+            "end_mb": round(float(rss[-1]), 2),
+            "min_mb": round(float(rss.min()), 2),
+            "max_mb": round(float(rss.max()), 2),
+            "growth_mb": round(float(rss[-1] - rss[0]), 2),
+            "slope_mb_per_min": round(slope, 3),
+            "samples": len(pts),
+            "cpu_percent_of_one_core": round(100 * float((cpu[-1] - cpu[0]) / (t[-1] - t[0])), 1),
+        }
     return out
 
 
@@ -260,10 +283,17 @@ def _recorder_report(log_dir: Path):
     return None
 
 
-def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s: float = 10.0,
-             rss_period_s: float | None = None, sets=(), echo=None) -> dict:
+def run_soak(
+    minutes: float,
+    out: Path,
+    namespace: str = "/rotor_twin",
+    warmup_s: float = 10.0,
+    rss_period_s: float | None = None,
+    sets=(),
+    echo=None,
+) -> dict:
     """Run, stop in order, read the bag; returns the raw figures (see :func:`evaluate`)."""
-    from rotor_twin.ros import contract as C
+    from rotor_twin import contract as C
     from rotor_twin.ros.launcher import Launcher
     from rotor_twin.ros.testing import Probe
 
@@ -274,9 +304,17 @@ def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s
         raise SystemExit(f"soak: {bag} exists and is not empty (choose another --out)")
     kids = up_argvs(ns, bag, sets)
     measured_s = minutes * 60.0
-    period = rss_period_s or max(1.0, min(5.0, measured_s / 60.0))      # >= 60 samples up to 5 min
-    fig = {"minutes": minutes, "namespace": ns, "bag": str(bag), "log_dir": str(log_dir), "children": kids,
-           "warmup_s": warmup_s, "rss_period_s": period, "events": []}
+    period = rss_period_s or max(1.0, min(5.0, measured_s / 60.0))  # >= 60 samples up to 5 min
+    fig = {
+        "minutes": minutes,
+        "namespace": ns,
+        "bag": str(bag),
+        "log_dir": str(log_dir),
+        "children": kids,
+        "warmup_s": warmup_s,
+        "rss_period_s": period,
+        "events": [],
+    }
 
     def event(msg):
         fig["events"].append((round(time.monotonic() - t_launch, 3), msg))
@@ -298,16 +336,22 @@ def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s
         event(f"started {', '.join(f'{n} (pid {p})' for n, p in pids.items())}")
         sampler = Sampler(pids, period)
         sampler.start()
-        ok = _wait(lambda: (watch.stream() or {}).get("values", {}).get("state") == "monitoring", 120.0, la)
+        ok = _wait(
+            lambda: (watch.stream() or {}).get("values", {}).get("state") == "monitoring", 120.0, la
+        )
         if not ok:
             died = la.failed
-            raise RuntimeError(f"the monitor never reached state monitoring (children: {la.failed or 'alive'}; "
-                               f"stream: {watch.stream()}; twin: {watch.twin()})")
+            raise RuntimeError(
+                f"the monitor never reached state monitoring (children: {la.failed or 'alive'}; "
+                f"stream: {watch.stream()}; twin: {watch.twin()})"
+            )
         event("monitor monitoring")
         _wait(lambda: la.failed is not None, warmup_s, la)
         if la.failed:
             died = la.failed
-            raise RuntimeError(f"child {la.failed[0]} died during the warm-up (exit code {la.failed[1]})")
+            raise RuntimeError(
+                f"child {la.failed[0]} died during the warm-up (exit code {la.failed[1]})"
+            )
         t_start = time.monotonic()
         sampler.sample()
         event(f"measured period starts (load average {os.getloadavg()[0]:.2f})")
@@ -323,15 +367,21 @@ def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s
         # ordered stop: the twin first (its final status carries the published counts)
         twin = next(c for c in la.children if c.name == "twin")
         t_stop = time.monotonic()
-        twin.signal(signal.SIGTERM)     # (SIGINT is ignored by a node process started with SIGINT ignored)
+        twin.signal(
+            signal.SIGTERM
+        )  # (SIGINT is ignored by a node process started with SIGINT ignored)
         if not _wait(lambda: twin.poll() is not None, 10.0):
             twin.signal(signal.SIGKILL)
         fig["twin_exit_code"] = twin.poll()
-        got_final = _wait(lambda: (watch.twin() or {}).get("values", {}).get("state") == "stopped", 5.0)
-        event(f"twin exited with code {twin.poll()}; final status {'received' if got_final else 'MISSING'}")
+        got_final = _wait(
+            lambda: (watch.twin() or {}).get("values", {}).get("state") == "stopped", 5.0
+        )
+        event(
+            f"twin exited with code {twin.poll()}; final status {'received' if got_final else 'MISSING'}"
+        )
         final = watch.twin() if got_final else None
 
-        def monitor_done():          # the monitor analysed the last block (or the twin's count is unknown)
+        def monitor_done():  # the monitor analysed the last block (or the twin's count is unknown)
             st = watch.stream()
             if final is None or st is None or st["t"] < t_stop:
                 return False
@@ -339,7 +389,9 @@ def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s
             return float(st["values"].get("stream_time_s") or 0) >= end_t - 1e-6
 
         got_mon = _wait(monitor_done, 5.0)
-        event(f"monitor's last stream status {'covers the last block' if got_mon else 'does NOT cover the last block'}")
+        event(
+            f"monitor's last stream status {'covers the last block' if got_mon else 'does NOT cover the last block'}"
+        )
         fig["twin_final"] = final
         fig["twin_history"] = [(round(t - t_start, 3), v) for t, v in watch.twin_history]
         fig["stream_final"] = watch.stream()
@@ -357,15 +409,26 @@ def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s
     fig["t_start_s"], fig["t_end_s"] = t_start - t_launch, t_end - t_launch
     fig["rss"] = rss_figures(sampler.samples, t_start, t_end)
     fig["load_samples"] = [round(s[2], 2) for s in sampler.samples if t_start <= s[0] <= t_end]
-    fig["rss_series_mb"] = {"columns": ["t_s", *PROCS], "rows": [
-        [round(t - t_start, 2), *[None if row.get(n) is None else round(row[n][0] / MB, 2) for n in PROCS]]
-        for t, row, _ in sampler.samples]}
+    fig["rss_series_mb"] = {
+        "columns": ["t_s", *PROCS],
+        "rows": [
+            [
+                round(t - t_start, 2),
+                *[None if row.get(n) is None else round(row[n][0] / MB, 2) for n in PROCS],
+            ]
+            for t, row, _ in sampler.samples
+        ],
+    }
     fs = float((fig.get("twin_final") or {}).get("values", {}).get("fs_hz") or 25600.0)
     fig["fs_hz"] = fs
     t_read = time.monotonic()
     fig["bag_waveforms"], info = bag_waveforms(bag, ns, fs)
-    fig["bag_info"] = {k: info[k] for k in ("message_count", "size_bytes", "complete", "custom_data", "problems")}
-    fig["bag_info"]["custom_data"] = {k: v for k, v in info["custom_data"].items() if not k.endswith("_params")}
+    fig["bag_info"] = {
+        k: info[k] for k in ("message_count", "size_bytes", "complete", "custom_data", "problems")
+    }
+    fig["bag_info"]["custom_data"] = {
+        k: v for k, v in info["custom_data"].items() if not k.endswith("_params")
+    }
     # receive rate over the measured period (log times are wall-clock ns)
     t0 = t_start - t_launch
     t1 = t_end - t_launch
@@ -375,52 +438,88 @@ def run_soak(minutes: float, out: Path, namespace: str = "/rotor_twin", warmup_s
     return fig
 
 
-def evaluate(fig: dict, max_rss_growth_mb: float, max_rss_slope: float, max_rate_error: float) -> list:
+def evaluate(
+    fig: dict, max_rss_growth_mb: float, max_rss_slope: float, max_rate_error: float
+) -> list:
     """``[(check, ok, detail)]``."""
     checks = []
 
     def add(name, ok, detail):
         checks.append((name, bool(ok), detail))
 
-    add("children ran to the end", fig["died"] is None and all(c == 0 for c in fig["exit_codes"].values()),
-        f"died: {fig['died']}; exit codes {fig['exit_codes']}")
+    add(
+        "children ran to the end",
+        fig["died"] is None and all(c == 0 for c in fig["exit_codes"].values()),
+        f"died: {fig['died']}; exit codes {fig['exit_codes']}",
+    )
     final = fig.get("twin_final")
-    add("twin final status received", final is not None,
-        "state stopped with the published counts" if final else "no final status from the twin")
+    add(
+        "twin final status received",
+        final is not None,
+        "state stopped with the published counts" if final else "no final status from the twin",
+    )
     fv = (final or {}).get("values", {})
     for s, w in fig["bag_waveforms"].items():
         pub = int(fv.get(f"samples_{s}", -1))
-        add(f"{s}: bag holds every published sample", pub == w["samples"] and w["first_k"] == 0,
-            f"published {pub}, in the bag {w['samples']} ({w['blocks']} blocks), first k {w['first_k']}")
-        add(f"{s}: t contiguous", w["gaps"] == 0 and w["duplicate_blocks"] == 0 and w["bad_steps_in_blocks"] == 0
+        add(
+            f"{s}: bag holds every published sample",
+            pub == w["samples"] and w["first_k"] == 0,
+            f"published {pub}, in the bag {w['samples']} ({w['blocks']} blocks), first k {w['first_k']}",
+        )
+        add(
+            f"{s}: t contiguous",
+            w["gaps"] == 0
+            and w["duplicate_blocks"] == 0
+            and w["bad_steps_in_blocks"] == 0
             and w["off_grid_samples"] == 0,
             f"gaps {w['gaps']} ({w['missing_samples']} samples), duplicated blocks {w['duplicate_blocks']}, "
-            f"bad steps {w['bad_steps_in_blocks']}, off-grid {w['off_grid_samples']}")
+            f"bad steps {w['bad_steps_in_blocks']}, off-grid {w['off_grid_samples']}",
+        )
         rate = w.get("receive_rate_hz")
-        add(f"{s}: real time kept", rate is not None and abs(rate / fig["fs_hz"] - 1) <= max_rate_error,
-            f"{rate:.2f} samples/s received (fs {fig['fs_hz']:g})" if rate else "too few blocks")
+        add(
+            f"{s}: real time kept",
+            rate is not None and abs(rate / fig["fs_hz"] - 1) <= max_rate_error,
+            f"{rate:.2f} samples/s received (fs {fig['fs_hz']:g})" if rate else "too few blocks",
+        )
     st = (fig.get("stream_final") or {}).get("values", {})
-    add("monitor: no gap, nothing missing or dropped",
-        st and fig.get("monitor_covers_last_block") and all(st.get(k) == "0" for k in ("gaps", "missing_samples",
-                                                                                        "restarts", "dropped")),
+    add(
+        "monitor: no gap, nothing missing or dropped",
+        st
+        and fig.get("monitor_covers_last_block")
+        and all(st.get(k) == "0" for k in ("gaps", "missing_samples", "restarts", "dropped")),
         f"gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts {st.get('restarts')}, "
         f"dropped {st.get('dropped')}, samples {st.get('samples')}, last status covers the last block: "
-        f"{fig.get('monitor_covers_last_block')}")
+        f"{fig.get('monitor_covers_last_block')}",
+    )
     rep = fig.get("recorder_report") or {}
-    add("recorder: nothing dropped or lost", rep and rep.get("dropped") == 0 and rep.get("transport_gaps") == 0
-        and rep.get("received") == rep.get("written") and not rep.get("failed"),
+    add(
+        "recorder: nothing dropped or lost",
+        rep
+        and rep.get("dropped") == 0
+        and rep.get("transport_gaps") == 0
+        and rep.get("received") == rep.get("written")
+        and not rep.get("failed"),
         f"received {rep.get('received')}, written {rep.get('written')}, dropped {rep.get('dropped')}, "
-        f"transport gaps {rep.get('transport_gaps')}, failed {rep.get('failed')}")
+        f"transport gaps {rep.get('transport_gaps')}, failed {rep.get('failed')}",
+    )
     long_run = fig["minutes"] >= 5
     for name in PROCS:
         r = fig["rss"].get(name)
         if r is None:
             add(f"{name}: RSS flat", False, "no RSS samples")
             continue
-        ok = r["growth_mb"] <= max_rss_growth_mb and (not long_run or r["slope_mb_per_min"] <= max_rss_slope)
-        lim = f"limits: growth <= {max_rss_growth_mb:g} MB" + (f", slope <= {max_rss_slope:g} MB/min" if long_run else "")
-        add(f"{name}: RSS flat", ok, f"{r['start_mb']:.1f} -> {r['end_mb']:.1f} MB ({r['growth_mb']:+.1f} MB, "
-            f"{r['slope_mb_per_min']:+.2f} MB/min); {lim}")
+        ok = r["growth_mb"] <= max_rss_growth_mb and (
+            not long_run or r["slope_mb_per_min"] <= max_rss_slope
+        )
+        lim = f"limits: growth <= {max_rss_growth_mb:g} MB" + (
+            f", slope <= {max_rss_slope:g} MB/min" if long_run else ""
+        )
+        add(
+            f"{name}: RSS flat",
+            ok,
+            f"{r['start_mb']:.1f} -> {r['end_mb']:.1f} MB ({r['growth_mb']:+.1f} MB, "
+            f"{r['slope_mb_per_min']:+.2f} MB/min); {lim}",
+        )
     return checks
 
 
@@ -428,30 +527,40 @@ def summary(fig: dict, checks) -> str:
     fv = (fig.get("twin_final") or {}).get("values", {})
     hist = [v for _, v in fig.get("twin_history", []) if v.get("state") == "running"]
     rtf = [float(v["real_time_factor"]) for v in hist[1:]] or [float("nan")]
-    lines = [f"soak: {fig['minutes']:g} min measured after a {fig['warmup_s']:g} s warm-up; load average "
-             f"{fig.get('load_start', [float('nan')])[0]:.2f} at start, {fig.get('load_end', [float('nan')])[0]:.2f} at end"
-             f" (mean {np.mean(fig['load_samples']) if fig['load_samples'] else float('nan'):.2f}); "
-             f"{os.cpu_count()} CPUs",
-             f"twin: {fv.get('blocks')} blocks, overruns {fv.get('overruns')}, max lateness {fv.get('max_lateness_s')} s,"
-             f" real-time factor per period min {min(rtf):.4f} max {max(rtf):.4f}",
-             "sensor          published   in bag      blocks  gaps  dup  receive rate (Hz)"]
+    lines = [
+        f"soak: {fig['minutes']:g} min measured after a {fig['warmup_s']:g} s warm-up; load average "
+        f"{fig.get('load_start', [float('nan')])[0]:.2f} at start, {fig.get('load_end', [float('nan')])[0]:.2f} at end"
+        f" (mean {np.mean(fig['load_samples']) if fig['load_samples'] else float('nan'):.2f}); "
+        f"{os.cpu_count()} CPUs",
+        f"twin: {fv.get('blocks')} blocks, overruns {fv.get('overruns')}, max lateness {fv.get('max_lateness_s')} s,"
+        f" real-time factor per period min {min(rtf):.4f} max {max(rtf):.4f}",
+        "sensor          published   in bag      blocks  gaps  dup  receive rate (Hz)",
+    ]
     for s, w in fig["bag_waveforms"].items():
         rate = w.get("receive_rate_hz")
-        lines.append(f"{s:15s} {fv.get(f'samples_{s}', '?'):>10}  {w['samples']:>10}  {w['blocks']:>6}  {w['gaps']:>4}  "
-                     f"{w['duplicate_blocks']:>3}  {rate if rate is None else round(rate, 2)}")
+        lines.append(
+            f"{s:15s} {fv.get(f'samples_{s}', '?'):>10}  {w['samples']:>10}  {w['blocks']:>6}  {w['gaps']:>4}  "
+            f"{w['duplicate_blocks']:>3}  {rate if rate is None else round(rate, 2)}"
+        )
     st = (fig.get("stream_final") or {}).get("values", {})
     rep = fig.get("recorder_report") or {}
-    lines.append(f"monitor: gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts {st.get('restarts')}, "
-                 f"dropped {st.get('dropped')}")
-    lines.append(f"recorder: received {rep.get('received')}, written {rep.get('written')}, dropped {rep.get('dropped')}, "
-                 f"transport gaps {rep.get('transport_gaps')}; bag {fig['bag_info']['size_bytes'] / MB:.1f} MB, "
-                 f"{fig['bag_info']['message_count']} messages")
+    lines.append(
+        f"monitor: gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts {st.get('restarts')}, "
+        f"dropped {st.get('dropped')}"
+    )
+    lines.append(
+        f"recorder: received {rep.get('received')}, written {rep.get('written')}, dropped {rep.get('dropped')}, "
+        f"transport gaps {rep.get('transport_gaps')}; bag {fig['bag_info']['size_bytes'] / MB:.1f} MB, "
+        f"{fig['bag_info']['message_count']} messages"
+    )
     lines.append("process   RSS start   end (MB)  growth  slope (MB/min)  CPU (% of a core)")
     for name in PROCS:
         r = fig["rss"].get(name)
         if r:
-            lines.append(f"{name:9s} {r['start_mb']:9.1f} {r['end_mb']:9.1f} {r['growth_mb']:+7.1f} "
-                         f"{r['slope_mb_per_min']:+14.3f} {r['cpu_percent_of_one_core']:10.1f}")
+            lines.append(
+                f"{name:9s} {r['start_mb']:9.1f} {r['end_mb']:9.1f} {r['growth_mb']:+7.1f} "
+                f"{r['slope_mb_per_min']:+14.3f} {r['cpu_percent_of_one_core']:10.1f}"
+            )
     for name, ok, detail in checks:
         lines.append(f"{'PASS' if ok else 'FAIL'}  {name}: {detail}")
     return "\n".join(lines)
@@ -460,15 +569,44 @@ def summary(fig: dict, checks) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="measured period (default 10)")
-    ap.add_argument("--warmup", type=float, default=10.0, help="seconds of monitoring before the measured period")
-    ap.add_argument("--out", default=None, help="directory for the bag and the logs (default recordings/soak_<time>)")
-    ap.add_argument("--json-out", default=str(REPO / "recordings" / "soak.json"), help="JSON report")
+    ap.add_argument(
+        "--warmup",
+        type=float,
+        default=10.0,
+        help="seconds of monitoring before the measured period",
+    )
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="directory for the bag and the logs (default recordings/soak_<time>)",
+    )
+    ap.add_argument(
+        "--json-out", default=str(REPO / "recordings" / "soak.json"), help="JSON report"
+    )
     ap.add_argument("--namespace", default="/rotor_twin")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="twin parameter (repeatable)")
-    ap.add_argument("--rss-period", type=float, default=None, help="RSS sampling period (default 5 s, less for short runs)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="twin parameter (repeatable)",
+    )
+    ap.add_argument(
+        "--rss-period",
+        type=float,
+        default=None,
+        help="RSS sampling period (default 5 s, less for short runs)",
+    )
     ap.add_argument("--max-rss-growth-mb", type=float, default=20.0)
-    ap.add_argument("--max-rss-slope", type=float, default=1.0, help="MB/min, checked for runs of >= 5 min")
-    ap.add_argument("--max-rate-error", type=float, default=1e-3, help="relative error of the received sample rate")
+    ap.add_argument(
+        "--max-rss-slope", type=float, default=1.0, help="MB/min, checked for runs of >= 5 min"
+    )
+    ap.add_argument(
+        "--max-rate-error",
+        type=float,
+        default=1e-3,
+        help="relative error of the received sample rate",
+    )
     ap.add_argument("--keep-bag", action="store_true", help="keep the bag after a passing run")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
@@ -480,7 +618,7 @@ def main(argv=None) -> int:
     jp.parent.mkdir(parents=True, exist_ok=True)
     try:
         fig = run_soak(a.minutes, out, a.namespace, a.warmup, a.rss_period, a.set, echo)
-    except RuntimeError as err:           # a child died before the measured period, or never started
+    except RuntimeError as err:  # a child died before the measured period, or never started
         jp.write_text(json.dumps({"passed": False, "error": str(err), "out": str(out)}, indent=1))
         print(f"soak: FAILED: {err}; logs in {out / 'logs'}", flush=True)
         return 1
@@ -488,18 +626,29 @@ def main(argv=None) -> int:
     passed = all(ok for _, ok, _ in checks)
     fig["checks"] = [{"check": n, "ok": ok, "detail": d} for n, ok, d in checks]
     fig["passed"] = passed
-    fig["limits"] = {"max_rss_growth_mb": a.max_rss_growth_mb, "max_rss_slope_mb_per_min": a.max_rss_slope,
-                     "slope_checked": a.minutes >= 5, "max_rate_error": a.max_rate_error}
-    fig["machine"] = {"node": platform.node(), "cpus": os.cpu_count(), "platform": platform.platform(),
-                      "python": platform.python_version()}
+    fig["limits"] = {
+        "max_rss_growth_mb": a.max_rss_growth_mb,
+        "max_rss_slope_mb_per_min": a.max_rss_slope,
+        "slope_checked": a.minutes >= 5,
+        "max_rate_error": a.max_rate_error,
+    }
+    fig["machine"] = {
+        "node": platform.node(),
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+    }
     fig["date"] = time.strftime("%Y-%m-%d %H:%M:%S %z")
     text = summary(fig, checks)
     print(text, flush=True)
     jp.write_text(json.dumps(fig, indent=1, default=str))
     if passed and not a.keep_bag:
         shutil.rmtree(fig["bag"], ignore_errors=True)
-    print(f"soak: {'PASSED' if passed else 'FAILED'}; report {jp}" +
-          ("" if passed and not a.keep_bag else f"; bag kept in {fig['bag']}"), flush=True)
+    print(
+        f"soak: {'PASSED' if passed else 'FAILED'}; report {jp}"
+        + ("" if passed and not a.keep_bag else f"; bag kept in {fig['bag']}"),
+        flush=True,
+    )
     return 0 if passed else 1
 
 

@@ -43,15 +43,22 @@ def monitor_for(rotor) -> Monitor:
     p = rotor.params
     rub = bool(p["rub.enabled"])
     chans = [ChannelConfig(c) for c in BEARING_CH]
-    chans += [ChannelConfig(c, role="disk", displacement=("disk_x", "disk_y") if rub else None) for c in DISK_CH]
+    chans += [
+        ChannelConfig(c, role="disk", displacement=("disk_x", "disk_y") if rub else None)
+        for c in DISK_CH
+    ]
     info = rotor.info()
     g = rotor.geometry
     from rotor_twin.analysis.bearing_frequencies import BearingGeometry
 
     bearing = BearingGeometry(g.n_balls, g.ball_diameter_m, g.pitch_diameter_m, 0.0, name="paper")
-    cfg = MonitorConfig(fs=p["sim.fs_hz"], channels=chans, bearing=bearing,
-                        clearance_m=p["rub.clearance_m"] if rub else None,
-                        stator_center_m=tuple(info["stator_center_m"]))
+    cfg = MonitorConfig(
+        fs=p["sim.fs_hz"],
+        channels=chans,
+        bearing=bearing,
+        clearance_m=p["rub.clearance_m"] if rub else None,
+        stator_center_m=tuple(info["stator_center_m"]),
+    )
     return Monitor(cfg)
 
 
@@ -77,7 +84,9 @@ def stream(rotor, mon, seconds, stepper=None, on_block=None):
     verdicts = []
     for _ in range(int(round(seconds / BLOCK_S))):
         d = stepper.advance(n_blk)
-        verdicts.extend(mon.feed({k: d[k] for k in keys}, shaft_angle=d["shaft_angle"], t0=float(d["t"][0])))
+        verdicts.extend(
+            mon.feed({k: d[k] for k in keys}, shaft_angle=d["shaft_angle"], t0=float(d["t"][0]))
+        )
         if on_block:
             on_block(d)
     return stepper, verdicts
@@ -99,7 +108,12 @@ def onset(fault: str, width_m: float, noisy: bool, lead_s=5.0, after_s=7.0, nois
     st, v0 = stream(rotor, mon, lead_s)
     t_on = st.t
     key = f"{fault}_defect"
-    changes = {f"{key}.enabled": True, f"{key}.width_m": width_m, f"{key}.depth_m": 1e-3, f"{key}.bearing": "left"}
+    changes = {
+        f"{key}.enabled": True,
+        f"{key}.width_m": width_m,
+        f"{key}.depth_m": 1e-3,
+        f"{key}.bearing": "left",
+    }
     if fault == "outer":
         changes[f"{key}.angle_rad"] = -np.pi / 2
     st.update(changes)
@@ -120,12 +134,24 @@ def onset(fault: str, width_m: float, noisy: bool, lead_s=5.0, after_s=7.0, nois
     left = [t_err[c] for c in BEARING_CH if c.startswith("bearing_left") and t_err[c] is not None]
     delay = (min(left) - first_full) if left else None
     ok = delay is not None and delay <= 2.0 and not wrong and not before
-    final = {f"{s}/{f}": st_.level for (s, f), st_ in mon.state().items() if f in BEARING_FAULTS and st_.level != "ok"}
-    return {"fault": fault, "width_mm": width_m * 1e3, "noisy": noisy, "t_on": round(t_on, 3),
-            "first_full_window_t": round(first_full, 3),
-            "t_error": {k: None if v is None else round(v, 3) for k, v in t_err.items()},
-            "delay_after_first_full_window_s": None if delay is None else round(delay, 3),
-            "wrong_alarms": wrong[:10], "alarms_before_onset": before[:10], "final_alarms": final, "pass": ok}
+    final = {
+        f"{s}/{f}": st_.level
+        for (s, f), st_ in mon.state().items()
+        if f in BEARING_FAULTS and st_.level != "ok"
+    }
+    return {
+        "fault": fault,
+        "width_mm": width_m * 1e3,
+        "noisy": noisy,
+        "t_on": round(t_on, 3),
+        "first_full_window_t": round(first_full, 3),
+        "t_error": {k: None if v is None else round(v, 3) for k, v in t_err.items()},
+        "delay_after_first_full_window_s": None if delay is None else round(delay, 3),
+        "wrong_alarms": wrong[:10],
+        "alarms_before_onset": before[:10],
+        "final_alarms": final,
+        "pass": ok,
+    }
 
 
 def steady(preset: str, seconds: float, noisy=False, noise_rms=None):
@@ -169,12 +195,20 @@ def steady(preset: str, seconds: float, noisy=False, noise_rms=None):
     wrong = [a for a in bearing_alarms if a[4] != "ok" and (a[1], a[2]) not in allowed]
     found = {(a[1], a[2]) for a in bearing_alarms if a[4] == "error"}
     expected_found = not allowed or any(k in found for k in allowed)
-    return {"preset": preset, "seconds": seconds, "noisy": noisy, "verdicts": n,
-            "bearing_alarm_windows": len(bearing_alarms), "bearing_alarm_examples": bearing_alarms[:8],
-            "wrong_bearing_alarms": wrong[:8], "expected_defect_flagged": expected_found,
-            "max_bearing_score_db": {k: round(v, 2) for k, v in max_score.items()},
-            "rub_final": rub_final, "rub_levels_seen": {k: sorted(v) for k, v in rub_levels.items()},
-            "pass": rub_ok and not wrong and expected_found}
+    return {
+        "preset": preset,
+        "seconds": seconds,
+        "noisy": noisy,
+        "verdicts": n,
+        "bearing_alarm_windows": len(bearing_alarms),
+        "bearing_alarm_examples": bearing_alarms[:8],
+        "wrong_bearing_alarms": wrong[:8],
+        "expected_defect_flagged": expected_found,
+        "max_bearing_score_db": {k: round(v, 2) for k, v in max_score.items()},
+        "rub_final": rub_final,
+        "rub_levels_seen": {k: sorted(v) for k, v in rub_levels.items()},
+        "pass": rub_ok and not wrong and expected_found,
+    }
 
 
 def noise_only(seconds=600.0, fs=12000.0, seed=1):
@@ -192,7 +226,9 @@ def noise_only(seconds=600.0, fs=12000.0, seed=1):
                 t = (i + np.arange(blk)) / fs
                 x = np.cumsum(x) * 0.05
                 x -= x.mean()
-                x += sum(np.sin(2 * np.pi * k * 29.95 * t + k) for k in range(1, 12)) * 0.3 + rng.standard_normal(blk)
+                x += sum(
+                    np.sin(2 * np.pi * k * 29.95 * t + k) for k in range(1, 12)
+                ) * 0.3 + rng.standard_normal(blk)
                 idx = rng.integers(0, blk, 3)
                 x[idx] += rng.normal(0, 8, 3)
             for v in mon.feed({"x": x}, speed_hz=29.95):
@@ -200,16 +236,28 @@ def noise_only(seconds=600.0, fs=12000.0, seed=1):
                     raw_bad += v.raw_level != "ok"
                     worst_s = max(worst_s, -99.0 if v.score is None else v.score)
                     worst_m = max(worst_m, v.evidence.get("modulation", 0.0))
-        out[kind] = {"seconds": seconds, "windows": mon.n_evaluations, "windows_not_ok": raw_bad,
-                     "max_score_db": round(worst_s, 2), "max_modulation": round(worst_m, 3),
-                     "pass": raw_bad == 0}
+        out[kind] = {
+            "seconds": seconds,
+            "windows": mon.n_evaluations,
+            "windows_not_ok": raw_bad,
+            "max_score_db": round(worst_s, 2),
+            "max_modulation": round(worst_m, 3),
+            "pass": raw_bad == 0,
+        }
     return out
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--long", type=float, default=600.0, help="seconds of the healthy and rub runs (default 600)")
-    ap.add_argument("--quick", action="store_true", help="short version (30 s long runs, 1 mm only)")
+    ap.add_argument(
+        "--long",
+        type=float,
+        default=600.0,
+        help="seconds of the healthy and rub runs (default 600)",
+    )
+    ap.add_argument(
+        "--quick", action="store_true", help="short version (30 s long runs, 1 mm only)"
+    )
     ap.add_argument("--out", default=str(ROOT / "recordings" / "validate_monitor.json"))
     args = ap.parse_args(argv)
     long_s = 30.0 if args.quick else args.long
@@ -224,23 +272,37 @@ def main(argv=None):
             for noisy in (False, True):
                 r = onset(fault, w, noisy, noise_rms=noise)
                 results["onset"].append(r)
-                print(f"  {fault:5s} {w * 1e3:.0f} mm {'noise+slip' if noisy else 'clean     '}  delay "
-                      f"{r['delay_after_first_full_window_s']} s  wrong {len(r['wrong_alarms'])}  "
-                      f"{'PASS' if r['pass'] else 'FAIL'}")
+                print(
+                    f"  {fault:5s} {w * 1e3:.0f} mm {'noise+slip' if noisy else 'clean     '}  delay "
+                    f"{r['delay_after_first_full_window_s']} s  wrong {len(r['wrong_alarms'])}  "
+                    f"{'PASS' if r['pass'] else 'FAIL'}"
+                )
     print(f"steady runs ({long_s:g} s for healthy/rub, 20 s for the compound presets):")
-    for preset, secs, noisy in (("healthy", long_s, False), ("rub", long_s, False), ("healthy", min(long_s, 60), True),
-                                ("rub", min(long_s, 60), True), ("rub_inner", 20.0, False), ("rub_outer", 20.0, False)):
+    for preset, secs, noisy in (
+        ("healthy", long_s, False),
+        ("rub", long_s, False),
+        ("healthy", min(long_s, 60), True),
+        ("rub", min(long_s, 60), True),
+        ("rub_inner", 20.0, False),
+        ("rub_outer", 20.0, False),
+    ):
         r = steady(preset, secs, noisy, noise_rms=noise)
         results["steady"].append(r)
-        print(f"  {preset:9s} {secs:6.0f} s {'noise+slip' if noisy else 'clean     '} bearing alarm windows "
-              f"{r['bearing_alarm_windows']:4d} (wrong {len(r['wrong_bearing_alarms'])})  rub {r['rub_final']}  "
-              f"max scores {r['max_bearing_score_db']}  {'PASS' if r['pass'] else 'FAIL'}")
+        print(
+            f"  {preset:9s} {secs:6.0f} s {'noise+slip' if noisy else 'clean     '} bearing alarm windows "
+            f"{r['bearing_alarm_windows']:4d} (wrong {len(r['wrong_bearing_alarms'])})  rub {r['rub_final']}  "
+            f"max scores {r['max_bearing_score_db']}  {'PASS' if r['pass'] else 'FAIL'}"
+        )
     print(f"noise only ({long_s:g} s each, 12 kHz, SKF 6205):")
     results["noise"] = noise_only(long_s)
     for kind, r in results["noise"].items():
-        print(f"  {kind:18s} {r['windows']} windows, not ok {r['windows_not_ok']}, max score {r['max_score_db']} dB, "
-              f"max modulation {r['max_modulation']}  {'PASS' if r['pass'] else 'FAIL'}")
-    ok = all(r["pass"] for r in results["onset"] + results["steady"] + list(results["noise"].values()))
+        print(
+            f"  {kind:18s} {r['windows']} windows, not ok {r['windows_not_ok']}, max score {r['max_score_db']} dB, "
+            f"max modulation {r['max_modulation']}  {'PASS' if r['pass'] else 'FAIL'}"
+        )
+    ok = all(
+        r["pass"] for r in results["onset"] + results["steady"] + list(results["noise"].values())
+    )
     results["pass"] = ok
     results["wall_s"] = round(time.perf_counter() - t0, 1)
     out = Path(args.out)

@@ -28,7 +28,13 @@ def cli(cli_env):
     import subprocess
 
     def _run(*args, timeout=300, **kw):
-        return subprocess.run([sys.executable, "-m", "rotor_twin", *map(str, args)], capture_output=True, text=True,
-                              env=cli_env, timeout=timeout, **kw)
+        return subprocess.run(
+            [sys.executable, "-m", "rotor_twin", *map(str, args)],
+            capture_output=True,
+            text=True,
+            env=cli_env,
+            timeout=timeout,
+            **kw,
+        )
 
     return _run

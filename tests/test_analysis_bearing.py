@@ -2,7 +2,13 @@ import math
 
 import pytest
 
-from rotor_twin.analysis import CATALOG, BearingGeometry, fault_frequencies, fault_orders, get_bearing
+from rotor_twin.analysis import (
+    CATALOG,
+    BearingGeometry,
+    fault_frequencies,
+    fault_orders,
+    get_bearing,
+)
 from rotor_twin.errors import ParameterError
 
 # (name, expected orders, relative tolerance). CWRU numbers are from its data sheet,
@@ -23,8 +29,8 @@ def test_catalog_orders(name, expected, rtol):
 
 def test_bsf_convention_is_single_spin():
     o = fault_orders(CATALOG["skf6205"])
-    assert abs(o["bsf"] - 2.3568) < 1e-3          # D/(2d)(1-(d/D)^2)
-    assert abs(2 * o["bsf"] - 2.3568) > 2          # not twice that
+    assert abs(o["bsf"] - 2.3568) < 1e-3  # D/(2d)(1-(d/D)^2)
+    assert abs(2 * o["bsf"] - 2.3568) > 2  # not twice that
 
 
 def test_frequencies_scale_with_speed_and_identities():
@@ -45,10 +51,17 @@ def test_contact_angle():
     assert fault_orders(g)["bpfo"] > fault_orders(g0)["bpfo"]
 
 
-@pytest.mark.parametrize("alias,target", [
-    ("6205", "skf6205"), ("SKF 6205", "skf6205"), ("skf-6205", "skf6205"),
-    ("SKF6203", "skf6203"), ("6203", "skf6203"), ("Paper", "paper"),
-])
+@pytest.mark.parametrize(
+    "alias,target",
+    [
+        ("6205", "skf6205"),
+        ("SKF 6205", "skf6205"),
+        ("skf-6205", "skf6205"),
+        ("SKF6203", "skf6203"),
+        ("6203", "skf6203"),
+        ("Paper", "paper"),
+    ],
+)
 def test_get_bearing_aliases(alias, target):
     assert get_bearing(alias) is CATALOG[target]
 
@@ -60,15 +73,18 @@ def test_get_bearing_unknown_lists_names():
     assert "skf6205" in msg and "skf6203" in msg and "paper" in msg
 
 
-@pytest.mark.parametrize("kwargs", [
-    dict(n_balls=2, ball_diameter_m=0.01, pitch_diameter_m=0.05),
-    dict(n_balls=8.0, ball_diameter_m=0.01, pitch_diameter_m=0.05),
-    dict(n_balls=8, ball_diameter_m=0.06, pitch_diameter_m=0.05),
-    dict(n_balls=8, ball_diameter_m=-0.01, pitch_diameter_m=0.05),
-    dict(n_balls=8, ball_diameter_m=0.01, pitch_diameter_m=0.0),
-    dict(n_balls=8, ball_diameter_m=0.01, pitch_diameter_m=0.05, contact_angle_rad=2.0),
-    dict(n_balls=8, ball_diameter_m=float("nan"), pitch_diameter_m=0.05),
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(n_balls=2, ball_diameter_m=0.01, pitch_diameter_m=0.05),
+        dict(n_balls=8.0, ball_diameter_m=0.01, pitch_diameter_m=0.05),
+        dict(n_balls=8, ball_diameter_m=0.06, pitch_diameter_m=0.05),
+        dict(n_balls=8, ball_diameter_m=-0.01, pitch_diameter_m=0.05),
+        dict(n_balls=8, ball_diameter_m=0.01, pitch_diameter_m=0.0),
+        dict(n_balls=8, ball_diameter_m=0.01, pitch_diameter_m=0.05, contact_angle_rad=2.0),
+        dict(n_balls=8, ball_diameter_m=float("nan"), pitch_diameter_m=0.05),
+    ],
+)
 def test_validation(kwargs):
     with pytest.raises(ParameterError):
         BearingGeometry(**kwargs)

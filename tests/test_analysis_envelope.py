@@ -2,8 +2,14 @@ import numpy as np
 import pytest
 from scipy.signal import fftconvolve
 
-from rotor_twin.analysis import (bandpass, envelope_spectrum, kurtogram, peak_near, select_band,
-                                 spectral_kurtosis)
+from rotor_twin.analysis import (
+    bandpass,
+    envelope_spectrum,
+    kurtogram,
+    peak_near,
+    select_band,
+    spectral_kurtosis,
+)
 from rotor_twin.errors import InputError, ParameterError
 
 FS = 25600.0
@@ -20,17 +26,23 @@ def test_am_squared_envelope_closed_form(fm):
     f, S = envelope_spectrum(am(A, m, 3000.0, fm), FS, band=(2500, 3500), nperseg=int(FS))
     _, a1 = peak_near(f, S, fm)
     _, a2 = peak_near(f, S, 2 * fm)
-    assert a1 == pytest.approx(2 * m * A ** 2, rel=5e-3)   # 4.0
-    assert a2 == pytest.approx(m ** 2 * A ** 2 / 2, rel=1e-2)  # 0.5
-    assert S[0] < 1e-2 * a1                                 # mean removed
+    assert a1 == pytest.approx(2 * m * A**2, rel=5e-3)  # 4.0
+    assert a2 == pytest.approx(m**2 * A**2 / 2, rel=1e-2)  # 0.5
+    assert S[0] < 1e-2 * a1  # mean removed
 
 
 def test_am_plain_envelope_and_max_freq():
     A, m = 2.0, 0.5
-    f, S = envelope_spectrum(am(A, m, 3000.0, 40.0), FS, band=(2000, 4000), nperseg=int(FS),
-                             squared=False, max_freq=500.0)
+    f, S = envelope_spectrum(
+        am(A, m, 3000.0, 40.0),
+        FS,
+        band=(2000, 4000),
+        nperseg=int(FS),
+        squared=False,
+        max_freq=500.0,
+    )
     assert f[-1] <= 500.0
-    assert S[np.argmin(abs(f - 40.0))] == pytest.approx(m * A, rel=5e-3)   # 1.0
+    assert S[np.argmin(abs(f - 40.0))] == pytest.approx(m * A, rel=5e-3)  # 1.0
     assert S[np.argmin(abs(f - 80.0))] < 1e-3
 
 
@@ -46,7 +58,7 @@ def impulse_signal(noise, seed, T=1.0, f_rep=107.0, fn=3000.0, zeta=0.05):
     imp = np.zeros(n)
     imp[np.round(np.arange(0.003, T, 1 / f_rep) * FS).astype(int)] = 1.0
     tt = np.arange(int(0.02 * FS)) / FS
-    h = np.exp(-zeta * 2 * np.pi * fn * tt) * np.sin(2 * np.pi * fn * np.sqrt(1 - zeta ** 2) * tt)
+    h = np.exp(-zeta * 2 * np.pi * fn * tt) * np.sin(2 * np.pi * fn * np.sqrt(1 - zeta**2) * tt)
     x0 = fftconvolve(imp, h)[:n]
     rng = np.random.default_rng(seed)
     s = x0.std()
@@ -61,8 +73,9 @@ def test_impulse_train_kurtogram_and_envelope(seed):
     assert lo < 3000.0 < hi
     assert hi - lo >= 1000.0
     assert K.best_kurtosis > 1.0
-    f, S, band = envelope_spectrum(x, FS, band="kurtogram", min_bandwidth_hz=1000.0,
-                                   return_band=True)
+    f, S, band = envelope_spectrum(
+        x, FS, band="kurtogram", min_bandwidth_hz=1000.0, return_band=True
+    )
     assert band == pytest.approx((lo, hi))
     for k in (1, 2, 3):
         fk, ak = peak_near(f, S, k * 107.0, tol_hz=2.0)
@@ -97,13 +110,13 @@ def test_select_band_sk_method():
 
 def test_spectral_kurtosis_reference_values():
     rng = np.random.default_rng(5)
-    n = 2 ** 17
+    n = 2**17
     t = np.arange(n) / FS
     x = rng.standard_normal(n) + 10 * np.cos(2 * np.pi * 5000 * t)
     f, sk = spectral_kurtosis(x, FS, nperseg=256)
-    assert sk[np.argmin(abs(f - 5000))] == pytest.approx(-1.0, abs=0.05)   # tone
+    assert sk[np.argmin(abs(f - 5000))] == pytest.approx(-1.0, abs=0.05)  # tone
     noise_bins = (f > 500) & (f < 4000)
-    assert abs(np.median(sk[noise_bins])) < 0.05                          # Gaussian
+    assert abs(np.median(sk[noise_bins])) < 0.05  # Gaussian
 
 
 def test_bandpass_response():

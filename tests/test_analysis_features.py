@@ -14,7 +14,7 @@ F_SHAFT = 50.0
 
 def synthetic_run(seed=0, T=1.0):
     n = int(T * FS)
-    t = 0.5 + np.arange(n) / FS                           # run files start after settling
+    t = 0.5 + np.arange(n) / FS  # run files start after settling
     phi = 2 * np.pi * F_SHAFT * t + 0.2
     rng = np.random.default_rng(seed)
     sag = -2e-5
@@ -31,14 +31,26 @@ def synthetic_run(seed=0, T=1.0):
     h = np.exp(-0.05 * 2 * np.pi * 3000 * tt) * np.sin(2 * np.pi * 3000 * tt)
     b = fftconvolve(imp, h)[:n]
     b = 10 * b / b.std() + 10 * rng.standard_normal(n)
-    params = {"bearing.n_balls": 8, "bearing.ball_diameter_m": 23.8e-3,
-              "bearing.pitch_diameter_m": 104e-3, "rub.clearance_m": 1.15e-5, "speed_hz": F_SHAFT}
+    params = {
+        "bearing.n_balls": 8,
+        "bearing.ball_diameter_m": 23.8e-3,
+        "bearing.pitch_diameter_m": 104e-3,
+        "rub.clearance_m": 1.15e-5,
+        "speed_hz": F_SHAFT,
+    }
     info = {"stator_center_m": list(center)}
     return {
-        "fs": np.float64(FS), "t": t, "shaft_angle": phi, "speed_hz": np.full(n, F_SHAFT),
-        "disk_x": disk_x, "disk_y": disk_y, "disk_contact": contact,
-        "bearing_left_ax": b, "disk_ax": 2.0 * rng.standard_normal(n),
-        "params_json": np.str_(json.dumps(params)), "info_json": np.str_(json.dumps(info)),
+        "fs": np.float64(FS),
+        "t": t,
+        "shaft_angle": phi,
+        "speed_hz": np.full(n, F_SHAFT),
+        "disk_x": disk_x,
+        "disk_y": disk_y,
+        "disk_contact": contact,
+        "bearing_left_ax": b,
+        "disk_ax": 2.0 * rng.standard_normal(n),
+        "params_json": np.str_(json.dumps(params)),
+        "info_json": np.str_(json.dumps(info)),
     }
 
 

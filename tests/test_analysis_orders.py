@@ -10,7 +10,7 @@ FS = 5120.0
 def ramp(f0=20.0, f1=40.0, T=3.0, fs=FS, phi0=0.0):
     t = np.arange(int(T * fs)) / fs
     a = (f1 - f0) / T
-    return t, phi0 + 2 * np.pi * (f0 * t + 0.5 * a * t ** 2)
+    return t, phi0 + 2 * np.pi * (f0 * t + 0.5 * a * t**2)
 
 
 AMPS = {0.5: 0.4, 1 / 3: 0.25, 1: 2.0, 2: 0.8, 3: 0.3, 4: 0.15}
@@ -41,13 +41,13 @@ def test_fft_smears_but_orders_do_not():
     t, phi = ramp(20.0, 40.0)
     x = 1.0 * np.cos(phi)
     f, a = amplitude_spectrum(x, FS)
-    assert peak_near(f, a, 30.0, tol_hz=12.0)[1] < 0.5          # smeared over 20 Hz
+    assert peak_near(f, a, 30.0, tol_hz=12.0)[1] < 0.5  # smeared over 20 Hz
     assert order_amplitudes(x, phi, FS, orders=(1,))[1] == pytest.approx(1.0, rel=2e-3)
 
 
 def test_high_frequency_content_does_not_alias_into_orders():
     t, phi = ramp(20.0, 25.0)
-    x = np.cos(2 * phi) + 3.0 * np.cos(2 * np.pi * 1500.0 * t)   # 1500 Hz ~ order 64
+    x = np.cos(2 * phi) + 3.0 * np.cos(2 * np.pi * 1500.0 * t)  # 1500 Hz ~ order 64
     res = order_amplitudes(x, phi, FS, orders=(1, 2, 3), samples_per_rev=32)
     assert res[2] == pytest.approx(1.0, rel=5e-3)
     assert res[1] < 5e-3 and res[3] < 5e-3
@@ -56,7 +56,7 @@ def test_high_frequency_content_does_not_alias_into_orders():
 
 
 def test_inexact_orders_flagged():
-    t, phi = ramp(30.0, 30.0, T=0.1)   # 3 revolutions: 1/2 and 1/3 need 6
+    t, phi = ramp(30.0, 30.0, T=0.1)  # 3 revolutions: 1/2 and 1/3 need 6
     res = order_amplitudes(np.cos(phi), phi, FS)
     assert res.n_revs == 2 and not res.exact
     assert res[1] == pytest.approx(1.0, rel=1e-3)
@@ -75,9 +75,9 @@ def test_angular_resample_grid():
 def test_errors():
     t, phi = ramp()
     with pytest.raises(InputError):
-        order_amplitudes(np.ones(100), phi[:100] * 0.001)       # < 1 revolution
+        order_amplitudes(np.ones(100), phi[:100] * 0.001)  # < 1 revolution
     with pytest.raises(InputError):
-        order_amplitudes(np.ones(phi.size), phi[::-1])          # decreasing
+        order_amplitudes(np.ones(phi.size), phi[::-1])  # decreasing
     with pytest.raises(ParameterError):
         order_amplitudes(np.ones(phi.size), phi, orders=(40,), samples_per_rev=64)
     with pytest.raises(ParameterError):

@@ -8,8 +8,8 @@ from rotor_twin.errors import InputError
 def test_poincare_periodic_signal_gives_constant_points():
     fs = 2000.0
     t = np.arange(8000) / fs
-    phi = 2 * np.pi * (7.3 * t + 0.3 * t ** 2) + 0.4        # slowly accelerating
-    x = np.cos(phi) + 0.3 * np.cos(2 * phi + 1.0)             # 1x-periodic in angle
+    phi = 2 * np.pi * (7.3 * t + 0.3 * t**2) + 0.4  # slowly accelerating
+    x = np.cos(phi) + 0.3 * np.cos(2 * phi + 1.0)  # 1x-periodic in angle
     y = np.sin(phi) - 0.2 * np.sin(3 * phi)
     for interp, tol in (("linear", 2e-3), ("cubic", 1e-6)):
         ps = poincare_section(phi, x, y, t=t, interp=interp)
@@ -19,7 +19,7 @@ def test_poincare_periodic_signal_gives_constant_points():
         # crossing times solve phi(t) = 2 pi n
         n = ps.rev.astype(float)
         c = 0.4 / (2 * np.pi) - n
-        t_exact = (-7.3 + np.sqrt(7.3 ** 2 - 4 * 0.3 * c)) / (2 * 0.3)
+        t_exact = (-7.3 + np.sqrt(7.3**2 - 4 * 0.3 * c)) / (2 * 0.3)
         assert np.allclose(ps.t, t_exact, atol=1e-6 if interp == "cubic" else 2e-5)
 
 
@@ -81,7 +81,7 @@ def test_orbit_offset_circle_partial_rub():
 
 def test_contact_flags_override_and_arcs():
     x, y, phi = circle(1e-4, n_rev=10, spr=300)
-    flags = (np.cos(3 * phi) > 0.8).astype(np.int8)       # three impacts per revolution
+    flags = (np.cos(3 * phi) > 0.8).astype(np.int8)  # three impacts per revolution
     m = orbit_metrics(x, y, clearance=0.5e-4, contact=flags, shaft_angle=phi)
     assert m["rub"] == "partial"
     assert m["contact_arcs_per_rev"] == 3.0
@@ -90,9 +90,9 @@ def test_contact_flags_override_and_arcs():
     # in contact almost always, but 3 of 10 revs have a gap -> still full annular (>= 80 %)
     full = np.ones_like(flags)
     for k in (2, 5, 8):
-        full[k * 300 + 10: k * 300 + 40] = 0
+        full[k * 300 + 10 : k * 300 + 40] = 0
     m = orbit_metrics(x, y, contact=full, shaft_angle=phi)
     assert m["full_contact_revs_fraction"] == pytest.approx(0.7) and m["rub"] == "partial"
-    full[8 * 300 + 10: 8 * 300 + 40] = 1
+    full[8 * 300 + 10 : 8 * 300 + 40] = 1
     m = orbit_metrics(x, y, contact=full, shaft_angle=phi)
     assert m["full_contact_revs_fraction"] == pytest.approx(0.8) and m["rub"] == "full_annular"

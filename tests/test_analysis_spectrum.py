@@ -38,7 +38,7 @@ def test_peak_near_hann_subbin(f0, phase):
     assert ar == pytest.approx(3.0, rel=5e-3)
     assert abs(fr - f0) < 0.02  # bins are 1 Hz
     raw = a[int(round(f0))]
-    if abs(f0 - round(f0)) > 0.2:      # the raw bin is visibly scalloped
+    if abs(f0 - round(f0)) > 0.2:  # the raw bin is visibly scalloped
         assert raw < 0.97 * 3.0
 
 
@@ -71,7 +71,7 @@ def test_welch_amplitude_and_psd():
     fr, ar = peak_near(f, a, 250.0)
     assert ar == pytest.approx(1.2, rel=0.01)
     f, p = welch_psd(x, FS, nperseg=1000)
-    var = 1.2 ** 2 / 2 + 0.3 ** 2
+    var = 1.2**2 / 2 + 0.3**2
     assert np.trapezoid(p, f) == pytest.approx(var, rel=0.03)
 
 

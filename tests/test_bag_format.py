@@ -34,7 +34,10 @@ def _pc2(i, n=1280):
     m.header.stamp.sec, m.header.stamp.nanosec = 1000 + i // 20, (i % 20) * 50_000_000
     m.header.frame_id = "rotor_twin/bearing_left"
     m.height, m.width = 1, n
-    m.fields = [PointField(name="t", offset=0, datatype=8, count=1), PointField(name="ay", offset=8, datatype=8, count=1)]
+    m.fields = [
+        PointField(name="t", offset=0, datatype=8, count=1),
+        PointField(name="ay", offset=8, datatype=8, count=1),
+    ]
     m.point_step, m.row_step = 16, 16 * n
     rec = np.empty(n, dtype=[("t", "<f8"), ("ay", "<f8")])
     rec["t"] = (i * n + np.arange(n)) / 25600.0
@@ -48,17 +51,29 @@ def _diag(i):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from rclpy.serialization import serialize_message
 
-    return serialize_message(DiagnosticArray(status=[DiagnosticStatus(
-        level=b"\x01", name="/rotor_twin/monitor: bearing_left/outer_race", message=f"m{i}",
-        values=[KeyValue(key="level", value="warn")])]))
+    return serialize_message(
+        DiagnosticArray(
+            status=[
+                DiagnosticStatus(
+                    level=b"\x01",
+                    name="/rotor_twin/monitor: bearing_left/outer_race",
+                    message=f"m{i}",
+                    values=[KeyValue(key="level", value="warn")],
+                )
+            ]
+        )
+    )
 
 
 def _write_bag(path, n=60, compression="zstd", flush_every=20, close=True, **kw):
     w = BagWriter(path, compression=compression, **kw)
     q = [bag_qos.profile_dict()]
     tw = w.add_topic(WAVE, "sensor_msgs/msg/PointCloud2", q)
-    td = w.add_topic(DIAG, "diagnostic_msgs/msg/DiagnosticArray",
-                     [bag_qos.profile_dict(durability="transient_local")])
+    td = w.add_topic(
+        DIAG,
+        "diagnostic_msgs/msg/DiagnosticArray",
+        [bag_qos.profile_dict(durability="transient_local")],
+    )
     recs = []
     for i in range(n):
         data, rec = _pc2(i)
@@ -108,7 +123,11 @@ def test_metadata_yaml_like_ros2_bag(tmp_path):
     bag = tmp_path / "b"
     _write_bag(bag)
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert info["version"] == 9 and info["storage_identifier"] == "mcap" and info["ros_distro"] == "jazzy"
+    assert (
+        info["version"] == 9
+        and info["storage_identifier"] == "mcap"
+        and info["ros_distro"] == "jazzy"
+    )
     assert info["message_count"] == 66
     assert info["starting_time"]["nanoseconds_since_epoch"] == T0
     assert info["duration"]["nanoseconds"] == 59 * 50_000_000 + 0
@@ -122,7 +141,7 @@ def test_metadata_yaml_like_ros2_bag(tmp_path):
     assert w["offered_qos_profiles"][0]["reliability"] == "reliable"
     assert w["offered_qos_profiles"][0]["deadline"] == {"sec": 9223372036, "nsec": 854775807}
     assert tm[WAVE]["message_count"] == 60
-    assert "&id" not in (bag / "metadata.yaml").read_text()          # no YAML aliases
+    assert "&id" not in (bag / "metadata.yaml").read_text()  # no YAML aliases
     assert info["custom_data"]["rotor_twin.chunk_compression"] == "zstd"
 
 
@@ -131,7 +150,11 @@ def test_schema_is_rosbag2_ros2msg_with_dependencies():
     assert enc == "ros2msg"
     blocks = text.split("=" * 80 + "\n")
     heads = [b.splitlines()[0] for b in blocks[1:]]
-    assert heads == ["MSG: std_msgs/Header", "MSG: builtin_interfaces/Time", "MSG: sensor_msgs/PointField"]
+    assert heads == [
+        "MSG: std_msgs/Header",
+        "MSG: builtin_interfaces/Time",
+        "MSG: sensor_msgs/PointField",
+    ]
     assert blocks[0].startswith("# This message holds a collection of N-dimensional points")
     assert msgdefs.message_definition("nope_msgs/msg/Nothing") == ("", "")
 
@@ -164,11 +187,15 @@ def test_own_reader_and_cdr_decoder(tmp_path):
         txt = format_info(info)
         assert "Messages:          66" in txt and "zstd" in txt and WAVE in txt
         window = list(b.messages(start=T0 + 10 * 50_000_000, end=T0 + 20 * 50_000_000))
-        assert len(window) == 11 and all(T0 + 10 * 50_000_000 <= m.log_time < T0 + 20 * 50_000_000 for m in window)
+        assert len(window) == 11 and all(
+            T0 + 10 * 50_000_000 <= m.log_time < T0 + 20 * 50_000_000 for m in window
+        )
 
 
-@pytest.mark.parametrize("type_name", ["sensor_msgs/msg/Imu", "sensor_msgs/msg/JointState",
-                                       "rcl_interfaces/msg/ParameterEvent"])
+@pytest.mark.parametrize(
+    "type_name",
+    ["sensor_msgs/msg/Imu", "sensor_msgs/msg/JointState", "rcl_interfaces/msg/ParameterEvent"],
+)
 def test_cdr_decoder_matches_rclpy(type_name):
     from rclpy.serialization import serialize_message
 
@@ -185,14 +212,20 @@ def test_cdr_decoder_matches_rclpy(type_name):
         from rcl_interfaces.msg import Parameter, ParameterValue
 
         m.node = "/rotor_twin/twin"
-        m.changed_parameters = [Parameter(name="rub.enabled", value=ParameterValue(type=1, bool_value=True))]
+        m.changed_parameters = [
+            Parameter(name="rub.enabled", value=ParameterValue(type=1, bool_value=True))
+        ]
     _, text = msgdefs.message_definition(type_name)
     d = Decoder.from_schema(type_name, text).decode(serialize_message(m))
     if type_name.endswith("Imu"):
         assert d["linear_acceleration"]["z"] == -3.5 and d["orientation_covariance"][4] == 2.0
         assert d["orientation"]["w"] == 1.0
     elif type_name.endswith("JointState"):
-        assert d["name"] == ["shaft"] and d["position"].tolist() == [12.5] and d["velocity"].tolist() == [376.9]
+        assert (
+            d["name"] == ["shaft"]
+            and d["position"].tolist() == [12.5]
+            and d["velocity"].tolist() == [376.9]
+        )
     else:
         assert d["node"] == "/rotor_twin/twin"
         assert d["changed_parameters"][0]["name"] == "rub.enabled"
@@ -211,7 +244,9 @@ def test_split_by_size_and_duration(tmp_path):
     assert w.files == ["d_0.mcap", "d_1.mcap", "d_2.mcap"]
     with BagReader(tmp_path / "d") as b:
         assert b.message_count == 110 and b.complete
-        info = yaml.safe_load((tmp_path / "d" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        info = yaml.safe_load((tmp_path / "d" / "metadata.yaml").read_text())[
+            "rosbag2_bagfile_information"
+        ]
         assert [f["message_count"] for f in info["files"]] == [44, 44, 22]
 
 
@@ -219,9 +254,9 @@ def test_split_by_size_and_duration(tmp_path):
 def test_killed_writer_leaves_a_readable_bag(tmp_path):
     """What a SIGKILL leaves: committed chunks, a provisional footer, a stale metadata.yaml."""
     bag = tmp_path / "k"
-    w, _ = _write_bag(bag, n=70, flush_every=20, close=False)     # 60 committed, 10 in the open chunk
+    w, _ = _write_bag(bag, n=70, flush_every=20, close=False)  # 60 committed, 10 in the open chunk
     snapshot = tmp_path / "snap"
-    shutil.copytree(bag, snapshot)                                 # = the disk at the kill
+    shutil.copytree(bag, snapshot)  # = the disk at the kill
     w.close()
     with RosbagsReader(snapshot) as r:
         n = sum(1 for _ in r.messages())
@@ -265,7 +300,13 @@ def test_disk_full_keeps_what_was_committed(tmp_path, monkeypatch):
     bag = tmp_path / "full"
     w, _ = _write_bag(bag, n=40, flush_every=20, close=False)
     real = os.pwrite
-    monkeypatch.setattr(os, "pwrite", lambda fd, data, off: (_ for _ in ()).throw(OSError(errno.ENOSPC, "No space left on device")))
+    monkeypatch.setattr(
+        os,
+        "pwrite",
+        lambda fd, data, off: (_ for _ in ()).throw(
+            OSError(errno.ENOSPC, "No space left on device")
+        ),
+    )
     data, _ = _pc2(99)
     w.write(w.topic(WAVE), T0 + 10**10, T0 + 10**10, data)
     with pytest.raises(OSError) as e:
@@ -326,6 +367,8 @@ def test_io_bag_reader_builds_a_recording(tmp_path):
     assert is_bag(bag) and is_bag(bag / "r_0.mcap") and not is_bag(tmp_path)
     rec = read_bag(bag)
     assert rec.format == "bag" and rec.fs == 25600.0
-    assert list(rec.channels) == ["bearing_left"] and rec.channels["bearing_left"].shape == (30 * 1280,)
+    assert list(rec.channels) == ["bearing_left"] and rec.channels["bearing_left"].shape == (
+        30 * 1280,
+    )
     np.testing.assert_allclose(np.diff(rec.extra["bearing_left_t"]), 1 / 25600.0, rtol=1e-9)
     assert rec.meta["t0_s"] == 0.0 and rec.meta["live_alarms"][0]["to"] == "warn"

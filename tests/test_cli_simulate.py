@@ -10,7 +10,17 @@ BODIES = ("disk", "bearing_left", "bearing_right")
 
 def test_simulate_writes_the_documented_npz(cli, tmp_path):
     out = tmp_path / "run.npz"
-    r = cli("simulate", "--preset", "rub_inner", "--duration", "0.6", "--set", "rub.friction=0.2", "--out", out)
+    r = cli(
+        "simulate",
+        "--preset",
+        "rub_inner",
+        "--duration",
+        "0.6",
+        "--set",
+        "rub.friction=0.2",
+        "--out",
+        out,
+    )
     assert r.returncode == 0, r.stderr
     assert "1x amplitude" in r.stdout and "contact" in r.stdout and str(out) in r.stdout
     with np.load(out) as z:
@@ -42,18 +52,21 @@ def test_config_file_and_set(cli, tmp_path):
     assert np.mean(run["speed_hz"]) == pytest.approx(40.0)
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--preset", "nope"], "preset = 'nope'"),
-    (["--set", "disk.mass_kg=-3"], "disk.mass_kg = -3"),
-    (["--set", "rub.clearance_m=0"], "rub.clearance_m = 0"),
-    (["--set", "speed_hz=nan"], "speed_hz = nan"),
-    (["--set", "inner_defect.bearing=middle"], "inner_defect.bearing = 'middle'"),
-    (["--set", "nonsense=1"], "nonsense = '1': unknown parameter"),
-    (["--set", "rub.friction"], "expected key=value"),
-    (["--duration", "-1"], "--duration = '-1'"),
-    (["--config", "/nonexistent.toml"], "no such file"),
-    (["--out", "x.txt"], "must end in .npz"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--preset", "nope"], "preset = 'nope'"),
+        (["--set", "disk.mass_kg=-3"], "disk.mass_kg = -3"),
+        (["--set", "rub.clearance_m=0"], "rub.clearance_m = 0"),
+        (["--set", "speed_hz=nan"], "speed_hz = nan"),
+        (["--set", "inner_defect.bearing=middle"], "inner_defect.bearing = 'middle'"),
+        (["--set", "nonsense=1"], "nonsense = '1': unknown parameter"),
+        (["--set", "rub.friction"], "expected key=value"),
+        (["--duration", "-1"], "--duration = '-1'"),
+        (["--config", "/nonexistent.toml"], "no such file"),
+        (["--out", "x.txt"], "must end in .npz"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(cli, tmp_path, args, needle):
     r = cli("simulate", "--duration", "0.05", *args, cwd=tmp_path)
     assert r.returncode == 2
@@ -79,6 +92,7 @@ def test_presets_and_params(cli):
 
 def test_python_api_in_two_lines():
     from rotor_twin import Rotor, load_preset
+
     run = Rotor(load_preset("outer")).simulate(0.1)
     assert run["bearing_left_ax"].shape == (2560,)
 
@@ -86,6 +100,7 @@ def test_python_api_in_two_lines():
 @pytest.mark.parametrize("content", [b"", b"PK\x03\x04garbage", b"not a zip at all"])
 def test_run_load_refuses_bad_files_with_input_error(tmp_path, content):
     from rotor_twin.errors import InputError
+
     f = tmp_path / "bad.npz"
     f.write_bytes(content)
     with pytest.raises(InputError, match="not a rotor_twin run file"):

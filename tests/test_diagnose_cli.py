@@ -41,8 +41,13 @@ def _exe():
 def rt(*args, timeout=300):
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.run(_exe() + ["diagnose", *map(str, args)], capture_output=True, text=True, env=env,
-                          timeout=timeout)
+    return subprocess.run(
+        _exe() + ["diagnose", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+    )
 
 
 def rt_json(*args):
@@ -60,7 +65,10 @@ def test_cwru_inner_race_file_is_flagged_inner_not_outer():
     assert f["outer_race"]["level"] == "ok"
     assert f["inner_race"]["frequency_hz"] == pytest.approx(5.4152 * rep["shaft_hz"], rel=0.02)
     assert f["inner_race"]["score"] >= 12.0
-    assert rep["shaft_hz"] == pytest.approx(1797 / 60, rel=1e-3) and "from the file" in rep["speed_source"]
+    assert (
+        rep["shaft_hz"] == pytest.approx(1797 / 60, rel=1e-3)
+        and "from the file" in rep["speed_source"]
+    )
     assert set(f) >= {"outer_race", "inner_race", "ball", "rub"} and f["rub"]["evaluated"] is False
     assert rep["severity"]["zone"] in "ABCD" and rep["severity"]["unit"] == "g"
     assert any(e["fault"] == "inner_race" and e["to"] == "error" for e in rep["timeline"])
@@ -93,7 +101,18 @@ def test_cwru_ball_file_no_race_fault_at_error():
 
 @needs_cwru
 def test_cwru_readable_summary_and_custom_geometry(capsys):
-    rc = main(["diagnose", str(IR), "--balls", "9", "--ball-diameter", "7.9400", "--pitch-diameter", "39.0398"])
+    rc = main(
+        [
+            "diagnose",
+            str(IR),
+            "--balls",
+            "9",
+            "--ball-diameter",
+            "7.9400",
+            "--pitch-diameter",
+            "39.0398",
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0
     assert "inner_race  ERROR" in out and "alarm timeline:" in out and "zone" in out
@@ -114,7 +133,9 @@ def _bad_subprocess(args, key):
     assert p.returncode == 2, (args, p.stdout, p.stderr)
     assert "Traceback" not in p.stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("rotor-twin: error:") and key in lines[0], p.stderr
+    assert len(lines) == 1 and lines[0].startswith("rotor-twin: error:") and key in lines[0], (
+        p.stderr
+    )
 
 
 def _bad(args, key, capsys):
@@ -136,22 +157,25 @@ def test_bad_input_unknown_bearing_exits_2():
 
 
 @needs_cwru
-@pytest.mark.parametrize("args, key", [
-    (["--channel", "XX", "--bearing", "skf6205"], "--channel"),
-    (["--bearing", "nonsense"], "--bearing"),
-    (["--bearing", "skf6205", "--fs", "0"], "--fs"),
-    (["--bearing", "skf6205", "--fs", "-12000"], "--fs"),
-    (["--bearing", "skf6205", "--fs", "abc"], "--fs"),
-    (["--bearing", "skf6205", "--rpm", "0"], "--rpm"),
-    (["--balls", "9"], "--ball-diameter"),
-    (["--bearing", "skf6205", "--balls", "9"], "--balls"),
-    (["--balls", "9", "--ball-diameter", "40", "--pitch-diameter", "39"], "--ball-diameter"),
-    (["--balls", "2", "--ball-diameter", "4", "--pitch-diameter", "39"], "--balls"),
-    ([], "--bearing"),
-    (["--bearing", "skf6205", "--window", "60"], "--window"),
-    (["--bearing", "skf6205", "--window", "4", "--update", "0.3"], "--update"),
-    (["--bearing", "skf6205", "--unit", "furlong"], "--unit"),
-])
+@pytest.mark.parametrize(
+    "args, key",
+    [
+        (["--channel", "XX", "--bearing", "skf6205"], "--channel"),
+        (["--bearing", "nonsense"], "--bearing"),
+        (["--bearing", "skf6205", "--fs", "0"], "--fs"),
+        (["--bearing", "skf6205", "--fs", "-12000"], "--fs"),
+        (["--bearing", "skf6205", "--fs", "abc"], "--fs"),
+        (["--bearing", "skf6205", "--rpm", "0"], "--rpm"),
+        (["--balls", "9"], "--ball-diameter"),
+        (["--bearing", "skf6205", "--balls", "9"], "--balls"),
+        (["--balls", "9", "--ball-diameter", "40", "--pitch-diameter", "39"], "--ball-diameter"),
+        (["--balls", "2", "--ball-diameter", "4", "--pitch-diameter", "39"], "--balls"),
+        ([], "--bearing"),
+        (["--bearing", "skf6205", "--window", "60"], "--window"),
+        (["--bearing", "skf6205", "--window", "4", "--update", "0.3"], "--update"),
+        (["--bearing", "skf6205", "--unit", "furlong"], "--unit"),
+    ],
+)
 def test_bad_input_exit_code_2(args, key, capsys):
     _bad([IR, *args], key, capsys)
 
@@ -168,9 +192,13 @@ def test_bad_input_without_cwru(tmp_path, capsys):
     _bad([tmp_path / "nope.csv", "--bearing", "paper"], "no such file", capsys)
     csv = tmp_path / "r.csv"
     np.savetxt(csv, np.random.default_rng(0).standard_normal((100, 2)), delimiter=",")
-    _bad([csv, "--bearing", "paper", "--rpm", "1800"], "--fs", capsys)        # CSV without a time column
-    _bad([csv, "--bearing", "paper", "--fs", "1000"], "--rpm", capsys)        # no speed anywhere
-    _bad([csv, "--bearing", "paper", "--fs", "1000", "--rpm", "1800"], "shorter than the analysis window", capsys)
+    _bad([csv, "--bearing", "paper", "--rpm", "1800"], "--fs", capsys)  # CSV without a time column
+    _bad([csv, "--bearing", "paper", "--fs", "1000"], "--rpm", capsys)  # no speed anywhere
+    _bad(
+        [csv, "--bearing", "paper", "--fs", "1000", "--rpm", "1800"],
+        "shorter than the analysis window",
+        capsys,
+    )
 
 
 # ------------------------------------------------------------------ other formats (in process)
@@ -185,11 +213,18 @@ def test_csv_and_wav_through_the_cli(tmp_path, capsys):
     x = _outer_signal(fs, 6.0, fr)
     csv = tmp_path / "outer.csv"
     t = np.arange(x.size) / fs
-    np.savetxt(csv, np.stack([t, x], axis=1), delimiter=",", header="time_s,acc [m/s^2]", comments="")
-    assert main(["diagnose", str(csv), "--bearing", "skf6205", "--rpm", str(60 * fr), "--json"]) == 0
+    np.savetxt(
+        csv, np.stack([t, x], axis=1), delimiter=",", header="time_s,acc [m/s^2]", comments=""
+    )
+    assert (
+        main(["diagnose", str(csv), "--bearing", "skf6205", "--rpm", str(60 * fr), "--json"]) == 0
+    )
     rep = json.loads(capsys.readouterr().out)
     assert rep["fs"] == pytest.approx(fs) and rep["channels"]["acc"]["unit"] == "m/s^2"
-    assert rep["faults"]["outer_race"]["level"] == "error" and rep["faults"]["inner_race"]["level"] == "ok"
+    assert (
+        rep["faults"]["outer_race"]["level"] == "error"
+        and rep["faults"]["inner_race"]["level"] == "ok"
+    )
     import scipy.io.wavfile
 
     wav = tmp_path / "outer.wav"
@@ -197,8 +232,25 @@ def test_csv_and_wav_through_the_cli(tmp_path, capsys):
     assert main(["diagnose", str(wav), "--bearing", "6205", "--rpm", str(60 * fr), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["faults"]["outer_race"]["level"] == "error"
-    assert rep["severity"]["zone"] is None and "unit" in rep["severity"]["note"]     # WAV: unit unknown
-    assert main(["diagnose", str(wav), "--bearing", "6205", "--rpm", str(60 * fr), "--unit", "g", "--json"]) == 0
+    assert (
+        rep["severity"]["zone"] is None and "unit" in rep["severity"]["note"]
+    )  # WAV: unit unknown
+    assert (
+        main(
+            [
+                "diagnose",
+                str(wav),
+                "--bearing",
+                "6205",
+                "--rpm",
+                str(60 * fr),
+                "--unit",
+                "g",
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["severity"]["zone"] in "ABCD"
 
 
@@ -208,8 +260,23 @@ def test_plot_output(tmp_path, capsys):
     x = _outer_signal(fs, 5.0, fr, seed=1)
     np.savetxt(csv, x[:, None], header="acc", comments="")
     png = tmp_path / "out.png"
-    assert main(["diagnose", str(csv), "--bearing", "skf6205", "--rpm", str(60 * fr), "--fs", str(fs),
-                 "--plot", str(png)]) == 0
+    assert (
+        main(
+            [
+                "diagnose",
+                str(csv),
+                "--bearing",
+                "skf6205",
+                "--rpm",
+                str(60 * fr),
+                "--fs",
+                str(fs),
+                "--plot",
+                str(png),
+            ]
+        )
+        == 0
+    )
     assert png.stat().st_size > 10000 and png.read_bytes()[:4] == b"\x89PNG"
     assert "outer_race  ERROR" in capsys.readouterr().out
 
@@ -226,9 +293,13 @@ def test_run_file_through_the_cli(tmp_path, capsys):
     assert rep["faults"]["outer_race"]["level"] == "error"
     assert rep["faults"]["outer_race"]["sensor"].startswith("bearing_left")
     assert rep["faults"]["inner_race"]["level"] == "ok"
-    assert rep["faults"]["rub"]["level"] == "ok" and rep["faults"]["rub"]["sensor"].startswith("disk")
+    assert rep["faults"]["rub"]["level"] == "ok" and rep["faults"]["rub"]["sensor"].startswith(
+        "disk"
+    )
     for s in ("bearing_right_ax", "bearing_right_ay"):
         assert rep["sensors"][s]["outer_race"]["level"] == "ok"
     assert main(["diagnose", str(path), "--channel", "bearing_left_ay", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
-    assert list(rep["channels"]) == ["bearing_left_ay"] and rep["faults"]["rub"]["evaluated"] is False
+    assert (
+        list(rep["channels"]) == ["bearing_left_ay"] and rep["faults"]["rub"]["evaluated"] is False
+    )

@@ -16,8 +16,11 @@ from rotor_twin.io import registry as reg
 
 def _cwru(tmp_path, name="12k_Drive_End_IR007_0_105.mat", n=3000, with_ba=True, rpm=1797):
     rng = np.random.default_rng(0)
-    d = {"X105_DE_time": rng.standard_normal((n, 1)), "X105_FE_time": rng.standard_normal((n, 1)),
-         "X105RPM": np.array([[rpm]], dtype=np.uint16)}
+    d = {
+        "X105_DE_time": rng.standard_normal((n, 1)),
+        "X105_FE_time": rng.standard_normal((n, 1)),
+        "X105RPM": np.array([[rpm]], dtype=np.uint16),
+    }
     if with_ba:
         d["X105_BA_time"] = rng.standard_normal((n, 1))
     p = tmp_path / name
@@ -33,7 +36,7 @@ def test_cwru_mat_layout(tmp_path):
     np.testing.assert_array_equal(rec.channels["FE"], d["X105_FE_time"].ravel())
     assert rec.units == {"DE": "g", "FE": "g", "BA": "g"}
     assert rec.rpm == 1797.0
-    assert rec.fs == 12000.0                                    # from the "12k" in the name
+    assert rec.fs == 12000.0  # from the "12k" in the name
     assert rec.default_channels == ["DE"]
     assert G0 == 9.80665
 
@@ -50,20 +53,34 @@ def test_cwru_mat_without_rate_in_the_name_needs_fs(tmp_path):
 
 def test_cwru_mat_with_two_records(tmp_path):
     rng = np.random.default_rng(1)
-    d = {"X098_DE_time": rng.standard_normal((100, 1)), "X099_DE_time": rng.standard_normal((120, 1)),
-         "X099_FE_time": rng.standard_normal((120, 1)), "X099RPM": np.array([[1772.0]])}
+    d = {
+        "X098_DE_time": rng.standard_normal((100, 1)),
+        "X099_DE_time": rng.standard_normal((120, 1)),
+        "X099_FE_time": rng.standard_normal((120, 1)),
+        "X099RPM": np.array([[1772.0]]),
+    }
     p = tmp_path / "12k_two.mat"
     scipy.io.savemat(str(p), d)
     rec = read_recording(p)
     assert rec.meta["record"] == "X099" and rec.rpm == 1772.0
-    assert "DE" in rec.channels and "FE" in rec.channels and "X098_DE" not in rec.channels   # too short
+    assert (
+        "DE" in rec.channels and "FE" in rec.channels and "X098_DE" not in rec.channels
+    )  # too short
 
 
 def test_generic_mat(tmp_path):
     t = np.arange(500) / 1000.0
     p = tmp_path / "x.mat"
-    scipy.io.savemat(str(p), {"acc_x": np.sin(t), "acc_y": np.cos(t)[:, None], "fs": 1000.0, "rpm": 600.0,
-                              "label": "hello"})
+    scipy.io.savemat(
+        str(p),
+        {
+            "acc_x": np.sin(t),
+            "acc_y": np.cos(t)[:, None],
+            "fs": 1000.0,
+            "rpm": 600.0,
+            "label": "hello",
+        },
+    )
     rec = read_recording(p)
     assert sorted(rec.channels) == ["acc_x", "acc_y"] and rec.fs == 1000.0 and rec.rpm == 600.0
     assert rec.units["acc_x"] is None
@@ -73,8 +90,9 @@ def test_csv_with_header_units_and_time(tmp_path):
     t = np.arange(200) / 5000.0
     a, b = np.sin(2 * np.pi * 50 * t), np.cos(2 * np.pi * 70 * t)
     p = tmp_path / "rec.csv"
-    rows = ["time_s,DE [g],acc_y (m/s^2),rpm"] + [f"{float(ti)!r},{float(ai)!r},{float(bi)!r},1800"
-                                             for ti, ai, bi in zip(t, a, b)]
+    rows = ["time_s,DE [g],acc_y (m/s^2),rpm"] + [
+        f"{float(ti)!r},{float(ai)!r},{float(bi)!r},1800" for ti, ai, bi in zip(t, a, b)
+    ]
     p.write_text("\n".join(rows) + "\n")
     rec = read_recording(p)
     assert list(rec.channels) == ["DE", "acc_y"]
@@ -96,8 +114,15 @@ def test_csv_without_header_and_other_delimiters(tmp_path):
     assert read_recording(p2).fs is None
 
 
-@pytest.mark.parametrize("content, match", [("a,b\n1,2\n3,x\n", "non-numeric"), ("a,b\n", "no data"),
-                                            ("a,b\n1,2,3\n", "header"), ("", "empty")])
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        ("a,b\n1,2\n3,x\n", "non-numeric"),
+        ("a,b\n", "no data"),
+        ("a,b\n1,2,3\n", "header"),
+        ("", "empty"),
+    ],
+)
 def test_csv_errors(tmp_path, content, match):
     p = tmp_path / "bad.csv"
     p.write_text(content)
@@ -108,7 +133,9 @@ def test_csv_errors(tmp_path, content, match):
 def test_wav_int16_stereo_and_float(tmp_path):
     fs = 8000
     t = np.arange(fs) / fs
-    stereo = np.stack([0.5 * np.sin(2 * np.pi * 100 * t), 0.25 * np.cos(2 * np.pi * 50 * t)], axis=1)
+    stereo = np.stack(
+        [0.5 * np.sin(2 * np.pi * 100 * t), 0.25 * np.cos(2 * np.pi * 50 * t)], axis=1
+    )
     p = tmp_path / "s.wav"
     scipy.io.wavfile.write(str(p), fs, (stereo * 32767).astype(np.int16))
     rec = read_recording(p)
@@ -128,25 +155,42 @@ def test_wav_int16_stereo_and_float(tmp_path):
 def test_run_file_npz(tmp_path):
     n = 1000
     rng = np.random.default_rng(3)
-    data = {f"{b}_{q}": rng.standard_normal(n) for b in ("disk", "bearing_left", "bearing_right")
-            for q in ("x", "y", "vx", "vy", "ax", "ay")}
-    params = {"bearing.n_balls": 8, "bearing.ball_diameter_m": 0.0238, "bearing.pitch_diameter_m": 0.104,
-              "rub.enabled": True, "rub.clearance_m": 9.5e-6}
+    data = {
+        f"{b}_{q}": rng.standard_normal(n)
+        for b in ("disk", "bearing_left", "bearing_right")
+        for q in ("x", "y", "vx", "vy", "ax", "ay")
+    }
+    params = {
+        "bearing.n_balls": 8,
+        "bearing.ball_diameter_m": 0.0238,
+        "bearing.pitch_diameter_m": 0.104,
+        "rub.enabled": True,
+        "rub.clearance_m": 9.5e-6,
+    }
     info = {"stator_center_m": [0.0, -1.5e-5]}
     p = tmp_path / "run.npz"
-    np.savez(p, fs=np.float64(25600.0), t=np.arange(n) / 25600.0, shaft_angle=np.linspace(0, 10, n),
-             speed_hz=np.full(n, 60.0), disk_contact=np.zeros(n, np.uint8), params_json=np.str_(json.dumps(params)),
-             info_json=np.str_(json.dumps(info)), **data)
+    np.savez(
+        p,
+        fs=np.float64(25600.0),
+        t=np.arange(n) / 25600.0,
+        shaft_angle=np.linspace(0, 10, n),
+        speed_hz=np.full(n, 60.0),
+        disk_contact=np.zeros(n, np.uint8),
+        params_json=np.str_(json.dumps(params)),
+        info_json=np.str_(json.dumps(info)),
+        **data,
+    )
     rec = read_recording(p)
     assert rec.fs == 25600.0 and rec.format == "npz"
-    assert sorted(rec.channels) == sorted(f"{b}_{a}" for b in ("disk", "bearing_left", "bearing_right")
-                                          for a in ("ax", "ay"))
+    assert sorted(rec.channels) == sorted(
+        f"{b}_{a}" for b in ("disk", "bearing_left", "bearing_right") for a in ("ax", "ay")
+    )
     assert rec.roles["disk_ax"] == "disk" and rec.roles["bearing_left_ay"] == "bearing"
     assert rec.units["disk_ay"] == "m/s^2"
     assert rec.displacement["disk_ax"] == ("disk_x", "disk_y") and "disk_x" in rec.extra
     assert rec.meta["clearance_m"] == 9.5e-6 and rec.meta["stator_center_m"] == (0.0, -1.5e-5)
     assert rec.bearing["n_balls"] == 8 and rec.shaft_angle.shape == (n,)
-    params["rub.enabled"] = False                             # no stator: no clearance passed on
+    params["rub.enabled"] = False  # no stator: no clearance passed on
     np.savez(p, fs=np.float64(25600.0), params_json=np.str_(json.dumps(params)), **data)
     rec = read_recording(p)
     assert "clearance_m" not in rec.meta and rec.displacement == {}
@@ -177,12 +221,14 @@ def test_registry_hook_for_new_formats(tmp_path):
 
     def read_fake(path, fs):
         calls.append((path.name, fs))
-        return Recording(path=str(path), format="fake", fs=fs or 100.0, channels={"a": np.arange(10.0)})
+        return Recording(
+            path=str(path), format="fake", fs=fs or 100.0, channels={"a": np.arange(10.0)}
+        )
 
     try:
         register_reader("fake", (".fake",), read_fake)
         with pytest.raises(ParameterError):
-            register_reader("fake", (".fake",), read_fake)         # no silent override
+            register_reader("fake", (".fake",), read_fake)  # no silent override
         p = tmp_path / "r.FAKE"
         p.write_text("x")
         rec = read_recording(p, fs=50)
@@ -194,7 +240,7 @@ def test_registry_hook_for_new_formats(tmp_path):
         (folder / "fake.marker").write_text("x")
         register_reader("fakedir", (), read_fake, accepts=lambda q: (q / "fake.marker").is_file())
         assert read_recording(folder).format == "fake"
-        assert "bag" in readers()                                  # rotor_twin.io.bag is registered
+        assert "bag" in readers()  # rotor_twin.io.bag is registered
     finally:
         reg._READERS.pop("fake", None)
         reg._READERS.pop("fakedir", None)

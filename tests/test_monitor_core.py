@@ -23,11 +23,11 @@ def test_ringbuffer_keeps_the_newest_samples_in_order():
     rb.extend([1, 2, 3])
     assert len(rb) == 3 and not rb.full
     assert rb.latest().tolist() == [1, 2, 3]
-    rb.extend([4, 5, 6, 7])                       # wraps
+    rb.extend([4, 5, 6, 7])  # wraps
     assert rb.full and rb.total == 7
     assert rb.latest().tolist() == [3, 4, 5, 6, 7]
     assert rb.latest(2).tolist() == [6, 7]
-    rb.extend(np.arange(10, 22))                  # longer than the capacity
+    rb.extend(np.arange(10, 22))  # longer than the capacity
     assert rb.latest().tolist() == [17, 18, 19, 20, 21]
     rb.extend([])
     assert rb.total == 19
@@ -77,7 +77,7 @@ def test_persistence_raises_to_the_lowest_level_of_the_run():
     tr = AlarmTracker(persistence=3)
     changed = [tr.update(lv, lv, t=i) for i, lv in enumerate((WARN, ERROR, ERROR))]
     assert changed == [False, False, True]
-    assert tr.level == WARN and tr.since_t == 2          # min over the run
+    assert tr.level == WARN and tr.since_t == 2  # min over the run
     changed = [tr.update(ERROR, ERROR, t=3 + i) for i in range(3)]
     assert changed == [False, False, True] and tr.level == ERROR
 
@@ -94,7 +94,7 @@ def test_hysteresis_holds_the_state_between_the_thresholds():
     tr.update(WARN, WARN)
     assert tr.level == ERROR
     tr.update(OK, WARN)
-    assert tr.level == WARN                               # max over the clearing run
+    assert tr.level == WARN  # max over the clearing run
     tr.update(OK, OK)
     tr.update(OK, OK)
     assert tr.level == OK
@@ -143,7 +143,7 @@ def test_band_plan_covers_the_envelope_bandwidth():
         assert all(hi > lo for lo, hi in bands)
         if len(bands) > 1:
             assert all(hi - lo >= fe - 1e-9 for lo, hi in bands)
-            assert all(a[1] == b[0] for a, b in zip(bands, bands[1:]))       # contiguous octaves
+            assert all(a[1] == b[0] for a, b in zip(bands, bands[1:]))  # contiguous octaves
             assert bands[-1][1] == pytest.approx(0.45 * fs)
 
 
@@ -159,7 +159,7 @@ def test_envelope_bank_finds_the_modulation_and_agrees_with_the_batch_analysis()
     x = _am(fs, 4.0, fm)
     bank = EnvelopeBank(fs, 600.0, 1.0, 4.0, bands=[(1800.0, 3200.0)])
     bank.process(x)
-    (P, mean_e, nseg), = bank.spectra()
+    ((P, mean_e, nseg),) = bank.spectra()
     assert nseg == 7
     amp = np.sqrt(P)
     k = int(np.argmax(amp[5:])) + 5
@@ -182,7 +182,7 @@ def test_envelope_bank_is_block_size_invariant():
     i = 0
     while i < x.size:
         m = int(rng.integers(1, 3000))
-        b.process(x[i:i + m])
+        b.process(x[i : i + m])
         i += m
     for sa, sb in zip(a.spectra(), b.spectra()):
         assert sa[2] == sb[2]
@@ -192,9 +192,17 @@ def test_envelope_bank_is_block_size_invariant():
 # ------------------------------------------------------------------ severity zones
 def test_iso_zones_and_hysteresis():
     th = SeverityThresholds()
-    assert [zone(v) for v in (0.5, 1.4, 2.0, 2.8, 4.49, 4.5, 20)] == ["A", "B", "B", "C", "C", "D", "D"]
+    assert [zone(v) for v in (0.5, 1.4, 2.0, 2.8, 4.49, 4.5, 20)] == [
+        "A",
+        "B",
+        "B",
+        "C",
+        "C",
+        "D",
+        "D",
+    ]
     assert severity_levels(3.0, th) == (WARN, WARN)
-    assert severity_levels(2.7, th) == (OK, WARN)        # 2.7 > 0.9 * 2.8: holds warn
+    assert severity_levels(2.7, th) == (OK, WARN)  # 2.7 > 0.9 * 2.8: holds warn
     assert severity_levels(2.4, th) == (OK, OK)
     assert severity_levels(5.0, th) == (ERROR, ERROR)
     with pytest.raises(ParameterError):
@@ -205,16 +213,18 @@ def test_iso_zones_and_hysteresis():
 def test_find_line_scores_against_the_median_floor_and_skips_shaft_harmonics():
     rng = np.random.default_rng(5)
     P = rng.exponential(1.0, 800) * 1e-3
-    P[300] = 1e-3 * 100.0                      # 20 dB over a floor of ~0.69e-3 (median of exp)
-    P[240] = 1e-3 * 100.0                      # at 5 x 48 Hz: a shaft harmonic
+    P[300] = 1e-3 * 100.0  # 20 dB over a floor of ~0.69e-3 (median of exp)
+    P[240] = 1e-3 * 100.0  # at 5 x 48 Hz: a shaft harmonic
     ln = find_line(P, None, 0.05, 1.0, 290.0, 310.0, fr=48.0)
     assert ln is not None and ln.freq_hz == pytest.approx(300.0, abs=0.5)
     floor = noise_floor(P, 31)
     assert ln.score_db == pytest.approx(10 * math.log10(P[300] / floor[300]), abs=1e-9)
-    assert 19.0 < ln.score_db < 24.5                # 10 log10(100 / ln 2) = 21.6 dB, +- the local median
+    assert 19.0 < ln.score_db < 24.5  # 10 log10(100 / ln 2) = 21.6 dB, +- the local median
     other = find_line(P, None, 0.05, 1.0, 235.0, 245.0, fr=48.0)
     assert other is None or abs(other.freq_hz - 240.0) > 2
-    assert find_line(P, None, 0.05, 1.0, 235.0, 245.0, fr=0.0).freq_hz == pytest.approx(240.0, abs=0.5)
+    assert find_line(P, None, 0.05, 1.0, 235.0, 245.0, fr=0.0).freq_hz == pytest.approx(
+        240.0, abs=0.5
+    )
     excl = find_line(P, None, 0.05, 1.0, 290.0, 310.0, exclude=(300.4,), fr=48.0)
     assert excl is None or abs(excl.freq_hz - 300.0) > 1
 
@@ -234,9 +244,12 @@ def test_config_validation_names_the_field():
     with pytest.raises(ParameterError, match="unique"):
         MonitorConfig(fs=1000.0, channels=["a", "a"])
     with pytest.raises(ParameterError, match="displacement"):
-        ChannelConfig("a", displacement=("x", "y"))           # bearing role
-    cfg = MonitorConfig(fs=1000.0, channels=["a", {"name": "d", "role": "disk"}],
-                        bearing_thresholds={"line_warn_db": 7.0})
+        ChannelConfig("a", displacement=("x", "y"))  # bearing role
+    cfg = MonitorConfig(
+        fs=1000.0,
+        channels=["a", {"name": "d", "role": "disk"}],
+        bearing_thresholds={"line_warn_db": 7.0},
+    )
     assert cfg.channels[1].role == "disk" and cfg.bearing_thresholds.line_warn_db == 7.0
     assert cfg.n_window == 8 * cfg.n_update
 
@@ -249,8 +262,13 @@ def test_disk_order_amplitudes_agree_with_the_batch_order_analysis():
     fs, fr = 25600.0, 50.0
     n = int(fs * 4)
     phi = 2 * np.pi * fr * np.arange(n) / fs + 0.4
-    x = 2.0 * np.cos(phi + 0.3) + 0.4 * np.cos(0.5 * phi) + 0.1 * np.cos(phi / 3 + 1) \
-        + 0.3 * np.cos(2 * phi) + 0.2 * np.cos(3 * phi + 2)
+    x = (
+        2.0 * np.cos(phi + 0.3)
+        + 0.4 * np.cos(0.5 * phi)
+        + 0.1 * np.cos(phi / 3 + 1)
+        + 0.3 * np.cos(2 * phi)
+        + 0.2 * np.cos(3 * phi + 2)
+    )
     d = DiskStats(fs, n, 5.0 * 1.25 * fr)
     d.process(x, phi)
     mine = d.order_amplitudes(ORDERS, n // d.D)

@@ -54,7 +54,8 @@ def test_outer_race_train_flags_outer_not_inner(seed):
 def test_inner_race_train_modulated_at_1x_flags_inner_with_sidebands(seed):
     rng = np.random.default_rng(seed)
     x = machine(FS, 8.0, FR, rng, noise=0.5) + 2.0 * impulse_train(
-        FS, 8.0, ORD["bpfi"] * FR, rng, amp=lambda t: 1 + 0.8 * np.cos(2 * np.pi * FR * t))
+        FS, 8.0, ORD["bpfi"] * FR, rng, amp=lambda t: 1 + 0.8 * np.cos(2 * np.pi * FR * t)
+    )
     mon, _ = _run(x)
     st = _final(mon)
     assert st["inner_race"].level == "error"
@@ -70,7 +71,7 @@ def test_inner_race_train_without_1x_sidebands_stays_unconfirmed():
     x = machine(FS, 8.0, FR, rng, noise=0.5) + 2.0 * impulse_train(FS, 8.0, ORD["bpfi"] * FR, rng)
     mon, _ = _run(x)
     st = _final(mon)
-    assert st["inner_race"].level == "warn"                   # series found, not confirmed
+    assert st["inner_race"].level == "warn"  # series found, not confirmed
     assert st["inner_race"].verdict.evidence["confirmed"] is False
     assert st["outer_race"].level == "ok"
 
@@ -78,7 +79,12 @@ def test_inner_race_train_without_1x_sidebands_stays_unconfirmed():
 def test_ball_train_at_2bsf_with_cage_modulation_flags_ball():
     rng = np.random.default_rng(2)
     x = machine(FS, 8.0, FR, rng, noise=0.5) + 2.0 * impulse_train(
-        FS, 8.0, 2 * ORD["bsf"] * FR, rng, amp=lambda t: 1 + 0.8 * np.cos(2 * np.pi * ORD["ftf"] * FR * t))
+        FS,
+        8.0,
+        2 * ORD["bsf"] * FR,
+        rng,
+        amp=lambda t: 1 + 0.8 * np.cos(2 * np.pi * ORD["ftf"] * FR * t),
+    )
     mon, _ = _run(x)
     st = _final(mon)
     assert st["ball"].level in ("warn", "error")
@@ -92,9 +98,12 @@ def test_white_noise_and_shaft_harmonics_flag_nothing(seed):
     rng = np.random.default_rng(seed)
     mon = _monitor()
     raw = []
-    for _ in range(6):                                       # 60 s in 10 s blocks
-        raw += [v for v in mon.feed({"acc": machine(FS, 10.0, FR, rng, noise=1.0)}, speed_hz=FR)
-                if v.fault != "severity"]
+    for _ in range(6):  # 60 s in 10 s blocks
+        raw += [
+            v
+            for v in mon.feed({"acc": machine(FS, 10.0, FR, rng, noise=1.0)}, speed_hz=FR)
+            if v.fault != "severity"
+        ]
     assert len(raw) == 3 * (mon.n_evaluations)
     assert all(v.raw_level == "ok" for v in raw)
     assert mon.events == [] or all(e.fault == "severity" for e in mon.events)
@@ -108,15 +117,26 @@ def test_alarm_needs_persistence_windows_and_verdicts_carry_evidence():
     seq = [v for v in mon.feed({"acc": x}, speed_hz=FR) if v.fault == "outer_race"]
     first_raw = next(i for i, v in enumerate(seq) if v.raw_level == "error")
     levels = [v.level for v in seq]
-    assert levels[first_raw] == "ok" and levels[first_raw + 1] == "ok"   # one / two windows: no change
+    assert (
+        levels[first_raw] == "ok" and levels[first_raw + 1] == "ok"
+    )  # one / two windows: no change
     assert levels[first_raw + 2] == "error"
     changed = [v for v in seq if v.changed]
     assert len(changed) == 1 and changed[0].previous == "ok" and mon.events[0] is changed[0]
     d = changed[0].as_dict()
-    for key in ("frequency_hz", "score", "threshold_warn", "threshold_error", "evidence", "t", "sensor", "fault"):
+    for key in (
+        "frequency_hz",
+        "score",
+        "threshold_warn",
+        "threshold_error",
+        "evidence",
+        "t",
+        "sensor",
+        "fault",
+    ):
         assert key in d
     assert d["evidence"]["band_hz"] and d["evidence"]["harmonics"][0]["score_db"] > 12
-    assert seq[0].t == pytest.approx(4.0 - 1 / FS)             # first full window ends at 4 s
+    assert seq[0].t == pytest.approx(4.0 - 1 / FS)  # first full window ends at 4 s
 
 
 def test_feeding_in_small_blocks_gives_the_same_verdicts():
@@ -129,13 +149,18 @@ def test_feeding_in_small_blocks_gives_the_same_verdicts():
     sizes = np.random.default_rng(0).integers(50, 4000, 200)
     i = 0
     for m in sizes:
-        vb += b.feed({"acc": x[i:i + m]}, speed_hz=FR)
+        vb += b.feed({"acc": x[i : i + m]}, speed_hz=FR)
         i += m
         if i >= x.size:
             break
     assert len(va) == len(vb) > 0
     for p, q in zip(va, vb):
-        assert (p.sensor, p.fault, p.raw_level, p.level) == (q.sensor, q.fault, q.raw_level, q.level)
+        assert (p.sensor, p.fault, p.raw_level, p.level) == (
+            q.sensor,
+            q.fault,
+            q.raw_level,
+            q.level,
+        )
         if p.score is not None:
             assert q.score == pytest.approx(p.score, abs=1e-6)
 
@@ -162,7 +187,7 @@ def test_latest_spectra_for_publishing():
     sp = mon.latest_spectra()["acc"]
     assert sp.freqs_hz.shape == sp.amplitude.shape == sp.floor.shape
     k = int(np.argmin(np.abs(sp.freqs_hz - ORD["bpfo"] * FR)))
-    assert sp.amplitude[k - 2:k + 3].max() > 10 * sp.floor[k]
+    assert sp.amplitude[k - 2 : k + 3].max() > 10 * sp.floor[k]
     assert sp.fault_frequencies_hz["bpfo"] == pytest.approx(ORD["bpfo"] * FR)
     assert sp.shaft_hz == pytest.approx(FR)
 
@@ -178,12 +203,14 @@ def test_speed_change_inside_the_window_suspends_bearing_evaluation():
 
 
 # ------------------------------------------------------------------ severity
-@pytest.mark.parametrize("v_mm_s, level, zone", [(1.0, "ok", "A"), (2.0, "ok", "B"), (3.5, "warn", "C"),
-                                                 (6.0, "error", "D")])
+@pytest.mark.parametrize(
+    "v_mm_s, level, zone",
+    [(1.0, "ok", "A"), (2.0, "ok", "B"), (3.5, "warn", "C"), (6.0, "error", "D")],
+)
 def test_severity_zone_of_a_sine_of_known_velocity(v_mm_s, level, zone):
     f = 80.0
     t = np.arange(int(FS * 6)) / FS
-    a_amp = v_mm_s * 1e-3 * math.sqrt(2) * 2 * np.pi * f         # m/s^2 amplitude
+    a_amp = v_mm_s * 1e-3 * math.sqrt(2) * 2 * np.pi * f  # m/s^2 amplitude
     mon = _monitor()
     mon.feed({"acc": a_amp * np.sin(2 * np.pi * f * t)}, speed_hz=FR)
     v = _final(mon)["severity"].verdict
@@ -211,9 +238,9 @@ def _disk_signal(rng, dur, sync=True, impacts=True):
     phi = 2 * np.pi * FR * t
     x = 2.0 * np.cos(phi) + 0.3 * rng.standard_normal(n)
     if impacts:
-        if sync:       # one contact per revolution at a fixed shaft angle
+        if sync:  # one contact per revolution at a fixed shaft angle
             t_imp = (np.arange(int(dur * FR)) + 0.25) / FR
-        else:          # as many impacts at random times
+        else:  # as many impacts at random times
             t_imp = np.sort(rng.uniform(0, dur, int(dur * FR)))
         th = np.arange(int(0.004 * FS)) / FS
         h = 15.0 * np.exp(-th / 0.0005) * np.sin(2 * np.pi * 2000 * th)
@@ -224,8 +251,10 @@ def _disk_signal(rng, dur, sync=True, impacts=True):
 
 
 def _rub_monitor(**kw):
-    return _monitor(channels=[ChannelConfig("disk", role="disk", **kw)], **(
-        {"clearance_m": 1e-5} if kw.get("displacement") else {}))
+    return _monitor(
+        channels=[ChannelConfig("disk", role="disk", **kw)],
+        **({"clearance_m": 1e-5} if kw.get("displacement") else {}),
+    )
 
 
 def test_synchronous_impacts_flag_rub():
@@ -238,7 +267,7 @@ def test_synchronous_impacts_flag_rub():
     ind = st.verdict.evidence["indicators"]["impacts"]
     assert ind["kurtosis"] > 6 and ind["sync"] > 0.8 and ind["points"] >= 1
     assert st.verdict.frequency_hz == pytest.approx(FR, rel=1e-3)
-    assert ("disk", "outer_race") not in mon.state()             # disk role: rub only
+    assert ("disk", "outer_race") not in mon.state()  # disk role: rub only
 
 
 def test_random_impacts_and_plain_rotation_do_not_flag_rub():
@@ -250,7 +279,7 @@ def test_random_impacts_and_plain_rotation_do_not_flag_rub():
         assert all(v.raw_level == "ok" for v in vs), (sync, impacts)
         imp = vs[-1].evidence["indicators"]["impacts"]
         if impacts:
-            assert imp["kurtosis"] > 6 and (imp["sync"] or 0) < 0.5      # impulsive but not synchronous
+            assert imp["kurtosis"] > 6 and (imp["sync"] or 0) < 0.5  # impulsive but not synchronous
 
 
 def test_orbit_at_the_clearance_flags_rub():
@@ -260,7 +289,9 @@ def test_orbit_at_the_clearance_flags_rub():
     x, _ = _disk_signal(rng, 6.0, impacts=False)
     for radius, expect in ((0.7e-5, "ok"), (1.02e-5, "error")):
         mon = _rub_monitor(displacement=("dx", "dy"))
-        vs = mon.feed({"disk": x, "dx": radius * np.cos(phi), "dy": radius * np.sin(phi)}, shaft_angle=phi)
+        vs = mon.feed(
+            {"disk": x, "dx": radius * np.cos(phi), "dy": radius * np.sin(phi)}, shaft_angle=phi
+        )
         orbit = vs[-1].evidence["indicators"]["orbit"]
         assert mon.state()[("disk", "rub")].level == expect
         assert orbit["fraction"] == pytest.approx(0.0 if expect == "ok" else 1.0)
@@ -270,13 +301,13 @@ def test_learned_baseline_detects_a_drop_of_1x():
     rng = np.random.default_rng(14)
     mon = _rub_monitor()
     x, phi = _disk_signal(rng, 8.0, impacts=False)
-    mon.feed({"disk": x}, shaft_angle=phi)                     # 9 windows: baseline learned after 4
+    mon.feed({"disk": x}, shaft_angle=phi)  # 9 windows: baseline learned after 4
     assert mon._channels["disk"].baseline is not None
     x2, phi2 = _disk_signal(rng, 6.0, impacts=False)
     vs = mon.feed({"disk": 0.6 * x2}, shaft_angle=phi[-1] + phi2 + 2 * np.pi * FR / FS)
     drop = vs[-1].evidence["indicators"]["drop_1x"]
     assert drop["db"] == pytest.approx(20 * math.log10(1 / 0.6), abs=0.5) and drop["points"] == 1
-    assert vs[-1].raw_level == "ok"                             # support indicator alone: no alarm
+    assert vs[-1].raw_level == "ok"  # support indicator alone: no alarm
 
 
 # ------------------------------------------------------------------ API errors

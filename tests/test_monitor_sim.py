@@ -10,7 +10,9 @@ import pytest
 import rotor_twin.physics.rotor  # noqa: F401,E402  (the simulator is part of the package)
 
 REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("validate_monitor", REPO / "scripts" / "validate_monitor.py")
+_spec = importlib.util.spec_from_file_location(
+    "validate_monitor", REPO / "scripts" / "validate_monitor.py"
+)
 V = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(V)
 
@@ -21,10 +23,12 @@ def noise_rms():
 
 
 @pytest.mark.parametrize("fault", ["inner", "outer"])
-def test_1mm_defect_with_slip_and_noise_is_flagged_error_within_2s_of_the_first_full_window(fault, noise_rms):
+def test_1mm_defect_with_slip_and_noise_is_flagged_error_within_2s_of_the_first_full_window(
+    fault, noise_rms
+):
     r = V.onset(fault, 1e-3, noisy=True, lead_s=5.0, after_s=6.5, noise_rms=noise_rms)
     assert r["alarms_before_onset"] == []
-    assert r["wrong_alarms"] == []                      # inner never called outer and vice versa
+    assert r["wrong_alarms"] == []  # inner never called outer and vice versa
     assert r["delay_after_first_full_window_s"] is not None
     assert r["delay_after_first_full_window_s"] <= 2.0, r
     assert r["t_error"]["bearing_right_ax"] is None and r["t_error"]["bearing_right_ay"] is None

@@ -6,17 +6,20 @@ from rotor_twin.errors import InputError, ParameterError
 from rotor_twin.physics.params import PRESETS, SCHEMA, Params, load_preset, parse_set
 
 
-@pytest.mark.parametrize("key,value,needle", [
-    ("disk.mass_kg", -1.0, "[0.001, 100000] kg"),
-    ("rub.clearance_m", 0.0, "(0, 0.01] m"),
-    ("speed_hz", math.nan, "finite"),
-    ("unbalance.eccentricity_m", math.inf, "finite"),
-    ("inner_defect.bearing", "middle", "'left', 'right'"),
-    ("bearing.model", "spring", "'hertz', 'linear'"),
-    ("bearing.n_balls", 7.5, "integer"),
-    ("rub.enabled", "maybe", "true or false"),
-    ("rub.friction", "abc", "[0, 2]"),
-])
+@pytest.mark.parametrize(
+    "key,value,needle",
+    [
+        ("disk.mass_kg", -1.0, "[0.001, 100000] kg"),
+        ("rub.clearance_m", 0.0, "(0, 0.01] m"),
+        ("speed_hz", math.nan, "finite"),
+        ("unbalance.eccentricity_m", math.inf, "finite"),
+        ("inner_defect.bearing", "middle", "'left', 'right'"),
+        ("bearing.model", "spring", "'hertz', 'linear'"),
+        ("bearing.n_balls", 7.5, "integer"),
+        ("rub.enabled", "maybe", "true or false"),
+        ("rub.friction", "abc", "[0, 2]"),
+    ],
+)
 def test_bad_values_name_key_value_and_range(key, value, needle):
     with pytest.raises(ParameterError) as ei:
         Params({key: value})
@@ -48,7 +51,9 @@ def test_presets_load_and_differ():
         seen.add(p)
         assert p["speed_hz"] == pytest.approx(59.94)
     assert len(seen) == len(PRESETS)
-    assert load_preset("rub_inner")["rub.enabled"] and load_preset("rub_inner")["inner_defect.enabled"]
+    assert (
+        load_preset("rub_inner")["rub.enabled"] and load_preset("rub_inner")["inner_defect.enabled"]
+    )
     assert load_preset("rub_outer")["outer_defect.angle_rad"] == pytest.approx(-math.pi / 2)
     with pytest.raises(ParameterError, match="preset = 'x'"):
         load_preset("x")
@@ -74,7 +79,11 @@ def test_toml_roundtrip_and_preset_key(tmp_path):
 def test_parse_set_and_json():
     d = parse_set(["rub.friction=0.3", "inner_defect.bearing=right", "rub.enabled=true"])
     p = Params(d)
-    assert p["rub.friction"] == 0.3 and p["inner_defect.bearing"] == "right" and p["rub.enabled"] is True
+    assert (
+        p["rub.friction"] == 0.3
+        and p["inner_defect.bearing"] == "right"
+        and p["rub.enabled"] is True
+    )
     assert Params.from_json(p.to_json()) == p
     with pytest.raises(InputError, match="expected key=value"):
         parse_set(["rub.friction"])

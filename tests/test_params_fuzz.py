@@ -6,20 +6,44 @@ import io
 import math
 import random
 
-import pytest
 
 from rotor_twin.cli import main
 from rotor_twin.physics.params import SCHEMA
 
-BAD_VALUES = [math.nan, math.inf, -math.inf, -1.0, 0.0, 1e300, -1e300, "abc", "", "1e", True, [1, 2], {"a": 1},
-              "nan", "inf", "-0", 3, "left", "right", "  7 ", 2**70]
+BAD_VALUES = [
+    math.nan,
+    math.inf,
+    -math.inf,
+    -1.0,
+    0.0,
+    1e300,
+    -1e300,
+    "abc",
+    "",
+    "1e",
+    True,
+    [1, 2],
+    {"a": 1},
+    "nan",
+    "inf",
+    "-0",
+    3,
+    "left",
+    "right",
+    "  7 ",
+    2**70,
+]
 
 
 def _toml_value(v):
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
-        return "nan" if math.isnan(v) else ("inf" if v == math.inf else "-inf" if v == -math.inf else repr(v))
+        return (
+            "nan"
+            if math.isnan(v)
+            else ("inf" if v == math.inf else "-inf" if v == -math.inf else repr(v))
+        )
     if isinstance(v, int):
         return str(v)
     if isinstance(v, list):
@@ -58,7 +82,9 @@ def test_one_thousand_fuzzed_configs(tmp_path):
         if i % 2:
             argv = ["params", "--config", str(f), "--json"]
         else:
-            argv = ["params", "--json"] + [f"--set={k}={v}" for k, v in lines.items() if not isinstance(v, (list, dict))]
+            argv = ["params", "--json"] + [
+                f"--set={k}={v}" for k, v in lines.items() if not isinstance(v, (list, dict))
+            ]
         code, err = _run(argv)
         assert "Traceback" not in err
         if code == 0:

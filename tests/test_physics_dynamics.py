@@ -32,7 +32,7 @@ def _closed_form_unbalance_response(rotor):
     P_h[[st._P.size - 1]] = P_h[[st._P.size - 1]]
     for side, off in ((0, 0), (1, 4)):
         _, Kb = bearing_jacobian(P_h, modes0, st._S, st._W, rotor.healthy_equilibrium, side)
-        Kmat[off:off + 2, off:off + 2] += Kb
+        Kmat[off : off + 2, off : off + 2] += Kb
     W = 2 * math.pi * p["speed_hz"]
     F = np.zeros(6, complex)
     F[2] = mr * p["unbalance.eccentricity_m"] * W**2
@@ -45,7 +45,14 @@ def test_linear_limit_matches_closed_form_frequency_response(speed_hz):
     rotor = Rotor({"bearing.model": "linear", "speed_hz": speed_hz, "sim.settle_s": 1.5})
     run = rotor.simulate(0.5)
     X = _closed_form_unbalance_response(rotor)
-    names = ["bearing_left_x", "bearing_left_y", "disk_x", "disk_y", "bearing_right_x", "bearing_right_y"]
+    names = [
+        "bearing_left_x",
+        "bearing_left_y",
+        "disk_x",
+        "disk_y",
+        "bearing_right_x",
+        "bearing_right_y",
+    ]
     for q, name in enumerate(names):
         oa = order_amplitudes(run[name], run["shaft_angle"], fs=run.fs, orders=(1,))
         amp, ph = oa[1], oa.phase[1]
@@ -76,8 +83,9 @@ def test_rub_step_convergence_is_fourth_order_before_chaos_sets_in():
     def run(ns):
         st = Rotor(load_preset("rub").with_updates({"sim.substeps": ns})).stepper()
         return st.advance(int(0.05 * 25600))["disk_ax"]
+
     ref = run(64)
-    e = [np.sqrt(np.mean((run(ns) - ref) ** 2) / np.mean(ref ** 2)) for ns in (4, 8)]
+    e = [np.sqrt(np.mean((run(ns) - ref) ** 2) / np.mean(ref**2)) for ns in (4, 8)]
     assert e[1] < e[0] / 6  # ~2^4 for a fourth-order scheme with located events
     assert e[1] < 1e-4
 
@@ -87,7 +95,9 @@ def test_defect_lines_and_harmonics_within_one_bin_at_005_hz(preset, line):
     rotor = Rotor(load_preset(preset))
     run = rotor.simulate(20.0)
     fs = run.fs
-    f, S = envelope_spectrum(run["bearing_left_ax"], fs, band=(1000.0, 6000.0), nperseg=len(run["t"]))
+    f, S = envelope_spectrum(
+        run["bearing_left_ax"], fs, band=(1000.0, 6000.0), nperseg=len(run["t"])
+    )
     df = f[1] - f[0]
     assert df == pytest.approx(0.05, rel=1e-6)
     f0 = rotor.info()["fault_frequencies_hz"][line]
@@ -128,9 +138,15 @@ def test_zero_contact_stiffness_equals_the_healthy_case_exactly():
 
 
 def test_blocks_give_the_same_samples_as_one_call_and_runs_are_deterministic():
-    p = load_preset("rub_inner").with_updates({"slip.fraction": 0.01, "noise.accel_rms_m_per_s2": 0.5,
-                                              "speed.ramp_to_hz": 61.0, "speed.ramp_start_s": 2.0,
-                                              "speed.ramp_duration_s": 3.0})
+    p = load_preset("rub_inner").with_updates(
+        {
+            "slip.fraction": 0.01,
+            "noise.accel_rms_m_per_s2": 0.5,
+            "speed.ramp_to_hz": 61.0,
+            "speed.ramp_start_s": 2.0,
+            "speed.ramp_duration_s": 3.0,
+        }
+    )
     rotor = Rotor(p)
     one = rotor.stepper().advance(10 * 25600)
     st = rotor.stepper()
@@ -155,7 +171,14 @@ def test_blocks_equal_one_call_exactly_at_constant_speed(preset):
         st = rotor.stepper()
         n = 8000 if block == 1 else 2 * 25600
         parts = [st.advance(min(block, n - i)) for i in range(0, n, block)]
-        for ch in ("disk_x", "disk_ax", "bearing_left_ay", "bearing_right_ax", "shaft_angle", "disk_contact"):
+        for ch in (
+            "disk_x",
+            "disk_ax",
+            "bearing_left_ay",
+            "bearing_right_ax",
+            "shaft_angle",
+            "disk_contact",
+        ):
             assert np.array_equal(np.concatenate([b[ch] for b in parts]), one[ch][:n]), (block, ch)
 
 
@@ -182,13 +205,22 @@ def test_sample_times_and_accelerations_from_the_equations_of_motion():
 
 
 def test_speed_ramp_is_phase_continuous_and_integrates_to_the_angle():
-    p = {"speed_hz": 0.0, "speed.ramp_to_hz": 50.0, "speed.ramp_start_s": 0.1, "speed.ramp_duration_s": 1.0}
+    p = {
+        "speed_hz": 0.0,
+        "speed.ramp_to_hz": 50.0,
+        "speed.ramp_start_s": 0.1,
+        "speed.ramp_duration_s": 1.0,
+    }
     st = Rotor(p).stepper()
     b = st.advance(int(1.5 * 25600))
     t = b["t"]
     f = np.clip((t - 0.1) / 1.0, 0, 1) * 50.0
     assert np.allclose(b["speed_hz"], f, atol=1e-9)
-    phi_exact = 2 * np.pi * np.where(t < 0.1, 0.0, np.where(t < 1.1, 25.0 * (t - 0.1) ** 2, 25.0 + 50.0 * (t - 1.1)))
+    phi_exact = (
+        2
+        * np.pi
+        * np.where(t < 0.1, 0.0, np.where(t < 1.1, 25.0 * (t - 0.1) ** 2, 25.0 + 50.0 * (t - 1.1)))
+    )
     assert np.max(np.abs(b["shaft_angle"] - phi_exact)) < 1e-9
     # a step change while running: the speed jumps, the angle does not
     phi_before = st.speed.angle_at(st.k)
@@ -203,6 +235,7 @@ def test_live_update_applies_at_the_next_block_and_refuses_bad_values():
     st = Rotor(load_preset("healthy")).stepper()
     st.advance(2560)
     from rotor_twin.errors import ParameterError
+
     with pytest.raises(ParameterError, match="inner_defect.width_m"):
         st.update({"inner_defect.enabled": True, "inner_defect.width_m": -1e-3})
     assert not st.params["inner_defect.enabled"]  # nothing changed
@@ -220,12 +253,18 @@ def test_slip_smears_the_defect_harmonics_and_noise_has_the_set_rms():
     base = load_preset("outer")
     clean = Rotor(base).simulate(4.0)
     slip = Rotor(base.with_updates({"slip.fraction": 0.02})).simulate(4.0)
+
     def line(run, h):
-        f, S = envelope_spectrum(run["bearing_left_ax"], run.fs, band=(1000.0, 6000.0), nperseg=len(run["t"]))
+        f, S = envelope_spectrum(
+            run["bearing_left_ax"], run.fs, band=(1000.0, 6000.0), nperseg=len(run["t"])
+        )
         f0 = h * 3.0846 * 59.94
         return S[(f > f0 - 0.5) & (f < f0 + 0.5)].max()
+
     assert line(slip, 3) < 0.5 * line(clean, 3)
-    noisy = Rotor(load_preset("healthy").with_updates({"noise.accel_rms_m_per_s2": 2.0})).simulate(1.0)
+    noisy = Rotor(load_preset("healthy").with_updates({"noise.accel_rms_m_per_s2": 2.0})).simulate(
+        1.0
+    )
     quiet = Rotor(load_preset("healthy")).simulate(1.0)
     n = noisy["disk_ax"] - quiet["disk_ax"]
     assert np.std(n) == pytest.approx(2.0, rel=0.02)
@@ -234,8 +273,9 @@ def test_slip_smears_the_defect_harmonics_and_noise_has_the_set_rms():
 
 def test_runaway_stops_with_a_clear_error_and_keeps_the_valid_samples():
     # permanent contact against a misaligned stator with strong friction: backward whirl grows
-    p = load_preset("rub").with_updates({"rub.friction": 0.8, "rub.stator_offset_y_m": 20e-6,
-                                        "rub.stiffness_n_per_m": 3e10})
+    p = load_preset("rub").with_updates(
+        {"rub.friction": 0.8, "rub.stator_offset_y_m": 20e-6, "rub.stiffness_n_per_m": 3e10}
+    )
     st = Rotor(p).stepper()
     with pytest.raises(RunawayError) as ei:
         for _ in range(400):
@@ -263,12 +303,16 @@ def test_rub_switched_on_live_engages_inside_the_clearance_without_runaway():
         assert not st.rub_pending and st.rub_engaged_at is not None
         assert st.rub_engaged_at - (12800 + 37 * phase) / 25600 < 1 / 59.94 + 1e-9
         assert b["disk_contact"].mean() > 0.01 and np.all(np.isfinite(b["disk_ax"]))
+
     # the engagement instant does not depend on how the run is cut into blocks
     def run(block):
         st = rotor.stepper()
         st.advance(12800)
         st.update({"rub.enabled": True})
-        return np.concatenate([st.advance(block)["disk_x"] for _ in range(25600 // block)]), st.rub_engaged_at
+        return np.concatenate(
+            [st.advance(block)["disk_x"] for _ in range(25600 // block)]
+        ), st.rub_engaged_at
+
     a, ta = run(1280)
     c, tc = run(100)
     assert ta == tc and np.array_equal(a, c)
@@ -277,7 +321,9 @@ def test_rub_switched_on_live_engages_inside_the_clearance_without_runaway():
 def test_simulate_writes_the_same_samples_as_the_stepper():
     # simulate() lets the kernel write the record into one array and hands out its rows;
     # settling, noise (keyed by sample index) and chunking must not change any sample
-    p = load_preset("rub_inner").with_updates({"noise.accel_rms_m_per_s2": 0.3, "noise.disp_rms_m": 1e-8})
+    p = load_preset("rub_inner").with_updates(
+        {"noise.accel_rms_m_per_s2": 0.3, "noise.disp_rms_m": 1e-8}
+    )
     run = Rotor(p).simulate(1.3, settle_s=0.37)
     st = Rotor(p).stepper()
     st.advance(round(0.37 * 25600))

@@ -2,7 +2,6 @@ import numpy as np
 import pytest
 
 from rotor_twin import Rotor, load_preset
-from rotor_twin.physics import kernel as K
 from rotor_twin.physics.bearing import BearingGeometry, hertz_stiffness
 from rotor_twin.physics.equilibrium import residual
 from rotor_twin.physics.params import Params
@@ -10,7 +9,9 @@ from rotor_twin.physics.params import Params
 
 @pytest.mark.parametrize("gc,expected", [(0.515, 1.8e10), (0.52, 1.6e10), (0.53, 1.4e10)])
 def test_hertz_constant_matches_the_model_note(gc, expected):
-    kb = hertz_stiffness(BearingGeometry.from_params(Params({"bearing.groove_curvature": gc})))["ball"]
+    kb = hertz_stiffness(BearingGeometry.from_params(Params({"bearing.groove_curvature": gc})))[
+        "ball"
+    ]
     assert kb == pytest.approx(expected, rel=0.03)
 
 

@@ -40,18 +40,44 @@ def test_plot_writes_one_readable_page_per_body(run_file, tmp_path, capsys):
         p = out / f"{body}.png"
         assert str(p) in printed
         w, h = _png_size(p)
-        assert w > 1500 and h > 700          # 19 x 8.6 in at 110 dpi
-        assert p.stat().st_size > 50_000     # not an empty canvas
+        assert w > 1500 and h > 700  # 19 x 8.6 in at 110 dpi
+        assert p.stat().st_size > 50_000  # not an empty canvas
 
 
 def test_plot_separate_panels_and_options(run_file, tmp_path):
     out = tmp_path / "sep"
-    rc = main(["plot", str(run_file), "--out", str(out), "--bodies", "disk", "--separate", "--spectrum", "acceleration",
-               "--fmax", "2000", "--zoom-revs", "3", "--orbit-revs", "10", "--dpi", "60", "--prefix", "a_"])
+    rc = main(
+        [
+            "plot",
+            str(run_file),
+            "--out",
+            str(out),
+            "--bodies",
+            "disk",
+            "--separate",
+            "--spectrum",
+            "acceleration",
+            "--fmax",
+            "2000",
+            "--zoom-revs",
+            "3",
+            "--orbit-revs",
+            "10",
+            "--dpi",
+            "60",
+            "--prefix",
+            "a_",
+        ]
+    )
     assert rc == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(["a_disk.png"] + [f"a_disk_{k}.png" for k in
-                                             ("time", "zoom", "phase", "poincare", "orbit", "spectrum", "envelope")])
+    assert names == sorted(
+        ["a_disk.png"]
+        + [
+            f"a_disk_{k}.png"
+            for k in ("time", "zoom", "phase", "poincare", "orbit", "spectrum", "envelope")
+        ]
+    )
     for p in out.iterdir():
         _png_size(p)
 
@@ -78,14 +104,16 @@ def test_body_data_holds_what_the_panels_show(run_file):
     b = body_data(run, "bearing_left")
     assert b.env_f[-1] >= 4 * b.bpfi_hz
     k = np.argmin(abs(b.env_f - b.bpfi_hz))
-    assert b.env_s[k - 2:k + 3].max() > 5 * np.median(b.env_s)
+    assert b.env_s[k - 2 : k + 3].max() > 5 * np.median(b.env_s)
     assert b.clearance_m == run.params["bearing.clearance_m"] and b.orbit_center == (0.0, 0.0)
     # decimated full history keeps the extremes of the raw signal
     assert d.a_full_hi.max() == pytest.approx(run["disk_ax"].max())
     assert d.a_full_lo.min() == pytest.approx(run["disk_ax"].min())
 
 
-@pytest.mark.parametrize("kind", ["missing", "directory", "text", "empty", "foreign_npz", "truncated_zip"])
+@pytest.mark.parametrize(
+    "kind", ["missing", "directory", "text", "empty", "foreign_npz", "truncated_zip"]
+)
 def test_bad_input_is_a_one_line_error(kind, tmp_path, capsys):
     p = tmp_path / "x.npz"
     if kind == "directory":
@@ -107,8 +135,16 @@ def test_bad_input_is_a_one_line_error(kind, tmp_path, capsys):
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
 
 
-@pytest.mark.parametrize("args", [["--bodies", "rotor"], ["--zoom-revs", "0"], ["--fmax", "-3"], ["--skip", "99"],
-                                  ["--dpi", "x"]])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--bodies", "rotor"],
+        ["--zoom-revs", "0"],
+        ["--fmax", "-3"],
+        ["--skip", "99"],
+        ["--dpi", "x"],
+    ],
+)
 def test_bad_options_are_one_line_errors(run_file, tmp_path, capsys, args):
     rc = main(["plot", str(run_file), "--out", str(tmp_path / "o"), *args])
     err = capsys.readouterr().err
@@ -132,7 +168,12 @@ plot_run(load_run({str(run_file)!r}), {str(tmp_path / 'p')!r}, bodies=('disk',),
 assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'
 print('ok')
 """
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                       env={**os.environ, "MPLBACKEND": "TkAgg"})  # a GUI backend asked for, never used
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "MPLBACKEND": "TkAgg"},
+    )  # a GUI backend asked for, never used
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
     assert (tmp_path / "p" / "disk.png").exists()

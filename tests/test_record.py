@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import os
 import resource
 import signal
 import subprocess
@@ -17,7 +16,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 import rclpy  # noqa: F401  (a dependency: missing means a broken install)
 import rosbags  # noqa: F401  (a dependency: missing means a broken install)
@@ -40,7 +38,6 @@ class Ros:
     """An rclpy context on its own domain, with a node for test subscriptions."""
 
     def __init__(self, domain):
-        import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
@@ -68,16 +65,23 @@ class Ros:
 
     def popen(self, *args, log=None, preexec_fn=None):
         errf = open(log, "w") if log else subprocess.DEVNULL
-        p = subprocess.Popen([sys.executable, "-m", "rotor_twin", *map(str, args)], env=self.env,
-                             stdout=subprocess.PIPE, stderr=errf, text=True, preexec_fn=preexec_fn)
+        p = subprocess.Popen(
+            [sys.executable, "-m", "rotor_twin", *map(str, args)],
+            env=self.env,
+            stdout=subprocess.PIPE,
+            stderr=errf,
+            text=True,
+            preexec_fn=preexec_fn,
+        )
         self.procs.append(p)
         return p
 
     def subscribed(self, topic, node_name):
-        return any(i.node_name == node_name for i in self.node.get_subscriptions_info_by_topic(topic))
+        return any(
+            i.node_name == node_name for i in self.node.get_subscriptions_info_by_topic(topic)
+        )
 
     def close(self):
-        import rclpy
 
         for p in self.procs:
             if p.poll() is None:
@@ -91,14 +95,22 @@ class RawProbe:
     """Raw subscriptions counting what arrives: ``got[topic] = [(recv_ns, bytes)]``."""
 
     def __init__(self, ros, topics, type_name="sensor_msgs/msg/PointCloud2", qos=None):
-        from rotor_twin.ros import contract as C
+        from rotor_twin import contract as C
         from rotor_twin.ros.recorder import msg_class
 
         self.got = {t: [] for t in topics}
         cls = msg_class(type_name)
         q = qos or C.WAVEFORM_QOS.profile()
-        self.subs = [ros.node.create_subscription(
-            cls, t, lambda data, t=t: self.got[t].append((time.monotonic_ns(), data)), q, raw=True) for t in topics]
+        self.subs = [
+            ros.node.create_subscription(
+                cls,
+                t,
+                lambda data, t=t: self.got[t].append((time.monotonic_ns(), data)),
+                q,
+                raw=True,
+            )
+            for t in topics
+        ]
 
 
 def stamp_of(data):
@@ -141,7 +153,11 @@ def test_record_live_twin_10s(tmp_path):
         out = tmp_path / "live"
         rec = ros.popen("record", "--out", out, log=tmp_path / "rec.err")
         wait_for_file(out / "metadata.yaml")
-        ros.spin_until(lambda: all(ros.subscribed(t, "recorder") for t in WAVES), 30, "the recorder's subscriptions")
+        ros.spin_until(
+            lambda: all(ros.subscribed(t, "recorder") for t in WAVES),
+            30,
+            "the recorder's subscriptions",
+        )
         probe = RawProbe(ros, WAVES)
         twin = ros.popen("twin", "--preset", "outer", "--duration", "10", log=tmp_path / "twin.err")
         ros.spin_until(lambda: twin.poll() is not None, 120, "the twin to finish")
@@ -165,8 +181,13 @@ def test_record_live_twin_10s(tmp_path):
             seen = probe.got[t]
             # blocks published before DDS discovery matched the twin's publishers (a new
             # participant can take seconds to be discovered) reached no subscriber at all
-            first_t = np.frombuffer(TYPESTORE.deserialize_cdr(recorded[0][1], "sensor_msgs/msg/PointCloud2")
-                                    .data.tobytes(), dtype="<f8", count=1)[0]
+            first_t = np.frombuffer(
+                TYPESTORE.deserialize_cdr(
+                    recorded[0][1], "sensor_msgs/msg/PointCloud2"
+                ).data.tobytes(),
+                dtype="<f8",
+                count=1,
+            )[0]
             before = int(round(first_t / 0.05))
             assert before * 0.05 < 8.0, f"{t}: first block recorded at t = {first_t} s"
             assert len(recorded) + before >= twin_blocks, t
@@ -179,16 +200,30 @@ def test_record_live_twin_10s(tmp_path):
             times = [lt for lt, _ in recorded]
             assert all(a <= b for a, b in zip(times, times[1:])), f"{t}: log times decrease"
             stamps = [stamp_of(d) for _, d in recorded]
-            assert all(b - a == 50_000_000 for a, b in zip(stamps, stamps[1:])), f"{t}: a block is missing"
+            assert all(b - a == 50_000_000 for a, b in zip(stamps, stamps[1:])), (
+                f"{t}: a block is missing"
+            )
             # decoded with rosbags: the contract's fields, contiguous sample times
-            m = TYPESTORE.deserialize_cdr(recorded[len(recorded) // 2][1], "sensor_msgs/msg/PointCloud2")
+            m = TYPESTORE.deserialize_cdr(
+                recorded[len(recorded) // 2][1], "sensor_msgs/msg/PointCloud2"
+            )
             names = [f.name for f in m.fields]
             assert names[:5] == ["t", "x", "y", "ax", "ay"] and m.width == 1280
-        tt = np.concatenate([np.frombuffer(TYPESTORE.deserialize_cdr(d, "sensor_msgs/msg/PointCloud2").data.tobytes(),
-                                           dtype="<f8").reshape(-1, 6)[:, 0] for _, d in bag[WAVES[0]]])
+        tt = np.concatenate(
+            [
+                np.frombuffer(
+                    TYPESTORE.deserialize_cdr(d, "sensor_msgs/msg/PointCloud2").data.tobytes(),
+                    dtype="<f8",
+                ).reshape(-1, 6)[:, 0]
+                for _, d in bag[WAVES[0]]
+            ]
+        )
         assert np.allclose(np.diff(tt), 1 / 25600.0, rtol=1e-6)
         with RosbagsReader(out) as r:
-            assert {c.topic for c in r.connections} >= set(WAVES) | {"/diagnostics", f"{NS}/shaft/joint_states"}
+            assert {c.topic for c in r.connections} >= set(WAVES) | {
+                "/diagnostics",
+                f"{NS}/shaft/joint_states",
+            }
             assert all(c.digest.startswith("RIHS01_") for c in r.connections)
         text = (tmp_path / "rec.err").read_text()
         assert "dropped 0, lost in transport 0" in text
@@ -196,7 +231,9 @@ def test_record_live_twin_10s(tmp_path):
         ros.close()
 
 
-def _recorder_and_synthetic(ros, tmp_path, *rec_args, imu=True, log="rec.err", preexec_fn=None, waves_only=False):
+def _recorder_and_synthetic(
+    ros, tmp_path, *rec_args, imu=True, log="rec.err", preexec_fn=None, waves_only=False
+):
     out = tmp_path / "bag"
     twin = SyntheticTwin(ros.ctx, NS, imu=imu)
     rec = ros.popen("record", "--out", out, *rec_args, log=tmp_path / log, preexec_fn=preexec_fn)
@@ -220,11 +257,17 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
         for t in WAVES:
             stamps = sorted(stamp_of(d) for _, d in bag[t])
             assert stamps[0] == first
-            assert stamps[-1] - first >= 4.0e9, f"{t}: only {(stamps[-1] - first) / 1e9:.2f} s on disk"
+            assert stamps[-1] - first >= 4.0e9, (
+                f"{t}: only {(stamps[-1] - first) / 1e9:.2f} s on disk"
+            )
             assert len(stamps) >= 80 and len(set(stamps)) == len(stamps)
             assert np.all(np.diff(stamps) == 50_000_000), f"{t}: a block is missing"
-            bad = [stamp_of(d) for _, d in bag[t] if not same_payload(twin.digests[t][stamp_of(d)], d)]
-            assert not bad, f"{t}: {len(bad)} of {len(bag[t])} differ, first at {(bad[0] - first) / 1e9} s"
+            bad = [
+                stamp_of(d) for _, d in bag[t] if not same_payload(twin.digests[t][stamp_of(d)], d)
+            ]
+            assert not bad, (
+                f"{t}: {len(bad)} of {len(bag[t])} differ, first at {(bad[0] - first) / 1e9} s"
+            )
         from rotor_twin.bag import BagReader
 
         with BagReader(out) as b:
@@ -237,7 +280,9 @@ def test_sigterm_closes_split_bag_with_every_message(tmp_path):
     """SIGTERM: summary + metadata written; split by duration; lz4; counts match the publisher."""
     ros = Ros(162)
     try:
-        out, twin, rec = _recorder_and_synthetic(ros, tmp_path, "--split-duration", "1", "--compression", "lz4")
+        out, twin, rec = _recorder_and_synthetic(
+            ros, tmp_path, "--split-duration", "1", "--compression", "lz4"
+        )
         twin.run(3.2)
         time.sleep(1.5)
         rec.send_signal(signal.SIGTERM)
@@ -293,10 +338,18 @@ def test_unwritable_output_fails_at_start(tmp_path, cli):
     busy = tmp_path / "busy"
     busy.mkdir()
     (busy / "old.mcap").write_bytes(b"x")
-    for out, why in (("/dev/null/bag", "cannot create"), (busy, "not empty"), ("/proc/bag", "cannot create")):
+    for out, why in (
+        ("/dev/null/bag", "cannot create"),
+        (busy, "not empty"),
+        ("/proc/bag", "cannot create"),
+    ):
         r = cli("record", "--out", out, "--duration", "1", timeout=60)
         assert r.returncode == 2, r.stderr
-        assert r.stderr.startswith("rotor-twin: error: output") and why in r.stderr and r.stderr.count("\n") == 1
+        assert (
+            r.stderr.startswith("rotor-twin: error: output")
+            and why in r.stderr
+            and r.stderr.count("\n") == 1
+        )
 
 
 def test_all_topics_exclude_and_best_effort_qos(tmp_path):
@@ -307,10 +360,17 @@ def test_all_topics_exclude_and_best_effort_qos(tmp_path):
 
     ros = Ros(164)
     try:
-        pub = ros.node.create_publisher(String, "/other/chatter",
-                                        QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-        out, twin, rec = _recorder_and_synthetic(ros, tmp_path, "--all", "--exclude", "imu$", waves_only=True)
-        ros.spin_until(lambda: pub.get_subscription_count() >= 1, 30, "the recorder on /other/chatter")
+        pub = ros.node.create_publisher(
+            String,
+            "/other/chatter",
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+        )
+        out, twin, rec = _recorder_and_synthetic(
+            ros, tmp_path, "--all", "--exclude", "imu$", waves_only=True
+        )
+        ros.spin_until(
+            lambda: pub.get_subscription_count() >= 1, 30, "the recorder on /other/chatter"
+        )
         twin.start(2.5)
         for i in range(25):
             pub.publish(String(data=f"hello {i}"))
@@ -327,7 +387,9 @@ def test_all_topics_exclude_and_best_effort_qos(tmp_path):
             assert topics["/other/chatter"].offered_qos_profiles[0]["reliability"] == "best_effort"
             assert not [t for t in topics if t.endswith("/imu")]
             assert topics[WAVES[0]].message_count == twin.published[WAVES[0]]
-            statuses = [st for m in b.messages(topics=["/diagnostics"]) for st in b.decode(m)["status"]]
+            statuses = [
+                st for m in b.messages(topics=["/diagnostics"]) for st in b.decode(m)["status"]
+            ]
         rs = [st for st in statuses if st["name"] == f"{NS}/recorder: bag"]
         assert rs, [st["name"] for st in statuses]
         vals = {kv["key"]: kv["value"] for kv in rs[-1]["values"]}
@@ -335,7 +397,9 @@ def test_all_topics_exclude_and_best_effort_qos(tmp_path):
         with RosbagsReader(out) as r:
             conn = [c for c in r.connections if c.topic == "/other/chatter"][0]
             assert conn.ext.offered_qos_profiles[0].reliability.name == "BEST_EFFORT"
-            assert [TYPESTORE.deserialize_cdr(raw, conn.msgtype).data for _, _, raw in r.messages([conn])][0] \
-                .startswith("hello")
+            assert [
+                TYPESTORE.deserialize_cdr(raw, conn.msgtype).data
+                for _, _, raw in r.messages([conn])
+            ][0].startswith("hello")
     finally:
         ros.close()

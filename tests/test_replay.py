@@ -16,11 +16,20 @@ import pytest
 import rclpy  # noqa: F401  (a dependency: missing means a broken install)
 import rosbags  # noqa: F401  (a dependency: missing means a broken install)
 
-from test_record import NS, WAVES, RawProbe, Ros, SyntheticTwin, same_payload, stamp_of, wait_for_file  # noqa: E402
+from test_record import (
+    NS,
+    WAVES,
+    RawProbe,
+    Ros,
+    SyntheticTwin,
+    same_payload,
+    stamp_of,
+    wait_for_file,
+)  # noqa: E402
 
 from rotor_twin.bag import BagReader, BagWriter  # noqa: E402
 from rotor_twin.bag import qos as bag_qos  # noqa: E402
-from rotor_twin.ros import contract as C  # noqa: E402
+from rotor_twin import contract as C  # noqa: E402
 
 T0 = 1_800_000_000_000_000_000
 
@@ -28,7 +37,6 @@ T0 = 1_800_000_000_000_000_000
 def _synthetic_bag(path, seconds=4.0):
     """A bag like the recorder writes for the twin (waveforms, imu bursts, joint states),
     with log times on the twin's schedule plus per-message jitter."""
-    import rclpy
     from rclpy.context import Context
 
     ctx = Context()
@@ -45,8 +53,15 @@ def _synthetic_bag(path, seconds=4.0):
             msgs = twin._block(k, T0 + int(i * twin.block_s * 1e9))
             for j, (_pub, topic, data, _stamp) in enumerate(msgs):
                 if topic not in topics:
-                    tname = "sensor_msgs/msg/PointCloud2" if topic.endswith("waveform") else (
-                        "sensor_msgs/msg/Imu" if topic.endswith("imu") else "sensor_msgs/msg/JointState")
+                    tname = (
+                        "sensor_msgs/msg/PointCloud2"
+                        if topic.endswith("waveform")
+                        else (
+                            "sensor_msgs/msg/Imu"
+                            if topic.endswith("imu")
+                            else "sensor_msgs/msg/JointState"
+                        )
+                    )
                     topics[topic] = w.add_topic(topic, tname, [bag_qos.profile_dict()])
                 lt = t_block + j * 20_000 + int(rng.integers(0, 200_000))
                 w.write(topics[topic], lt, lt, data)
@@ -61,7 +76,9 @@ def _synthetic_bag(path, seconds=4.0):
 MONITOR_INPUTS = WAVES + [C.joint_states_topic(NS)]
 
 
-@pytest.mark.parametrize("rate,domain,topics,seconds", [(1.0, 170, None, 4.0), (4.0, 171, MONITOR_INPUTS, 16.0)])
+@pytest.mark.parametrize(
+    "rate,domain,topics,seconds", [(1.0, 170, None, 4.0), (4.0, 171, MONITOR_INPUTS, 16.0)]
+)
 def test_replay_timing_and_bytes(tmp_path, rate, domain, topics, seconds):
     """Replay a full-rate bag (every topic at rate 1: 910 messages/s, 4 s; the monitor's inputs
     at rate 4, 16 s of bag in 4 s); a recorder (DDS receive time stamps, so subscriber-side
@@ -77,11 +94,15 @@ def test_replay_timing_and_bytes(tmp_path, rate, domain, topics, seconds):
     ros = Ros(domain)
     try:
         for attempt in (1, 2):
-            rep, e = _replay_and_record(ros, tmp_path / f"attempt{attempt}", bag, original, rate, topics)
+            rep, e = _replay_and_record(
+                ros, tmp_path / f"attempt{attempt}", bag, original, rate, topics
+            )
             p99 = float(np.percentile(np.abs(e), 99))
-            print(f"rate {rate:g}, attempt {attempt}: {e.size} messages, |timing error| p50 "
-                  f"{np.percentile(np.abs(e), 50):.2f} ms, p99 {p99:.2f} ms, max {np.abs(e).max():.2f} ms; "
-                  f"replay lateness {rep['lateness']}")
+            print(
+                f"rate {rate:g}, attempt {attempt}: {e.size} messages, |timing error| p50 "
+                f"{np.percentile(np.abs(e), 50):.2f} ms, p99 {p99:.2f} ms, max {np.abs(e).max():.2f} ms; "
+                f"replay lateness {rep['lateness']}"
+            )
             # One rerun on a timing miss: twice in full-suite runs of a fresh environment the
             # publisher stalled once for ~0.3 s (cause not found: not reproducible alone, nor
             # with cold caches, writeback or CPU hogs), which alone decides p99 of a 4 s run.
@@ -106,11 +127,15 @@ def _replay_and_record(ros, work, bag, original, rate, topics):
     replay's report and the end-to-end timing errors (ms, median removed)."""
     work.mkdir()
     out = work / "again"
-    rec = ros.popen("record", "--out", out, "--topics", *original, "--no-status", log=work / "rec.err")
+    rec = ros.popen(
+        "record", "--out", out, "--topics", *original, "--no-status", log=work / "rec.err"
+    )
     wait_for_file(out / "metadata.yaml")
     ros.spin_until(lambda: all(ros.subscribed(t, "recorder") for t in original), 60, "the recorder")
     sel = ["--topics", *topics] if topics else []
-    p = ros.popen("replay", bag, "--rate", rate, *sel, "--wait", "30", "--json", log=work / "replay.err")
+    p = ros.popen(
+        "replay", bag, "--rate", rate, *sel, "--wait", "30", "--json", log=work / "replay.err"
+    )
     ros.spin_until(lambda: p.poll() is not None, 120, "the replay to finish")
     out_json, _ = p.communicate()
     assert p.returncode == 0, (work / "replay.err").read_text()
@@ -128,7 +153,9 @@ def _replay_and_record(ros, work, bag, original, rate, topics):
         arrived = again.get(topic, [])
         assert len(arrived) == len(msgs), f"{topic}: {len(arrived)} of {len(msgs)} arrived"
         for (lt, data), (arr, rdata) in zip(msgs, arrived):
-            assert same_payload((hashlib.sha1(data).hexdigest(), len(data)), rdata), f"{topic}: bytes changed"
+            assert same_payload((hashlib.sha1(data).hexdigest(), len(data)), rdata), (
+                f"{topic}: bytes changed"
+            )
             errors.append(arr - (lt - base_log) / rate)
     e = np.asarray(errors, dtype=np.float64)
     return rep, (e - np.median(e)) / 1e6
@@ -141,8 +168,22 @@ def test_replay_options(tmp_path):
     try:
         new = "/replayed/disk/waveform"
         probe = RawProbe(ros, [new])
-        p = ros.popen("replay", bag, "--topics", WAVES[0], "--remap", f"{WAVES[0]}:={new}", "--start", "1",
-                      "--rate", "2", "--wait", "30", "--json", log=tmp_path / "replay.err")
+        p = ros.popen(
+            "replay",
+            bag,
+            "--topics",
+            WAVES[0],
+            "--remap",
+            f"{WAVES[0]}:={new}",
+            "--start",
+            "1",
+            "--rate",
+            "2",
+            "--wait",
+            "30",
+            "--json",
+            log=tmp_path / "replay.err",
+        )
         ros.spin_until(lambda: p.poll() is not None, 60, "the replay to finish")
         ros.spin(0.3)
         out, _ = p.communicate()
@@ -160,8 +201,10 @@ def _alarms_from_probe(arrays_raw, ns=NS):
     from rotor_twin.bag.msgdefs import message_definition
     from rotor_twin.io.bag import alarm_changes
 
-    dec = Decoder.from_schema("diagnostic_msgs/msg/DiagnosticArray",
-                              message_definition("diagnostic_msgs/msg/DiagnosticArray")[1])
+    dec = Decoder.from_schema(
+        "diagnostic_msgs/msg/DiagnosticArray",
+        message_definition("diagnostic_msgs/msg/DiagnosticArray")[1],
+    )
     return alarm_changes([dec.decode(d) for _, d in arrays_raw], ns)[0]
 
 
@@ -179,8 +222,13 @@ def live_bag(tmp_path_factory):
         rec = ros.popen("record", "--out", out, log=tmp / "rec.err")
         mon = ros.popen("monitor", log=tmp / "mon.err")
         wait_for_file(out / "metadata.yaml")
-        ros.spin_until(lambda: all(ros.subscribed(t, "recorder") and ros.subscribed(t, "monitor") for t in WAVES), 60,
-                       "the recorder's and the monitor's subscriptions")
+        ros.spin_until(
+            lambda: all(
+                ros.subscribed(t, "recorder") and ros.subscribed(t, "monitor") for t in WAVES
+            ),
+            60,
+            "the recorder's and the monitor's subscriptions",
+        )
         twin = ros.popen("twin", "--preset", "outer", "--duration", "12", log=tmp / "twin.err")
         ros.spin_until(lambda: twin.poll() is not None, 180, "the twin to finish")
         ros.spin(2.0)
@@ -253,12 +301,33 @@ def test_replay_into_monitor_gives_the_live_alarms(tmp_path, live_bag, rate, dom
     start = _replay_start(bag, live_start)
     ros = Ros(domain)
     try:
-        diag = RawProbe(ros, ["/diagnostics"], "diagnostic_msgs/msg/DiagnosticArray", C.DIAGNOSTICS_QOS.profile())
+        diag = RawProbe(
+            ros,
+            ["/diagnostics"],
+            "diagnostic_msgs/msg/DiagnosticArray",
+            C.DIAGNOSTICS_QOS.profile(),
+        )
         mon = ros.popen("monitor", "--bearing", "paper", log=tmp_path / "mon.err")
-        ros.spin_until(lambda: all(ros.subscribed(t, "monitor") for t in WAVES), 60, "the monitor's subscriptions")
+        ros.spin_until(
+            lambda: all(ros.subscribed(t, "monitor") for t in WAVES),
+            60,
+            "the monitor's subscriptions",
+        )
         _warm_up(ros, diag, live_start)
-        p = ros.popen("replay", bag, "--rate", rate, "--start", f"{start:.6f}", "--topics", *MONITOR_INPUTS,
-                      "--wait", "30", "--json", log=tmp_path / "replay.err")
+        p = ros.popen(
+            "replay",
+            bag,
+            "--rate",
+            rate,
+            "--start",
+            f"{start:.6f}",
+            "--topics",
+            *MONITOR_INPUTS,
+            "--wait",
+            "30",
+            "--json",
+            log=tmp_path / "replay.err",
+        )
         ros.spin_until(lambda: p.poll() is not None, 120, "the replay to finish")
         out_json, _ = p.communicate()
         assert p.returncode == 0, (tmp_path / "replay.err").read_text()
@@ -284,8 +353,10 @@ def test_diagnose_bag_matches_the_live_alarms(live_bag, cli):
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
     assert rep["format"] == "bag"
-    timeline = [{"t": e["t"], "sensor": e["sensor"], "fault": e["fault"], "from": e["from"], "to": e["to"]}
-                for e in rep["timeline"]]
+    timeline = [
+        {"t": e["t"], "sensor": e["sensor"], "fault": e["fault"], "from": e["from"], "to": e["to"]}
+        for e in rep["timeline"]
+    ]
     assert _key(timeline) == _key(live)
     # faster than real time (the bag holds ~12 s of signal)
     assert time.monotonic() - t0 < rep["duration_s"] + 30

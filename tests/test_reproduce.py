@@ -12,15 +12,34 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 CLAIM_IDS = ("1a", "1b", "2", "2b", "3a", "3b", "4a", "4b", "4c", "5a", "5b", "5c", "5d")
-STUDY_IDS = ("rub_kc", "rub_ecc", "rub_inner_vs_rub", "rub_inner_kc", "rub_inner_width", "rub_outer_vs_rub",
-             "rub_outer_kc", "rub_outer_width")
+STUDY_IDS = (
+    "rub_kc",
+    "rub_ecc",
+    "rub_inner_vs_rub",
+    "rub_inner_kc",
+    "rub_inner_width",
+    "rub_outer_vs_rub",
+    "rub_outer_kc",
+    "rub_outer_width",
+)
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
-    r = subprocess.run([sys.executable, str(REPO / "scripts" / "reproduce_paper.py"), "--quick", "--out", str(out)],
-                       capture_output=True, text=True, timeout=600, cwd=REPO)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "scripts" / "reproduce_paper.py"),
+            "--quick",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=REPO,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     assert "REPORT.md" in r.stdout
     return out, (out / "REPORT.md").read_text()
@@ -70,4 +89,6 @@ def test_table3_lines_are_on_the_kinematic_frequencies(report):
     claims = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
     for cid in ("1a", "1b"):
         m = re.search(r"max error ([\d.]+) %", claims[cid]["ours"])
-        assert m and float(m.group(1)) < 0.12  # even at 1 Hz resolution, the interpolated lines sit on theory
+        assert (
+            m and float(m.group(1)) < 0.12
+        )  # even at 1 Hz resolution, the interpolated lines sit on theory

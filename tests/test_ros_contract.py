@@ -11,7 +11,7 @@ import pytest
 
 from rotor_twin.errors import ParameterError
 from rotor_twin.physics.params import SPECS, load_preset
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "msgs_docs"
@@ -19,9 +19,9 @@ DOCS = REPO / "msgs_docs"
 
 # ------------------------------------------------------------------ docs
 def test_docs_generated_tables_match_the_contract():
-    from rotor_twin.ros import docs
+    from rotor_twin.contract import docs
 
-    assert docs.check() == [], "run `python -m rotor_twin.ros.docs` and commit msgs_docs/"
+    assert docs.check() == [], "run `python -m rotor_twin.contract.docs` and commit msgs_docs/"
 
 
 def test_docs_name_every_topic_field_parameter_and_service():
@@ -56,7 +56,7 @@ def test_docs_subscriber_example_is_short_valid_and_uses_the_contract(capsys):
     # run its callback on a real block (without init/spin)
     from sensor_msgs.msg import PointCloud2
 
-    from rotor_twin.ros.pointcloud import pack, to_pointcloud
+    from rotor_twin.contract.pointcloud import pack, to_pointcloud
 
     ns = {}
     exec(code.split("rclpy.init()")[0], ns)
@@ -82,8 +82,9 @@ def test_names():
     assert C.waveform_topic("rig_2", "disk") == "/rig_2/disk/waveform"
     assert C.normalize_namespace("/a/b/") == "/a/b"
     assert C.frame_id("/a/b", "disk") == "a/b/disk"
-    assert C.parse_monitor_status_name(C.monitor_status_name("/x", "bearing_left", "inner_race")) == \
-        ("/x", "bearing_left", "inner_race")
+    assert C.parse_monitor_status_name(
+        C.monitor_status_name("/x", "bearing_left", "inner_race")
+    ) == ("/x", "bearing_left", "inner_race")
     for bad in ("", "/", "1abc", "/a//b", "a b", "/a-b"):
         with pytest.raises(ParameterError):
             C.normalize_namespace(bad)
@@ -111,7 +112,7 @@ def test_time_fields_are_float64():
 def test_pointcloud_round_trip_reads_fields_by_name():
     from sensor_msgs.msg import PointCloud2
 
-    from rotor_twin.ros.pointcloud import decode, pack, to_pointcloud
+    from rotor_twin.contract.pointcloud import decode, pack, to_pointcloud
 
     fields = C.waveform_fields("disk")
     n = 1280
@@ -122,7 +123,7 @@ def test_pointcloud_round_trip_reads_fields_by_name():
     assert [f.name for f in msg.fields] == [f.name for f in fields]
     out = decode(msg)
     for k in cols:
-        assert np.array_equal(out[k], cols[k])          # bit-exact, float64
+        assert np.array_equal(out[k], cols[k])  # bit-exact, float64
     assert np.all(np.diff(np.rint(out["t"] * 25600)) == 1)
 
 
@@ -130,15 +131,26 @@ def test_decode_uses_the_message_layout_not_assumptions():
     """A foreign layout: big-endian, padding, float32 and a reordered field list."""
     from sensor_msgs.msg import PointCloud2, PointField
 
-    from rotor_twin.ros.pointcloud import decode
+    from rotor_twin.contract.pointcloud import decode
 
-    dt = np.dtype({"names": ["ay", "t"], "formats": [">f4", ">f8"], "offsets": [12, 0], "itemsize": 20})
+    dt = np.dtype(
+        {"names": ["ay", "t"], "formats": [">f4", ">f8"], "offsets": [12, 0], "itemsize": 20}
+    )
     rec = np.zeros(3, dt)
     rec["t"] = [1.0, 2.0, 3.0]
     rec["ay"] = [0.5, -0.5, 2.0]
-    msg = PointCloud2(height=1, width=3, point_step=20, row_step=60, is_bigendian=True, is_dense=True,
-                      fields=[PointField(name="ay", offset=12, datatype=7, count=1),
-                              PointField(name="t", offset=0, datatype=8, count=1)])
+    msg = PointCloud2(
+        height=1,
+        width=3,
+        point_step=20,
+        row_step=60,
+        is_bigendian=True,
+        is_dense=True,
+        fields=[
+            PointField(name="ay", offset=12, datatype=7, count=1),
+            PointField(name="t", offset=0, datatype=8, count=1),
+        ],
+    )
     msg.data = rec.tobytes()
     out = decode(msg)
     assert out["t"].tolist() == [1.0, 2.0, 3.0] and out["ay"].tolist() == [0.5, -0.5, 2.0]
@@ -152,22 +164,28 @@ def _validate(changes, model=None):
     return validate_changes(model or load_preset("healthy"), node, changes)
 
 
-@pytest.mark.parametrize("changes, words", [
-    ({"inner_defect.width_m": -0.001}, "allowed"),
-    ({"rub.friction": math.nan}, "finite"),
-    ({"speed_hz": math.inf}, "finite"),
-    ({"speed_hz": 5000.0}, "[0, 1000]"),
-    ({"speed_hz": "60"}, "wrong type string"),
-    ({"rub.enabled": 1.5}, "wrong type double"),
-    ({"sim.fs_hz": 51200.0}, "cannot change while running"),
-    ({"bearing.n_balls": 9}, "cannot change while running"),
-    ({"imu_rate_hz": 100.0}, "cannot change while running"),
-    ({"rub.frction": 0.2}, "did you mean rub.friction"),
-    ({"inner_defect.width_m": 0.03}, "smaller than the ball diameter"),
-    ({"inner_defect.bearing": "middle"}, "'left', 'right'"),
-    ({"block_s": 0.001}, "[0.01, 1]"),
-    ({"rub.stator_offset_x_m": 1e-6}, "the stator centre is fixed"),     # fixed when the Rotor is built
-])
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        ({"inner_defect.width_m": -0.001}, "allowed"),
+        ({"rub.friction": math.nan}, "finite"),
+        ({"speed_hz": math.inf}, "finite"),
+        ({"speed_hz": 5000.0}, "[0, 1000]"),
+        ({"speed_hz": "60"}, "wrong type string"),
+        ({"rub.enabled": 1.5}, "wrong type double"),
+        ({"sim.fs_hz": 51200.0}, "cannot change while running"),
+        ({"bearing.n_balls": 9}, "cannot change while running"),
+        ({"imu_rate_hz": 100.0}, "cannot change while running"),
+        ({"rub.frction": 0.2}, "did you mean rub.friction"),
+        ({"inner_defect.width_m": 0.03}, "smaller than the ball diameter"),
+        ({"inner_defect.bearing": "middle"}, "'left', 'right'"),
+        ({"block_s": 0.001}, "[0.01, 1]"),
+        (
+            {"rub.stator_offset_x_m": 1e-6},
+            "the stator centre is fixed",
+        ),  # fixed when the Rotor is built
+    ],
+)
 def test_invalid_changes_are_refused_with_the_reason(changes, words):
     with pytest.raises(ParameterError) as e:
         _validate(changes)
@@ -176,8 +194,15 @@ def test_invalid_changes_are_refused_with_the_reason(changes, words):
 
 
 def test_valid_changes():
-    new, model, node = _validate({"speed_hz": 30, "inner_defect.enabled": True, "block_s": 0.1,
-                                  "sim.fs_hz": 25600.0, "namespace": "/rotor_twin"})
+    new, model, node = _validate(
+        {
+            "speed_hz": 30,
+            "inner_defect.enabled": True,
+            "block_s": 0.1,
+            "sim.fs_hz": 25600.0,
+            "namespace": "/rotor_twin",
+        }
+    )
     assert model == {"speed_hz": 30.0, "inner_defect.enabled": True} and node == {"block_s": 0.1}
     assert new["speed_hz"] == 30.0 and isinstance(new["speed_hz"], float)
 
@@ -189,7 +214,13 @@ def test_imu_resampler_is_anti_aliased_and_block_independent():
     fs, rate = 25600.0, 250.0
     k = np.arange(int(3 * fs))
     t = k / fs
-    x = np.stack([np.sin(2 * np.pi * 60.0 * t), np.sin(2 * np.pi * 5123.0 * t), np.sin(2 * np.pi * 140.0 * t)])
+    x = np.stack(
+        [
+            np.sin(2 * np.pi * 60.0 * t),
+            np.sin(2 * np.pi * 5123.0 * t),
+            np.sin(2 * np.pi * 140.0 * t),
+        ]
+    )
     r = Resampler(fs, rate, 3)
     outs, times = [], []
     for a, b in ((0, 1280), (1280, 1281), (1281, 7000), (7000, len(k))):
@@ -197,11 +228,11 @@ def test_imu_resampler_is_anti_aliased_and_block_independent():
         times.append(tt)
         outs.append(v)
     tt, v = np.concatenate(times), np.concatenate(outs, axis=1)
-    assert np.allclose(tt, np.arange(len(tt)) / rate)           # t = m / rate, whatever the blocks
+    assert np.allclose(tt, np.arange(len(tt)) / rate)  # t = m / rate, whatever the blocks
     late = tt > 1.0
-    assert abs(np.sqrt(2) * np.std(v[0, late]) - 1.0) < 0.02     # 60 Hz passes (0.4 rate = 100 Hz)
-    assert np.max(np.abs(v[1, late])) < 1e-3                     # 5.1 kHz does not alias
-    assert np.max(np.abs(v[2, late])) < 1e-3                     # 140 Hz (> rate/2) is stopped
+    assert abs(np.sqrt(2) * np.std(v[0, late]) - 1.0) < 0.02  # 60 Hz passes (0.4 rate = 100 Hz)
+    assert np.max(np.abs(v[1, late])) < 1e-3  # 5.1 kHz does not alias
+    assert np.max(np.abs(v[2, late])) < 1e-3  # 140 Hz (> rate/2) is stopped
     r2 = Resampler(fs, rate, 3)
     tt2, v2 = r2.process(0, x)
     assert np.allclose(v2, v) and np.allclose(tt2, tt)
@@ -211,15 +242,34 @@ def test_imu_resampler_is_anti_aliased_and_block_independent():
 def test_inject_value_typing():
     from rotor_twin.ros.client import parse_assignments
 
-    got = parse_assignments(["speed_hz=60", "rub.enabled=true", "slip.seed=3", "inner_defect.bearing=right",
-                             "block_s=0.1", "bogus=x", "speed_hz=abc"][:-1])
-    assert got == {"speed_hz": 60.0, "rub.enabled": True, "slip.seed": 3, "inner_defect.bearing": "right",
-                   "block_s": 0.1, "bogus": "x"}
+    got = parse_assignments(
+        [
+            "speed_hz=60",
+            "rub.enabled=true",
+            "slip.seed=3",
+            "inner_defect.bearing=right",
+            "block_s=0.1",
+            "bogus=x",
+            "speed_hz=abc",
+        ][:-1]
+    )
+    assert got == {
+        "speed_hz": 60.0,
+        "rub.enabled": True,
+        "slip.seed": 3,
+        "inner_defect.bearing": "right",
+        "block_s": 0.1,
+        "bogus": "x",
+    }
     assert isinstance(got["speed_hz"], float)
-    assert parse_assignments(["speed_hz=abc"]) == {"speed_hz": "abc"}   # sent as is; the twin refuses it
+    assert parse_assignments(["speed_hz=abc"]) == {
+        "speed_hz": "abc"
+    }  # sent as is; the twin refuses it
     # a bool key takes 1 / 0 on the command line as --set does; the ROS value is a bool
-    assert parse_assignments(["rub.enabled=1", "inner_defect.enabled=0"]) == {"rub.enabled": True,
-                                                                              "inner_defect.enabled": False}
+    assert parse_assignments(["rub.enabled=1", "inner_defect.enabled=0"]) == {
+        "rub.enabled": True,
+        "inner_defect.enabled": False,
+    }
     assert parse_assignments(["rub.enabled=2"]) == {"rub.enabled": "2"}
 
 
@@ -227,9 +277,12 @@ def test_up_registry_adds_options(tmp_path):
     from rotor_twin.cli import build_parser
     from rotor_twin.ros import launcher
 
-    spec = launcher.ChildSpec("recorder", command=lambda a: ["record", "--out", a.record],
-                              enabled=lambda a: a.record is not None,
-                              add_arguments=lambda p: p.add_argument("--record", metavar="DIR"))
+    spec = launcher.ChildSpec(
+        "recorder",
+        command=lambda a: ["record", "--out", a.record],
+        enabled=lambda a: a.record is not None,
+        add_arguments=lambda p: p.add_argument("--record", metavar="DIR"),
+    )
     saved = list(launcher.CHILDREN)
     try:
         launcher.register_child(spec)
@@ -240,8 +293,16 @@ def test_up_registry_adds_options(tmp_path):
         launcher.CHILDREN[:] = saved
 
 
-@pytest.mark.parametrize("argv", [["up", "--preset", "nope"], ["twin", "--set", "rub.frction=1"],
-                                  ["up", "--namespace", "1bad"], ["inject"], ["monitor", "--window-s", "-1"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["up", "--preset", "nope"],
+        ["twin", "--set", "rub.frction=1"],
+        ["up", "--namespace", "1bad"],
+        ["inject"],
+        ["monitor", "--window-s", "-1"],
+    ],
+)
 def test_cli_errors_are_one_line_exit_2(cli, argv):
     r = cli(*argv, timeout=60)
     assert r.returncode == 2, r.stderr

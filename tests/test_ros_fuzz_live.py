@@ -19,20 +19,21 @@ import random
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import pytest
 
 from rotor_twin.physics.params import SPECS
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient
 from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for
 from rotor_twin.ros.twin_node import TWIN_PARAM, is_live
 
 NS = "/fuzz_live"
 N_UPDATES = 1000
-BALL_D = SPECS["bearing.ball_diameter_m"].default      # not live: defects must stay narrower than the ball
+BALL_D = SPECS[
+    "bearing.ball_diameter_m"
+].default  # not live: defects must stay narrower than the ball
 
 
 def _spec(key):
@@ -51,11 +52,15 @@ def expected(key, value, current) -> bool:
     if s.kind is bool:
         ok = isinstance(value, bool)
     elif s.kind is str:
-        ok = isinstance(value, str) and (not getattr(s, "choices", None) or value.strip().lower() in s.choices)
+        ok = isinstance(value, str) and (
+            not getattr(s, "choices", None) or value.strip().lower() in s.choices
+        )
     elif s.kind is int:
         ok = isinstance(value, int) and not isinstance(value, bool)
     else:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        ok = (
+            isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        )
     if ok and s.kind in (int, float):
         lo, hi = s.lo, s.hi
         if lo is not None and (value <= lo if getattr(s, "lo_open", False) else value < lo):
@@ -67,7 +72,7 @@ def expected(key, value, current) -> bool:
     if not ok:
         return False
     if s.kind is str and getattr(s, "choices", None):
-        value = value.strip().lower()                  # stored canonical (see TwinNode._pre_set)
+        value = value.strip().lower()  # stored canonical (see TwinNode._pre_set)
     same = (float(value) == float(current)) if s.kind in (int, float) else (value == current)
     return same or _live(key)
 
@@ -83,7 +88,7 @@ def _valid_value(rng, key, current):
     if key.endswith("defect.width_m"):
         hi = min(hi, 0.9 * BALL_D)
     if key == "speed_hz" or key == "speed.ramp_to_hz":
-        lo, hi = 5.0, 120.0            # inside the twin's real-time budget on this machine
+        lo, hi = 5.0, 120.0  # inside the twin's real-time budget on this machine
     if key.startswith("speed.ramp_") and key.endswith("_s"):
         hi = min(hi, 5.0)
     # stiffer live values are valid too, but the automatic time step follows them (more RK4
@@ -101,7 +106,23 @@ def _valid_value(rng, key, current):
 
 def _invalid_value(rng, key, current):
     s = _spec(key)
-    pool = [float("nan"), float("inf"), float("-inf"), -1e300, 1e300, "abc", [1.0, 2.0], [b"\x00", b"\x01"], ["a", "b"], [True, False], [1, 2], True, 2.5, -1, 0]
+    pool = [
+        float("nan"),
+        float("inf"),
+        float("-inf"),
+        -1e300,
+        1e300,
+        "abc",
+        [1.0, 2.0],
+        [b"\x00", b"\x01"],
+        ["a", "b"],
+        [True, False],
+        [1, 2],
+        True,
+        2.5,
+        -1,
+        0,
+    ]
     if s is not None and s.kind in (int, float):
         if s.hi is not None:
             pool += [s.hi * 10 + 1, s.hi + abs(s.hi) * 1e-3 + 1e-12]
@@ -112,14 +133,22 @@ def _invalid_value(rng, key, current):
     return rng.choice(pool)
 
 
-UNKNOWN = ["rub.stifness", "speed", "foo", "inner_defect.widthm", "sim.fs", "rub.enabled.x", "Speed_hz"]
+UNKNOWN = [
+    "rub.stifness",
+    "speed",
+    "foo",
+    "inner_defect.widthm",
+    "sim.fs",
+    "rub.enabled.x",
+    "Speed_hz",
+]
 
 
 def _waveform_checker(probe, ns, bad):
     """Subscribe to every topic of the twin; record any non-finite value in ``bad``."""
     from sensor_msgs.msg import Imu, JointState, PointCloud2
 
-    from rotor_twin.ros.pointcloud import decode
+    from rotor_twin.contract.pointcloud import decode
 
     counts = {"blocks": 0, "imu": 0, "joint": 0}
 
@@ -142,10 +171,18 @@ def _waveform_checker(probe, ns, bad):
         counts["joint"] += 1
 
     for s in C.SENSORS:
-        probe.node.create_subscription(PointCloud2, C.waveform_topic(ns, s), lambda m, s=s: on_wave(m, s),
-                                       C.WAVEFORM_QOS.profile())
-        probe.node.create_subscription(Imu, C.imu_topic(ns, s), lambda m, s=s: on_imu(m, s), C.IMU_QOS.profile())
-    probe.node.create_subscription(JointState, C.joint_states_topic(ns), on_js, C.JOINT_STATES_QOS.profile())
+        probe.node.create_subscription(
+            PointCloud2,
+            C.waveform_topic(ns, s),
+            lambda m, s=s: on_wave(m, s),
+            C.WAVEFORM_QOS.profile(),
+        )
+        probe.node.create_subscription(
+            Imu, C.imu_topic(ns, s), lambda m, s=s: on_imu(m, s), C.IMU_QOS.profile()
+        )
+    probe.node.create_subscription(
+        JointState, C.joint_states_topic(ns), on_js, C.JOINT_STATES_QOS.profile()
+    )
     return counts
 
 
@@ -153,8 +190,13 @@ def _waveform_checker(probe, ns, bad):
 def running_twin(request):
     dom = domain_id_for(request.node.name)
     env = ros_env(dom)
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_twin", "twin", "--namespace", NS], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rotor_twin", "twin", "--namespace", NS],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     lines: list[str] = []
     threading.Thread(target=lambda: [lines.append(x) for x in proc.stdout], daemon=True).start()
     probe = Probe(dom, "fuzzer")
@@ -187,16 +229,23 @@ def test_1000_fuzzed_live_updates(running_twin):
             key, value = rng.choice(UNKNOWN), rng.choice([1.0, True, "x", 3])
         else:
             key = rng.choice(keys)
-            value = _valid_value(rng, key, state[key]) if r < 0.5 else _invalid_value(rng, key, state[key])
+            value = (
+                _valid_value(rng, key, state[key])
+                if r < 0.5
+                else _invalid_value(rng, key, state[key])
+            )
         want = expected(key, value, state.get(key))
-        (_k, _v, ok, reason), = cli.set({key: value}, atomic=False, timeout=20.0)
+        ((_k, _v, ok, reason),) = cli.set({key: value}, atomic=False, timeout=20.0)
         if ok != want or (not ok and not reason):
             wrong.append((key, value, ok, reason))
         if ok:
             tally["applied"] += 1
             s = _spec(key)
-            state[key] = float(value) if s.kind is float else (
-                value.strip().lower() if getattr(s, "choices", None) else value)
+            state[key] = (
+                float(value)
+                if s.kind is float
+                else (value.strip().lower() if getattr(s, "choices", None) else value)
+            )
         else:
             tally["refused"] += 1
             if key not in UNKNOWN and _spec(key) is not None:
@@ -213,15 +262,33 @@ def test_1000_fuzzed_live_updates(running_twin):
     assert proc.poll() is None, "the twin died: " + "".join(lines[-20:])
     # the twin's parameters are what the accepted updates made them
     final = cli.get(keys, timeout=30.0)
-    differ = {k: (final[k], state[k]) for k in keys
-              if (float(final[k]) != float(state[k]) if _spec(k).kind in (int, float) else final[k] != state[k])}
+    differ = {
+        k: (final[k], state[k])
+        for k in keys
+        if (
+            float(final[k]) != float(state[k])
+            if _spec(k).kind in (int, float)
+            else final[k] != state[k]
+        )
+    }
     assert not differ, differ
     # still alive and streaming, with finite samples only
-    cli.set({"rub.enabled": False, "inner_defect.enabled": False, "outer_defect.enabled": False, "speed_hz": 30.0})
+    cli.set(
+        {
+            "rub.enabled": False,
+            "inner_defect.enabled": False,
+            "outer_defect.enabled": False,
+            "speed_hz": 30.0,
+        }
+    )
     cli.reset(timeout=20.0)
     n0 = counts["blocks"]
-    assert wait_for(lambda: counts["blocks"] > n0 + 30, 30.0), "the twin stopped streaming: " + "".join(lines[-20:])
+    assert wait_for(lambda: counts["blocks"] > n0 + 30, 30.0), (
+        "the twin stopped streaming: " + "".join(lines[-20:])
+    )
     assert not bad, bad[:5]
-    print(f"fuzzed live updates: {N_UPDATES}: applied {tally['applied']}, refused {tally['refused']}, "
-          f"runaway resets {tally['resets']}; {counts['blocks']} waveform blocks, {counts['imu']} IMU and "
-          f"{counts['joint']} joint-state messages checked, 0 non-finite")
+    print(
+        f"fuzzed live updates: {N_UPDATES}: applied {tally['applied']}, refused {tally['refused']}, "
+        f"runaway resets {tally['resets']}; {counts['blocks']} waveform blocks, {counts['imu']} IMU and "
+        f"{counts['joint']} joint-state messages checked, 0 non-finite"
+    )

@@ -20,7 +20,7 @@ import numpy as np
 import psutil
 
 from rotor_twin.bag import BagReader
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.ros.testing import domain_id_for, ros_env, up_children, wait_for
 
 NS = "/kill_test"
@@ -29,8 +29,13 @@ DISK = C.waveform_topic(NS, "disk")
 
 def _start_up(request, bag, *extra):
     env = ros_env(domain_id_for(request.node.name))
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--record", str(bag), *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--record", str(bag), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=env,
+        text=True,
+    )
     lines: list[str] = []
     threading.Thread(target=lambda: [lines.append(x) for x in proc.stdout], daemon=True).start()
     request.addfinalizer(lambda: proc.poll() is None and (proc.kill(), proc.wait(5)))
@@ -50,9 +55,14 @@ def _tail(lines, n=30) -> str:
 
 
 def _wait_all(proc, lines, twins=1, monitors=1, recorders=1, timeout=90.0) -> dict:
-    ok = wait_for(lambda: _count(lines, "[twin]", "twin running") >= twins
-                  and _count(lines, "[monitor]", "listening") >= monitors
-                  and _count(lines, "[recorder]", "recording to") >= recorders, timeout)
+    ok = wait_for(
+        lambda: (
+            _count(lines, "[twin]", "twin running") >= twins
+            and _count(lines, "[monitor]", "listening") >= monitors
+            and _count(lines, "[recorder]", "recording to") >= recorders
+        ),
+        timeout,
+    )
     assert ok, _tail(lines)
     kids = _children(proc)
     assert set(kids) == {"twin", "monitor", "recorder"}, (kids, _tail(lines))
@@ -96,7 +106,9 @@ def test_kill_each_child_in_turn_with_restart(request, tmp_path):
     bag = tmp_path / "bag"
     proc, lines = _start_up(request, bag, "--restart")
     kids = _wait_all(proc, lines)
-    assert wait_for(lambda: _recorded(bag) >= 20, 30.0), _tail(lines)   # 1 s of stream before the first kill
+    assert wait_for(lambda: _recorded(bag) >= 20, 30.0), _tail(
+        lines
+    )  # 1 s of stream before the first kill
 
     # 1. the monitor: the twin and the recorder keep running (same processes)
     kids["monitor"].kill()
@@ -107,7 +119,9 @@ def test_kill_each_child_in_turn_with_restart(request, tmp_path):
 
     # 2. the recorder: restarted into <bag>.restart-1; the twin and the monitor keep running
     kids2["recorder"].kill()
-    assert wait_for(lambda: _count(lines, "[up]", "restarted recorder", ".restart-1") == 1, 15.0), _tail(lines)
+    assert wait_for(lambda: _count(lines, "[up]", "restarted recorder", ".restart-1") == 1, 15.0), (
+        _tail(lines)
+    )
     kids3 = _wait_all(proc, lines, monitors=2, recorders=2)
     assert kids3["twin"].pid == kids["twin"].pid and kids3["monitor"].pid == kids2["monitor"].pid
     assert wait_for(lambda: _recorded(tmp_path / "bag.restart-1") >= 20, 30.0), _tail(lines)
@@ -116,7 +130,10 @@ def test_kill_each_child_in_turn_with_restart(request, tmp_path):
     kids3["twin"].kill()
     assert wait_for(lambda: _count(lines, "[up]", "restarted twin") == 1, 15.0), _tail(lines)
     kids4 = _wait_all(proc, lines, twins=2, monitors=2, recorders=2)
-    assert kids4["monitor"].pid == kids3["monitor"].pid and kids4["recorder"].pid == kids3["recorder"].pid
+    assert (
+        kids4["monitor"].pid == kids3["monitor"].pid
+        and kids4["recorder"].pid == kids3["recorder"].pid
+    )
     assert wait_for(lambda: _count(lines, "[monitor]", "t restarted at") >= 1, 30.0), _tail(lines)
     time.sleep(1.0)
 
@@ -126,7 +143,7 @@ def test_kill_each_child_in_turn_with_restart(request, tmp_path):
     # the first bag (its recorder was killed): readable, the twin's stream contiguous in it,
     # across the monitor's death
     first = _disk_t(bag)
-    assert len(first) >= 40, len(first)                          # >= 2 s of 50 ms blocks
+    assert len(first) >= 40, len(first)  # >= 2 s of 50 ms blocks
     assert _contiguous(first)
     assert _rosbags_count(bag, DISK) == len(first)
     # the restarted recorder's bag: the first twin until its death, then the new twin from t = 0
@@ -134,7 +151,7 @@ def test_kill_each_child_in_turn_with_restart(request, tmp_path):
     assert _rosbags_count(tmp_path / "bag.restart-1", DISK) == len(second)
     starts = [i for i in range(1, len(second)) if second[i][0] < second[i - 1][0]]
     assert len(starts) == 1, [b[0] for b in second[:3]]
-    old, new = second[:starts[0]], second[starts[0]:]
+    old, new = second[: starts[0]], second[starts[0] :]
     assert len(old) >= 20 and len(new) >= 10, (len(old), len(new))
     assert _contiguous(old) and _contiguous(new) and new[0][0] < 1.0
     # what the killed recorder had not committed, plus the restart time, is missing between
@@ -156,7 +173,7 @@ def test_kill_without_restart_names_the_child_stops_the_others_and_keeps_the_bag
     assert "child 'recorder'" in out and "exited with code -9" in out
     gone, alive = psutil.wait_procs([kids["twin"], kids["monitor"]], timeout=5.0)
     assert not alive, "the others must be stopped"
-    for name in ("twin", "monitor"):                              # stopped cleanly, on SIGINT
+    for name in ("twin", "monitor"):  # stopped cleanly, on SIGINT
         assert f"[up] {name} exited with code 0\n" in lines, _tail(lines)
     blocks = _disk_t(bag)
     assert len(blocks) >= 30 and _contiguous(blocks), len(blocks)
@@ -187,4 +204,7 @@ def test_a_clean_stop_records_the_twins_last_block_and_final_status(request, tmp
     assert final.get("state") == "stopped", final
     blocks = _disk_t(bag)
     assert _contiguous(blocks)
-    assert sum(len(b) for b in blocks) == int(final["samples_disk"]), (sum(len(b) for b in blocks), final)
+    assert sum(len(b) for b in blocks) == int(final["samples_disk"]), (
+        sum(len(b) for b in blocks),
+        final,
+    )

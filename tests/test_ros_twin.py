@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rotor_twin.physics.params import load_preset
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.ros.testing import Probe, Spinner, domain_id_for, wait_for
 
 NS = "/twin_test"
@@ -22,13 +22,14 @@ class Blocks:
     def __init__(self, probe, ns=NS, sensor="disk"):
         from sensor_msgs.msg import PointCloud2
 
-        from rotor_twin.ros.pointcloud import decode
+        from rotor_twin.contract.pointcloud import decode
 
         self.items = []
         self.lock = threading.Lock()
         self._decode = decode
-        self.sub = probe.node.create_subscription(PointCloud2, C.waveform_topic(ns, sensor), self._on,
-                                                  C.WAVEFORM_QOS.profile())
+        self.sub = probe.node.create_subscription(
+            PointCloud2, C.waveform_topic(ns, sensor), self._on, C.WAVEFORM_QOS.profile()
+        )
 
     def _on(self, msg):
         d = self._decode(msg, copy=True)
@@ -70,28 +71,44 @@ def _speeds(d, fs=25600.0):
 
 def test_live_change_at_a_block_boundary_and_refusals_keep_it_running(twin_and_probe):
     twin, blocks, diag, client = twin_and_probe
-    bad = {"inner_defect.width_m": -0.001, "rub.friction": math.nan, "speed_hz": math.inf,
-           "speed_hz_typo": 3.0, "sim.fs_hz": 51200.0, "rub.enabled": "yes please"}
+    bad = {
+        "inner_defect.width_m": -0.001,
+        "rub.friction": math.nan,
+        "speed_hz": math.inf,
+        "speed_hz_typo": 3.0,
+        "sim.fs_hz": 51200.0,
+        "rub.enabled": "yes please",
+    }
     res = client.set(bad, atomic=False)
     for key, value, ok, reason in res:
         assert not ok, key
-        assert reason.startswith(f"{key} = ") and ("allowed" in reason or "cannot change" in reason
-                                                    or "unknown" in reason or "wrong type" in reason), reason
+        assert reason.startswith(f"{key} = ") and (
+            "allowed" in reason
+            or "cannot change" in reason
+            or "unknown" in reason
+            or "wrong type" in reason
+        ), reason
     assert "cannot change while running" in dict((r[0], r[3]) for r in res)["sim.fs_hz"]
     n0 = len(blocks)
     assert wait_for(lambda: len(blocks) >= n0 + 4, 10.0), "the stream stopped after refused values"
     assert client.get(["speed_hz", "rub.friction"]) == {"speed_hz": 59.94, "rub.friction": 0.1}
 
     i0 = len(blocks)
-    assert client.set({"speed_hz": 30}) == [("speed_hz", 30, True, "")]     # an integer for a double: accepted
+    assert client.set({"speed_hz": 30}) == [
+        ("speed_hz", 30, True, "")
+    ]  # an integer for a double: accepted
     assert client.get(["speed_hz"]) == {"speed_hz": 30.0}
-    assert wait_for(lambda: any(abs(_speeds(b[2])[-1] - 30.0) < 1e-6 for b in blocks.since(i0)), 10.0)
+    assert wait_for(
+        lambda: any(abs(_speeds(b[2])[-1] - 30.0) < 1e-6 for b in blocks.since(i0)), 10.0
+    )
     seen = blocks.since(i0 - 1)
     for _, _, d in seen:
         sp = _speeds(d)
         assert np.ptp(sp) < 1e-6, "a speed change inside a block: must apply at a block boundary"
     ks = [int(round(d["t"][0] * 25600)) for _, _, d in seen]
-    assert all(b == a + len(seen[i][2]["t"]) for i, (a, b) in enumerate(zip(ks, ks[1:]))), "gap in t"
+    assert all(b == a + len(seen[i][2]["t"]) for i, (a, b) in enumerate(zip(ks, ks[1:]))), (
+        "gap in t"
+    )
 
 
 # a fixed time step (the automatic one follows a stiffer contact: tests/test_physics_live_step.py)
@@ -101,7 +118,9 @@ def test_runaway_stops_the_stream_reports_error_and_reset_recovers(twin_and_prob
     i0 = len(blocks)
     assert all(r[2] for r in client.set({"rub.enabled": True, "rub.stiffness_n_per_m": 1e13}))
     name = C.twin_status_name(NS)
-    assert wait_for(lambda: (diag.latest.get(name) or {}).get("level") == "ERROR", 15.0), diag.latest.get(name)
+    assert wait_for(lambda: (diag.latest.get(name) or {}).get("level") == "ERROR", 15.0), (
+        diag.latest.get(name)
+    )
     st = diag.latest[name]
     assert "ran away" in st["message"] and st["values"]["state"] == "runaway"
     assert "rub contact is too stiff" in st["values"]["runaway_cause"]
@@ -111,7 +130,9 @@ def test_runaway_stops_the_stream_reports_error_and_reset_recovers(twin_and_prob
     assert len(blocks) == n_stop, "waveforms must stop after a runaway"
     seen = blocks.since(i0)
     last = seen[-1][2]
-    assert len(last["t"]) < 1280 and np.all(np.isfinite(last["ay"])), "the valid part of the block comes last"
+    assert len(last["t"]) < 1280 and np.all(np.isfinite(last["ay"])), (
+        "the valid part of the block comes last"
+    )
     ks = [(int(round(d["t"][0] * 25600)), len(d["t"])) for _, _, d in seen]
     assert all(a + n == b for (a, n), (b, _) in zip(ks, ks[1:]))
 
@@ -122,7 +143,9 @@ def test_runaway_stops_the_stream_reports_error_and_reset_recovers(twin_and_prob
     assert wait_for(lambda: len(blocks) > n_stop + 2, 10.0), "no stream after reset"
     first = blocks.since(n_stop)[0][2]
     assert first["t"][0] == 0.0
-    assert wait_for(lambda: (diag.latest.get(name) or {}).get("values", {}).get("state") == "running", 5.0)
+    assert wait_for(
+        lambda: (diag.latest.get(name) or {}).get("values", {}).get("state") == "running", 5.0
+    )
     assert diag.latest[name]["values"]["resets"] == "1"
 
 
@@ -137,7 +160,9 @@ def test_reset_while_running_returns_to_equilibrium(twin_and_probe):
     assert new, "t did not restart at 0"
     eq = twin._rotor.equilibrium
     d = new[0]
-    assert abs(d["y"][0] - eq[3]) < 1e-9 and abs(d["x"][0] - eq[2]) < 1e-9    # disk starts at equilibrium
+    assert (
+        abs(d["y"][0] - eq[3]) < 1e-9 and abs(d["x"][0] - eq[2]) < 1e-9
+    )  # disk starts at equilibrium
     assert blocks.since(0)[-1][1] == C.frame_id(NS, "disk")
 
 
@@ -163,7 +188,14 @@ def _synthetic_blocks(fs=25600.0, n=1280, shaft_hz=30.0):
         cols = {}
         for s in C.SENSORS:
             a = 0.3 * np.sin(phi) + 0.05 * rng.standard_normal(n)
-            cols[s] = {"t": t, "x": 1e-6 * np.sin(phi), "y": 1e-6 * np.cos(phi), "ax": a, "ay": a, "shaft_angle": phi}
+            cols[s] = {
+                "t": t,
+                "x": 1e-6 * np.sin(phi),
+                "y": 1e-6 * np.cos(phi),
+                "ax": a,
+                "ay": a,
+                "shaft_angle": phi,
+            }
         yield k0, cols
         k0 += n
 
@@ -173,18 +205,31 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
 
     from rotor_twin.ros.client import DiagnosticsWatcher
     from rotor_twin.ros.monitor_node import MonitorNode
-    from rotor_twin.ros.pointcloud import decode, pack, to_pointcloud
+    from rotor_twin.contract.pointcloud import decode, pack, to_pointcloud
 
     ns = "/mon_test"
     dom = domain_id_for(request.node.name)
-    mon = Spinner(dom, lambda ctx: MonitorNode(ns, {"bearing": "paper", "window_s": 1.0, "update_s": 0.5}, context=ctx))
+    mon = Spinner(
+        dom,
+        lambda ctx: MonitorNode(
+            ns, {"bearing": "paper", "window_s": 1.0, "update_s": 0.5}, context=ctx
+        ),
+    )
     probe = Probe(dom)
     try:
-        pubs = {s: probe.node.create_publisher(PointCloud2, C.waveform_topic(ns, s), C.WAVEFORM_QOS.profile())
-                for s in C.SENSORS}
+        pubs = {
+            s: probe.node.create_publisher(
+                PointCloud2, C.waveform_topic(ns, s), C.WAVEFORM_QOS.profile()
+            )
+            for s in C.SENSORS
+        }
         spectra = []
-        probe.node.create_subscription(PointCloud2, C.spectrum_topic(ns, "bearing_left"),
-                                       lambda m: spectra.append(decode(m, copy=True)), C.SPECTRUM_QOS.profile())
+        probe.node.create_subscription(
+            PointCloud2,
+            C.spectrum_topic(ns, "bearing_left"),
+            lambda m: spectra.append(decode(m, copy=True)),
+            C.SPECTRUM_QOS.profile(),
+        )
         diag = DiagnosticsWatcher(probe.node, ns)
         assert wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0)
         stream = C.stream_status_name(ns)
@@ -197,38 +242,55 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
                 pubs[s].publish(msg)
 
         gen = _synthetic_blocks()
-        k0, cols = next(gen)                      # joining: the first block reaches one subscription only
+        k0, cols = next(gen)  # joining: the first block reaches one subscription only
         f = C.waveform_fields("disk")
         pubs["disk"].publish(to_pointcloud(PointCloud2(), f, pack(f, cols["disk"])))
-        for i in range(50):                       # 2.5 s, faster than real time
+        for i in range(50):  # 2.5 s, faster than real time
             send(*next(gen))
             time.sleep(0.01)
         assert wait_for(lambda: len(spectra) > 0, 10.0), "no envelope spectrum"
-        assert set(spectra[-1]) == {"frequency", "amplitude", "floor"} and spectra[-1]["frequency"].size > 10
-        assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("state") == "monitoring", 15.0), \
-            diag.latest.get(stream)
-        assert diag.latest[stream]["values"]["gaps"] == "0" and diag.latest[stream]["values"]["dropped"] == "0"
-        next(gen)                                 # one block never sent: a gap
+        assert (
+            set(spectra[-1]) == {"frequency", "amplitude", "floor"}
+            and spectra[-1]["frequency"].size > 10
+        )
+        assert wait_for(
+            lambda: (diag.latest.get(stream) or {}).get("values", {}).get("state") == "monitoring",
+            15.0,
+        ), diag.latest.get(stream)
+        assert (
+            diag.latest[stream]["values"]["gaps"] == "0"
+            and diag.latest[stream]["values"]["dropped"] == "0"
+        )
+        next(gen)  # one block never sent: a gap
         for i in range(3):
             last = next(gen)
             send(*last)
             time.sleep(0.01)
-        assert wait_for(lambda: (diag.latest.get(stream) or {}).get("values", {}).get("gaps") == "1", 15.0), \
-            diag.latest.get(stream)
+        assert wait_for(
+            lambda: (diag.latest.get(stream) or {}).get("values", {}).get("gaps") == "1", 15.0
+        ), diag.latest.get(stream)
         st = diag.latest[stream]
-        assert st["level"] == "WARN" and st["values"]["missing_samples"] == "1280" and "gap" in st["message"]
-        send(*last)                               # a duplicated block: not analysed, reported as dropped
+        assert (
+            st["level"] == "WARN"
+            and st["values"]["missing_samples"] == "1280"
+            and "gap" in st["message"]
+        )
+        send(*last)  # a duplicated block: not analysed, reported as dropped
         # (one sensor block each: 3)
-        assert wait_for(lambda: diag.latest[stream]["values"].get("dropped") == "3", 5.0), str(diag.latest[stream]["values"])
+        assert wait_for(lambda: diag.latest[stream]["values"].get("dropped") == "3", 5.0), str(
+            diag.latest[stream]["values"]
+        )
         assert diag.latest[stream]["values"]["gaps"] == "1"
-        gen = _synthetic_blocks()                 # t back to 0: a restart (twin reset), not a gap
+        gen = _synthetic_blocks()  # t back to 0: a restart (twin reset), not a gap
         for i in range(3):
             send(*next(gen))
             time.sleep(0.01)
         assert wait_for(lambda: diag.latest[stream]["values"].get("restarts") == "1", 5.0)
         assert diag.latest[stream]["values"]["gaps"] == "1"
         fault = diag.latest[C.monitor_status_name(ns, "bearing_left", "inner_race")]
-        assert fault["values"]["sensor"] == "bearing_left" and fault["hardware_id"] == "bearing_left"
+        assert (
+            fault["values"]["sensor"] == "bearing_left" and fault["hardware_id"] == "bearing_left"
+        )
     finally:
         probe.close()
         mon.close()
@@ -241,12 +303,16 @@ def test_rub_switched_on_live_engages_without_a_runaway(twin_and_probe):
     name = C.twin_status_name(NS)
     for i in range(4):
         assert client.set({"rub.enabled": True})[0][2]
-        assert wait_for(lambda: twin._stepper.params["rub.enabled"] and not twin._stepper.rub_pending, 5.0), "rub never engaged"
+        assert wait_for(
+            lambda: twin._stepper.params["rub.enabled"] and not twin._stepper.rub_pending, 5.0
+        ), "rub never engaged"
         n = len(blocks)
         assert wait_for(lambda: len(blocks) >= n + 10, 5.0)
-        assert twin.state == "running", (diag.latest.get(name) or {}).get("values", {}).get("runaway_cause")
+        assert twin.state == "running", (
+            (diag.latest.get(name) or {}).get("values", {}).get("runaway_cause")
+        )
         assert client.set({"rub.enabled": False})[0][2]
-        time.sleep(0.05 * (i + 1.37))             # a different phase each time
+        time.sleep(0.05 * (i + 1.37))  # a different phase each time
 
 
 def test_final_status_counts_every_published_sample_and_the_last_blocks_arrive(request):
@@ -257,20 +323,32 @@ def test_final_status_counts_every_published_sample_and_the_last_blocks_arrive(r
     from rotor_twin.ros.twin_node import TwinNode
 
     dom = domain_id_for(request.node.name)
-    twin = Spinner(dom, lambda ctx: TwinNode(load_preset("healthy"), NS, context=ctx, check_conflict_s=0).start())
+    twin = Spinner(
+        dom,
+        lambda ctx: TwinNode(load_preset("healthy"), NS, context=ctx, check_conflict_s=0).start(),
+    )
     probe = Probe(dom)
     closed = False
     try:
         got = {s: Blocks(probe, sensor=s) for s in C.SENSORS}
         diag = DiagnosticsWatcher(probe.node, NS)
         name = C.twin_status_name(NS)
-        assert wait_for(lambda: all(len(b) >= 10 for b in got.values()), 30.0), "no waveforms from the twin"
-        assert wait_for(lambda: int((diag.twin() or {}).get("values", {}).get("samples_disk", 0)) >= 10 * 1280, 5.0)
+        assert wait_for(lambda: all(len(b) >= 10 for b in got.values()), 30.0), (
+            "no waveforms from the twin"
+        )
+        assert wait_for(
+            lambda: int((diag.twin() or {}).get("values", {}).get("samples_disk", 0)) >= 10 * 1280,
+            5.0,
+        )
         v = diag.twin()["values"]
-        assert {k for k, _ in C.TWIN_DIAG_VALUES} == set(v), "twin status keys differ from the contract"
+        assert {k for k, _ in C.TWIN_DIAG_VALUES} == set(v), (
+            "twin status keys differ from the contract"
+        )
         twin.close()
         closed = True
-        assert wait_for(lambda: (diag.twin() or {}).get("values", {}).get("state") == "stopped", 5.0), diag.twin()
+        assert wait_for(
+            lambda: (diag.twin() or {}).get("values", {}).get("state") == "stopped", 5.0
+        ), diag.twin()
         final = diag.twin()
         assert final["level"] == "OK" and final["message"].startswith("stopped after"), final
         for s, b in got.items():

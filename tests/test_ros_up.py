@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for
 
 NS = "/up_test"
@@ -23,15 +23,21 @@ class Streams:
     def __init__(self, probe):
         from sensor_msgs.msg import PointCloud2
 
-        from rotor_twin.ros.pointcloud import decode
+        from rotor_twin.contract.pointcloud import decode
 
         self.lock = threading.Lock()
         self.rx = {s: [] for s in C.SENSORS}
         self.msgs = {}
         self._decode = decode
-        self.subs = [probe.node.create_subscription(PointCloud2, C.waveform_topic(NS, s),
-                                                    lambda m, s=s: self._on(s, m), C.WAVEFORM_QOS.profile())
-                     for s in C.SENSORS]
+        self.subs = [
+            probe.node.create_subscription(
+                PointCloud2,
+                C.waveform_topic(NS, s),
+                lambda m, s=s: self._on(s, m),
+                C.WAVEFORM_QOS.profile(),
+            )
+            for s in C.SENSORS
+        ]
 
     def _on(self, sensor, msg):
         now = time.monotonic()
@@ -55,8 +61,13 @@ def up():
 
     dom = domain_id_for("test_ros_up")
     env = ros_env(dom)
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "120"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "120"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=env,
+        text=True,
+    )
     lines = []
     threading.Thread(target=lambda: [lines.append(x) for x in proc.stdout], daemon=True).start()
     probe = Probe(dom)
@@ -65,15 +76,30 @@ def up():
     from sensor_msgs.msg import Imu, JointState
 
     small = {"imu": [], "js": []}
-    probe.node.create_subscription(Imu, C.imu_topic(NS, "bearing_left"),
-                                   lambda m: small["imu"].append((time.monotonic(), m)), C.IMU_QOS.profile("best_effort"))
-    probe.node.create_subscription(JointState, C.joint_states_topic(NS),
-                                   lambda m: small["js"].append((time.monotonic(), m)), C.JOINT_STATES_QOS.profile())
+    probe.node.create_subscription(
+        Imu,
+        C.imu_topic(NS, "bearing_left"),
+        lambda m: small["imu"].append((time.monotonic(), m)),
+        C.IMU_QOS.profile("best_effort"),
+    )
+    probe.node.create_subscription(
+        JointState,
+        C.joint_states_topic(NS),
+        lambda m: small["js"].append((time.monotonic(), m)),
+        C.JOINT_STATES_QOS.profile(),
+    )
     try:
         ok = wait_for(lambda: all(streams.count(s) >= 2 for s in C.SENSORS), 60.0)
         assert ok, "no waveforms from `rotor-twin up`:\n" + "".join(lines[-30:])
-        yield {"proc": proc, "env": env, "streams": streams, "diag": diag, "lines": lines, "small": small,
-               "client": TwinClient(probe.node, None, NS)}
+        yield {
+            "proc": proc,
+            "env": env,
+            "streams": streams,
+            "diag": diag,
+            "lines": lines,
+            "small": small,
+            "client": TwinClient(probe.node, None, NS),
+        }
     finally:
         probe.close()
         if proc.poll() is None:
@@ -86,11 +112,11 @@ def up():
 
 def test_waveforms_full_rate_no_gap_fields_by_name(up):
     st = up["streams"]
-    time.sleep(1.0)                          # let start-up transients pass
+    time.sleep(1.0)  # let start-up transients pass
     start = {s: st.count(s) for s in C.SENSORS}
     time.sleep(10.5)
     for s in C.SENSORS:
-        rx = st.get(s)[start[s]:]
+        rx = st.get(s)[start[s] :]
         k = np.array([r[1] for r in rx])
         n = np.array([r[2] for r in rx])
         assert np.all(k[1:] == k[:-1] + n[:-1]), f"{s}: gap in t"
@@ -103,13 +129,14 @@ def test_waveforms_full_rate_no_gap_fields_by_name(up):
 
         rate = theilslopes(cum, wall - wall[0])[0]
         twin = up["diag"].twin() or {}
-        assert abs(rate / FS - 1) < 1e-3, (f"{s}: effective rate {rate:.1f} Hz; twin: {twin.get('values')}; "
-                                           f"load {os.getloadavg()}")
+        assert abs(rate / FS - 1) < 1e-3, (
+            f"{s}: effective rate {rate:.1f} Hz; twin: {twin.get('values')}; load {os.getloadavg()}"
+        )
         msg = st.msgs[s]
         names = [f.name for f in msg.fields]
         assert names == [f.name for f in C.waveform_fields(s)]
         assert msg.height == 1 and msg.is_dense and msg.header.frame_id == C.frame_id(NS, s)
-        from rotor_twin.ros.pointcloud import decode
+        from rotor_twin.contract.pointcloud import decode
 
         d = decode(msg)
         for f in C.waveform_fields(s):
@@ -126,14 +153,28 @@ def _wait_level(diag, sensor, fault, levels, timeout):
 def test_injected_inner_race_defect_raises_error_within_5_s_and_bad_value_is_refused(up, cli_env):
     diag, client, st = up["diag"], up["client"], up["streams"]
     name = C.monitor_status_name(NS, "bearing_left", "inner_race")
-    assert wait_for(lambda: (diag.latest.get(name) or {}).get("values", {}).get("t_s"), 30.0), \
+    assert wait_for(lambda: (diag.latest.get(name) or {}).get("values", {}).get("t_s"), 30.0), (
         "the monitor never evaluated:\n" + "".join(up["lines"][-30:])
+    )
     assert diag.latest[name]["level"] == "OK"
 
     # an invalid value through the CLI: refused with a reason, exit 2, the stream goes on
     env = dict(up["env"])
-    r = subprocess.run([sys.executable, "-m", "rotor_twin", "inject", "--namespace", NS, "inner_defect.width_m=-0.001"],
-                       capture_output=True, text=True, env=env, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rotor_twin",
+            "inject",
+            "--namespace",
+            NS,
+            "inner_defect.width_m=-0.001",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert r.returncode == 2, r.stdout + r.stderr
     assert "refused: inner_defect.width_m = -0.001: allowed" in r.stdout
     n = st.count()
@@ -153,10 +194,17 @@ def test_injected_inner_race_defect_raises_error_within_5_s_and_bad_value_is_ref
 
 
 def test_status_cli_prints_twin_and_monitor(up):
-    r = subprocess.run([sys.executable, "-m", "rotor_twin", "status", "--namespace", NS], capture_output=True,
-                       text=True, env=up["env"], timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "rotor_twin", "status", "--namespace", NS],
+        capture_output=True,
+        text=True,
+        env=up["env"],
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
-    assert f"{NS}/twin: simulator" in r.stdout and f"{NS}/monitor: bearing_left/inner_race" in r.stdout
+    assert (
+        f"{NS}/twin: simulator" in r.stdout and f"{NS}/monitor: bearing_left/inner_race" in r.stdout
+    )
     assert "real-time factor" in r.stdout
     assert f"{NS}/monitor: stream" in r.stdout
 
@@ -166,17 +214,26 @@ def test_monitor_stream_has_no_gaps_and_up_logs_are_prefixed(up):
     assert s["values"]["gaps"] == "0" and s["values"]["state"] == "monitoring", s
     assert s["values"]["bearing"].startswith("twin:")
     lines = up["lines"]
-    assert any(x.startswith("[twin] ") for x in lines) and any(x.startswith("[monitor] ") for x in lines)
+    assert any(x.startswith("[twin] ") for x in lines) and any(
+        x.startswith("[monitor] ") for x in lines
+    )
 
 
 def test_a_second_up_in_the_same_namespace_is_refused(up):
-    r = subprocess.run([sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "30"],
-                       capture_output=True, text=True, env=up["env"], timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "30"],
+        capture_output=True,
+        text=True,
+        env=up["env"],
+        timeout=60,
+    )
     # both children detect their running counterparts; whichever exits first is the one named
     assert r.returncode == 1 and "already publishing" in r.stdout, r.stdout + r.stderr
     assert "child 'twin'" in r.stdout or "child 'monitor'" in r.stdout, r.stdout + r.stderr
     s = up["diag"].latest[C.stream_status_name(NS)]
-    assert s["values"]["restarts"] == "0" and s["values"]["gaps"] == "0", "the running twin was disturbed"
+    assert s["values"]["restarts"] == "0" and s["values"]["gaps"] == "0", (
+        "the running twin was disturbed"
+    )
 
 
 def test_imu_and_joint_states(up):

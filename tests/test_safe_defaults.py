@@ -11,15 +11,23 @@ import sys
 import pytest
 
 from rotor_twin.physics.params import SPECS
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.ros import safe_environment
 from rotor_twin.ros.testing import domain_id_for, ros_env
 
 
 def test_discovery_is_localhost_unless_the_user_chose():
     assert safe_environment({})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert safe_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": ""})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert safe_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert (
+        safe_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": ""})["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        == "LOCALHOST"
+    )
+    assert (
+        safe_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})[
+            "ROS_AUTOMATIC_DISCOVERY_RANGE"
+        ]
+        == "SUBNET"
+    )
 
 
 def test_launcher_children_get_localhost_discovery():
@@ -28,7 +36,9 @@ def test_launcher_children_get_localhost_discovery():
     env = {k: v for k, v in os.environ.items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}
     la = Launcher([("twin", ["twin"])], out=None, env=env)
     assert la.children[0].env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    la = Launcher([("twin", ["twin"])], out=None, env={**env, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    la = Launcher(
+        [("twin", ["twin"])], out=None, env={**env, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    )
     assert la.children[0].env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
@@ -68,16 +78,53 @@ def test_recorder_writes_only_inside_its_output_directory(request, tmp_path):
     (the working directory is tmp_path, so a stray default path would show up there)."""
     env = ros_env(domain_id_for(request.node.name))
     out = tmp_path / "nested" / "bag"
-    r = subprocess.run([sys.executable, "-m", "rotor_twin", "record", "--out", str(out), "--duration", "1",
-                        "--split-duration", "0.3", "--namespace", "/confined"], cwd=tmp_path, env=env,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rotor_twin",
+            "record",
+            "--out",
+            str(out),
+            "--duration",
+            "1",
+            "--split-duration",
+            "0.3",
+            "--namespace",
+            "/confined",
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     created = _tree(tmp_path)
-    assert created and all(p.startswith(os.path.join("nested", "bag") + os.sep) for p in created), created
+    assert created and all(p.startswith(os.path.join("nested", "bag") + os.sep) for p in created), (
+        created
+    )
     logs = tmp_path / "logs"
-    r = subprocess.run([sys.executable, "-m", "rotor_twin", "up", "--namespace", "/confined", "--duration", "1",
-                        "--no-monitor", "--log-dir", str(logs)], cwd=tmp_path, env=env, capture_output=True,
-                       text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rotor_twin",
+            "up",
+            "--namespace",
+            "/confined",
+            "--duration",
+            "1",
+            "--no-monitor",
+            "--log-dir",
+            str(logs),
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     new = _tree(tmp_path) - created
     assert new == {os.path.join("logs", "twin.log")}, new

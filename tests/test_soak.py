@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.ros.testing import domain_id_for, ros_env
 
 REPO = Path(__file__).resolve().parents[1]
@@ -25,8 +25,25 @@ def run_soak(tmp_path, request, *extra, minutes=0.5, warmup=5.0, timeout=240):
     """``scripts/soak.py`` in a subprocess on the test's own domain; returns (rc, report, output)."""
     env = ros_env(domain_id_for(request.node.name))
     out, js = tmp_path / "soak", tmp_path / "soak.json"
-    r = subprocess.run([sys.executable, str(SOAK), "--minutes", str(minutes), "--warmup", str(warmup), "--out", str(out),
-                        "--json-out", str(js), *extra], capture_output=True, text=True, env=env, timeout=timeout)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(SOAK),
+            "--minutes",
+            str(minutes),
+            "--warmup",
+            str(warmup),
+            "--out",
+            str(out),
+            "--json-out",
+            str(js),
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+    )
     rep = json.loads(js.read_text()) if js.exists() else None
     return r.returncode, rep, r.stdout + r.stderr
 
@@ -40,8 +57,12 @@ def test_short_soak_every_published_sample_is_in_the_bag_and_memory_is_flat(tmp_
     for s in C.SENSORS:
         w = rep["bag_waveforms"][s]
         assert w["samples"] == int(fv[f"samples_{s}"]) >= 25600 * 30, (s, w, fv)
-    assert {c["check"] for c in rep["checks"]} >= {"recorder: nothing dropped or lost", "twin: RSS flat",
-                                                   "monitor: RSS flat", "recorder: RSS flat"}
+    assert {c["check"] for c in rep["checks"]} >= {
+        "recorder: nothing dropped or lost",
+        "twin: RSS flat",
+        "monitor: RSS flat",
+        "recorder: RSS flat",
+    }
     assert all(rep["rss"][p]["samples"] >= 10 for p in soak.PROCS)
     assert not Path(rep["bag"]).exists(), "a passing run deletes its bag"
 
@@ -52,7 +73,7 @@ def _write_bag(path, blocks, fs=25600.0):
     from sensor_msgs.msg import PointCloud2
 
     from rotor_twin.bag.writer import BagWriter
-    from rotor_twin.ros.pointcloud import pack, to_pointcloud
+    from rotor_twin.contract.pointcloud import pack, to_pointcloud
 
     f = C.waveform_fields("disk")
     bag = BagWriter(path, compression="none")
@@ -60,32 +81,64 @@ def _write_bag(path, blocks, fs=25600.0):
     for i, (k0, n) in enumerate(blocks):
         t = np.arange(k0, k0 + n) / fs
         msg = to_pointcloud(PointCloud2(), f, pack(f, {x.name: t for x in f}))
-        bag.write(topic, 1_000_000_000 + i * 50_000_000, 1_000_000_000 + i * 50_000_000, serialize_message(msg))
+        bag.write(
+            topic,
+            1_000_000_000 + i * 50_000_000,
+            1_000_000_000 + i * 50_000_000,
+            serialize_message(msg),
+        )
     bag.close()
 
 
 def test_bag_checker_finds_a_missing_and_a_duplicated_block(tmp_path):
     n = 1280
-    blocks = [(0, n), (n, n), (3 * n, n), (3 * n, n), (4 * n, n)]      # block 2 missing, block 3 twice
+    blocks = [(0, n), (n, n), (3 * n, n), (3 * n, n), (4 * n, n)]  # block 2 missing, block 3 twice
     _write_bag(tmp_path / "bag", blocks)
     got, _ = soak.bag_waveforms(tmp_path / "bag", "/rotor_twin", 25600.0)
     d = got["disk"]
     assert (d["blocks"], d["samples"], d["gaps"], d["missing_samples"]) == (5, 5 * n, 1, n)
-    assert (d["duplicate_blocks"], d["duplicated_samples"], d["first_k"], d["end_k"]) == (1, n, 0, 5 * n)
+    assert (d["duplicate_blocks"], d["duplicated_samples"], d["first_k"], d["end_k"]) == (
+        1,
+        n,
+        0,
+        5 * n,
+    )
     assert got["bearing_left"]["samples"] == 0
     # and the checks fail on it
-    fig = {"died": None, "exit_codes": {p: 0 for p in soak.PROCS}, "fs_hz": 25600.0, "minutes": 0.5,
-           "twin_final": {"values": {f"samples_{s}": str(5 * n if s == "disk" else 0) for s in C.SENSORS}},
-           "bag_waveforms": got, "stream_final": {"values": {"gaps": "0", "missing_samples": "0", "restarts": "0",
-                                                             "dropped": "0"}},
-           "monitor_covers_last_block": True,
-           "recorder_report": {"received": 5, "written": 5, "dropped": 0, "transport_gaps": 0, "failed": None},
-           "rss": {p: {"start_mb": 100.0, "end_mb": 100.0 + 30 * (p == "monitor"), "growth_mb": 30.0 * (p == "monitor"),
-                       "slope_mb_per_min": 0.0} for p in soak.PROCS}}
+    fig = {
+        "died": None,
+        "exit_codes": {p: 0 for p in soak.PROCS},
+        "fs_hz": 25600.0,
+        "minutes": 0.5,
+        "twin_final": {
+            "values": {f"samples_{s}": str(5 * n if s == "disk" else 0) for s in C.SENSORS}
+        },
+        "bag_waveforms": got,
+        "stream_final": {
+            "values": {"gaps": "0", "missing_samples": "0", "restarts": "0", "dropped": "0"}
+        },
+        "monitor_covers_last_block": True,
+        "recorder_report": {
+            "received": 5,
+            "written": 5,
+            "dropped": 0,
+            "transport_gaps": 0,
+            "failed": None,
+        },
+        "rss": {
+            p: {
+                "start_mb": 100.0,
+                "end_mb": 100.0 + 30 * (p == "monitor"),
+                "growth_mb": 30.0 * (p == "monitor"),
+                "slope_mb_per_min": 0.0,
+            }
+            for p in soak.PROCS
+        },
+    }
     for w in got.values():
         w["receive_rate_hz"] = 25600.0
     res = {name: ok for name, ok, _ in soak.evaluate(fig, 20.0, 1.0, 1e-3)}
     assert res["disk: t contiguous"] is False
-    assert res["disk: bag holds every published sample"] is True     # the count alone would not tell
+    assert res["disk: bag holds every published sample"] is True  # the count alone would not tell
     assert res["monitor: RSS flat"] is False and res["twin: RSS flat"] is True
     assert res["recorder: nothing dropped or lost"] is True

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for
 
 SOAK = Path(__file__).resolve().parents[1] / "scripts" / "soak.py"
@@ -36,7 +36,7 @@ class Stalled:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import PointCloud2
 
-        from rotor_twin.ros.pointcloud import decode
+        from rotor_twin.contract.pointcloud import decode
 
         self.probe = Probe(domain, f"stalled_{reliability}")
         self.reliability = reliability
@@ -44,19 +44,22 @@ class Stalled:
         self.rx = {s: [] for s in C.SENSORS}
         self.halt = threading.Event()
         self._decode = decode
-        if reliability == "keep_all":        # reliable, unlimited history: never lets a sample go
+        if reliability == "keep_all":  # reliable, unlimited history: never lets a sample go
             qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         else:
             qos = C.WAVEFORM_QOS.profile(reliability)
-        self.subs = [self.probe.node.create_subscription(PointCloud2, C.waveform_topic(ns, s),
-                                                         lambda m, s=s: self._on(s, m), qos)
-                     for s in C.SENSORS]
+        self.subs = [
+            self.probe.node.create_subscription(
+                PointCloud2, C.waveform_topic(ns, s), lambda m, s=s: self._on(s, m), qos
+            )
+            for s in C.SENSORS
+        ]
 
     def _on(self, sensor, msg):
         t = self._decode(msg)["t"]
         with self.lock:
             self.rx[sensor].append((int(np.rint(t[0] * FS)), int(t.shape[0])))
-        self.halt.wait(SLEEP_S)                   # the stall (cut short only when the test ends)
+        self.halt.wait(SLEEP_S)  # the stall (cut short only when the test ends)
 
     def matched(self):
         return all(s.get_publisher_count() > 0 for s in self.subs)
@@ -68,7 +71,9 @@ class Stalled:
     def gaps(self):
         """Per sensor: how many times consecutive received blocks are not contiguous."""
         with self.lock:
-            return {s: sum(a + n != b for (a, n), (b, _) in zip(v, v[1:])) for s, v in self.rx.items()}
+            return {
+                s: sum(a + n != b for (a, n), (b, _) in zip(v, v[1:])) for s, v in self.rx.items()
+            }
 
     def close(self):
         self.halt.set()
@@ -81,9 +86,24 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
     minutes = 0.3
     stalled = [Stalled(dom, "/rotor_twin", r) for r in ("reliable", "best_effort", "keep_all")]
     js = tmp_path / "soak.json"
-    proc = subprocess.Popen([sys.executable, str(SOAK), "--minutes", str(minutes), "--warmup", "2",
-                             "--out", str(tmp_path / "soak"), "--json-out", str(js)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(SOAK),
+            "--minutes",
+            str(minutes),
+            "--warmup",
+            "2",
+            "--out",
+            str(tmp_path / "soak"),
+            "--json-out",
+            str(js),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
     try:
         assert wait_for(lambda: all(s.matched() for s in stalled) or proc.poll() is not None, 90.0)
         assert all(s.matched() for s in stalled), "the stalled subscribers never matched the twin"
@@ -107,8 +127,10 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
     # a publish blocked by a stalled reader would make blocks seconds late and pile them up
     assert late < 0.25, f"worst lateness {late} s; overruns {fv['overruns']}"
     assert max(int(v["publish_queue"]) for v in hist) <= 2, [v["publish_queue"] for v in hist]
-    print(f"twin: overruns {fv['overruns']}, max lateness {late} s, real-time factors "
-          f"{[v['real_time_factor'] for v in hist]}; stalled callbacks {calls}, gaps they saw {gaps}")
+    print(
+        f"twin: overruns {fv['overruns']}, max lateness {late} s, real-time factors "
+        f"{[v['real_time_factor'] for v in hist]}; stalled callbacks {calls}, gaps they saw {gaps}"
+    )
     # the stall was real, and the stalled keep-last readers see their losses in t
     measured = minutes * 60
     for rel in ("reliable", "best_effort", "keep_all"):

@@ -40,8 +40,14 @@ def _recording(path, cfg):
 
 
 def _cfg(**kw):
-    base = dict(fs_hz=FS, clearance_m=9.5e-6, stator_center_m=(0.0, -15e-6), fault_orders={"ftf": 0.4, "bpfo": 3.085,
-                "bpfi": 4.915, "bsf": 2.0}, speed_hz=F_R, geometry_source="test")
+    base = dict(
+        fs_hz=FS,
+        clearance_m=9.5e-6,
+        stator_center_m=(0.0, -15e-6),
+        fault_orders={"ftf": 0.4, "bpfo": 3.085, "bpfi": 4.915, "bsf": 2.0},
+        speed_hz=F_R,
+        geometry_source="test",
+    )
     base.update(kw)
     return VizConfig(**base)
 
@@ -51,12 +57,14 @@ def test_logger_entities_rows_and_times(tmp_path):
     out = tmp_path / "synthetic.rrd"
     rec = _recording(out, cfg)
     lg = TwinLogger(rec, cfg)
-    n_blocks = 20                                   # 1 s, 50 revolutions
+    n_blocks = 20  # 1 s, 50 revolutions
     for t, x, y, ax, ay, phi in _blocks(n_blocks, t0=0.0013):
         for s in cfg.sensors:
             lg.waveform(s, t, x, y, ax, ay, shaft_angle=phi if s == "disk" else None)
         lg.joint_state(t[-1], phi[-1], 2 * math.pi * F_R)
-    lg.diagnostics(1.0, [("/rotor_twin/monitor: disk/rub", 2, "rub", {"t_s": "0.9"})], namespace="/rotor_twin")
+    lg.diagnostics(
+        1.0, [("/rotor_twin/monitor: disk/rub", 2, "rub", {"t_s": "0.9"})], namespace="/rotor_twin"
+    )
     lg.flush()
     rec.disconnect()
     s = rrd_summary(out)
@@ -69,17 +77,17 @@ def test_logger_entities_rows_and_times(tmp_path):
         revs = math.floor(F_R * (0.0013 + (n - 1) / FS)) - math.floor(F_R * 0.0013)
         assert s[P.poincare_points(sensor)].rows == revs
         assert np.all(np.diff(s[P.poincare_points(sensor)].times) > 0)
-        assert s[P.orbit_path(sensor)].rows >= 9            # 10 Hz over 1 s
+        assert s[P.orbit_path(sensor)].rows >= 9  # 10 Hz over 1 s
         assert s[P.spectrum(sensor) + "/amplitude"].rows >= 1
-        assert s[P.envelope(sensor) + "/amplitude"].rows >= 1   # computed here: no monitor topic
+        assert s[P.envelope(sensor) + "/amplitude"].rows >= 1  # computed here: no monitor topic
         for mark in P.MARKS:
             assert s[P.spectrum(sensor) + "/" + mark].rows >= 1
     assert s[P.stator("disk")].static_rows >= 1
-    assert s[P.contact("disk")].rows >= 1                   # radius 10 um > clearance 9.5 um
-    assert s[P.orbit_xy("disk")].static_rows >= 1           # the y-up transform
+    assert s[P.contact("disk")].rows >= 1  # radius 10 um > clearance 9.5 um
+    assert s[P.orbit_xy("disk")].static_rows >= 1  # the y-up transform
     assert s[P.SHAFT_SPEED].rows == n_blocks
     assert s[P.alarms("disk")].rows == 1
-    assert s[P.alarms("disk")].times[0] == pytest.approx(0.9)   # the status's own stream time
+    assert s[P.alarms("disk")].times[0] == pytest.approx(0.9)  # the status's own stream time
 
 
 def test_poincare_waits_for_the_shaft_angle(tmp_path):
@@ -93,23 +101,32 @@ def test_poincare_waits_for_the_shaft_angle(tmp_path):
         lg.waveform("bearing_right", t, x, y, ax, ay)
         lg.waveform("disk", t, x, y, ax, ay, shaft_angle=phi)
     lg.flush()
-    assert lg.counts["poincare/bearing_left"] == lg.counts["poincare/disk"] == lg.counts["poincare/bearing_right"] > 0
+    assert (
+        lg.counts["poincare/bearing_left"]
+        == lg.counts["poincare/disk"]
+        == lg.counts["poincare/bearing_right"]
+        > 0
+    )
 
 
 def test_alarms_log_changes_only(tmp_path):
     cfg = _cfg()
     rec = _recording(tmp_path / "alarms.rrd", cfg)
     lg = TwinLogger(rec, cfg)
-    st = [("/rotor_twin/monitor: bearing_left/outer_race", b"\x00", "ok", {}),
-          ("/rotor_twin/monitor: disk/rub", 0, "ok", {}),
-          ("/other/monitor: disk/rub", 2, "another twin", {}),
-          ("/rotor_twin/twin: simulator", 0, "running", {})]
-    assert lg.diagnostics(1.0, st, namespace="/rotor_twin") == 3      # first status of each
-    assert lg.diagnostics(2.0, st, namespace="/rotor_twin") == 0      # nothing changed
+    st = [
+        ("/rotor_twin/monitor: bearing_left/outer_race", b"\x00", "ok", {}),
+        ("/rotor_twin/monitor: disk/rub", 0, "ok", {}),
+        ("/other/monitor: disk/rub", 2, "another twin", {}),
+        ("/rotor_twin/twin: simulator", 0, "running", {}),
+    ]
+    assert lg.diagnostics(1.0, st, namespace="/rotor_twin") == 3  # first status of each
+    assert lg.diagnostics(2.0, st, namespace="/rotor_twin") == 0  # nothing changed
     st[0] = ("/rotor_twin/monitor: bearing_left/outer_race", b"\x02", "BPFO 31 dB", {"t_s": "2.5"})
     assert lg.diagnostics(3.0, st, namespace="/rotor_twin") == 1
     assert lg.alarm_levels()["bearing_left/outer_race"] == 2
-    assert lg.diagnostics(None, [("/rotor_twin/monitor: disk/rub", 1, "x", {})]) == 0   # no time yet: later
+    assert (
+        lg.diagnostics(None, [("/rotor_twin/monitor: disk/rub", 1, "x", {})]) == 0
+    )  # no time yet: later
 
 
 def test_twin_reset_keeps_the_timeline_monotonic(tmp_path):
@@ -117,7 +134,7 @@ def test_twin_reset_keeps_the_timeline_monotonic(tmp_path):
     out = tmp_path / "reset.rrd"
     rec = _recording(out, cfg)
     lg = TwinLogger(rec, cfg)
-    for blk in list(_blocks(5)) + list(_blocks(5)):          # the second run restarts at t = 0
+    for blk in list(_blocks(5)) + list(_blocks(5)):  # the second run restarts at t = 0
         t, x, y, ax, ay, phi = blk
         lg.waveform("disk", t, x, y, ax, ay, shaft_angle=phi)
     lg.flush()
@@ -165,12 +182,15 @@ def test_view_run_file_offline(cli, tmp_path):
     assert s[P.poincare_points("bearing_right")].rows > 0
 
 
-@pytest.mark.parametrize("args, needle", [
-    (("view",), "choose an output"),
-    (("view", "--spawn", "--serve"), "choose one viewer"),
-    (("view", "no/such/bag", "--save", "x.rrd"), "no such file"),
-    (("view", "--save", "out.txt"), "must end in .rrd"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("view",), "choose an output"),
+        (("view", "--spawn", "--serve"), "choose one viewer"),
+        (("view", "no/such/bag", "--save", "x.rrd"), "no such file"),
+        (("view", "--save", "out.txt"), "must end in .rrd"),
+    ],
+)
 def test_view_errors_are_one_line(cli, tmp_path, args, needle):
     r = cli(*args, cwd=tmp_path, timeout=120)
     assert r.returncode == 2
@@ -188,7 +208,12 @@ def test_spawn_without_display_is_refused(cli, cli_env, tmp_path):
 def _tiny_npz(tmp_path):
     """A tiny, valid run file (no physics needed for the refusal path)."""
     t = np.arange(256) / FS
-    d = {"t": t, "shaft_angle": 2 * np.pi * F_R * t, "speed_hz": np.full(t.size, F_R), "fs": np.float64(FS)}
+    d = {
+        "t": t,
+        "shaft_angle": 2 * np.pi * F_R * t,
+        "speed_hz": np.full(t.size, F_R),
+        "fs": np.float64(FS),
+    }
     for s in ("disk", "bearing_left", "bearing_right"):
         for c in ("x", "y", "ax", "ay"):
             d[f"{s}_{c}"] = np.zeros(t.size)
@@ -204,7 +229,11 @@ def test_serve_binds_localhost_only():
     sinks = Sinks.open(serve=True, grpc_port=0, web_port=0)
     try:
         pid = sinks.server.pid
-        conns = [c for c in psutil.Process(pid).net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+        conns = [
+            c
+            for c in psutil.Process(pid).net_connections(kind="inet")
+            if c.status == psutil.CONN_LISTEN
+        ]
         assert conns, "the rerun server listens on nothing"
         assert {c.laddr.ip for c in conns} == {"127.0.0.1"}
         assert sinks.url.startswith("http://127.0.0.1:") and "proxy" in sinks.url

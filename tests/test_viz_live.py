@@ -35,8 +35,15 @@ def _env(base):
 
 
 def _popen(env, *args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "rotor_twin", *map(str, args)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "rotor_twin", *map(str, args)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+        **kw,
+    )
 
 
 def _stop(proc, timeout=15):
@@ -80,22 +87,49 @@ def live_session(tmp_path_factory):
     env = _env(env)
     up = _popen(env, "up", "--preset", "rub_outer", "--duration", "150", "--namespace", NS)
     try:
-        assert _wait_for_waveforms(), "the twin did not start publishing within 120 s:\n" + _stop(up)
+        assert _wait_for_waveforms(), "the twin did not start publishing within 120 s:\n" + _stop(
+            up
+        )
         bag = root / "bag"
         rec = _popen(env, "record", "--out", bag, "--duration", "9", "--namespace", NS)
         time.sleep(1.0)
         t0 = time.monotonic()
-        view = subprocess.run([sys.executable, "-m", "rotor_twin", "view", "--namespace", NS, "--save", root / "live.rrd",
-                               "--duration", "6", "--stats-json", root / "stats.json", "--params-wait", "10"],
-                              env=env, capture_output=True, text=True, timeout=120)
+        view = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "rotor_twin",
+                "view",
+                "--namespace",
+                NS,
+                "--save",
+                root / "live.rrd",
+                "--duration",
+                "6",
+                "--stats-json",
+                root / "stats.json",
+                "--params-wait",
+                "10",
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         view_wall = time.monotonic() - t0
         rec_out = rec.communicate(timeout=60)[0]
     finally:
         up_out = _stop(up)
     assert view.returncode == 0, view.stdout + view.stderr + up_out
     assert rec.returncode == 0, rec_out
-    return {"root": root, "bag": bag, "rrd": root / "live.rrd", "stats": json.loads((root / "stats.json").read_text()),
-            "stdout": view.stdout, "view_wall": view_wall}
+    return {
+        "root": root,
+        "bag": bag,
+        "rrd": root / "live.rrd",
+        "stats": json.loads((root / "stats.json").read_text()),
+        "stdout": view.stdout,
+        "view_wall": view_wall,
+    }
 
 
 def test_live_bridge_rrd(live_session):
@@ -106,18 +140,27 @@ def test_live_bridge_rrd(live_session):
     for sensor in SENSORS:
         n = st["samples"][sensor]
         assert n >= 2 * 25600, f"{sensor}: only {n} samples in 6 s"
-        assert n % 1280 == 0 and n // 1280 == st["processed"][f"{NS}/{sensor}/waveform"] == st["received"][f"{NS}/{sensor}/waveform"]
+        assert (
+            n % 1280 == 0
+            and n // 1280
+            == st["processed"][f"{NS}/{sensor}/waveform"]
+            == st["received"][f"{NS}/{sensor}/waveform"]
+        )
         acc = s[P.accel(sensor)]
-        assert acc.rows == n                                        # one row per sample received
-        assert np.all(np.diff(acc.times) > 0)                       # simulation time, monotonic
+        assert acc.rows == n  # one row per sample received
+        assert np.all(np.diff(acc.times) > 0)  # simulation time, monotonic
         assert np.allclose(np.diff(acc.times), 1 / 25600.0, atol=2e-9)  # no gap within the session
         pc = s[P.poincare_points(sensor)]
         span = acc.times[-1] - acc.times[0]
-        assert abs(pc.rows - span * 59.94) <= 3                     # once per revolution
+        assert abs(pc.rows - span * 59.94) <= 3  # once per revolution
         assert np.all(np.diff(pc.times) > 0)
-        assert s[P.orbit_path(sensor)].rows > 0 and np.all(np.diff(s[P.orbit_path(sensor)].times) > 0)
+        assert s[P.orbit_path(sensor)].rows > 0 and np.all(
+            np.diff(s[P.orbit_path(sensor)].times) > 0
+        )
         assert s[P.spectrum(sensor) + "/amplitude"].rows > 0
-    assert s[P.stator("disk")].static_rows > 0 and s[P.contact("disk")].rows > 0   # rub preset: contact drawn
+    assert (
+        s[P.stator("disk")].static_rows > 0 and s[P.contact("disk")].rows > 0
+    )  # rub preset: contact drawn
     alarm_paths = [e for e in s if e.startswith(P.ALARMS + "/") and s[e].rows > 0]
     assert P.alarms("disk") in alarm_paths and P.alarms("bearing_left") in alarm_paths, alarm_paths
     assert s[P.SHAFT_SPEED].rows > 0
@@ -130,7 +173,7 @@ def test_offline_bag_gives_the_same_entities(live_session, tmp_path):
     out = tmp_path / "bag.rrd"
     summary = bag_to_rrd(live_session["bag"], out)
     assert summary["geometry"] == "the twin's parameters stored in the bag"
-    assert summary["speedup"] > 1.0, summary                     # faster than real time
+    assert summary["speedup"] > 1.0, summary  # faster than real time
     live = rrd_summary(live_session["rrd"])
     off = rrd_summary(out)
     ignore = {"/__properties"}

@@ -48,8 +48,10 @@ def check_angle(shaft_angle, n=None, name="shaft_angle") -> np.ndarray:
     d = np.diff(a)
     if np.any(d < 0):
         if np.all(d <= 0):
-            raise InputError(f"{name}: decreasing; pass the unwrapped angle of the rotation "
-                             "direction (e.g. -shaft_angle)")
+            raise InputError(
+                f"{name}: decreasing; pass the unwrapped angle of the rotation "
+                "direction (e.g. -shaft_angle)"
+            )
         raise InputError(f"{name}: must be unwrapped and non-decreasing (rad)")
     return a
 

@@ -84,8 +84,11 @@ class BearingGeometry:
         if n_int < 3:
             raise ParameterError("bearing.n_balls", n, "an integer >= 3")
         d, D, a = self.ball_diameter_m, self.pitch_diameter_m, self.contact_angle_rad
-        for key, v in (("bearing.ball_diameter_m", d), ("bearing.pitch_diameter_m", D),
-                       ("bearing.contact_angle_rad", a)):
+        for key, v in (
+            ("bearing.ball_diameter_m", d),
+            ("bearing.pitch_diameter_m", D),
+            ("bearing.contact_angle_rad", a),
+        ):
             try:
                 fv = float(v)
             except (TypeError, ValueError):
@@ -97,8 +100,9 @@ class BearingGeometry:
         if not D > 0:
             raise ParameterError("bearing.pitch_diameter_m", D, "a positive length in m")
         if not d < D:
-            raise ParameterError("bearing.ball_diameter_m", d,
-                                 f"smaller than pitch_diameter_m = {D!r}")
+            raise ParameterError(
+                "bearing.ball_diameter_m", d, f"smaller than pitch_diameter_m = {D!r}"
+            )
         if not 0.0 <= a < math.pi / 2:
             raise ParameterError("bearing.contact_angle_rad", a, "0 <= angle < pi/2 (rad)")
         if not isinstance(self.name, str):
@@ -182,12 +186,26 @@ def _norm(name: str) -> str:
 
 _ALIASES = {
     "paper": "paper",
-    "skf6205": "skf6205", "6205": "skf6205", "6205rs": "skf6205", "6205jem": "skf6205",
-    "6205rsjem": "skf6205", "skf62052rsjem": "skf6205", "62052rs": "skf6205",
-    "cwrude": "skf6205", "driveend": "skf6205", "de": "skf6205",
-    "skf6203": "skf6203", "6203": "skf6203", "6203rs": "skf6203", "62032rs": "skf6203",
-    "6203jem": "skf6203", "6203rsjem": "skf6203", "skf62032rsjem": "skf6203",
-    "cwrufe": "skf6203", "fanend": "skf6203", "fe": "skf6203",
+    "skf6205": "skf6205",
+    "6205": "skf6205",
+    "6205rs": "skf6205",
+    "6205jem": "skf6205",
+    "6205rsjem": "skf6205",
+    "skf62052rsjem": "skf6205",
+    "62052rs": "skf6205",
+    "cwrude": "skf6205",
+    "driveend": "skf6205",
+    "de": "skf6205",
+    "skf6203": "skf6203",
+    "6203": "skf6203",
+    "6203rs": "skf6203",
+    "62032rs": "skf6203",
+    "6203jem": "skf6203",
+    "6203rsjem": "skf6203",
+    "skf62032rsjem": "skf6203",
+    "cwrufe": "skf6203",
+    "fanend": "skf6203",
+    "fe": "skf6203",
 }
 
 
@@ -226,5 +244,6 @@ def get_bearing(name) -> BearingGeometry:
             return CATALOG[cat_name]
     if key in _ALIASES and _ALIASES[key] in CATALOG:
         return CATALOG[_ALIASES[key]]
-    raise ParameterError("bearing", name,
-                         f"one of {sorted(CATALOG)} (aliases: '6205', 'SKF 6205', '6203', ...)")
+    raise ParameterError(
+        "bearing", name, f"one of {sorted(CATALOG)} (aliases: '6205', 'SKF 6205', '6203', ...)"
+    )

@@ -47,8 +47,13 @@ from rotor_twin.analysis.spectrum import welch_amplitude
 from rotor_twin.errors import InputError, ParameterError
 
 __all__ = [
-    "bandpass", "spectral_kurtosis", "kurtogram", "Kurtogram", "select_band",
-    "envelope", "envelope_spectrum",
+    "bandpass",
+    "spectral_kurtosis",
+    "kurtogram",
+    "Kurtogram",
+    "select_band",
+    "envelope",
+    "envelope_spectrum",
 ]
 
 
@@ -132,8 +137,8 @@ def _stft_sk(x, fs, nperseg, noverlap=None, window="hann"):
     hop = nperseg - noverlap
     frames = np.lib.stride_tricks.sliding_window_view(x, nperseg)[::hop]
     z = sp_fft.rfft(frames * sig.get_window(window, nperseg), axis=-1)
-    p = z.real ** 2
-    p += z.imag ** 2
+    p = z.real**2
+    p += z.imag**2
     # moments over the frames: one bin's frames made contiguous, so that the sums are
     # pairwise along a row (faster, and more accurate than summing down a column)
     p = np.ascontiguousarray(p.T)
@@ -191,8 +196,10 @@ def spectral_kurtosis(x, fs, nperseg=256, noverlap=None, window="hann"):
         raise ParameterError("noverlap", noverlap, f"0 <= noverlap < nperseg = {nperseg}")
     hop = nperseg - int(noverlap)
     if x.size < nperseg + 3 * hop:
-        raise InputError(f"spectral_kurtosis: {x.size} samples are too few for nperseg={nperseg} "
-                         f"(need {nperseg + 3 * hop})")
+        raise InputError(
+            f"spectral_kurtosis: {x.size} samples are too few for nperseg={nperseg} "
+            f"(need {nperseg + 3 * hop})"
+        )
     f, sk, _ = _stft_sk(x - x.mean(), fs, nperseg, int(noverlap), window)
     return f, sk
 
@@ -306,8 +313,9 @@ def kurtogram(x, fs, max_level=None, min_bandwidth_hz=None, max_freq_hz=None):
     if min_bandwidth_hz is not None:
         bmin = float(min_bandwidth_hz)
         if not (math.isfinite(bmin) and 0 <= bmin < nyq / 2):
-            raise ParameterError("min_bandwidth_hz", min_bandwidth_hz,
-                                 f"0 <= bandwidth < fs/4 = {nyq / 2:g} Hz")
+            raise ParameterError(
+                "min_bandwidth_hz", min_bandwidth_hz, f"0 <= bandwidth < fs/4 = {nyq / 2:g} Hz"
+            )
     else:
         bmin = 0.0
     fmax = nyq if max_freq_hz is None else float(max_freq_hz)
@@ -318,9 +326,11 @@ def kurtogram(x, fs, max_level=None, min_bandwidth_hz=None, max_freq_hz=None):
     for k in range(1, top + 1):
         grid.append((float(k), 2 ** (k + 1)))
         if k < top:
-            grid.append((k + math.log2(3) - 1, 3 * 2 ** k))
+            grid.append((k + math.log2(3) - 1, 3 * 2**k))
     # keep levels with wide-enough bands and enough frames
-    grid = [(lv, m) for lv, m in grid if fs / m >= bmin * (1 - 1e-12) and n >= m + 8 * (m - 3 * m // 4)]
+    grid = [
+        (lv, m) for lv, m in grid if fs / m >= bmin * (1 - 1e-12) and n >= m + 8 * (m - 3 * m // 4)
+    ]
     if not grid:
         raise InputError(f"kurtogram: {n} samples are too few for bands >= {bmin:g} Hz")
 
@@ -334,8 +344,8 @@ def kurtogram(x, fs, max_level=None, min_bandwidth_hz=None, max_freq_hz=None):
         sks.append(sk)
         bw = fs / m
         ok = np.zeros(f.size, bool)
-        ok[1:-1] = True                          # never DC / Nyquist
-        if m % 2:                                 # odd window: last bin is not Nyquist
+        ok[1:-1] = True  # never DC / Nyquist
+        if m % 2:  # odd window: last bin is not Nyquist
             ok[-1] = True
         ok &= (f + bw / 2) <= fmax * (1 + 1e-12)
         if np.any(ok):
@@ -346,10 +356,18 @@ def kurtogram(x, fs, max_level=None, min_bandwidth_hz=None, max_freq_hz=None):
         raise InputError("kurtogram: no admissible band (check max_freq_hz / min_bandwidth_hz)")
     lv, fc, bw = best[1]
     band = (max(0.0, fc - bw / 2), min(nyq, fc + bw / 2))
-    return Kurtogram(levels=np.array(levels), nperseg=np.array(npers, dtype=int),
-                     bandwidth_hz=fs / np.array(npers, dtype=float), freqs=freqs, sk=sks,
-                     best_level=float(lv), best_fc_hz=float(fc), best_bandwidth_hz=float(bw),
-                     best_kurtosis=best[0], best_band=(float(band[0]), float(band[1])))
+    return Kurtogram(
+        levels=np.array(levels),
+        nperseg=np.array(npers, dtype=int),
+        bandwidth_hz=fs / np.array(npers, dtype=float),
+        freqs=freqs,
+        sk=sks,
+        best_level=float(lv),
+        best_fc_hz=float(fc),
+        best_bandwidth_hz=float(bw),
+        best_kurtosis=best[0],
+        best_band=(float(band[0]), float(band[1])),
+    )
 
 
 def select_band(x, fs, min_bandwidth_hz=None, method="kurtogram", max_level=None, max_freq_hz=None):
@@ -390,14 +408,18 @@ def select_band(x, fs, min_bandwidth_hz=None, method="kurtogram", max_level=None
     if method == "full":
         return (0.0, nyq)
     if method == "kurtogram":
-        return kurtogram(x, fs, max_level=max_level, min_bandwidth_hz=min_bandwidth_hz,
-                         max_freq_hz=max_freq_hz).best_band
+        return kurtogram(
+            x, fs, max_level=max_level, min_bandwidth_hz=min_bandwidth_hz, max_freq_hz=max_freq_hz
+        ).best_band
     if method != "sk":
         raise ParameterError("method", method, "'kurtogram', 'sk' or 'full'")
     x = as_signal(x, "x", min_len=64, ndim1=True)
     if min_bandwidth_hz is None or not 0 < float(min_bandwidth_hz) < nyq / 2:
-        raise ParameterError("min_bandwidth_hz", min_bandwidth_hz,
-                             f"0 < bandwidth < fs/4 = {nyq / 2:g} Hz (required by method='sk')")
+        raise ParameterError(
+            "min_bandwidth_hz",
+            min_bandwidth_hz,
+            f"0 < bandwidth < fs/4 = {nyq / 2:g} Hz (required by method='sk')",
+        )
     bw = float(min_bandwidth_hz)
     fmax = nyq if max_freq_hz is None else min(nyq, float(max_freq_hz))
     m = int(2 ** np.ceil(np.log2(4 * fs / bw)))
@@ -409,7 +431,7 @@ def select_band(x, fs, min_bandwidth_hz=None, method="kurtogram", max_level=None
     s = np.clip(sk, 0.0, None)
     s[0] = s[-1] = 0.0
     c = np.concatenate(([0.0], np.cumsum(s)))
-    sums = c[w:] - c[:-w]                         # window starting at bin j covers j..j+w-1
+    sums = c[w:] - c[:-w]  # window starting at bin j covers j..j+w-1
     starts = f[: sums.size] - df / 2
     ok = (starts >= 0) & (starts + w * df <= fmax + 1e-9)
     if not np.any(ok):
@@ -453,12 +475,22 @@ def envelope(x, fs, band=None, order=4, squared=True):
     if band is not None:
         x = bandpass(x, fs, band, order=order)
     z = sig.hilbert(x)
-    e = z.real ** 2 + z.imag ** 2
+    e = z.real**2 + z.imag**2
     return e if squared else np.sqrt(e)
 
 
-def envelope_spectrum(x, fs, band=None, nperseg=None, min_bandwidth_hz=None, max_freq=None,
-                      squared=True, order=4, max_level=None, return_band=False):
+def envelope_spectrum(
+    x,
+    fs,
+    band=None,
+    nperseg=None,
+    min_bandwidth_hz=None,
+    max_freq=None,
+    squared=True,
+    order=4,
+    max_level=None,
+    return_band=False,
+):
     """Envelope spectrum: band-pass, Hilbert envelope, Welch amplitude spectrum.
 
     Parameters
@@ -512,8 +544,9 @@ def envelope_spectrum(x, fs, band=None, nperseg=None, min_bandwidth_hz=None, max
         if band == "full":
             band = None
         else:
-            band = select_band(x, fs, min_bandwidth_hz=min_bandwidth_hz, method=band,
-                               max_level=max_level)
+            band = select_band(
+                x, fs, min_bandwidth_hz=min_bandwidth_hz, method=band, max_level=max_level
+            )
             if band[0] <= 0 and band[1] >= fs / 2:
                 band = None
     elif band is not None:

@@ -13,7 +13,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from rotor_twin.analysis.bearing_frequencies import CATALOG, BearingGeometry, fault_frequencies, get_bearing
+from rotor_twin.analysis.bearing_frequencies import (
+    CATALOG,
+    BearingGeometry,
+    fault_frequencies,
+    get_bearing,
+)
 from rotor_twin.analysis.envelope import envelope_spectrum
 from rotor_twin.analysis.orbit import orbit_metrics
 from rotor_twin.analysis.orders import order_amplitudes
@@ -32,12 +37,30 @@ _LINES = ("bpfo", "bpfi")
 
 
 def _feature_keys():
-    keys = ["fs_hz", "duration_s", "n_samples", "speed_mean_hz", "speed_min_hz", "speed_max_hz",
-            "bearing", "ftf_hz", "bpfo_hz", "bpfi_hz", "bsf_hz", "n_revs"]
+    keys = [
+        "fs_hz",
+        "duration_s",
+        "n_samples",
+        "speed_mean_hz",
+        "speed_min_hz",
+        "speed_max_hz",
+        "bearing",
+        "ftf_hz",
+        "bpfo_hz",
+        "bpfi_hz",
+        "bsf_hz",
+        "n_revs",
+    ]
     for axis in ("x", "y"):
         keys += [f"disk_{axis}_{lab}_m" for lab in ORDER_LABELS.values()]
-    keys += ["disk_peak_radius_m", "disk_mean_radius_m", "radius_reference", "contact_fraction",
-             "contact_arcs_per_rev", "rub_class"]
+    keys += [
+        "disk_peak_radius_m",
+        "disk_mean_radius_m",
+        "radius_reference",
+        "contact_fraction",
+        "contact_arcs_per_rev",
+        "rub_class",
+    ]
     for ch in ENVELOPE_CHANNELS:
         keys += [f"{ch}_rms", f"{ch}_kurtosis", f"{ch}_env_band_lo_hz", f"{ch}_env_band_hi_hz"]
         for line in _LINES:
@@ -124,15 +147,25 @@ def _geometry_from(geometry, params):
     if geometry is not None:
         return get_bearing(geometry)
     try:
-        return BearingGeometry(int(params["bearing.n_balls"]), float(params["bearing.ball_diameter_m"]),
-                               float(params["bearing.pitch_diameter_m"]),
-                               float(params.get("bearing.contact_angle_rad", 0.0)), "params")
+        return BearingGeometry(
+            int(params["bearing.n_balls"]),
+            float(params["bearing.ball_diameter_m"]),
+            float(params["bearing.pitch_diameter_m"]),
+            float(params.get("bearing.contact_angle_rad", 0.0)),
+            "params",
+        )
     except (KeyError, TypeError, ValueError):
         return CATALOG["paper"]
 
 
-def run_features(run, geometry=None, skip_s=0.0, envelope_band="kurtogram", bandwidth_factor=4.0,
-                 line_rel_tol=0.02):
+def run_features(
+    run,
+    geometry=None,
+    skip_s=0.0,
+    envelope_band="kurtogram",
+    bandwidth_factor=4.0,
+    line_rel_tol=0.02,
+):
     """Scalar features of one run (a mapping in the run-file format).
 
     Parameters
@@ -218,7 +251,9 @@ def run_features(run, geometry=None, skip_s=0.0, envelope_band="kurtogram", band
         a = view.array(key)
         if a is not None and a.ndim == 1 and a.size > 0:
             chans[key] = a
-    lengths = {a.size for a in chans.values()} | ({t.size} if t is not None and t.ndim == 1 else set())
+    lengths = {a.size for a in chans.values()} | (
+        {t.size} if t is not None and t.ndim == 1 else set()
+    )
     if not lengths:
         raise InputError("run_features: the run holds no signal")
     n_all = min(lengths)
@@ -291,8 +326,9 @@ def run_features(run, geometry=None, skip_s=0.0, envelope_band="kurtogram", band
                 clearance = None
         angle = phi if (phi is not None and phi.size == dx.size) else None
         try:
-            m = orbit_metrics(dx, dy, center=center, clearance=clearance, contact=contact,
-                              shaft_angle=angle)
+            m = orbit_metrics(
+                dx, dy, center=center, clearance=clearance, contact=contact, shaft_angle=angle
+            )
         except (InputError, ParameterError):
             m = None
         if m is not None:
@@ -313,9 +349,14 @@ def run_features(run, geometry=None, skip_s=0.0, envelope_band="kurtogram", band
             continue
         min_bw = min(bandwidth_factor * float(ff["bpfi"]), 0.24 * fs)
         try:
-            f, S, band = envelope_spectrum(x, fs, band=envelope_band, min_bandwidth_hz=min_bw,
-                                           return_band=True,
-                                           max_freq=min(fs / 2, 3.0 * float(ff["bpfi"])))
+            f, S, band = envelope_spectrum(
+                x,
+                fs,
+                band=envelope_band,
+                min_bandwidth_hz=min_bw,
+                return_band=True,
+                max_freq=min(fs / 2, 3.0 * float(ff["bpfi"])),
+            )
         except (InputError, ParameterError):
             continue
         if band is not None:

@@ -106,13 +106,22 @@ def contact_arcs_per_rev(contact, shaft_angle):
             continue
         rises = int(np.count_nonzero(seg[1:] & ~seg[:-1]))
         if seg[0] and not seg[-1]:
-            rises += 1          # arc starting at the revolution start (circular)
+            rises += 1  # arc starting at the revolution start (circular)
         counts.append(rises)
     return float(np.mean(counts)) if counts else float("nan")
 
 
-def orbit_metrics(x, y, center=(0.0, 0.0), clearance=None, contact=None, shaft_angle=None,
-                  min_contact_fraction=0.0, full_fraction=0.95, full_revs_fraction=0.8):
+def orbit_metrics(
+    x,
+    y,
+    center=(0.0, 0.0),
+    clearance=None,
+    contact=None,
+    shaft_angle=None,
+    min_contact_fraction=0.0,
+    full_fraction=0.95,
+    full_revs_fraction=0.8,
+):
     """Radius statistics, contact fraction and rub class of an orbit.
 
     Parameters
@@ -165,8 +174,11 @@ def orbit_metrics(x, y, center=(0.0, 0.0), clearance=None, contact=None, shaft_a
             cx, cy = (float(v) for v in center)
         except (TypeError, ValueError):
             raise ParameterError("center", center, "(cx, cy) in m or 'mean'") from None
-    for key, v in (("min_contact_fraction", min_contact_fraction), ("full_fraction", full_fraction),
-                   ("full_revs_fraction", full_revs_fraction)):
+    for key, v in (
+        ("min_contact_fraction", min_contact_fraction),
+        ("full_fraction", full_fraction),
+        ("full_revs_fraction", full_revs_fraction),
+    ):
         if not 0.0 <= float(v) <= 1.0:
             raise ParameterError(key, v, "a fraction in [0, 1]")
     r = np.hypot(x - cx, y - cy)
@@ -204,12 +216,15 @@ def orbit_metrics(x, y, center=(0.0, 0.0), clearance=None, contact=None, shaft_a
     if phi is not None:
         per_rev = np.array([c[a:b].mean() for a, b in _rev_slices(phi)], dtype=float)
         out["contact_arcs_per_rev"] = contact_arcs_per_rev(c, phi)
-        out["full_contact_revs_fraction"] = (float(np.mean(per_rev >= full_fraction))
-                                             if per_rev.size else float("nan"))
+        out["full_contact_revs_fraction"] = (
+            float(np.mean(per_rev >= full_fraction)) if per_rev.size else float("nan")
+        )
     if frac <= min_contact_fraction:
         rub = "none"
     elif phi is not None and out["n_revs"] >= 1:
-        rub = "full_annular" if out["full_contact_revs_fraction"] >= full_revs_fraction else "partial"
+        rub = (
+            "full_annular" if out["full_contact_revs_fraction"] >= full_revs_fraction else "partial"
+        )
     else:
         rub = "full_annular" if frac >= full_fraction else "partial"
     out["rub"] = rub

@@ -32,14 +32,24 @@ _TWO_PI = 2.0 * math.pi
 
 
 def _check_spr(samples_per_rev):
-    if isinstance(samples_per_rev, bool) or not isinstance(samples_per_rev, (int, np.integer)) \
-            or samples_per_rev < 4:
+    if (
+        isinstance(samples_per_rev, bool)
+        or not isinstance(samples_per_rev, (int, np.integer))
+        or samples_per_rev < 4
+    ):
         raise ParameterError("samples_per_rev", samples_per_rev, "an integer >= 4")
     return int(samples_per_rev)
 
 
-def angular_resample(x, shaft_angle, samples_per_rev=64, anti_alias=True, interp="auto",
-                     start_angle=None, n_revs=None):
+def angular_resample(
+    x,
+    shaft_angle,
+    samples_per_rev=64,
+    anti_alias=True,
+    interp="auto",
+    start_angle=None,
+    n_revs=None,
+):
     """Resample a signal on a uniform shaft-angle grid.
 
     Parameters
@@ -92,16 +102,24 @@ def angular_resample(x, shaft_angle, samples_per_rev=64, anti_alias=True, interp
         raise ParameterError("interp", interp, "'auto', 'cubic' or 'linear'")
     a0 = phi[0] if start_angle is None else float(start_angle)
     if not (phi[0] <= a0 < phi[-1]):
-        raise ParameterError("start_angle", start_angle,
-                             f"inside the recorded angle range [{phi[0]:g}, {phi[-1]:g}) rad")
+        raise ParameterError(
+            "start_angle",
+            start_angle,
+            f"inside the recorded angle range [{phi[0]:g}, {phi[-1]:g}) rad",
+        )
     avail = int(np.floor((phi[-1] - a0) / _TWO_PI + 1e-9))
     if avail < 1:
-        raise InputError(f"angular_resample: the record covers {(phi[-1] - a0) / _TWO_PI:.3g} "
-                         "revolutions; at least one whole revolution is needed")
+        raise InputError(
+            f"angular_resample: the record covers {(phi[-1] - a0) / _TWO_PI:.3g} "
+            "revolutions; at least one whole revolution is needed"
+        )
     if n_revs is None:
         n_revs = avail
-    elif isinstance(n_revs, bool) or not isinstance(n_revs, (int, np.integer)) \
-            or not 1 <= n_revs <= avail:
+    elif (
+        isinstance(n_revs, bool)
+        or not isinstance(n_revs, (int, np.integer))
+        or not 1 <= n_revs <= avail
+    ):
         raise ParameterError("n_revs", n_revs, f"an integer 1..{avail} (revolutions in the record)")
     n_revs = int(n_revs)
     theta = a0 + _TWO_PI * np.arange(n_revs * spr) / spr
@@ -109,8 +127,8 @@ def angular_resample(x, shaft_angle, samples_per_rev=64, anti_alias=True, interp
         d = np.diff(phi)
         d = d[d > 0]
         if d.size:
-            dmin = float(np.percentile(d, 1.0))          # rad per input sample, lowest speed
-            wc = 0.4 * spr * dmin / _TWO_PI / 0.5         # cutoff / input Nyquist
+            dmin = float(np.percentile(d, 1.0))  # rad per input sample, lowest speed
+            wc = 0.4 * spr * dmin / _TWO_PI / 0.5  # cutoff / input Nyquist
             if wc < 0.9:
                 sos = butter_sos(8, max(wc, 1e-6), "lowpass")
                 # odd extension over ~5 cutoff periods keeps the edge transient small
@@ -123,8 +141,10 @@ def angular_resample(x, shaft_angle, samples_per_rev=64, anti_alias=True, interp
         from scipy.interpolate import CubicSpline
 
         if not strict:
-            raise InputError("angular_resample: interp='cubic' needs a strictly increasing "
-                             "shaft_angle (use 'linear' when the shaft stands still)")
+            raise InputError(
+                "angular_resample: interp='cubic' needs a strictly increasing "
+                "shaft_angle (use 'linear' when the shaft stands still)"
+            )
         xr = CubicSpline(phi, x)(theta)
     return theta, xr
 
@@ -188,8 +208,16 @@ def _denominator(k, max_den=64):
     return None
 
 
-def order_amplitudes(x, shaft_angle, fs=None, orders=DEFAULT_ORDERS, samples_per_rev=None,
-                     n_revs=None, anti_alias=True, interp="auto"):
+def order_amplitudes(
+    x,
+    shaft_angle,
+    fs=None,
+    orders=DEFAULT_ORDERS,
+    samples_per_rev=None,
+    n_revs=None,
+    anti_alias=True,
+    interp="auto",
+):
     """Amplitude and phase of shaft orders, valid under changing speed.
 
     Parameters
@@ -242,12 +270,15 @@ def order_amplitudes(x, shaft_angle, fs=None, orders=DEFAULT_ORDERS, samples_per
     else:
         spr = _check_spr(samples_per_rev)
     if kmax >= 0.4 * spr:
-        raise ParameterError("orders", orders,
-                             f"orders below 0.4 * samples_per_rev = {0.4 * spr:g}")
+        raise ParameterError(
+            "orders", orders, f"orders below 0.4 * samples_per_rev = {0.4 * spr:g}"
+        )
     avail = int(np.floor((phi[-1] - phi[0]) / _TWO_PI + 1e-9))
     if avail < 1:
-        raise InputError(f"order_amplitudes: the record covers {(phi[-1] - phi[0]) / _TWO_PI:.3g} "
-                         "revolutions; at least one whole revolution is needed")
+        raise InputError(
+            f"order_amplitudes: the record covers {(phi[-1] - phi[0]) / _TWO_PI:.3g} "
+            "revolutions; at least one whole revolution is needed"
+        )
     dens = [_denominator(k) for k in ords]
     block = 1
     for d in dens:
@@ -256,13 +287,19 @@ def order_amplitudes(x, shaft_angle, fs=None, orders=DEFAULT_ORDERS, samples_per
     if n_revs is None:
         use = (avail // block) * block if avail >= block else avail
     else:
-        if isinstance(n_revs, bool) or not isinstance(n_revs, (int, np.integer)) \
-                or not 1 <= n_revs <= avail:
-            raise ParameterError("n_revs", n_revs, f"an integer 1..{avail} (revolutions in the record)")
+        if (
+            isinstance(n_revs, bool)
+            or not isinstance(n_revs, (int, np.integer))
+            or not 1 <= n_revs <= avail
+        ):
+            raise ParameterError(
+                "n_revs", n_revs, f"an integer 1..{avail} (revolutions in the record)"
+            )
         use = int(n_revs)
     start = max(phi[0], phi[-1] - use * _TWO_PI)
-    theta, xr = angular_resample(x, phi, spr, anti_alias=anti_alias, interp=interp,
-                                 start_angle=start, n_revs=use)
+    theta, xr = angular_resample(
+        x, phi, spr, anti_alias=anti_alias, interp=interp, start_angle=start, n_revs=use
+    )
     amp, ph, cplx = {}, {}, {}
     m = xr.size
     exact = True
@@ -282,5 +319,12 @@ def order_amplitudes(x, shaft_angle, fs=None, orders=DEFAULT_ORDERS, samples_per
         i0 = min(int(np.searchsorted(phi, theta[0])), phi.size - 2)
         i1 = phi.size - 1
         speed = float((phi[i1] - phi[i0]) / _TWO_PI / ((i1 - i0) / fs))
-    return OrderAmplitudes(amplitude=amp, phase=ph, n_revs=use, samples_per_rev=spr, exact=exact,
-                           mean_speed_hz=speed, complex_amplitude=cplx)
+    return OrderAmplitudes(
+        amplitude=amp,
+        phase=ph,
+        n_revs=use,
+        samples_per_rev=spr,
+        exact=exact,
+        mean_speed_hz=speed,
+        complex_amplitude=cplx,
+    )

@@ -48,8 +48,12 @@ class PoincareSection:
 def _lagrange4(y, i, u):
     """Cubic Lagrange through samples i-1, i, i+1, i+2 at i + u (0 <= u < 1)."""
     ym1, y0, y1, y2 = y[i - 1], y[i], y[i + 1], y[i + 2]
-    return (-u * (u - 1) * (u - 2) / 6 * ym1 + (u + 1) * (u - 1) * (u - 2) / 2 * y0
-            - (u + 1) * u * (u - 2) / 2 * y1 + (u + 1) * u * (u - 1) / 6 * y2)
+    return (
+        -u * (u - 1) * (u - 2) / 6 * ym1
+        + (u + 1) * (u - 1) * (u - 2) / 2 * y0
+        - (u + 1) * u * (u - 2) / 2 * y1
+        + (u + 1) * u * (u - 1) / 6 * y2
+    )
 
 
 def poincare_section(shaft_angle, *signals, angle0=0.0, t=None, interp="linear"):
@@ -96,8 +100,9 @@ def poincare_section(shaft_angle, *signals, angle0=0.0, t=None, interp="linear")
     sigs = [as_signal(s, f"signals[{j}]", ndim1=True) for j, s in enumerate(signals)]
     for j, s in enumerate(sigs):
         if s.size != n:
-            raise InputError(f"poincare_section: signals[{j}] has {s.size} samples, "
-                             f"shaft_angle has {n}")
+            raise InputError(
+                f"poincare_section: signals[{j}] has {s.size} samples, shaft_angle has {n}"
+            )
     tt = None
     if t is not None:
         tt = as_signal(t, "t", ndim1=True)
@@ -146,5 +151,7 @@ def poincare_section(shaft_angle, *signals, angle0=0.0, t=None, interp="linear")
         return out
 
     pts = np.column_stack([sample(s) for s in sigs]) if revs.size else np.empty((0, len(sigs)))
-    t_cross = sample(tt) if (tt is not None and revs.size) else (np.empty(0) if tt is not None else None)
+    t_cross = (
+        sample(tt) if (tt is not None and revs.size) else (np.empty(0) if tt is not None else None)
+    )
     return PoincareSection(points=pts, t=t_cross, rev=revs, sample_index=i_int + u)

@@ -64,11 +64,14 @@ def amplitude_spectrum(x, fs, window="hann", nfft=None, axis=-1):
         try:
             nfft = int(nfft)
         except (TypeError, ValueError):
-            raise ParameterError("nfft", nfft, f"an integer >= the number of samples ({n})") from None
+            raise ParameterError(
+                "nfft", nfft, f"an integer >= the number of samples ({n})"
+            ) from None
         if nfft < n:
             raise ParameterError("nfft", nfft, f"an integer >= the number of samples ({n})")
-    if isinstance(window, np.ndarray) or (isinstance(window, (list,)) and window
-                                          and not isinstance(window[0], str)):
+    if isinstance(window, np.ndarray) or (
+        isinstance(window, (list,)) and window and not isinstance(window[0], str)
+    ):
         w = np.asarray(window, dtype=float)
         if w.shape != (n,):
             raise ParameterError("window", f"array of shape {w.shape}", f"an array of length {n}")
@@ -76,7 +79,9 @@ def amplitude_spectrum(x, fs, window="hann", nfft=None, axis=-1):
         try:
             w = sig.get_window(window, n, fftbins=True)
         except (ValueError, TypeError) as e:
-            raise ParameterError("window", window, f"a scipy.signal.get_window name ({e})") from None
+            raise ParameterError(
+                "window", window, f"a scipy.signal.get_window name ({e})"
+            ) from None
     cg = w.sum()
     if not cg > 0:
         raise ParameterError("window", window, "a window with a positive sum")
@@ -92,7 +97,7 @@ def amplitude_spectrum(x, fs, window="hann", nfft=None, axis=-1):
 def _hann_kernel(delta):
     """|W(delta)| / W(0) of a Hann window for a tone ``delta`` bins off centre."""
     delta = np.asarray(delta, dtype=float)
-    out = np.sinc(delta) / (1.0 - delta ** 2)
+    out = np.sinc(delta) / (1.0 - delta**2)
     return np.where(np.abs(np.abs(delta) - 1.0) < 1e-12, 0.5, out)
 
 
@@ -158,7 +163,9 @@ def peak_near(f, amp, f0, tol_hz=None, rel_tol=None, method="hann"):
     f = np.asarray(f, dtype=float)
     a = np.asarray(amp, dtype=float)
     if f.ndim != 1 or a.shape != f.shape:
-        raise InputError(f"peak_near: f and amp must be 1-D of equal length, got {f.shape} and {a.shape}")
+        raise InputError(
+            f"peak_near: f and amp must be 1-D of equal length, got {f.shape} and {a.shape}"
+        )
     if f.size < 3:
         raise InputError("peak_near: need at least 3 frequency bins")
     if method not in ("hann", "parabolic", "none"):
@@ -174,11 +181,13 @@ def peak_near(f, amp, f0, tol_hz=None, rel_tol=None, method="hann"):
     else:
         tol = float(tol_hz)
     if not (np.isfinite(tol) and tol >= 0):
-        raise ParameterError("tol_hz", tol_hz if tol_hz is not None else rel_tol, "a finite tolerance >= 0")
+        raise ParameterError(
+            "tol_hz", tol_hz if tol_hz is not None else rel_tol, "a finite tolerance >= 0"
+        )
     i_near = int(np.clip(np.rint((f0 - f[0]) / df), 0, f.size - 1))
     lo = max(0, min(i_near, int(np.ceil((f0 - tol - f[0]) / df - 1e-9))))
     hi = min(f.size - 1, max(i_near, int(np.floor((f0 + tol - f[0]) / df + 1e-9))))
-    k = lo + int(np.argmax(a[lo:hi + 1]))
+    k = lo + int(np.argmax(a[lo : hi + 1]))
     if method == "none" or k == 0 or k == f.size - 1:
         return float(f[k]), float(a[k])
     am, a0, ap = a[k - 1], a[k], a[k + 1]
@@ -209,7 +218,9 @@ def _segment_args(n, nperseg, overlap):
     try:
         nperseg = int(nperseg)
     except (TypeError, ValueError):
-        raise ParameterError("nperseg", nperseg, f"an integer between 8 and the signal length {n}") from None
+        raise ParameterError(
+            "nperseg", nperseg, f"an integer between 8 and the signal length {n}"
+        ) from None
     if not 8 <= nperseg:
         raise ParameterError("nperseg", nperseg, f"an integer between 8 and the signal length {n}")
     nperseg = min(nperseg, n)
@@ -256,8 +267,16 @@ def welch_psd(x, fs, nperseg=None, window="hann", overlap=0.5, detrend="constant
     x = as_signal(x, "x", min_len=8)
     n = x.shape[axis]
     nperseg, noverlap = _segment_args(n, min(n, 4096) if nperseg is None else nperseg, overlap)
-    return sig.welch(x, fs=fs, window=window, nperseg=nperseg, noverlap=noverlap,
-                     detrend=detrend, scaling="density", axis=axis)
+    return sig.welch(
+        x,
+        fs=fs,
+        window=window,
+        nperseg=nperseg,
+        noverlap=noverlap,
+        detrend=detrend,
+        scaling="density",
+        axis=axis,
+    )
 
 
 def welch_amplitude(x, fs, nperseg=None, window="hann", overlap=0.5, detrend="constant", axis=-1):
@@ -299,8 +318,16 @@ def welch_amplitude(x, fs, nperseg=None, window="hann", overlap=0.5, detrend="co
     x = as_signal(x, "x", min_len=8)
     n = x.shape[axis]
     nperseg, noverlap = _segment_args(n, nperseg, overlap)
-    f, p = sig.welch(x, fs=fs, window=window, nperseg=nperseg, noverlap=noverlap,
-                     detrend=detrend, scaling="spectrum", axis=axis)
+    f, p = sig.welch(
+        x,
+        fs=fs,
+        window=window,
+        nperseg=nperseg,
+        noverlap=noverlap,
+        detrend=detrend,
+        scaling="spectrum",
+        axis=axis,
+    )
     # scipy's one-sided 'spectrum' gives A^2/2 for a line (doubled bins); DC/Nyquist undoubled
     p = np.moveaxis(p, axis, -1).copy()
     p[..., 1:] *= 2.0

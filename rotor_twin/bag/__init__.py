@@ -16,5 +16,16 @@ from rotor_twin.bag.reader import BagMessage, BagReader, TopicSummary, format_in
 from rotor_twin.bag.repair import repair_bag as repair
 from rotor_twin.bag.writer import BagWriter, Topic, prepare_directory
 
-__all__ = ["BagWriter", "BagReader", "BagMessage", "Topic", "TopicSummary", "Decoder", "CdrError", "format_info",
-           "open_bag", "repair", "prepare_directory"]
+__all__ = [
+    "BagWriter",
+    "BagReader",
+    "BagMessage",
+    "Topic",
+    "TopicSummary",
+    "Decoder",
+    "CdrError",
+    "format_info",
+    "open_bag",
+    "repair",
+    "prepare_directory",
+]

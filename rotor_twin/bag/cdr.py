@@ -26,12 +26,51 @@ from rotor_twin.bag.msgdefs import PRIMITIVES, SEPARATOR, normalize_type
 
 __all__ = ["Decoder", "parse_schema", "CdrError"]
 
-_SIZES = {"bool": 1, "byte": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2, "int32": 4,
-          "uint32": 4, "int64": 8, "uint64": 8, "float32": 4, "float64": 8}
-_DTYPES = {"bool": "?", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1", "int16": "i2", "uint16": "u2",
-           "int32": "i4", "uint32": "u4", "int64": "i8", "uint64": "u8", "float32": "f4", "float64": "f8"}
-_STRUCT = {"bool": "?", "byte": "B", "char": "B", "int8": "b", "uint8": "B", "int16": "h", "uint16": "H",
-           "int32": "i", "uint32": "I", "int64": "q", "uint64": "Q", "float32": "f", "float64": "d"}
+_SIZES = {
+    "bool": 1,
+    "byte": 1,
+    "char": 1,
+    "int8": 1,
+    "uint8": 1,
+    "int16": 2,
+    "uint16": 2,
+    "int32": 4,
+    "uint32": 4,
+    "int64": 8,
+    "uint64": 8,
+    "float32": 4,
+    "float64": 8,
+}
+_DTYPES = {
+    "bool": "?",
+    "byte": "u1",
+    "char": "u1",
+    "int8": "i1",
+    "uint8": "u1",
+    "int16": "i2",
+    "uint16": "u2",
+    "int32": "i4",
+    "uint32": "u4",
+    "int64": "i8",
+    "uint64": "u8",
+    "float32": "f4",
+    "float64": "f8",
+}
+_STRUCT = {
+    "bool": "?",
+    "byte": "B",
+    "char": "B",
+    "int8": "b",
+    "uint8": "B",
+    "int16": "h",
+    "uint16": "H",
+    "int32": "i",
+    "uint32": "I",
+    "int64": "q",
+    "uint64": "Q",
+    "float32": "f",
+    "float64": "d",
+}
 
 
 class CdrError(ValueError):
@@ -51,7 +90,7 @@ def _fields(text: str, package: str) -> list:
         tspec, rest = parts
         name = re.split(r"[\s=]", rest.strip(), maxsplit=1)[0]
         if re.match(r"^\w+\s*=", rest.strip()):
-            continue                                          # constant
+            continue  # constant
         m = re.match(r"^([^\[]+)(\[(<=)?(\d*)\])?$", tspec)
         if not m:
             raise CdrError(f"cannot parse field type {tspec!r}")
@@ -59,7 +98,7 @@ def _fields(text: str, package: str) -> list:
         if m.group(2) is None:
             array = None
         elif m.group(3) or not m.group(4):
-            array = -1                                        # unbounded or bounded sequence
+            array = -1  # unbounded or bounded sequence
         else:
             array = int(m.group(4))
         if base not in PRIMITIVES:
@@ -77,7 +116,7 @@ def parse_schema(type_name: str, text: str) -> dict:
         block = block.lstrip("\n")
         head, _, body = block.partition("\n")
         if not head.startswith("MSG:"):
-            continue                                          # IDL blocks are not supported
+            continue  # IDL blocks are not supported
         full = normalize_type(head[4:].strip())
         defs[full] = _fields(body, full.split("/")[0])
     return defs
@@ -107,7 +146,7 @@ class _Reader:
         n = self.prim("uint32")
         if self.i + n > len(self.b):
             raise CdrError("string runs past the end of the message")
-        s = bytes(self.b[self.i:self.i + max(0, n - 1)]).decode("utf-8", "replace")
+        s = bytes(self.b[self.i : self.i + max(0, n - 1)]).decode("utf-8", "replace")
         self.i += n
         return s
 
@@ -119,7 +158,7 @@ class _Reader:
         if end > len(self.b):
             raise CdrError("array runs past the end of the message")
         if t in ("uint8", "byte", "char"):
-            v = bytes(self.b[self.i:end])
+            v = bytes(self.b[self.i : end])
         else:
             v = np.frombuffer(self.b, dtype=self.e + _DTYPES[t], count=n, offset=self.i).copy()
         self.i = end
@@ -136,7 +175,7 @@ class Decoder:
             raise CdrError(f"no definition of {self.type_name}")
 
     @classmethod
-    def from_schema(cls, type_name: str, text: str) -> "Decoder":
+    def from_schema(cls, type_name: str, text: str) -> Decoder:
         return cls(type_name, parse_schema(type_name, text))
 
     def decode(self, data) -> dict:
@@ -145,7 +184,9 @@ class Decoder:
         kind = data[1]
         if kind not in (0, 1):
             raise CdrError(f"unsupported CDR encapsulation {bytes(data[:2]).hex()}")
-        r = _Reader(memoryview(data) if not isinstance(data, (bytes, bytearray)) else data, little=kind == 1)
+        r = _Reader(
+            memoryview(data) if not isinstance(data, (bytes, bytearray)) else data, little=kind == 1
+        )
         try:
             return self._msg(r, self.type_name)
         except struct.error as err:
@@ -157,7 +198,7 @@ class Decoder:
         except KeyError:
             raise CdrError(f"schema lacks the definition of {full}") from None
         if not fields:
-            r.prim("uint8")                                   # placeholder member of empty messages
+            r.prim("uint8")  # placeholder member of empty messages
             return {}
         out = {}
         for name, base, array in fields:

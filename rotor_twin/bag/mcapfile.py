@@ -32,12 +32,29 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MAGIC", "McapWriter", "McapFile", "McapError", "Schema", "Channel", "ChunkInfo", "repair",
-           "COMPRESSIONS"]
+__all__ = [
+    "MAGIC",
+    "McapWriter",
+    "McapFile",
+    "McapError",
+    "Schema",
+    "Channel",
+    "ChunkInfo",
+    "repair",
+    "COMPRESSIONS",
+]
 
 MAGIC = b"\x89MCAP0\r\n"
 
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = (
+    1,
+    2,
+    3,
+    4,
+    5,
+    6,
+    7,
+)
 OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA = 8, 9, 10, 11, 12
 OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 13, 14, 15
 
@@ -46,9 +63,9 @@ COMPRESSIONS = {"zstd": "zstd", "lz4": "lz4", "none": ""}
 
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
-_MSG_HEAD = struct.Struct("<BQHIQQ")      # opcode, length, channel, sequence, log_time, publish_time
+_MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
 _MSG_FIELDS = struct.Struct("<HIQQ")
-_CHUNK_HEAD = struct.Struct("<QQQI")      # start, end, uncompressed size, uncompressed crc
+_CHUNK_HEAD = struct.Struct("<QQQI")  # start, end, uncompressed size, uncompressed crc
 _TIME_OFF = struct.Struct("<QQ")
 
 
@@ -77,19 +94,20 @@ class Channel:
 class ChunkInfo:
     """Where a chunk is and what it holds (from a Chunk Index or from scanning)."""
 
-    offset: int                 # of the chunk record (its opcode byte)
-    length: int                 # of the chunk record (opcode + length + content)
-    start: int                  # message log times
+    offset: int  # of the chunk record (its opcode byte)
+    length: int  # of the chunk record (opcode + length + content)
+    start: int  # message log times
     end: int
     compression: str
     compressed_size: int
     uncompressed_size: int
-    counts: dict = field(default_factory=dict)          # channel id -> messages (None: unknown)
-    index_offsets: dict = field(default_factory=dict)   # channel id -> offset of its Message Index
+    counts: dict = field(default_factory=dict)  # channel id -> messages (None: unknown)
+    index_offsets: dict = field(default_factory=dict)  # channel id -> offset of its Message Index
     index_length: int = 0
 
 
 # --- encoding helpers --------------------------------------------------------------------------
+
 
 def _str(s: str) -> bytes:
     b = s.encode("utf-8")
@@ -111,17 +129,22 @@ def _record(op: int, content: bytes) -> bytes:
 
 def _tail(data_crc: int) -> bytes:
     """Provisional end of file: DataEnd + Footer without summary + magic (50 bytes)."""
-    return (_record(OP_DATA_END, _U32.pack(data_crc))
-            + _record(OP_FOOTER, _U64.pack(0) + _U64.pack(0) + _U32.pack(0)) + MAGIC)
+    return (
+        _record(OP_DATA_END, _U32.pack(data_crc))
+        + _record(OP_FOOTER, _U64.pack(0) + _U64.pack(0) + _U32.pack(0))
+        + MAGIC
+    )
 
 
 def _compressor(name: str, level: int | None):
     if name == "zstd":
         import zstandard
+
         c = zstandard.ZstdCompressor(level=1 if level is None else int(level))
         return c.compress
     if name == "lz4":
         import lz4.frame
+
         lvl = 0 if level is None else int(level)
         return lambda raw: lz4.frame.compress(raw, compression_level=lvl)
     if name == "":
@@ -134,9 +157,11 @@ def _decompress(name: str, data: bytes, size: int) -> bytes:
         return data
     if name == "zstd":
         import zstandard
+
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
     if name == "lz4":
         import lz4.frame
+
         return lz4.frame.decompress(data)
     raise McapError(f"unsupported chunk compression {name!r}")
 
@@ -152,6 +177,7 @@ def _pwrite_all(fd: int, data: bytes, offset: int) -> None:
 
 
 # --- writer ------------------------------------------------------------------------------------
+
 
 class McapWriter:
     """Write an MCAP file with chunks, message indexes and a summary; crash-safe commits.
@@ -169,8 +195,16 @@ class McapWriter:
         Header fields (``ros2`` for rosbag2 bags).
     """
 
-    def __init__(self, path, compression: str = "zstd", chunk_bytes: int = 4 << 20, profile: str = "ros2",
-                 library: str = "rotor_twin", level: int | None = None, _resume=None):
+    def __init__(
+        self,
+        path,
+        compression: str = "zstd",
+        chunk_bytes: int = 4 << 20,
+        profile: str = "ros2",
+        library: str = "rotor_twin",
+        level: int | None = None,
+        _resume=None,
+    ):
         self.path = os.fspath(path)
         self.compression = compression
         self._compress = _compressor(compression, level)
@@ -178,13 +212,13 @@ class McapWriter:
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.chunk_infos: list[ChunkInfo] = []
-        self.metadata_index: list[tuple] = []        # (offset, length, name)
-        self.counts = defaultdict(int)               # committed messages per channel
-        self.message_count = 0                       # committed
-        self.start_time = None                       # committed message log times
+        self.metadata_index: list[tuple] = []  # (offset, length, name)
+        self.counts = defaultdict(int)  # committed messages per channel
+        self.message_count = 0  # committed
+        self.start_time = None  # committed message log times
         self.end_time = None
         self.closed = False
-        self.broken = None                           # OSError that stopped the writer
+        self.broken = None  # OSError that stopped the writer
         self._reset_chunk()
         if _resume is not None:
             self._fd, self._pos, self._crc = _resume
@@ -248,25 +282,40 @@ class McapWriter:
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         self._check()
         sid = len(self.schemas) + 1
-        self._commit(_record(OP_SCHEMA, _U16.pack(sid) + _str(name) + _str(encoding) + _bytes(data)))
+        self._commit(
+            _record(OP_SCHEMA, _U16.pack(sid) + _str(name) + _str(encoding) + _bytes(data))
+        )
         self.schemas[sid] = Schema(sid, name, encoding, bytes(data))
         return sid
 
-    def add_channel(self, topic: str, schema_id: int, message_encoding: str, metadata: dict | None = None) -> int:
+    def add_channel(
+        self, topic: str, schema_id: int, message_encoding: str, metadata: dict | None = None
+    ) -> int:
         self._check()
         cid = len(self.channels) + 1
         md = {str(k): str(v) for k, v in (metadata or {}).items()}
-        self._commit(_record(OP_CHANNEL, _U16.pack(cid) + _U16.pack(schema_id) + _str(topic)
-                             + _str(message_encoding) + _map_str(md)))
+        self._commit(
+            _record(
+                OP_CHANNEL,
+                _U16.pack(cid)
+                + _U16.pack(schema_id)
+                + _str(topic)
+                + _str(message_encoding)
+                + _map_str(md),
+            )
+        )
         self.channels[cid] = Channel(cid, schema_id, topic, message_encoding, md)
         return cid
 
-    def write_message(self, channel_id: int, log_time: int, publish_time: int, data, sequence: int = 0) -> None:
+    def write_message(
+        self, channel_id: int, log_time: int, publish_time: int, data, sequence: int = 0
+    ) -> None:
         """Add a message to the open chunk (committed by :meth:`flush` or when the chunk is full)."""
         self._check()
         offset = len(self._chunk)
-        self._chunk += _MSG_HEAD.pack(OP_MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF,
-                                      log_time, publish_time)
+        self._chunk += _MSG_HEAD.pack(
+            OP_MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF, log_time, publish_time
+        )
         self._chunk += data
         self._index[channel_id].append((log_time, offset))
         if self._chunk_start is None or log_time < self._chunk_start:
@@ -283,11 +332,21 @@ class McapWriter:
             return 0
         raw = bytes(self._chunk)
         comp = self._compress(raw) if self._compress else raw
-        body = (_CHUNK_HEAD.pack(self._chunk_start, self._chunk_end, len(raw), zlib.crc32(raw))
-                + _str(self.compression) + _U64.pack(len(comp)))
+        body = (
+            _CHUNK_HEAD.pack(self._chunk_start, self._chunk_end, len(raw), zlib.crc32(raw))
+            + _str(self.compression)
+            + _U64.pack(len(comp))
+        )
         chunk = _REC.pack(OP_CHUNK, len(body) + len(comp)) + body + comp
-        info = ChunkInfo(self._pos, len(chunk), self._chunk_start, self._chunk_end, self.compression,
-                         len(comp), len(raw))
+        info = ChunkInfo(
+            self._pos,
+            len(chunk),
+            self._chunk_start,
+            self._chunk_end,
+            self.compression,
+            len(comp),
+            len(raw),
+        )
         pos = self._pos + len(chunk)
         parts = [chunk]
         for cid in sorted(self._index):
@@ -305,7 +364,9 @@ class McapWriter:
             self.counts[cid] += c
             n += c
         self.message_count += n
-        self.start_time = info.start if self.start_time is None else min(self.start_time, info.start)
+        self.start_time = (
+            info.start if self.start_time is None else min(self.start_time, info.start)
+        )
         self.end_time = info.end if self.end_time is None else max(self.end_time, info.end)
         self.chunk_infos.append(info)
         self._reset_chunk()
@@ -345,23 +406,62 @@ class McapWriter:
     def _write_summary(self):
         data_end = _record(OP_DATA_END, _U32.pack(self._crc))
         summary_start = self._pos + len(data_end)
-        groups = []                      # (opcode, bytes)
-        groups.append((OP_SCHEMA, b"".join(
-            _record(OP_SCHEMA, _U16.pack(s.id) + _str(s.name) + _str(s.encoding) + _bytes(s.data))
-            for s in self.schemas.values())))
-        groups.append((OP_CHANNEL, b"".join(
-            _record(OP_CHANNEL, _U16.pack(c.id) + _U16.pack(c.schema_id) + _str(c.topic)
-                    + _str(c.message_encoding) + _map_str(c.metadata)) for c in self.channels.values())))
+        groups = []  # (opcode, bytes)
+        groups.append(
+            (
+                OP_SCHEMA,
+                b"".join(
+                    _record(
+                        OP_SCHEMA,
+                        _U16.pack(s.id) + _str(s.name) + _str(s.encoding) + _bytes(s.data),
+                    )
+                    for s in self.schemas.values()
+                ),
+            )
+        )
+        groups.append(
+            (
+                OP_CHANNEL,
+                b"".join(
+                    _record(
+                        OP_CHANNEL,
+                        _U16.pack(c.id)
+                        + _U16.pack(c.schema_id)
+                        + _str(c.topic)
+                        + _str(c.message_encoding)
+                        + _map_str(c.metadata),
+                    )
+                    for c in self.channels.values()
+                ),
+            )
+        )
         counts = b"".join(_U16.pack(cid) + _U64.pack(n) for cid, n in sorted(self.counts.items()))
-        stats = (struct.pack("<QHIIII", self.message_count, len(self.schemas), len(self.channels), 0,
-                             len(self.metadata_index), len(self.chunk_infos))
-                 + _U64.pack(self.start_time or 0) + _U64.pack(self.end_time or 0)
-                 + _U32.pack(len(counts)) + counts)
+        stats = (
+            struct.pack(
+                "<QHIIII",
+                self.message_count,
+                len(self.schemas),
+                len(self.channels),
+                0,
+                len(self.metadata_index),
+                len(self.chunk_infos),
+            )
+            + _U64.pack(self.start_time or 0)
+            + _U64.pack(self.end_time or 0)
+            + _U32.pack(len(counts))
+            + counts
+        )
         groups.append((OP_STATISTICS, _record(OP_STATISTICS, stats)))
         groups.append((OP_CHUNK_INDEX, b"".join(_chunk_index(c) for c in self.chunk_infos)))
-        groups.append((OP_METADATA_INDEX, b"".join(
-            _record(OP_METADATA_INDEX, _U64.pack(o) + _U64.pack(n) + _str(name))
-            for o, n, name in self.metadata_index)))
+        groups.append(
+            (
+                OP_METADATA_INDEX,
+                b"".join(
+                    _record(OP_METADATA_INDEX, _U64.pack(o) + _U64.pack(n) + _str(name))
+                    for o, n, name in self.metadata_index
+                ),
+            )
+        )
         summary = b""
         offsets = b""
         pos = summary_start
@@ -373,7 +473,9 @@ class McapWriter:
             pos += len(blob)
         summary_offset_start = pos
         summary += offsets
-        footer_head = _REC.pack(OP_FOOTER, 20) + _U64.pack(summary_start) + _U64.pack(summary_offset_start)
+        footer_head = (
+            _REC.pack(OP_FOOTER, 20) + _U64.pack(summary_start) + _U64.pack(summary_offset_start)
+        )
         crc = zlib.crc32(footer_head, zlib.crc32(summary))
         final = data_end + summary + footer_head + _U32.pack(crc) + MAGIC
         try:
@@ -388,12 +490,23 @@ class McapWriter:
 
 def _chunk_index(c: ChunkInfo) -> bytes:
     offs = b"".join(_U16.pack(cid) + _U64.pack(o) for cid, o in sorted(c.index_offsets.items()))
-    return _record(OP_CHUNK_INDEX, _U64.pack(c.start) + _U64.pack(c.end) + _U64.pack(c.offset)
-                   + _U64.pack(c.length) + _U32.pack(len(offs)) + offs + _U64.pack(c.index_length)
-                   + _str(c.compression) + _U64.pack(c.compressed_size) + _U64.pack(c.uncompressed_size))
+    return _record(
+        OP_CHUNK_INDEX,
+        _U64.pack(c.start)
+        + _U64.pack(c.end)
+        + _U64.pack(c.offset)
+        + _U64.pack(c.length)
+        + _U32.pack(len(offs))
+        + offs
+        + _U64.pack(c.index_length)
+        + _str(c.compression)
+        + _U64.pack(c.compressed_size)
+        + _U64.pack(c.uncompressed_size),
+    )
 
 
 # --- reader ------------------------------------------------------------------------------------
+
 
 class _Buf:
     """Cursor over bytes with MCAP primitive readers."""
@@ -426,7 +539,7 @@ class _Buf:
     def raw(self, n):
         if self.i + n > len(self.b):
             raise McapError("record field runs past the record end")
-        v = bytes(self.b[self.i:self.i + n])
+        v = bytes(self.b[self.i : self.i + n])
         self.i += n
         return v
 
@@ -489,10 +602,10 @@ class McapFile:
         self.complete = False
         self.truncated = False
         self.statistics = None
-        self._loose: list[tuple] = []          # (log_time, offset) of messages outside chunks
-        self._prefetched: dict = {}            # chunk offset -> Future of _decode_chunk
+        self._loose: list[tuple] = []  # (log_time, offset) of messages outside chunks
+        self._prefetched: dict = {}  # chunk offset -> Future of _decode_chunk
         self._pool = None
-        self.worker_init = None                # callable run first in the prefetch thread
+        self.worker_init = None  # callable run first in the prefetch thread
         self._f = open(self.path, "rb")
         try:
             self._open()
@@ -519,7 +632,7 @@ class McapFile:
 
     # -- opening
     def _read_at(self, offset, n):
-        return os.pread(self._f.fileno(), n, offset)          # thread-safe (no shared position)
+        return os.pread(self._f.fileno(), n, offset)  # thread-safe (no shared position)
 
     def _open(self):
         f = self._f
@@ -561,7 +674,7 @@ class McapFile:
                 self.problems.append("no summary section (file not closed)")
             self._scan()
         elif self.statistics and self.statistics["message_count"] and not self.chunks:
-            self._scan(summary_known=True)      # unchunked file: find the loose messages
+            self._scan(summary_known=True)  # unchunked file: find the loose messages
 
     def _read_summary(self, start, end):
         blob = self._read_at(start, end - start)
@@ -570,7 +683,7 @@ class McapFile:
             if i + 9 > len(blob):
                 raise McapError("summary record truncated")
             op, n = _REC.unpack_from(blob, i)
-            body = blob[i + 9:i + 9 + n]
+            body = blob[i + 9 : i + 9 + n]
             if len(body) < n:
                 raise McapError("summary record truncated")
             i += 9 + n
@@ -625,7 +738,7 @@ class McapFile:
         f = self._f
         pos = self.data_start
         end = self.data_end
-        last = None              # the chunk the message indexes belong to
+        last = None  # the chunk the message indexes belong to
         while pos < end:
             if pos + 9 > end:
                 self.truncated = True
@@ -675,7 +788,9 @@ class McapFile:
         if not summary_known:
             self.data_end = pos
         if self.truncated:
-            self.problems.append(f"truncated: ignored {self._size - pos} byte(s) after offset {pos}")
+            self.problems.append(
+                f"truncated: ignored {self._size - pos} byte(s) after offset {pos}"
+            )
         # chunks written by other tools may hold channel records or lack message indexes
         for c in self.chunks:
             if not c.counts:
@@ -734,12 +849,14 @@ class McapFile:
                 break
             if op == OP_MESSAGE:
                 cid, seq, lt, pt = _MSG_FIELDS.unpack_from(raw, i + 9)
-                out.append((cid, lt, i) if offsets else (cid, lt, pt, seq, raw[i + 31:i + 9 + ln]))
+                out.append(
+                    (cid, lt, i) if offsets else (cid, lt, pt, seq, raw[i + 31 : i + 9 + ln])
+                )
             elif register and op == OP_SCHEMA:
-                s = _parse_schema(raw[i + 9:i + 9 + ln])
+                s = _parse_schema(raw[i + 9 : i + 9 + ln])
                 self.schemas.setdefault(s.id, s)
             elif register and op == OP_CHANNEL:
-                ch = _parse_channel(raw[i + 9:i + 9 + ln])
+                ch = _parse_channel(raw[i + 9 : i + 9 + ln])
                 self.channels.setdefault(ch.id, ch)
             i += 9 + ln
         return out
@@ -772,9 +889,9 @@ class McapFile:
         _st, _en, usize, crc = r.u64(), r.u64(), r.u64(), r.u32()
         comp = r.string()
         csize = r.u64()
-        body = memoryview(rec)[r.i:r.i + csize]
+        body = memoryview(rec)[r.i : r.i + csize]
         try:
-            raw = _decompress(comp, body, usize) if comp else rec[r.i:r.i + csize]
+            raw = _decompress(comp, body, usize) if comp else rec[r.i : r.i + csize]
         except McapError:
             raise
         except Exception as err:  # noqa: BLE001 - a corrupt chunk is reported, not fatal
@@ -789,8 +906,9 @@ class McapFile:
         if self._pool is None:
             from concurrent.futures import ThreadPoolExecutor
 
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-decode",
-                                            initializer=self.worker_init)
+            self._pool = ThreadPoolExecutor(
+                max_workers=1, thread_name_prefix="mcap-decode", initializer=self.worker_init
+            )
         self._prefetched[c.offset] = self._pool.submit(self._decode_chunk, c)
 
     def _index_entries(self, c: ChunkInfo, want):
@@ -810,7 +928,11 @@ class McapFile:
             cid = _U16.unpack_from(blob, i + 9)[0]
             alen = _U32.unpack_from(blob, i + 11)[0]
             if want is None or cid in want:
-                parts.append(np.frombuffer(blob, dtype="<u8", count=2 * (alen // 16), offset=i + 15).reshape(-1, 2))
+                parts.append(
+                    np.frombuffer(blob, dtype="<u8", count=2 * (alen // 16), offset=i + 15).reshape(
+                        -1, 2
+                    )
+                )
             i += 9 + n
         if not parts:
             return np.empty(0, np.uint64), np.empty(0, np.uint64)
@@ -838,17 +960,25 @@ class McapFile:
                     break
                 ln = _U64.unpack_from(raw, off + 1)[0]
                 cid, seq, lt, pt = _MSG_FIELDS.unpack_from(raw, off + 9)
-                yield (cid, lt, pt, seq, raw[off + 31:off + 9 + ln])
+                yield (cid, lt, pt, seq, raw[off + 31 : off + 9 + ln])
             else:
                 return
-            self.problems.append(f"chunk at offset {c.offset}: message index does not match the chunk; "
-                                 "rest of the chunk skipped")
+            self.problems.append(
+                f"chunk at offset {c.offset}: message index does not match the chunk; "
+                "rest of the chunk skipped"
+            )
             return
-        msgs = [m for m in self._parse_records(c, raw) if (want is None or m[0] in want) and lo <= m[1] < hi]
+        msgs = [
+            m
+            for m in self._parse_records(c, raw)
+            if (want is None or m[0] in want) and lo <= m[1] < hi
+        ]
         msgs.sort(key=lambda m: m[1])
         yield from msgs
 
-    def messages(self, channels=None, start: int | None = None, end: int | None = None, prefetch: int = 0):
+    def messages(
+        self, channels=None, start: int | None = None, end: int | None = None, prefetch: int = 0
+    ):
         """Yield ``(channel_id, log_time, publish_time, sequence, data)`` in log-time order.
 
         ``channels``: iterable of channel ids (None: all); ``start``/``end``: log-time window
@@ -860,9 +990,13 @@ class McapFile:
         want = None if channels is None else set(channels)
         lo = -1 if start is None else start
         hi = 2**64 if end is None else end
-        chunks = [c for c in self.chunks
-                  if c.end >= lo and c.start < hi
-                  and (want is None or not c.counts or any(c.counts.get(k) for k in want))]
+        chunks = [
+            c
+            for c in self.chunks
+            if c.end >= lo
+            and c.start < hi
+            and (want is None or not c.counts or any(c.counts.get(k) for k in want))
+        ]
         chunks.sort(key=lambda c: (c.start, c.offset))
         self._prefetched.clear()
         if prefetch > 0:
@@ -870,12 +1004,19 @@ class McapFile:
                 self._prefetch(c)
 
         def ahead(k):
-            return (lambda: self._prefetch(chunks[k + prefetch])) if prefetch > 0 and k + prefetch < len(chunks) \
+            return (
+                (lambda: self._prefetch(chunks[k + prefetch]))
+                if prefetch > 0 and k + prefetch < len(chunks)
                 else None
+            )
 
         sources = [self._chunk_stream(c, want, lo, hi, ahead(k)) for k, c in enumerate(chunks)]
         if self._loose:
-            loose = [m for m in self._loose_messages() if (want is None or m[0] in want) and lo <= m[1] < hi]
+            loose = [
+                m
+                for m in self._loose_messages()
+                if (want is None or m[0] in want) and lo <= m[1] < hi
+            ]
             loose.sort(key=lambda m: m[1])
             sources.append(iter(loose))
         if len(sources) == 1:
@@ -896,7 +1037,7 @@ def repair(path) -> bool:
             return False
         end = mf.data_end
         counts = mf.message_counts()
-        with open(mf.path, "rb") as f:            # data section CRC over the kept bytes
+        with open(mf.path, "rb") as f:  # data section CRC over the kept bytes
             crc = 0
             remaining = end
             while remaining:
@@ -941,7 +1082,7 @@ def repair(path) -> bool:
                 w.metadata_index.append((pos, 9 + n, name))
             pos += 9 + n
         if mf._loose or any(not c.index_offsets for c in w.chunk_infos):
-            w.chunk_infos = []          # readers then scan (a chunk index needs message indexes)
+            w.chunk_infos = []  # readers then scan (a chunk index needs message indexes)
         w.close()
         return True
     finally:

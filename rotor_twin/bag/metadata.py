@@ -48,7 +48,9 @@ def _span(start, end):
     return int(start), int(end - start)
 
 
-def build(topics, files, custom_data=None, ros_distro="jazzy", compression_format="", compression_mode="") -> dict:
+def build(
+    topics, files, custom_data=None, ros_distro="jazzy", compression_format="", compression_mode=""
+) -> dict:
     """The metadata document.
 
     ``topics``: iterable of dicts ``name, type, offered_qos_profiles (list), type_description_hash,
@@ -65,11 +67,18 @@ def build(topics, files, custom_data=None, ros_distro="jazzy", compression_forma
         "starting_time": {"nanoseconds_since_epoch": start},
         "message_count": int(sum(int(f.get("message_count", 0)) for f in files)),
         "topics_with_message_count": [
-            {"topic_metadata": {"name": t["name"], "type": t["type"], "serialization_format": "cdr",
-                                "offered_qos_profiles": list(t.get("offered_qos_profiles") or []),
-                                "type_description_hash": t.get("type_description_hash") or ""},
-             "message_count": int(t.get("message_count", 0))}
-            for t in topics],
+            {
+                "topic_metadata": {
+                    "name": t["name"],
+                    "type": t["type"],
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": list(t.get("offered_qos_profiles") or []),
+                    "type_description_hash": t.get("type_description_hash") or "",
+                },
+                "message_count": int(t.get("message_count", 0)),
+            }
+            for t in topics
+        ],
         "compression_format": compression_format,
         "compression_mode": compression_mode,
         "relative_file_paths": [f["path"] for f in files],
@@ -79,13 +88,21 @@ def build(topics, files, custom_data=None, ros_distro="jazzy", compression_forma
     }
     for f in files:
         fs, fd = _span(f.get("start"), f.get("end"))
-        info["files"].append({"path": f["path"], "starting_time": {"nanoseconds_since_epoch": fs},
-                              "duration": {"nanoseconds": fd}, "message_count": int(f.get("message_count", 0))})
+        info["files"].append(
+            {
+                "path": f["path"],
+                "starting_time": {"nanoseconds_since_epoch": fs},
+                "duration": {"nanoseconds": fd},
+                "message_count": int(f.get("message_count", 0)),
+            }
+        )
     return {"rosbag2_bagfile_information": info}
 
 
 def dumps(doc: dict) -> str:
-    return yaml.dump(doc, Dumper=YamlDumper, sort_keys=False, default_flow_style=False, allow_unicode=True)
+    return yaml.dump(
+        doc, Dumper=YamlDumper, sort_keys=False, default_flow_style=False, allow_unicode=True
+    )
 
 
 def write(directory, doc: dict) -> None:

@@ -17,13 +17,37 @@ import re
 import sys
 from pathlib import Path
 
-__all__ = ["share_dirs", "normalize_type", "message_definition", "type_hash", "dependencies",
-           "SEPARATOR", "PRIMITIVES"]
+__all__ = [
+    "share_dirs",
+    "normalize_type",
+    "message_definition",
+    "type_hash",
+    "dependencies",
+    "SEPARATOR",
+    "PRIMITIVES",
+]
 
 SEPARATOR = "=" * 80
 
-PRIMITIVES = frozenset({"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-                        "int32", "uint32", "int64", "uint64", "string", "wstring"})
+PRIMITIVES = frozenset(
+    {
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+        "wstring",
+    }
+)
 
 _TYPE = re.compile(r"^([A-Za-z0-9_]+)/(?:(msg|srv|action)/)?([A-Za-z0-9_]+)$")
 
@@ -41,7 +65,7 @@ def share_dirs() -> tuple:
     """``share`` directories searched for interface files, in order."""
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes += [sys.prefix, sys.base_prefix]
-    for entry in sys.path:          # <prefix>/lib/pythonX.Y/site-packages -> <prefix>
+    for entry in sys.path:  # <prefix>/lib/pythonX.Y/site-packages -> <prefix>
         p = Path(entry)
         if p.name in ("site-packages", "dist-packages") and len(p.parents) >= 3:
             prefixes.append(str(p.parents[2]))
@@ -64,7 +88,7 @@ def _find(full_type: str, ext: str) -> Path | None:
     return None
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _msg_text(full_type: str) -> str | None:
     f = _find(full_type, "msg")
     return f.read_text(encoding="utf-8") if f else None
@@ -80,9 +104,9 @@ def dependencies(text: str, package: str) -> list:
         parts = line.split()
         if len(parts) < 2:
             continue
-        base = re.sub(r"\[.*\]$", "", parts[0])          # arrays: T[], T[3], T[<=3]
-        base = re.sub(r"<=\d+$", "", base)               # bounded strings
-        if base in PRIMITIVES or "=" in parts[1]:          # constants are primitive
+        base = re.sub(r"\[.*\]$", "", parts[0])  # arrays: T[], T[3], T[<=3]
+        base = re.sub(r"<=\d+$", "", base)  # bounded strings
+        if base in PRIMITIVES or "=" in parts[1]:  # constants are primitive
             continue
         full = normalize_type(base if "/" in base else f"{package}/{base}")
         if full not in deps:
@@ -135,7 +159,7 @@ def _join(parts):
     return out
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def type_hash(type_name: str) -> str:
     """RIHS01 hash of ``type_name`` from its installed ``.json`` type description, or ``""``."""
     try:

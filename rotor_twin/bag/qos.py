@@ -16,17 +16,44 @@ from __future__ import annotations
 
 import yaml
 
-__all__ = ["INFINITE", "profile_dict", "from_rclpy", "dumps", "loads", "HISTORY", "RELIABILITY",
-           "DURABILITY", "LIVELINESS"]
+__all__ = [
+    "INFINITE",
+    "profile_dict",
+    "from_rclpy",
+    "dumps",
+    "loads",
+    "HISTORY",
+    "RELIABILITY",
+    "DURABILITY",
+    "LIVELINESS",
+]
 
 #: RMW_DURATION_INFINITE as rosbag2 writes it (2**63 - 1 ns split into sec / nsec)
 INFINITE = {"sec": 9223372036, "nsec": 854775807}
 
 # rmw enum values (rclpy.qos *Policy) -> rosbag2 v9 names
 HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
-RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown", 4: "best_available"}
-DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown", 4: "best_available"}
-LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 4: "unknown", 5: "best_available"}
+RELIABILITY = {
+    0: "system_default",
+    1: "reliable",
+    2: "best_effort",
+    3: "unknown",
+    4: "best_available",
+}
+DURABILITY = {
+    0: "system_default",
+    1: "transient_local",
+    2: "volatile",
+    3: "unknown",
+    4: "best_available",
+}
+LIVELINESS = {
+    0: "system_default",
+    1: "automatic",
+    3: "manual_by_topic",
+    4: "unknown",
+    5: "best_available",
+}
 
 
 def _time(ns):
@@ -36,14 +63,29 @@ def _time(ns):
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def profile_dict(history="unknown", depth=0, reliability="reliable", durability="volatile",
-                 deadline_ns=2**63 - 1, lifespan_ns=2**63 - 1, liveliness="automatic",
-                 liveliness_lease_ns=2**63 - 1, avoid_ros_namespace_conventions=False) -> dict:
+def profile_dict(
+    history="unknown",
+    depth=0,
+    reliability="reliable",
+    durability="volatile",
+    deadline_ns=2**63 - 1,
+    lifespan_ns=2**63 - 1,
+    liveliness="automatic",
+    liveliness_lease_ns=2**63 - 1,
+    avoid_ros_namespace_conventions=False,
+) -> dict:
     """A profile dict in rosbag2's key order."""
-    return {"history": history, "depth": int(depth), "reliability": reliability, "durability": durability,
-            "deadline": _time(deadline_ns), "lifespan": _time(lifespan_ns), "liveliness": liveliness,
-            "liveliness_lease_duration": _time(liveliness_lease_ns),
-            "avoid_ros_namespace_conventions": bool(avoid_ros_namespace_conventions)}
+    return {
+        "history": history,
+        "depth": int(depth),
+        "reliability": reliability,
+        "durability": durability,
+        "deadline": _time(deadline_ns),
+        "lifespan": _time(lifespan_ns),
+        "liveliness": liveliness,
+        "liveliness_lease_duration": _time(liveliness_lease_ns),
+        "avoid_ros_namespace_conventions": bool(avoid_ros_namespace_conventions),
+    }
 
 
 def _name(table, value):
@@ -54,12 +96,16 @@ def _name(table, value):
 def from_rclpy(qos) -> dict:
     """Profile dict of an ``rclpy.qos.QoSProfile`` (e.g. ``TopicEndpointInfo.qos_profile``)."""
     return profile_dict(
-        history=_name(HISTORY, qos.history), depth=qos.depth,
-        reliability=_name(RELIABILITY, qos.reliability), durability=_name(DURABILITY, qos.durability),
-        deadline_ns=qos.deadline.nanoseconds, lifespan_ns=qos.lifespan.nanoseconds,
+        history=_name(HISTORY, qos.history),
+        depth=qos.depth,
+        reliability=_name(RELIABILITY, qos.reliability),
+        durability=_name(DURABILITY, qos.durability),
+        deadline_ns=qos.deadline.nanoseconds,
+        lifespan_ns=qos.lifespan.nanoseconds,
         liveliness=_name(LIVELINESS, qos.liveliness),
         liveliness_lease_ns=qos.liveliness_lease_duration.nanoseconds,
-        avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
+        avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions,
+    )
 
 
 class YamlDumper(yaml.SafeDumper):
@@ -73,10 +119,17 @@ def dumps(profiles) -> str:
     """The YAML string stored as ``offered_qos_profiles`` in MCAP channel metadata."""
     if not profiles:
         return ""
-    return yaml.dump(list(profiles), Dumper=YamlDumper, sort_keys=False, default_flow_style=False).rstrip("\n")
+    return yaml.dump(
+        list(profiles), Dumper=YamlDumper, sort_keys=False, default_flow_style=False
+    ).rstrip("\n")
 
 
-_INT_TABLES = {"history": HISTORY, "reliability": RELIABILITY, "durability": DURABILITY, "liveliness": LIVELINESS}
+_INT_TABLES = {
+    "history": HISTORY,
+    "reliability": RELIABILITY,
+    "durability": DURABILITY,
+    "liveliness": LIVELINESS,
+}
 
 
 def loads(value) -> list:

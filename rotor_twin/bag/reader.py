@@ -31,9 +31,9 @@ __all__ = ["BagReader", "BagMessage", "TopicSummary", "open_bag", "format_info"]
 class BagMessage:
     topic: str
     type: str
-    log_time: int             # ns (receive time)
-    publish_time: int         # ns (source time stamp)
-    data: bytes               # CDR, with its encapsulation header
+    log_time: int  # ns (receive time)
+    publish_time: int  # ns (source time stamp)
+    data: bytes  # CDR, with its encapsulation header
     sequence: int = 0
 
 
@@ -77,8 +77,10 @@ class BagReader:
             self._files.append(mf)
         if not self._files:
             self.close()
-            raise InputError(f"bag {str(path)!r}: no readable .mcap file"
-                             + (f" ({self.problems[0]})" if self.problems else ""))
+            raise InputError(
+                f"bag {str(path)!r}: no readable .mcap file"
+                + (f" ({self.problems[0]})" if self.problems else "")
+            )
         self._index_topics()
         self._decoders: dict = {}
 
@@ -92,8 +94,10 @@ class BagReader:
                 self.problems.append(str(err))
             if self.meta is not None:
                 if self.meta.get("storage_identifier", "mcap") != "mcap":
-                    raise InputError(f"bag {str(d)!r}: storage {self.meta.get('storage_identifier')!r} "
-                                     "is not supported (only mcap)")
+                    raise InputError(
+                        f"bag {str(d)!r}: storage {self.meta.get('storage_identifier')!r} "
+                        "is not supported (only mcap)"
+                    )
                 for rel in self.meta.get("relative_file_paths") or []:
                     p = d / Path(str(rel)).name
                     if p.is_file():
@@ -111,7 +115,7 @@ class BagReader:
 
     def _index_topics(self):
         self.topics: dict[str, TopicSummary] = {}
-        self._chan: list[dict] = []                  # per file: channel id -> (topic, type)
+        self._chan: list[dict] = []  # per file: channel id -> (topic, type)
         md_topics = {}
         if self.meta:
             for t in self.meta.get("topics_with_message_count") or []:
@@ -129,11 +133,18 @@ class BagReader:
                 if ts is None:
                     md = md_topics.get(ch.topic, {})
                     q = ch.metadata.get("offered_qos_profiles") or md.get("offered_qos_profiles")
-                    ts = TopicSummary(ch.topic, tname or md.get("type", ""), 0, ch.message_encoding,
-                                      _qos.loads(q), ch.metadata.get("topic_type_hash")
-                                      or md.get("type_description_hash", "") or "",
-                                      schema.encoding if schema else "",
-                                      schema.data.decode("utf-8", "replace") if schema else "")
+                    ts = TopicSummary(
+                        ch.topic,
+                        tname or md.get("type", ""),
+                        0,
+                        ch.message_encoding,
+                        _qos.loads(q),
+                        ch.metadata.get("topic_type_hash")
+                        or md.get("type_description_hash", "")
+                        or "",
+                        schema.encoding if schema else "",
+                        schema.data.decode("utf-8", "replace") if schema else "",
+                    )
                     self.topics[ch.topic] = ts
                 ts.message_count += counts.get(cid, 0)
             self._chan.append(cmap)
@@ -187,9 +198,15 @@ class BagReader:
             "files": [p.name for p in self.files],
             "size_bytes": size,
             "storage_identifier": "mcap",
-            "ros_distro": meta.get("ros_distro") or next(
-                (mf.metadata.get("rosbag2", {}).get("ROS_DISTRO") for mf in self._files
-                 if mf.metadata.get("rosbag2")), None),
+            "ros_distro": meta.get("ros_distro")
+            or next(
+                (
+                    mf.metadata.get("rosbag2", {}).get("ROS_DISTRO")
+                    for mf in self._files
+                    if mf.metadata.get("rosbag2")
+                ),
+                None,
+            ),
             "start_ns": start,
             "end_ns": end,
             "duration_ns": (end - start) if start is not None else 0,
@@ -199,17 +216,29 @@ class BagReader:
             "compression_mode": meta.get("compression_mode", "") or "",
             "complete": self.complete,
             "custom_data": meta.get("custom_data") or {},
-            "topics": [{"name": t.name, "type": t.type, "message_count": t.message_count,
-                        "serialization_format": t.serialization_format,
-                        "type_description_hash": t.type_description_hash,
-                        "offered_qos_profiles": t.offered_qos_profiles}
-                       for t in sorted(self.topics.values(), key=lambda t: t.name)],
+            "topics": [
+                {
+                    "name": t.name,
+                    "type": t.type,
+                    "message_count": t.message_count,
+                    "serialization_format": t.serialization_format,
+                    "type_description_hash": t.type_description_hash,
+                    "offered_qos_profiles": t.offered_qos_profiles,
+                }
+                for t in sorted(self.topics.values(), key=lambda t: t.name)
+            ],
             "problems": list(self.problems),
         }
 
     # -- messages
-    def messages(self, topics=None, start: int | None = None, end: int | None = None, prefetch: int = 0,
-                 worker_init=None):
+    def messages(
+        self,
+        topics=None,
+        start: int | None = None,
+        end: int | None = None,
+        prefetch: int = 0,
+        worker_init=None,
+    ):
         """Yield :class:`BagMessage` in log-time order over all files.
 
         ``topics``: names to keep (None: all); ``start``/``end``: absolute log times in ns;
@@ -252,7 +281,9 @@ class BagReader:
             try:
                 d = Decoder.from_schema(t.type, t.schema)
             except (CdrError, ValueError) as err:
-                raise InputError(f"topic {topic!r}: cannot use the stored definition ({err})") from None
+                raise InputError(
+                    f"topic {topic!r}: cannot use the stored definition ({err})"
+                ) from None
             self._decoders[topic] = d
         return d
 
@@ -282,8 +313,13 @@ def format_info(info: dict) -> str:
         return f"{t:%b %d %Y %H:%M:%S}.{ns % 1_000_000_000:09d} ({ns // 1_000_000_000}.{ns % 1_000_000_000:09d})"
 
     size = info["size_bytes"]
-    hsize = (f"{size / 2**30:.2f} GiB" if size >= 2**30 else f"{size / 2**20:.1f} MiB" if size >= 2**20
-             else f"{size / 2**10:.1f} KiB")
+    hsize = (
+        f"{size / 2**30:.2f} GiB"
+        if size >= 2**30
+        else f"{size / 2**20:.1f} MiB"
+        if size >= 2**20
+        else f"{size / 2**10:.1f} KiB"
+    )
     comp = ", ".join(info["chunk_compression"]) or "none"
     lines = [
         f"Files:             {info['files'][0] if info['files'] else '-'}",
@@ -296,8 +332,11 @@ def format_info(info: dict) -> str:
         f"End:               {stamp(info['end_ns'])}",
         f"Messages:          {info['message_count']}",
         f"Compression:       {comp} (MCAP chunks)"
-        + (f"; bag {info['compression_format']}/{info['compression_mode']}"
-           if info.get("compression_mode") else ""),
+        + (
+            f"; bag {info['compression_format']}/{info['compression_mode']}"
+            if info.get("compression_mode")
+            else ""
+        ),
         f"Closed properly:   {'yes' if info['complete'] else 'no (recovered what is on disk)'}",
     ]
     topics = info["topics"]
@@ -305,8 +344,10 @@ def format_info(info: dict) -> str:
     w_type = max((len(t["type"]) for t in topics), default=0)
     for i, t in enumerate(topics):
         lead = "Topic information: " if i == 0 else "                   "
-        lines.append(f"{lead}Topic: {t['name']:<{w_name}} | Type: {t['type']:<{w_type}} | "
-                     f"Count: {t['message_count']} | Serialization Format: {t['serialization_format']}")
+        lines.append(
+            f"{lead}Topic: {t['name']:<{w_name}} | Type: {t['type']:<{w_type}} | "
+            f"Count: {t['message_count']} | Serialization Format: {t['serialization_format']}"
+        )
     if not topics:
         lines.append("Topic information: (none)")
     cd = info.get("custom_data") or {}

@@ -38,15 +38,34 @@ def repair_bag(path) -> list:
             per_file = []
             for mf in bag._files:
                 start, end = mf.time_range()
-                per_file.append({"path": Path(mf.path).name, "start": start, "end": end,
-                                 "message_count": sum(mf.message_counts().values())})
-            topics = [{"name": t.name, "type": t.type, "offered_qos_profiles": t.offered_qos_profiles,
-                       "type_description_hash": t.type_description_hash, "message_count": t.message_count}
-                      for t in bag.topics.values()]
+                per_file.append(
+                    {
+                        "path": Path(mf.path).name,
+                        "start": start,
+                        "end": end,
+                        "message_count": sum(mf.message_counts().values()),
+                    }
+                )
+            topics = [
+                {
+                    "name": t.name,
+                    "type": t.type,
+                    "offered_qos_profiles": t.offered_qos_profiles,
+                    "type_description_hash": t.type_description_hash,
+                    "message_count": t.message_count,
+                }
+                for t in bag.topics.values()
+            ]
             custom = dict(old.get("custom_data") or {})
             custom["rotor_twin.repaired"] = ",".join(changed) or "none"
-            doc = _md.build(topics, per_file, custom, old.get("ros_distro") or "jazzy",
-                            old.get("compression_format", "") or "", old.get("compression_mode", "") or "")
+            doc = _md.build(
+                topics,
+                per_file,
+                custom,
+                old.get("ros_distro") or "jazzy",
+                old.get("compression_format", "") or "",
+                old.get("compression_mode", "") or "",
+            )
         try:
             _md.write(p, doc)
         except OSError as err:

@@ -44,17 +44,17 @@ class Topic:
     type_description_hash: str
     schema_encoding: str
     schema_text: str
-    channel_ids: list = field(default_factory=list)      # per file (None before it was added there)
+    channel_ids: list = field(default_factory=list)  # per file (None before it was added there)
 
 
 @dataclass
 class _File:
-    path: str                # relative name
+    path: str  # relative name
     writer: McapWriter | None
-    counts: dict = field(default_factory=dict)           # channel id -> committed messages (closed files)
+    counts: dict = field(default_factory=dict)  # channel id -> committed messages (closed files)
     start: int | None = None
     end: int | None = None
-    first_log_time: int | None = None                    # of the first message written (pending included)
+    first_log_time: int | None = None  # of the first message written (pending included)
 
     def committed(self):
         if self.writer is not None:
@@ -69,11 +69,15 @@ def prepare_directory(path, min_free_bytes: int = MIN_FREE_BYTES) -> Path:
         if not p.is_dir():
             raise InputError(f"output {str(p)!r}: exists and is not a directory")
         if any(p.iterdir()):
-            raise InputError(f"output {str(p)!r}: already exists and is not empty (choose another --out)")
+            raise InputError(
+                f"output {str(p)!r}: already exists and is not empty (choose another --out)"
+            )
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InputError(f"output {str(p)!r}: cannot create the directory ({err.strerror or err})") from None
+        raise InputError(
+            f"output {str(p)!r}: cannot create the directory ({err.strerror or err})"
+        ) from None
     if not os.access(p, os.W_OK | os.X_OK):
         raise InputError(f"output {str(p)!r}: directory is not writable")
     try:
@@ -81,8 +85,10 @@ def prepare_directory(path, min_free_bytes: int = MIN_FREE_BYTES) -> Path:
     except OSError:
         free = None
     if free is not None and free < min_free_bytes:
-        raise InputError(f"output {str(p)!r}: only {free / 2**20:.1f} MiB free on the device "
-                         f"(need at least {min_free_bytes / 2**20:.0f} MiB)")
+        raise InputError(
+            f"output {str(p)!r}: only {free / 2**20:.1f} MiB free on the device "
+            f"(need at least {min_free_bytes / 2**20:.0f} MiB)"
+        )
     return p
 
 
@@ -111,10 +117,18 @@ class BagWriter:
         The directory cannot be created or written, or the device is (nearly) full.
     """
 
-    def __init__(self, path, compression: str = "zstd", split_size: int | None = None,
-                 split_duration_ns: int | None = None, chunk_bytes: int = 4 << 20, custom_data=None,
-                 ros_distro: str | None = None, min_free_bytes: int = MIN_FREE_BYTES,
-                 compression_level: int | None = None):
+    def __init__(
+        self,
+        path,
+        compression: str = "zstd",
+        split_size: int | None = None,
+        split_duration_ns: int | None = None,
+        chunk_bytes: int = 4 << 20,
+        custom_data=None,
+        ros_distro: str | None = None,
+        min_free_bytes: int = MIN_FREE_BYTES,
+        compression_level: int | None = None,
+    ):
         if compression not in COMPRESSIONS:
             raise InputError(f"compression = {compression!r}: one of {', '.join(COMPRESSIONS)}")
         self.path = prepare_directory(path, min_free_bytes)
@@ -126,30 +140,49 @@ class BagWriter:
         self.split_duration_ns = int(split_duration_ns) if split_duration_ns else None
         self.chunk_bytes = int(chunk_bytes)
         self.ros_distro = ros_distro or os.environ.get("ROS_DISTRO") or "jazzy"
-        self.custom_data = {"rotor_twin.version": __version__, "rotor_twin.chunk_compression": compression}
+        self.custom_data = {
+            "rotor_twin.version": __version__,
+            "rotor_twin.chunk_compression": compression,
+        }
         self.custom_data.update({str(k): str(v) for k, v in (custom_data or {}).items()})
         self.topics: list[Topic] = []
         self._by_name: dict[str, Topic] = {}
         self._files: list[_File] = []
-        self._schema_ids: dict = {}                  # (file index, type) -> schema id
+        self._schema_ids: dict = {}  # (file index, type) -> schema id
         self._last_log_time = 0
-        self.reordered = 0                           # messages whose log time was raised to keep order
+        self.reordered = 0  # messages whose log time was raised to keep order
         self.closed = False
         try:
             self._open_file()
             self.write_metadata()
         except OSError as err:
-            raise InputError(f"output {str(self.path)!r}: cannot write ({err.strerror or err})") from None
+            raise InputError(
+                f"output {str(self.path)!r}: cannot write ({err.strerror or err})"
+            ) from None
 
     # -- topics and files
-    def add_topic(self, name: str, type_name: str, offered_qos_profiles=(), type_description_hash: str | None = None,
-                  definition: tuple | None = None) -> Topic:
+    def add_topic(
+        self,
+        name: str,
+        type_name: str,
+        offered_qos_profiles=(),
+        type_description_hash: str | None = None,
+        definition: tuple | None = None,
+    ) -> Topic:
         """Register a topic (idempotent for the same name); returns its handle for :meth:`write`."""
         if name in self._by_name:
             return self._by_name[name]
         enc, text = definition if definition is not None else msgdefs.message_definition(type_name)
         h = type_description_hash if type_description_hash else msgdefs.type_hash(type_name)
-        t = Topic(len(self.topics), name, type_name, _qos.loads(list(offered_qos_profiles)), h or "", enc, text)
+        t = Topic(
+            len(self.topics),
+            name,
+            type_name,
+            _qos.loads(list(offered_qos_profiles)),
+            h or "",
+            enc,
+            text,
+        )
         self.topics.append(t)
         self._by_name[name] = t
         self._add_channel(len(self._files) - 1, t)
@@ -163,8 +196,13 @@ class BagWriter:
         f = self._files[fi]
         key = (fi, t.type)
         if key not in self._schema_ids:
-            self._schema_ids[key] = f.writer.add_schema(t.type, t.schema_encoding, t.schema_text.encode("utf-8"))
-        md = {"offered_qos_profiles": _qos.dumps(t.offered_qos_profiles), "topic_type_hash": t.type_description_hash}
+            self._schema_ids[key] = f.writer.add_schema(
+                t.type, t.schema_encoding, t.schema_text.encode("utf-8")
+            )
+        md = {
+            "offered_qos_profiles": _qos.dumps(t.offered_qos_profiles),
+            "topic_type_hash": t.type_description_hash,
+        }
         cid = f.writer.add_channel(t.name, self._schema_ids[key], "cdr", md)
         while len(t.channel_ids) <= fi:
             t.channel_ids.append(None)
@@ -173,8 +211,13 @@ class BagWriter:
     def _open_file(self):
         fi = len(self._files)
         rel = f"{self.name}_{fi}.mcap"
-        w = McapWriter(self.path / rel, compression=self._chunk_compression, chunk_bytes=self.chunk_bytes,
-                       library=f"rotor_twin {__version__}", level=self._level)
+        w = McapWriter(
+            self.path / rel,
+            compression=self._chunk_compression,
+            chunk_bytes=self.chunk_bytes,
+            library=f"rotor_twin {__version__}",
+            level=self._level,
+        )
         self._files.append(_File(rel, w))
         for t in self.topics:
             self._add_channel(fi, t)
@@ -184,8 +227,14 @@ class BagWriter:
             return
         w = f.writer
         try:
-            w.close({"rosbag2": {"ROS_DISTRO": self.ros_distro,
-                                 "serialized_metadata": _md.dumps(self._doc())}})
+            w.close(
+                {
+                    "rosbag2": {
+                        "ROS_DISTRO": self.ros_distro,
+                        "serialized_metadata": _md.dumps(self._doc()),
+                    }
+                }
+            )
         finally:
             f.counts, f.start, f.end = dict(w.counts), w.start_time, w.end_time
             f.writer = None
@@ -196,7 +245,9 @@ class BagWriter:
         self.write_metadata()
 
     # -- writing
-    def write(self, topic: Topic, log_time: int, publish_time: int, data, sequence: int = 0) -> None:
+    def write(
+        self, topic: Topic, log_time: int, publish_time: int, data, sequence: int = 0
+    ) -> None:
         """Queue one serialized message in the open chunk (OSError on a write failure)."""
         if self.closed:
             raise ValueError("bag is closed")
@@ -208,13 +259,16 @@ class BagWriter:
         w = f.writer
         if f.first_log_time is None:
             f.first_log_time = log_time
-        elif ((self.split_size and w.size + w.pending_bytes >= self.split_size)
-              or (self.split_duration_ns and log_time - f.first_log_time >= self.split_duration_ns)):
+        elif (self.split_size and w.size + w.pending_bytes >= self.split_size) or (
+            self.split_duration_ns and log_time - f.first_log_time >= self.split_duration_ns
+        ):
             self._roll()
             f = self._files[-1]
             w = f.writer
             f.first_log_time = log_time
-        w.write_message(topic.channel_ids[len(self._files) - 1], log_time, publish_time, data, sequence)
+        w.write_message(
+            topic.channel_ids[len(self._files) - 1], log_time, publish_time, data, sequence
+        )
 
     def flush(self) -> int:
         """Commit the open chunk and refresh metadata.yaml; returns messages committed."""
@@ -255,13 +309,22 @@ class BagWriter:
         files = []
         for fi, f in enumerate(self._files):
             c, start, end = f.committed()
-            files.append({"path": f.path, "start": start, "end": end, "message_count": sum(c.values())})
+            files.append(
+                {"path": f.path, "start": start, "end": end, "message_count": sum(c.values())}
+            )
             for t in self.topics:
                 if fi < len(t.channel_ids) and t.channel_ids[fi] is not None:
                     counts[t.index] += c.get(t.channel_ids[fi], 0)
-        topics = [{"name": t.name, "type": t.type, "offered_qos_profiles": t.offered_qos_profiles,
-                   "type_description_hash": t.type_description_hash, "message_count": counts[t.index]}
-                  for t in self.topics]
+        topics = [
+            {
+                "name": t.name,
+                "type": t.type,
+                "offered_qos_profiles": t.offered_qos_profiles,
+                "type_description_hash": t.type_description_hash,
+                "message_count": counts[t.index],
+            }
+            for t in self.topics
+        ]
         return _md.build(topics, files, self.custom_data, self.ros_distro)
 
     def set_custom(self, **values) -> None:

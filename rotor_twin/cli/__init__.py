@@ -39,11 +39,16 @@ def _commands():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="rotor-twin", description="Digital twin of a rotor with bearing defects and rub-impact.")
+    parser = _Parser(
+        prog="rotor-twin",
+        description="Digital twin of a rotor with bearing defects and rub-impact.",
+    )
     parser.add_argument("--version", action="version", version=f"rotor-twin {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, mod in _commands():
-        p = sub.add_parser(name, help=getattr(mod, "HELP", ""), description=getattr(mod, "HELP", None))
+        p = sub.add_parser(
+            name, help=getattr(mod, "HELP", ""), description=getattr(mod, "HELP", None)
+        )
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser

@@ -10,10 +10,24 @@ from rotor_twin.errors import InputError
 
 def add_param_arguments(p: argparse.ArgumentParser, default_preset: str | None = "healthy") -> None:
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--preset", metavar="NAME", help=f"start from a preset (default: {default_preset}); `rotor-twin presets` lists them")
-    src.add_argument("--config", metavar="FILE.toml", help="start from a TOML file (may name a `preset = ...` to build on)")
-    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
-                   help="override one parameter (repeatable), e.g. --set rub.friction=0.2")
+    src.add_argument(
+        "--preset",
+        metavar="NAME",
+        help=f"start from a preset (default: {default_preset}); `rotor-twin presets` lists them",
+    )
+    src.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="start from a TOML file (may name a `preset = ...` to build on)",
+    )
+    p.add_argument(
+        "--set",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        dest="overrides",
+        help="override one parameter (repeatable), e.g. --set rub.friction=0.2",
+    )
     p.set_defaults(_default_preset=default_preset)
 
 

@@ -6,18 +6,47 @@ HELP = "30 s scenario: healthy, inner-race defect injected at 10 s, rub at 20 s;
 
 
 def add_arguments(p):
-    p.add_argument("--duration", default="30", metavar="S", help="scenario length in stream seconds (default 30)")
-    p.add_argument("--inner-at", default="10", metavar="S", help="inject the inner-race defect at this stream time (default 10)")
-    p.add_argument("--rub-at", default="20", metavar="S", help="switch rub on at this stream time (default 20)")
-    p.add_argument("--namespace", default=None, metavar="NS", help="namespace (default /rotor_twin)")
-    p.add_argument("--out", default="recordings/demo", metavar="DIR", help="output directory (default recordings/demo)")
-    p.add_argument("--logs", action="store_true", help="also forward the nodes' logs to the console")
-    p.add_argument("--no-record", action="store_true", help="do not record the scenario (default: a bag in OUT/bag, "
-                   "and a rerun recording OUT/bag.rrd beside it)")
+    p.add_argument(
+        "--duration",
+        default="30",
+        metavar="S",
+        help="scenario length in stream seconds (default 30)",
+    )
+    p.add_argument(
+        "--inner-at",
+        default="10",
+        metavar="S",
+        help="inject the inner-race defect at this stream time (default 10)",
+    )
+    p.add_argument(
+        "--rub-at", default="20", metavar="S", help="switch rub on at this stream time (default 20)"
+    )
+    p.add_argument(
+        "--namespace", default=None, metavar="NS", help="namespace (default /rotor_twin)"
+    )
+    p.add_argument(
+        "--out",
+        default="recordings/demo",
+        metavar="DIR",
+        help="output directory (default recordings/demo)",
+    )
+    p.add_argument(
+        "--logs", action="store_true", help="also forward the nodes' logs to the console"
+    )
+    p.add_argument(
+        "--no-record",
+        action="store_true",
+        help="do not record the scenario (default: a bag in OUT/bag, "
+        "and a rerun recording OUT/bag.rrd beside it)",
+    )
 
 
 _SCENARIO = (
-    ("inner", "inner race defect on the left bearing", {"inner_defect.enabled": True, "inner_defect.bearing": "left"}),
+    (
+        "inner",
+        "inner race defect on the left bearing",
+        {"inner_defect.enabled": True, "inner_defect.bearing": "left"},
+    ),
     ("rub", "rotor-stator rub at the disk", {"rub.enabled": True}),
 )
 
@@ -41,7 +70,7 @@ def run(args) -> int:
 
     from rotor_twin.cli._common import positive_seconds
     from rotor_twin.errors import InputError
-    from rotor_twin.ros import contract as C
+    from rotor_twin import contract as C
     from rotor_twin.ros.launcher import Launcher
 
     ns = C.normalize_namespace(args.namespace)
@@ -63,22 +92,41 @@ def run(args) -> int:
         (out / "bag.rrd").unlink(missing_ok=True)
 
     timeline = []
-    t_stream = [None]            # latest stream time (s)
+    t_stream = [None]  # latest stream time (s)
     t_wall0 = time.monotonic()
 
     def stamp():
-        return f"[{t_stream[0]:6.2f} s]" if t_stream[0] is not None else f"[wall {time.monotonic() - t_wall0:5.1f} s]"
+        return (
+            f"[{t_stream[0]:6.2f} s]"
+            if t_stream[0] is not None
+            else f"[wall {time.monotonic() - t_wall0:5.1f} s]"
+        )
 
     def say(msg, **rec):
         _print(f"{stamp()} {msg}")
-        timeline.append({"t_s": None if t_stream[0] is None else round(t_stream[0], 3),
-                         "wall_s": round(time.monotonic() - t_wall0, 3), "event": msg, **rec})
+        timeline.append(
+            {
+                "t_s": None if t_stream[0] is None else round(t_stream[0], 3),
+                "wall_s": round(time.monotonic() - t_wall0, 3),
+                "event": msg,
+                **rec,
+            }
+        )
 
-    _print(f"rotor-twin demo: {duration:g} s in {ns}: healthy, inner race defect at {at['inner']:g} s, "
-           f"rub at {at['rub']:g} s (outputs in {out}/)")
-    kids = [("twin", ["twin", "--namespace", ns, "--preset", "healthy"]), ("monitor", ["monitor", "--namespace", ns])]
-    if not args.no_record:  # the recorder first, so that it is subscribed before the twin's first block
-        kids.insert(0, ("recorder", ["record", "--namespace", ns, "--out", str(bag)], None, True))   # stopped last
+    _print(
+        f"rotor-twin demo: {duration:g} s in {ns}: healthy, inner race defect at {at['inner']:g} s, "
+        f"rub at {at['rub']:g} s (outputs in {out}/)"
+    )
+    kids = [
+        ("twin", ["twin", "--namespace", ns, "--preset", "healthy"]),
+        ("monitor", ["monitor", "--namespace", ns]),
+    ]
+    if (
+        not args.no_record
+    ):  # the recorder first, so that it is subscribed before the twin's first block
+        kids.insert(
+            0, ("recorder", ["record", "--namespace", ns, "--out", str(bag)], None, True)
+        )  # stopped last
     la = Launcher(kids, out=sys.stdout if args.logs else None, log_dir=out)
     import signal
 
@@ -91,7 +139,7 @@ def run(args) -> int:
         from sensor_msgs.msg import PointCloud2
 
         from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient, ros_session
-        from rotor_twin.ros.pointcloud import decode
+        from rotor_twin.contract.pointcloud import decode
 
         with ros_session("rotor_twin_demo") as (node, ex):
             tc = TwinClient(node, ex, ns)
@@ -100,7 +148,9 @@ def run(args) -> int:
                 d = decode(msg)
                 if t_stream[0] is None:
                     t_stream[0] = float(d["t"][-1])
-                    say(f"twin streaming: {msg.width} samples per block on {C.waveform_topic(ns, 'disk')}")
+                    say(
+                        f"twin streaming: {msg.width} samples per block on {C.waveform_topic(ns, 'disk')}"
+                    )
                 t_stream[0] = float(d["t"][-1])
 
             def on_spec(sensor, msg):
@@ -130,13 +180,29 @@ def run(args) -> int:
                     pass
                 if d["level"] in ("WARN", "ERROR") and (key, d["level"]) not in first_alarm:
                     first_alarm[(key, d["level"])] = since
-                say(f"ALARM {key}: {old_level} -> {d['level']}: {d['message']}", sensor=sensor, fault=fault,
-                    level=d["level"], previous=old_level, stream_t_s=since, score=v.get("score"))
+                say(
+                    f"ALARM {key}: {old_level} -> {d['level']}: {d['message']}",
+                    sensor=sensor,
+                    fault=fault,
+                    level=d["level"],
+                    previous=old_level,
+                    stream_t_s=since,
+                    score=v.get("score"),
+                )
 
-            node.create_subscription(PointCloud2, C.waveform_topic(ns, "disk"), on_wave, C.WAVEFORM_QOS.profile("best_effort"))
+            node.create_subscription(
+                PointCloud2,
+                C.waveform_topic(ns, "disk"),
+                on_wave,
+                C.WAVEFORM_QOS.profile("best_effort"),
+            )
             for s in C.BEARING_SENSORS:
-                node.create_subscription(PointCloud2, C.spectrum_topic(ns, s), lambda m, s=s: on_spec(s, m),
-                                         C.SPECTRUM_QOS.profile())
+                node.create_subscription(
+                    PointCloud2,
+                    C.spectrum_topic(ns, s),
+                    lambda m, s=s: on_spec(s, m),
+                    C.SPECTRUM_QOS.profile(),
+                )
             DiagnosticsWatcher(node, ns, callback=on_status)
             deadline_start = time.monotonic() + 90.0
             while not la.stop_requested:
@@ -157,8 +223,11 @@ def run(args) -> int:
                         ok = all(r[2] for r in res)
                         injected[key] = t if ok else None
                         desc = " ".join(f"{k}={str(v).lower()}" for k, v in changes.items())
-                        say(f"inject {what} ({desc}): {'accepted' if ok else 'refused: ' + res[0][3]}",
-                            inject=key, changes=changes)
+                        say(
+                            f"inject {what} ({desc}): {'accepted' if ok else 'refused: ' + res[0][3]}",
+                            inject=key,
+                            changes=changes,
+                        )
                 if t >= duration:
                     break
     finally:
@@ -181,14 +250,34 @@ def run(args) -> int:
         else:
             checks.append(f"{alarm}: ERROR {t_err - t_inj:.2f} s after the injection")
     _print("\n" + "\n".join("  " + c for c in checks))
-    (out / "timeline.json").write_text(json.dumps({"namespace": ns, "scenario": {k: at[k] for k in at},
-                                                    "injected_at_s": injected, "checks": checks,
-                                                    "events": timeline}, indent=1, default=str))
-    (out / "timeline.txt").write_text("\n".join(f"{'' if e['t_s'] is None else format(e['t_s'], '7.2f')} s  {e['event']}"
-                                                for e in timeline) + "\n")
-    (out / "diagnostics.json").write_text(json.dumps(list(diag_last.values()), indent=1, default=str))
+    (out / "timeline.json").write_text(
+        json.dumps(
+            {
+                "namespace": ns,
+                "scenario": {k: at[k] for k in at},
+                "injected_at_s": injected,
+                "checks": checks,
+                "events": timeline,
+            },
+            indent=1,
+            default=str,
+        )
+    )
+    (out / "timeline.txt").write_text(
+        "\n".join(
+            f"{'' if e['t_s'] is None else format(e['t_s'], '7.2f')} s  {e['event']}"
+            for e in timeline
+        )
+        + "\n"
+    )
+    (out / "diagnostics.json").write_text(
+        json.dumps(list(diag_last.values()), indent=1, default=str)
+    )
     if spectra:
-        np.savez(out / "envelope_spectra.npz", **{f"{s}_{k}": v for s, d in spectra.items() for k, v in d.items()})
+        np.savez(
+            out / "envelope_spectra.npz",
+            **{f"{s}_{k}": v for s, d in spectra.items() for k, v in d.items()},
+        )
     if not args.no_record and (bag / "metadata.yaml").exists():
         try:
             from rotor_twin.viz.convert import rrd_beside_bag
@@ -196,10 +285,15 @@ def run(args) -> int:
             rrd_beside_bag(bag, log=_print)
         except Exception as err:  # the bag is the primary output; say why the .rrd is missing
             _print(f"(no rerun recording: {err.__class__.__name__}: {err})")
-        _print(f"bag: {bag}/  (rotor-twin inspect {bag}; rotor-twin replay {bag}; rotor-twin diagnose {bag})")
+        _print(
+            f"bag: {bag}/  (rotor-twin inspect {bag}; rotor-twin replay {bag}; rotor-twin diagnose {bag})"
+        )
     files = sorted(p.name for p in out.iterdir())
     _print(f"\noutputs in {out}/: " + ", ".join(files))
     if la.failed:
-        print(f"rotor-twin demo: child {la.failed[0]!r} died (exit code {la.failed[1]})", file=sys.stderr)
+        print(
+            f"rotor-twin demo: child {la.failed[0]!r} died (exit code {la.failed[1]})",
+            file=sys.stderr,
+        )
         return 1
     return rc

@@ -6,20 +6,39 @@ HELP = "set parameters on a running twin, e.g. `rotor-twin inject inner_defect.e
 
 
 def add_arguments(p):
-    p.add_argument("assignments", nargs="*", metavar="KEY=VALUE",
-                   help="parameters to set (model keys as in `rotor-twin params`, or block_s); applied together at the "
-                        "next block boundary")
-    p.add_argument("--namespace", default=None, metavar="NS", help="namespace of the twin (default /rotor_twin)")
-    p.add_argument("--reset", action="store_true", help="reset the twin to the static equilibrium (after the assignments)")
-    p.add_argument("--each", action="store_true", help="set each parameter separately (default: all or nothing)")
-    p.add_argument("--timeout", default="10", metavar="S", help="how long to wait for the twin (default 10 s)")
+    p.add_argument(
+        "assignments",
+        nargs="*",
+        metavar="KEY=VALUE",
+        help="parameters to set (model keys as in `rotor-twin params`, or block_s); applied together at the "
+        "next block boundary",
+    )
+    p.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NS",
+        help="namespace of the twin (default /rotor_twin)",
+    )
+    p.add_argument(
+        "--reset",
+        action="store_true",
+        help="reset the twin to the static equilibrium (after the assignments)",
+    )
+    p.add_argument(
+        "--each",
+        action="store_true",
+        help="set each parameter separately (default: all or nothing)",
+    )
+    p.add_argument(
+        "--timeout", default="10", metavar="S", help="how long to wait for the twin (default 10 s)"
+    )
 
 
 def run(args) -> int:
     from rotor_twin.cli._common import positive_seconds
     from rotor_twin.errors import InputError
     from rotor_twin.ros.client import TwinClient, parse_assignments, ros_session
-    from rotor_twin.ros.contract import normalize_namespace
+    from rotor_twin.contract import normalize_namespace
 
     ns = normalize_namespace(args.namespace)
     timeout = positive_seconds("--timeout", args.timeout)
@@ -35,8 +54,11 @@ def run(args) -> int:
                     print(f"accepted: {key} = {value!r} (applies at the next block boundary)")
                 else:
                     refused = True
-                    print(f"refused: {key} = {value!r}: {reason}" if not reason.startswith(f"{key} = ")
-                          else f"refused: {reason}")
+                    print(
+                        f"refused: {key} = {value!r}: {reason}"
+                        if not reason.startswith(f"{key} = ")
+                        else f"refused: {reason}"
+                    )
         if args.reset and not refused:
             ok, msg = tc.reset(timeout)
             print(("reset: " if ok else "reset failed: ") + msg)

@@ -6,10 +6,15 @@ HELP = "show a bag's topics, types, message counts, duration, start/end, size an
 
 
 def add_arguments(p):
-    p.add_argument("bag", metavar="BAG", help="bag directory (metadata.yaml + .mcap files) or one .mcap file")
+    p.add_argument(
+        "bag", metavar="BAG", help="bag directory (metadata.yaml + .mcap files) or one .mcap file"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--repair", action="store_true",
-                   help="give files left by a killed recorder their summary and rewrite metadata.yaml (in place)")
+    p.add_argument(
+        "--repair",
+        action="store_true",
+        help="give files left by a killed recorder their summary and rewrite metadata.yaml (in place)",
+    )
 
 
 def run(args) -> int:

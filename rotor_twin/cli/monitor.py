@@ -9,7 +9,11 @@ def add_arguments(p):
     from rotor_twin.cli.twin import add_ros_arguments
 
     add_ros_arguments(p)
-    p.add_argument("--bearing", metavar="NAME", help="bearing for the fault frequencies: 'twin' (ask the twin, default) or a catalog name")
+    p.add_argument(
+        "--bearing",
+        metavar="NAME",
+        help="bearing for the fault frequencies: 'twin' (ask the twin, default) or a catalog name",
+    )
     p.add_argument("--axis", choices=("x", "y"), help="acceleration axis analysed (default y)")
     p.add_argument("--window-s", metavar="S", help="analysis window (default 4 s)")
     p.add_argument("--update-s", metavar="S", help="evaluation period (default 0.5 s)")
@@ -29,7 +33,7 @@ def node_params_from_args(args) -> dict:
 
 def run(args) -> int:
     from rotor_twin.cli.twin import duration_from_args
-    from rotor_twin.ros.contract import normalize_namespace
+    from rotor_twin.contract import normalize_namespace
 
     ns = normalize_namespace(args.namespace)
     duration = duration_from_args(args)

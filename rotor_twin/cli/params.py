@@ -35,17 +35,27 @@ def run(args) -> int:
         print(json.dumps({"params": params.to_dict(), "derived": info}, indent=2))
         return 0
     for key, value, unit, doc in describe(params):
-        shown = f"{value:.6g}" if isinstance(value, float) else str(value).lower() if isinstance(value, bool) else str(value)
+        shown = (
+            f"{value:.6g}"
+            if isinstance(value, float)
+            else str(value).lower()
+            if isinstance(value, bool)
+            else str(value)
+        )
         live = "" if SPECS[key].live else " (fixed while running)"
         print(f"{key:36s} {shown:>14s} {unit:8s} {doc}{live}")
     print()
     print("derived:")
-    print(f"  {'Hertz constant k_b':34s} {info['hertz_stiffness_n_per_m1_5']:.6g} N/m^1.5 (computed {info['hertz_stiffness_computed_n_per_m1_5']:.6g})")
+    print(
+        f"  {'Hertz constant k_b':34s} {info['hertz_stiffness_n_per_m1_5']:.6g} N/m^1.5 (computed {info['hertz_stiffness_computed_n_per_m1_5']:.6g})"
+    )
     print(f"  {'RK4 step':34s} {step_text(info)}")
     sc = info["stator_center_m"]
     print(f"  {'stator centre (x, y)':34s} {sc[0] * 1e6:.4g}, {sc[1] * 1e6:.4g} um")
     for body, (x, y) in info["equilibrium_m"].items():
         print(f"  {'static equilibrium ' + body:34s} {x * 1e6:.4g}, {y * 1e6:.4g} um")
     for k, v in info["fault_frequencies_hz"].items():
-        print(f"  {k.replace('_hz', '').upper() + ' at speed_hz':34s} {v:.4f} Hz ({info['fault_orders'][k]:.4f} x)")
+        print(
+            f"  {k.replace('_hz', '').upper() + ' at speed_hz':34s} {v:.4f} Hz ({info['fault_orders'][k]:.4f} x)"
+        )
     return 0

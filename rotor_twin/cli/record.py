@@ -2,28 +2,60 @@
 
 from __future__ import annotations
 
-HELP = "record the twin's and monitor's topics (and /diagnostics) into a rosbag2 bag directory (MCAP)"
+HELP = (
+    "record the twin's and monitor's topics (and /diagnostics) into a rosbag2 bag directory (MCAP)"
+)
 
 
 def add_arguments(p):
     sel = p.add_mutually_exclusive_group()
-    sel.add_argument("--topics", nargs="+", metavar="TOPIC",
-                     help="record exactly these topics (relative names are in --namespace); default: the "
-                          "namespace's topics, /diagnostics and /parameter_events")
-    sel.add_argument("--all", action="store_true", dest="all_topics", help="record every visible topic")
+    sel.add_argument(
+        "--topics",
+        nargs="+",
+        metavar="TOPIC",
+        help="record exactly these topics (relative names are in --namespace); default: the "
+        "namespace's topics, /diagnostics and /parameter_events",
+    )
+    sel.add_argument(
+        "--all", action="store_true", dest="all_topics", help="record every visible topic"
+    )
     p.add_argument("--exclude", metavar="REGEX", help="do not record topics matching REGEX")
-    p.add_argument("--out", "-o", metavar="DIR",
-                   help="bag directory to create (default recordings/rotor_twin_YYYY_MM_DD-HH_MM_SS)")
-    p.add_argument("--split-size", metavar="MB", help="start a new .mcap file every MB megabytes (10^6 bytes)")
-    p.add_argument("--split-duration", metavar="S", help="start a new .mcap file every S seconds of data")
-    p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
-                   help="MCAP chunk compression (default zstd)")
+    p.add_argument(
+        "--out",
+        "-o",
+        metavar="DIR",
+        help="bag directory to create (default recordings/rotor_twin_YYYY_MM_DD-HH_MM_SS)",
+    )
+    p.add_argument(
+        "--split-size", metavar="MB", help="start a new .mcap file every MB megabytes (10^6 bytes)"
+    )
+    p.add_argument(
+        "--split-duration", metavar="S", help="start a new .mcap file every S seconds of data"
+    )
+    p.add_argument(
+        "--compression",
+        choices=("zstd", "lz4", "none"),
+        default="zstd",
+        help="MCAP chunk compression (default zstd)",
+    )
     p.add_argument("--namespace", metavar="NS", help="namespace of the twin (default /rotor_twin)")
-    p.add_argument("--duration", metavar="S", help="stop after S seconds (default: until Ctrl-C / SIGTERM)")
-    p.add_argument("--max-queue-mb", metavar="MB", default="512",
-                   help="messages waiting for the disk beyond this are dropped and counted (default 512)")
-    p.add_argument("--no-status", action="store_true", help="do not publish the recorder status on /diagnostics")
-    p.add_argument("--json", action="store_true", help="print the final report as one JSON object on stdout")
+    p.add_argument(
+        "--duration", metavar="S", help="stop after S seconds (default: until Ctrl-C / SIGTERM)"
+    )
+    p.add_argument(
+        "--max-queue-mb",
+        metavar="MB",
+        default="512",
+        help="messages waiting for the disk beyond this are dropped and counted (default 512)",
+    )
+    p.add_argument(
+        "--no-status",
+        action="store_true",
+        help="do not publish the recorder status on /diagnostics",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print the final report as one JSON object on stdout"
+    )
 
 
 def _positive(name, value, integer=False):
@@ -48,7 +80,7 @@ def default_out() -> str:
 
 def options(args) -> dict:
     """Validated options (InputError / ParameterError on bad values)."""
-    from rotor_twin.ros.contract import normalize_namespace
+    from rotor_twin.contract import normalize_namespace
     from rotor_twin.ros.recorder import resolve_topic
     from rotor_twin.errors import InputError
 
@@ -65,12 +97,20 @@ def options(args) -> dict:
         try:
             re.compile(args.exclude)
         except re.error as err:
-            raise InputError(f"--exclude = {args.exclude!r}: not a regular expression ({err})") from None
+            raise InputError(
+                f"--exclude = {args.exclude!r}: not a regular expression ({err})"
+            ) from None
     return {
-        "namespace": ns, "topics": topics, "all_topics": bool(args.all_topics), "exclude": args.exclude,
+        "namespace": ns,
+        "topics": topics,
+        "all_topics": bool(args.all_topics),
+        "exclude": args.exclude,
         "out": args.out or default_out(),
-        "split_size": None if args.split_size is None else int(_positive("--split-size", args.split_size) * 1e6),
-        "split_duration_ns": None if args.split_duration is None
+        "split_size": None
+        if args.split_size is None
+        else int(_positive("--split-size", args.split_size) * 1e6),
+        "split_duration_ns": None
+        if args.split_duration is None
         else int(_positive("--split-duration", args.split_duration) * 1e9),
         "compression": args.compression,
         "duration": None if args.duration is None else _positive("--duration", args.duration),
@@ -81,10 +121,12 @@ def options(args) -> dict:
 
 def summary_line(rep: dict) -> str:
     mb = rep["bytes"] / 1e6
-    s = (f"rotor-twin record: {rep['bag']}: {rep['written']} messages on "
-         f"{sum(1 for t in rep['topics'].values() if t['recorded'])} topics, {mb:.1f} MB in {rep['duration_s']:.1f} s; "
-         f"received {rep['received']}, written {rep['written']}, dropped {rep['dropped']}, "
-         f"lost in transport {rep['transport_gaps']}")
+    s = (
+        f"rotor-twin record: {rep['bag']}: {rep['written']} messages on "
+        f"{sum(1 for t in rep['topics'].values() if t['recorded'])} topics, {mb:.1f} MB in {rep['duration_s']:.1f} s; "
+        f"received {rep['received']}, written {rep['written']}, dropped {rep['dropped']}, "
+        f"lost in transport {rep['transport_gaps']}"
+    )
     if rep.get("failed"):
         s += f"; FAILED: {rep['failed']} ({rep['pending']} received messages not written)"
     return s
@@ -101,9 +143,9 @@ def _on_sigterm(callback):
     try:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda signum, frame: callback())
-    except ValueError:          # not in the main thread
+    except ValueError:  # not in the main thread
         pass
-    try:                        # `kill -USR1 PID` prints every thread's stack (a stuck process)
+    try:  # `kill -USR1 PID` prints every thread's stack (a stuck process)
         import faulthandler
 
         faulthandler.register(signal.SIGUSR1, all_threads=True)
@@ -119,8 +161,12 @@ def run(args) -> int:
 
     from rotor_twin.bag.writer import BagWriter
 
-    bag = BagWriter(opts["out"], compression=opts["compression"], split_size=opts["split_size"],
-                    split_duration_ns=opts["split_duration_ns"])          # InputError: exit 2
+    bag = BagWriter(
+        opts["out"],
+        compression=opts["compression"],
+        split_size=opts["split_size"],
+        split_duration_ns=opts["split_duration_ns"],
+    )  # InputError: exit 2
 
     from rclpy.executors import SingleThreadedExecutor
 
@@ -130,15 +176,25 @@ def run(args) -> int:
     ctx = init_context()
     rec = None
     try:
-        rec = Recorder(bag, context=ctx, namespace=opts["namespace"], topics=opts["topics"],
-                       all_topics=opts["all_topics"], exclude=opts["exclude"],
-                       max_queue_bytes=opts["max_queue_bytes"], publish_status=opts["publish_status"])
+        rec = Recorder(
+            bag,
+            context=ctx,
+            namespace=opts["namespace"],
+            topics=opts["topics"],
+            all_topics=opts["all_topics"],
+            exclude=opts["exclude"],
+            max_queue_bytes=opts["max_queue_bytes"],
+            publish_status=opts["publish_status"],
+        )
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(rec.node)
         rec.start()
         _on_sigterm(lambda: setattr(rec, "stop_requested", True))
-        print(f"rotor-twin record: recording to {bag.path} (compression {opts['compression']}); Ctrl-C to stop",
-              file=sys.stderr, flush=True)
+        print(
+            f"rotor-twin record: recording to {bag.path} (compression {opts['compression']}); Ctrl-C to stop",
+            file=sys.stderr,
+            flush=True,
+        )
         spin_until(ex, ctx, opts["duration"], stop=lambda: rec.stop_requested)
     finally:
         rep = rec.stop() if rec is not None else None
@@ -152,10 +208,14 @@ def run(args) -> int:
     print(summary_line(rep), file=sys.stderr)
     for name, t in rep["topics"].items():
         if t["dropped"] or t["transport_gaps"]:
-            print(f"rotor-twin record:   {name}: dropped {t['dropped']}, lost in transport {t['transport_gaps']}",
-                  file=sys.stderr)
+            print(
+                f"rotor-twin record:   {name}: dropped {t['dropped']}, lost in transport {t['transport_gaps']}",
+                file=sys.stderr,
+            )
     if rep.get("never_received"):
-        print(f"rotor-twin record: no message on {', '.join(rep['never_received'])}", file=sys.stderr)
+        print(
+            f"rotor-twin record: no message on {', '.join(rep['never_received'])}", file=sys.stderr
+        )
     if rep.get("failed"):
         print(f"rotor-twin: error: recording stopped: {rep['failed']}", file=sys.stderr)
         return 1

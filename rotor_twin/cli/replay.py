@@ -7,26 +7,61 @@ HELP = "replay a bag: republish the recorded messages (raw bytes) with the recor
 
 def add_arguments(p):
     p.add_argument("bag", metavar="BAG", help="bag directory or .mcap file")
-    p.add_argument("--rate", default="1", metavar="R", help="playback speed factor (default 1; 4 = four times faster)")
+    p.add_argument(
+        "--rate",
+        default="1",
+        metavar="R",
+        help="playback speed factor (default 1; 4 = four times faster)",
+    )
     p.add_argument("--loop", action="store_true", help="start over at the end (until Ctrl-C)")
-    p.add_argument("--topics", nargs="+", metavar="TOPIC",
-                   help="replay only these recorded topics (default: all but /rosout and /parameter_events)")
+    p.add_argument(
+        "--topics",
+        nargs="+",
+        metavar="TOPIC",
+        help="replay only these recorded topics (default: all but /rosout and /parameter_events)",
+    )
     p.add_argument("--start", default="0", metavar="S", help="skip the first S seconds of the bag")
-    p.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW",
-                   help="publish recorded topic OLD as NEW (repeatable)")
-    p.add_argument("--wait", default="5", metavar="S",
-                   help="wait up to S s for subscribers before starting (default 5; 0: start at once)")
-    p.add_argument("--delay", default="0.5", metavar="S",
-                   help="after the subscribers matched, wait S s more before the first message (discovery "
-                        "completes on the subscribers' side too; default 0.5)")
-    p.add_argument("--wait-for", nargs="+", metavar="TOPIC",
-                   help="topics (recorded names) that must have a subscriber before starting (default: all replayed)")
-    p.add_argument("--depth", default="1000", metavar="N",
-                   help="publisher keep-last depth: how many messages per topic a slow reliable subscriber may lag "
-                        "before losing the oldest (default 1000)")
-    p.add_argument("--no-realtime", action="store_true",
-                   help="do not publish from a real-time priority thread (SCHED_RR 1, used where permitted)")
-    p.add_argument("--json", action="store_true", help="print the report as one JSON object on stdout")
+    p.add_argument(
+        "--remap",
+        action="append",
+        default=[],
+        metavar="OLD:=NEW",
+        help="publish recorded topic OLD as NEW (repeatable)",
+    )
+    p.add_argument(
+        "--wait",
+        default="5",
+        metavar="S",
+        help="wait up to S s for subscribers before starting (default 5; 0: start at once)",
+    )
+    p.add_argument(
+        "--delay",
+        default="0.5",
+        metavar="S",
+        help="after the subscribers matched, wait S s more before the first message (discovery "
+        "completes on the subscribers' side too; default 0.5)",
+    )
+    p.add_argument(
+        "--wait-for",
+        nargs="+",
+        metavar="TOPIC",
+        help="topics (recorded names) that must have a subscriber before starting (default: all replayed)",
+    )
+    p.add_argument(
+        "--depth",
+        default="1000",
+        metavar="N",
+        help="publisher keep-last depth: how many messages per topic a slow reliable subscriber may lag "
+        "before losing the oldest (default 1000)",
+    )
+    p.add_argument(
+        "--no-realtime",
+        action="store_true",
+        help="do not publish from a real-time priority thread (SCHED_RR 1, used where permitted)",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print the report as one JSON object on stdout"
+    )
 
 
 def _number(name, value, lo=0.0, lo_open=False):
@@ -50,7 +85,7 @@ def run(args) -> int:
     delay = _number("--delay", args.delay)
     depth = int(_number("--depth", args.depth, 1.0))
     remap = parse_remap(args.remap)
-    reader = BagReader(args.bag)                       # InputError before any ROS set-up
+    reader = BagReader(args.bag)  # InputError before any ROS set-up
     wait_for = None
     if args.wait_for:
         wait_for = ["/" + t.strip().strip("/") for t in args.wait_for]
@@ -68,8 +103,17 @@ def run(args) -> int:
     rep = None
     try:
         node = Node("rotor_twin_replay", context=ctx, start_parameter_services=False)
-        player = Replayer(node, reader, topics=args.topics, remap=remap, rate=rate, start_s=start, loop=args.loop,
-                          depth=depth, realtime=not args.no_realtime)
+        player = Replayer(
+            node,
+            reader,
+            topics=args.topics,
+            remap=remap,
+            rate=rate,
+            start_s=start,
+            loop=args.loop,
+            depth=depth,
+            realtime=not args.no_realtime,
+        )
         from rotor_twin.cli.record import _on_sigterm
 
         _on_sigterm(player.stop)
@@ -77,12 +121,18 @@ def run(args) -> int:
             print(f"rotor-twin replay: skipping {n}: {why}", file=sys.stderr)
         left = player.wait_for_subscribers(wait, wait_for, ok=ctx.ok)
         if left and wait > 0:
-            print(f"rotor-twin replay: no subscriber after {wait:g} s on: {', '.join(left)}", file=sys.stderr)
+            print(
+                f"rotor-twin replay: no subscriber after {wait:g} s on: {', '.join(left)}",
+                file=sys.stderr,
+            )
         end = time.monotonic() + delay
         while delay > 0 and time.monotonic() < end and ctx.ok() and not player.stopped:
             time.sleep(0.02)
-        print(f"rotor-twin replay: {reader.path} at rate {rate:g}" + (" (loop)" if args.loop else ""),
-              file=sys.stderr, flush=True)
+        print(
+            f"rotor-twin replay: {reader.path} at rate {rate:g}" + (" (loop)" if args.loop else ""),
+            file=sys.stderr,
+            flush=True,
+        )
         try:
             rep = player.play(ok=ctx.ok)
         except KeyboardInterrupt:
@@ -101,7 +151,15 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(rep))
     lt = rep["lateness"]
-    print(f"rotor-twin replay: published {rep['messages']} messages on {len(rep['published'])} topics in "
-          f"{rep['elapsed_s']:.2f} s" + (f"; lateness p50 {lt['p50_ms']:.2f} ms, p99 {lt['p99_ms']:.2f} ms, "
-                                         f"max {lt['max_ms']:.2f} ms" if lt else ""), file=sys.stderr)
+    print(
+        f"rotor-twin replay: published {rep['messages']} messages on {len(rep['published'])} topics in "
+        f"{rep['elapsed_s']:.2f} s"
+        + (
+            f"; lateness p50 {lt['p50_ms']:.2f} ms, p99 {lt['p99_ms']:.2f} ms, "
+            f"max {lt['max_ms']:.2f} ms"
+            if lt
+            else ""
+        ),
+        file=sys.stderr,
+    )
     return 0

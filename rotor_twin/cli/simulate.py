@@ -11,9 +11,24 @@ def add_arguments(p):
     from rotor_twin.cli._common import add_param_arguments
 
     add_param_arguments(p)
-    p.add_argument("--duration", default="2.0", metavar="S", help="recorded duration in seconds, after the settling time (default 2)")
-    p.add_argument("--settle", default=None, metavar="S", help="settling time dropped first (default: sim.settle_s = 0.5 s)")
-    p.add_argument("--out", default="recordings/run.npz", metavar="FILE.npz", help="output file (default recordings/run.npz)")
+    p.add_argument(
+        "--duration",
+        default="2.0",
+        metavar="S",
+        help="recorded duration in seconds, after the settling time (default 2)",
+    )
+    p.add_argument(
+        "--settle",
+        default=None,
+        metavar="S",
+        help="settling time dropped first (default: sim.settle_s = 0.5 s)",
+    )
+    p.add_argument(
+        "--out",
+        default="recordings/run.npz",
+        metavar="FILE.npz",
+        help="output file (default recordings/run.npz)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
@@ -23,7 +38,9 @@ def run(args) -> int:
 
     params = params_from_args(args)
     duration = positive_seconds("--duration", args.duration)
-    settle = None if args.settle is None else number("--settle", args.settle, 0.0, False, " (seconds)")
+    settle = (
+        None if args.settle is None else number("--settle", args.settle, 0.0, False, " (seconds)")
+    )
     rotor = Rotor(params)
     show = not args.quiet and sys.stderr.isatty() and duration > 3
     run_ = rotor.simulate(duration, settle_s=settle, progress=show)
@@ -45,21 +62,33 @@ def summary(run, path=None) -> str:
     lines = []
     if path is not None:
         lines.append(f"wrote {path} ({run.duration_s:g} s at {fs:g} Hz, {len(run['t'])} samples)")
-    lines.append(f"k_b = {info['hertz_stiffness_n_per_m1_5']:.4g} N/m^1.5, RK4 step {step_text(info)}")
+    lines.append(
+        f"k_b = {info['hertz_stiffness_n_per_m1_5']:.4g} N/m^1.5, RK4 step {step_text(info)}"
+    )
     for body in ("disk", "bearing_left", "bearing_right"):
         ox = order_amplitudes(run[f"{body}_x"], run["shaft_angle"], fs=fs)
         oy = order_amplitudes(run[f"{body}_y"], run["shaft_angle"], fs=fs)
-        lines.append(f"{body:14s} 1x amplitude x {ox[1] * 1e6:7.3f} um, y {oy[1] * 1e6:7.3f} um; 2x x {ox[2] * 1e6:6.3f} um")
+        lines.append(
+            f"{body:14s} 1x amplitude x {ox[1] * 1e6:7.3f} um, y {oy[1] * 1e6:7.3f} um; 2x x {ox[2] * 1e6:6.3f} um"
+        )
     if run.params["rub.enabled"]:
-        lines.append(f"disk in contact with the stator {100 * float(np.mean(run['disk_contact'])):.1f} % of the time")
+        lines.append(
+            f"disk in contact with the stator {100 * float(np.mean(run['disk_contact'])):.1f} % of the time"
+        )
     ff = info["fault_frequencies_hz"]
     f_r = float(np.mean(run["speed_hz"]))
     if run.duration_s >= 0.5:
         for body in ("bearing_left", "bearing_right"):
-            f, S = envelope_spectrum(run[f"{body}_ax"], fs, band="kurtogram", min_bandwidth_hz=4 * ff["bpfi_hz"])
+            f, S = envelope_spectrum(
+                run[f"{body}_ax"], fs, band="kurtogram", min_bandwidth_hz=4 * ff["bpfi_hz"]
+            )
             found = []
             for name in ("bpfo", "bpfi"):
-                f0 = ff[f"{name}_hz"] * f_r / run.params["speed_hz"] if run.params["speed_hz"] > 0 else 0
+                f0 = (
+                    ff[f"{name}_hz"] * f_r / run.params["speed_hz"]
+                    if run.params["speed_hz"] > 0
+                    else 0
+                )
                 if f0 <= 0:
                     continue
                 fp, ap = peak_near(f, S, f0, rel_tol=0.02)
@@ -67,5 +96,8 @@ def summary(run, path=None) -> str:
                 floor = float(np.median(S[band])) if band.any() else 0.0
                 if np.isfinite(ap) and floor > 0 and ap > 10 * floor:
                     found.append(f"{name.upper()} {fp:.2f} Hz ({ap / floor:.0f}x background)")
-            lines.append(f"{body:14s} envelope lines: " + (", ".join(found) if found else "none above 10x background"))
+            lines.append(
+                f"{body:14s} envelope lines: "
+                + (", ".join(found) if found else "none above 10x background")
+            )
     return "\n".join(lines)

@@ -6,14 +6,18 @@ HELP = "print the latest /diagnostics of the twin and the monitor of a namespace
 
 
 def add_arguments(p):
-    p.add_argument("--namespace", default=None, metavar="NS", help="namespace (default /rotor_twin)")
-    p.add_argument("--timeout", default="5", metavar="S", help="how long to listen at most (default 5 s)")
+    p.add_argument(
+        "--namespace", default=None, metavar="NS", help="namespace (default /rotor_twin)"
+    )
+    p.add_argument(
+        "--timeout", default="5", metavar="S", help="how long to listen at most (default 5 s)"
+    )
     p.add_argument("--json", action="store_true", help="print the statuses as JSON")
     p.add_argument("-v", "--verbose", action="store_true", help="print every value of every status")
 
 
 def _wanted(ns):
-    from rotor_twin.ros import contract as C
+    from rotor_twin import contract as C
 
     names = [C.twin_status_name(ns), C.stream_status_name(ns)]
     for s in C.SENSORS:
@@ -33,7 +37,7 @@ def run(args) -> int:
 
     from rotor_twin.cli._common import positive_seconds
     from rotor_twin.errors import InputError
-    from rotor_twin.ros import contract as C
+    from rotor_twin import contract as C
     from rotor_twin.ros.client import DiagnosticsWatcher, ros_session
 
     ns = C.normalize_namespace(args.namespace)
@@ -48,8 +52,10 @@ def run(args) -> int:
             ex.spin_once(timeout_sec=0.05)
         got = dict(w.latest)
     if not got:
-        raise InputError(f"no /diagnostics from {ns}/twin or {ns}/monitor within {timeout:g} s (is `rotor-twin up` "
-                         "running with this --namespace, the same ROS_DOMAIN_ID and discovery range?)")
+        raise InputError(
+            f"no /diagnostics from {ns}/twin or {ns}/monitor within {timeout:g} s (is `rotor-twin up` "
+            "running with this --namespace, the same ROS_DOMAIN_ID and discovery range?)"
+        )
     order = {n: i for i, n in enumerate(want)}
     rows = sorted(got.values(), key=lambda d: (order.get(d["name"], len(order)), d["name"]))
     if args.json:
@@ -62,8 +68,10 @@ def run(args) -> int:
         print("  " + format_status(d, args.verbose))
         if not args.verbose:
             v = d["values"]
-            print(f"         real-time factor {v.get('real_time_factor')}, overruns {v.get('overruns')}, "
-                  f"sim time {v.get('sim_time_s')} s, speed {v.get('speed_hz')} Hz, faults: {v.get('faults')}")
+            print(
+                f"         real-time factor {v.get('real_time_factor')}, overruns {v.get('overruns')}, "
+                f"sim time {v.get('sim_time_s')} s, speed {v.get('speed_hz')} Hz, faults: {v.get('faults')}"
+            )
     if not twin:
         print("  (no status received)")
     print(f"monitor ({C.monitor_node_name(ns)}):")

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-HELP = "start the twin and the monitor (separate processes), forward their logs, stop them on Ctrl-C"
+HELP = (
+    "start the twin and the monitor (separate processes), forward their logs, stop them on Ctrl-C"
+)
 
 
 def add_arguments(p):
@@ -12,10 +14,19 @@ def add_arguments(p):
 
     add_param_arguments(p)
     add_ros_arguments(p)
-    p.add_argument("--block-s", metavar="S", help="waveform block length of the twin (default 0.05 s)")
-    p.add_argument("--exact-substeps", action="store_true",
-                   help="twin: time step for the starting configuration only (cheaper; see `rotor-twin twin --help`)")
-    p.add_argument("--restart", action="store_true", help="restart a child that dies (default: stop all, exit 1)")
+    p.add_argument(
+        "--block-s", metavar="S", help="waveform block length of the twin (default 0.05 s)"
+    )
+    p.add_argument(
+        "--exact-substeps",
+        action="store_true",
+        help="twin: time step for the starting configuration only (cheaper; see `rotor-twin twin --help`)",
+    )
+    p.add_argument(
+        "--restart",
+        action="store_true",
+        help="restart a child that dies (default: stop all, exit 1)",
+    )
     p.add_argument("--log-dir", metavar="DIR", help="also write each child's log to DIR/<name>.log")
     for c in children():
         if c.add_arguments is not None:
@@ -25,9 +36,9 @@ def add_arguments(p):
 def prepare(args):
     """Validate the arguments in this process (fail fast, exit 2) and fill defaults."""
     from rotor_twin.cli._common import params_from_args, positive_seconds
-    from rotor_twin.ros.contract import normalize_namespace
+    from rotor_twin.contract import normalize_namespace
 
-    params_from_args(args)                       # a bad --preset / --set fails here, not in a child
+    params_from_args(args)  # a bad --preset / --set fails here, not in a child
     args.namespace = normalize_namespace(args.namespace)
     if getattr(args, "block_s", None) is not None:
         from rotor_twin.ros.twin_node import TWIN_PARAM

@@ -10,42 +10,100 @@ HELP = "rerun viewer: bridge the live topics (or convert a bag / run file) to re
 def add_arguments(p):
     from rotor_twin.cli._common import add_param_arguments
 
-    p.add_argument("source", nargs="?", metavar="BAG",
-                   help="offline: a recorded bag (directory or .mcap) or a `rotor-twin simulate` .npz run file; "
-                        "without it: live, from the topics of --namespace")
-    p.add_argument("--namespace", default=None, metavar="NS", help="namespace of the twin (default /rotor_twin; "
-                                                                   "offline: found from the bag's topics)")
+    p.add_argument(
+        "source",
+        nargs="?",
+        metavar="BAG",
+        help="offline: a recorded bag (directory or .mcap) or a `rotor-twin simulate` .npz run file; "
+        "without it: live, from the topics of --namespace",
+    )
+    p.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NS",
+        help="namespace of the twin (default /rotor_twin; offline: found from the bag's topics)",
+    )
     out = p.add_argument_group("outputs (at least one; --save combines with either viewer)")
-    out.add_argument("--spawn", action="store_true", help="open a local rerun viewer (needs a display)")
-    out.add_argument("--serve", action="store_true",
-                     help="serve the web viewer and its gRPC proxy on 127.0.0.1 and print the URL")
+    out.add_argument(
+        "--spawn", action="store_true", help="open a local rerun viewer (needs a display)"
+    )
+    out.add_argument(
+        "--serve",
+        action="store_true",
+        help="serve the web viewer and its gRPC proxy on 127.0.0.1 and print the URL",
+    )
     out.add_argument("--save", metavar="FILE.rrd", help="write the recording to FILE.rrd")
-    out.add_argument("--grpc-port", type=int, default=None, metavar="PORT",
-                     help="port of the viewer's gRPC proxy (default 9876; 0 = a free port)")
-    out.add_argument("--web-port", type=int, default=None, metavar="PORT",
-                     help="--serve: port of the web viewer (default 9090; 0 = a free port)")
-    out.add_argument("--memory-limit", default="25%", metavar="LIMIT",
-                     help="memory cap of the spawned viewer / the web server's buffer, e.g. 2GB or 25%% (default "
-                          "25%%); rerun drops the oldest data beyond it")
-    geo = p.add_argument_group("geometry (stator circle, fault-frequency marks)",
-                               "default: the twin's ROS parameters (live), the parameters stored in the bag or run "
-                               "file (offline); --preset/--config replace them, --set changes them")
+    out.add_argument(
+        "--grpc-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="port of the viewer's gRPC proxy (default 9876; 0 = a free port)",
+    )
+    out.add_argument(
+        "--web-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="--serve: port of the web viewer (default 9090; 0 = a free port)",
+    )
+    out.add_argument(
+        "--memory-limit",
+        default="25%",
+        metavar="LIMIT",
+        help="memory cap of the spawned viewer / the web server's buffer, e.g. 2GB or 25%% (default "
+        "25%%); rerun drops the oldest data beyond it",
+    )
+    geo = p.add_argument_group(
+        "geometry (stator circle, fault-frequency marks)",
+        "default: the twin's ROS parameters (live), the parameters stored in the bag or run "
+        "file (offline); --preset/--config replace them, --set changes them",
+    )
     add_param_arguments(geo, default_preset=None)
     disp = p.add_argument_group("display")
-    disp.add_argument("--orbit-revs", type=float, default=5.0, metavar="N",
-                      help="revolutions shown in the orbit (default 5)")
-    disp.add_argument("--axis", choices=("x", "y"), default="y",
-                      help="acceleration axis of the spectra (default y, like the monitor)")
-    disp.add_argument("--envelope", choices=("auto", "topic", "compute"), default="auto",
-                      help="envelope spectra: the monitor's topic where it publishes one, else computed here (auto), "
-                           "only the topic, or always computed here")
-    disp.add_argument("--waveform-stride", type=int, default=1, metavar="K",
-                      help="log every K-th acceleration sample (default 1: all)")
+    disp.add_argument(
+        "--orbit-revs",
+        type=float,
+        default=5.0,
+        metavar="N",
+        help="revolutions shown in the orbit (default 5)",
+    )
+    disp.add_argument(
+        "--axis",
+        choices=("x", "y"),
+        default="y",
+        help="acceleration axis of the spectra (default y, like the monitor)",
+    )
+    disp.add_argument(
+        "--envelope",
+        choices=("auto", "topic", "compute"),
+        default="auto",
+        help="envelope spectra: the monitor's topic where it publishes one, else computed here (auto), "
+        "only the topic, or always computed here",
+    )
+    disp.add_argument(
+        "--waveform-stride",
+        type=int,
+        default=1,
+        metavar="K",
+        help="log every K-th acceleration sample (default 1: all)",
+    )
     run = p.add_argument_group("run")
-    run.add_argument("--duration", default=None, metavar="S", help="live: stop after S seconds (default: Ctrl-C)")
-    run.add_argument("--params-wait", type=float, default=5.0, metavar="S",
-                     help="live: hold the data back up to S s at start until the twin's parameters arrive (default 5)")
-    run.add_argument("--stats-json", metavar="FILE", help="write what was received / logged (and the CPU used) as JSON")
+    run.add_argument(
+        "--duration", default=None, metavar="S", help="live: stop after S seconds (default: Ctrl-C)"
+    )
+    run.add_argument(
+        "--params-wait",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="live: hold the data back up to S s at start until the twin's parameters arrive (default 5)",
+    )
+    run.add_argument(
+        "--stats-json",
+        metavar="FILE",
+        help="write what was received / logged (and the CPU used) as JSON",
+    )
     run.add_argument("--quiet", action="store_true", help="print only errors")
 
 
@@ -56,8 +114,12 @@ def _settings(args) -> dict:
         raise InputError(f"--orbit-revs = {args.orbit_revs!r}: allowed: a number > 0")
     if args.waveform_stride < 1:
         raise InputError(f"--waveform-stride = {args.waveform_stride!r}: allowed: an integer >= 1")
-    return {"orbit_revs": float(args.orbit_revs), "spectrum_channel": "a" + args.axis,
-            "envelope_source": args.envelope, "waveform_stride": int(args.waveform_stride)}
+    return {
+        "orbit_revs": float(args.orbit_revs),
+        "spectrum_channel": "a" + args.axis,
+        "envelope_source": args.envelope,
+        "waveform_stride": int(args.waveform_stride),
+    }
 
 
 def _explicit_params(args):
@@ -99,13 +161,15 @@ def _write_stats(path, stats):
 
 def run(args) -> int:
     from rotor_twin.errors import InputError
-    from rotor_twin.ros.contract import normalize_namespace
+    from rotor_twin.contract import normalize_namespace
 
     settings = _settings(args)
     _ports(args)
     params, sets = _explicit_params(args)
     if not (args.save or args.spawn or args.serve):
-        raise InputError("choose an output: --save FILE.rrd, --spawn (local viewer) and/or --serve (web viewer)")
+        raise InputError(
+            "choose an output: --save FILE.rrd, --spawn (local viewer) and/or --serve (web viewer)"
+        )
     if args.spawn and args.serve:
         raise InputError("--spawn and --serve: choose one viewer (both combine with --save)")
     ns = None if args.namespace is None else normalize_namespace(args.namespace)
@@ -117,8 +181,14 @@ def run(args) -> int:
 def _open_sinks(args):
     from rotor_twin.viz.sinks import Sinks
 
-    return Sinks.open(save=args.save, spawn=args.spawn, serve=args.serve, grpc_port=args.grpc_port,
-                      web_port=args.web_port, memory_limit=args.memory_limit)
+    return Sinks.open(
+        save=args.save,
+        spawn=args.spawn,
+        serve=args.serve,
+        grpc_port=args.grpc_port,
+        web_port=args.web_port,
+        memory_limit=args.memory_limit,
+    )
 
 
 def _with_sets(params, sets):
@@ -153,12 +223,22 @@ def _offline(args, ns, params, sets, settings) -> int:
         else:
             from rotor_twin.viz.convert import bag_to_rrd
 
-            summary = bag_to_rrd(src, args.save, params=params, namespace=ns, sinks=sinks, settings=settings,
-                                 progress=None if args.quiet else (lambda m: _say(args, m)))
+            summary = bag_to_rrd(
+                src,
+                args.save,
+                params=params,
+                namespace=ns,
+                sinks=sinks,
+                settings=settings,
+                progress=None if args.quiet else (lambda m: _say(args, m)),
+            )
         c = summary["counts"]
         n = sum(c.get(f"samples/{s}", 0) for s in ("disk", "bearing_left", "bearing_right"))
-        _say(args, f"converted {summary['sim_s']:.2f} s of simulation ({n} samples, {c.get('alarms', 0)} alarm lines) "
-                   f"in {summary['wall_s']:.2f} s ({summary['speedup']:.1f}x real time); geometry: {summary['geometry']}")
+        _say(
+            args,
+            f"converted {summary['sim_s']:.2f} s of simulation ({n} samples, {c.get('alarms', 0)} alarm lines) "
+            f"in {summary['wall_s']:.2f} s ({summary['speedup']:.1f}x real time); geometry: {summary['geometry']}",
+        )
         if args.save:
             _say(args, f"open it with: rerun {args.save}")
         if args.stats_json:
@@ -209,8 +289,13 @@ def _live(args, ns, params, sets, settings) -> int:
     from rotor_twin.viz.convert import open_recording
 
     duration = duration_from_args(args)
-    fixed = VizConfig.from_params(_with_sets(params, sets), source="--preset/--config/--set", **settings) \
-        if params is not None else None
+    fixed = (
+        VizConfig.from_params(
+            _with_sets(params, sets), source="--preset/--config/--set", **settings
+        )
+        if params is not None
+        else None
+    )
     sinks = _open_sinks(args)
     ctx = None
     bridge = None
@@ -219,15 +304,28 @@ def _live(args, ns, params, sets, settings) -> int:
         _say(args, *sinks.describe())
         ctx = init_context()
         cfg0 = fixed or VizConfig(**settings)
-        rec = open_recording(sinks, cfg0, recording_id=f"live:{ns}:{int(time.time())}", name=f"rotor_twin {ns} (live)")
+        rec = open_recording(
+            sinks,
+            cfg0,
+            recording_id=f"live:{ns}:{int(time.time())}",
+            name=f"rotor_twin {ns} (live)",
+        )
 
         def send_blueprint(cfg, first):
             rec.send_blueprint(default_blueprint(cfg), make_active=first, make_default=True)
 
         # --set alone is applied on top of the twin's parameters when they arrive
-        bridge = ViewerBridge(ctx, ns, rec, cfg=fixed, settings=settings, params_wait_s=args.params_wait,
-                              blueprint_sender=send_blueprint, log=(lambda m: _say(args, m)),
-                              overrides=sets if fixed is None else None)
+        bridge = ViewerBridge(
+            ctx,
+            ns,
+            rec,
+            cfg=fixed,
+            settings=settings,
+            params_wait_s=args.params_wait,
+            blueprint_sender=send_blueprint,
+            log=(lambda m: _say(args, m)),
+            overrides=sets if fixed is None else None,
+        )
         bridge.start()
         from rclpy.executors import SingleThreadedExecutor
 
@@ -245,14 +343,25 @@ def _live(args, ns, params, sets, settings) -> int:
         wall = time.monotonic() - wall0
         cpu = cpu_seconds() - cpu0
         st = bridge.stats()
-        st.update({"wall_s": wall, "spin_wall_s": wall_spin, "cpu_s": cpu, "cpu_fraction": cpu / wall if wall > 0 else 0.0,
-                   "save": args.save, "url": sinks.url})
+        st.update(
+            {
+                "wall_s": wall,
+                "spin_wall_s": wall_spin,
+                "cpu_s": cpu,
+                "cpu_fraction": cpu / wall if wall > 0 else 0.0,
+                "save": args.save,
+                "url": sinks.url,
+            }
+        )
         n = sum(st["samples"].values())
         blocks = st["counts"].get("msgs/waveform", 0)
-        _say(args, f"logged {blocks} waveform blocks ({n} samples), {st['alarms']} alarm lines in {wall:.1f} s; "
-                   f"CPU {100 * (st['steady_cpu_fraction'] or 0):.1f} % of one core while streaming "
-                   f"({100 * st['cpu_fraction']:.1f} % with startup); lag mean {st['mean_lag_s'] * 1e3:.1f} ms, "
-                   f"max {st['max_lag_s'] * 1e3:.0f} ms; dropped {st['dropped']}; geometry: {st['geometry']}")
+        _say(
+            args,
+            f"logged {blocks} waveform blocks ({n} samples), {st['alarms']} alarm lines in {wall:.1f} s; "
+            f"CPU {100 * (st['steady_cpu_fraction'] or 0):.1f} % of one core while streaming "
+            f"({100 * st['cpu_fraction']:.1f} % with startup); lag mean {st['mean_lag_s'] * 1e3:.1f} ms, "
+            f"max {st['max_lag_s'] * 1e3:.0f} ms; dropped {st['dropped']}; geometry: {st['geometry']}",
+        )
         if args.stats_json:
             _write_stats(args.stats_json, st)
     finally:

@@ -32,7 +32,7 @@ def _read_bag(path, fs=None):
 def _is_bag(path):
     try:
         from rotor_twin.io.bag import is_bag
-    except ImportError:                      # pragma: no cover - the bag module is optional
+    except ImportError:  # pragma: no cover - the bag module is optional
         return False
     return is_bag(path)
 
@@ -40,5 +40,15 @@ def _is_bag(path):
 # ROS 2 bags (rosbag2 directories or .mcap files) recorded from the twin: rotor_twin.io.bag
 register_reader("bag", (".mcap",), _read_bag, accepts=_is_bag, replace=True)
 
-__all__ = ["Recording", "read_recording", "register_reader", "readers", "G0", "check_fs",
-           "read_mat", "read_csv", "read_wav", "read_npz"]
+__all__ = [
+    "Recording",
+    "read_recording",
+    "register_reader",
+    "readers",
+    "G0",
+    "check_fs",
+    "read_mat",
+    "read_csv",
+    "read_wav",
+    "read_npz",
+]

@@ -50,15 +50,24 @@ def is_bag(path) -> bool:
 
 def _columns(msg: dict) -> dict:
     """``{field: float64 array}`` of a decoded PointCloud2 dict (the bag's CDR decoder): the
-    layout is read by :func:`rotor_twin.ros.pointcloud.decode`, the one PointCloud2 reader."""
+    layout is read by :func:`rotor_twin.contract.pointcloud.decode`, the one PointCloud2 reader."""
     from types import SimpleNamespace
 
-    from rotor_twin.ros.pointcloud import decode
+    from rotor_twin.contract.pointcloud import decode
 
-    view = SimpleNamespace(point_step=msg["point_step"], width=msg["width"], height=msg["height"],
-                           is_bigendian=msg["is_bigendian"], data=msg["data"],
-                           fields=[SimpleNamespace(name=f["name"], offset=f["offset"], datatype=f["datatype"],
-                                                   count=f.get("count", 1)) for f in msg["fields"]])
+    view = SimpleNamespace(
+        point_step=msg["point_step"],
+        width=msg["width"],
+        height=msg["height"],
+        is_bigendian=msg["is_bigendian"],
+        data=msg["data"],
+        fields=[
+            SimpleNamespace(
+                name=f["name"], offset=f["offset"], datatype=f["datatype"], count=f.get("count", 1)
+            )
+            for f in msg["fields"]
+        ],
+    )
     return {k: np.asarray(v, dtype=np.float64) for k, v in decode(view).items() if v.ndim == 1}
 
 
@@ -100,8 +109,13 @@ def alarm_changes(arrays, ns: str):
                     samples = int(vals.get("samples") or 0)
                     t_last = float(vals.get("stream_time_s") or "nan")
                     fs = float(vals.get("fs_hz") or "nan")
-                    if samples > 0 and int(vals.get("restarts") or 0) == 0 and int(vals.get("gaps") or 0) == 0 \
-                            and np.isfinite(t_last) and fs > 0:
+                    if (
+                        samples > 0
+                        and int(vals.get("restarts") or 0) == 0
+                        and int(vals.get("gaps") or 0) == 0
+                        and np.isfinite(t_last)
+                        and fs > 0
+                    ):
                         start = t_last - (samples - 1) / fs
                 except ValueError:
                     pass
@@ -134,9 +148,17 @@ def read_bag(path: Path, fs=None) -> Recording:
             if m:
                 waves.setdefault(m["ns"], {})[m["sensor"]] = name
         if not waves:
-            raise InputError(f"{path}: no <namespace>/<sensor>/waveform topic in the bag "
-                             f"(it has {', '.join(sorted(bag.topics)) or 'no topics'})")
-        ns = max(waves, key=lambda k: (len(waves[k]), sum(bag.topics[t].message_count for t in waves[k].values())))
+            raise InputError(
+                f"{path}: no <namespace>/<sensor>/waveform topic in the bag "
+                f"(it has {', '.join(sorted(bag.topics)) or 'no topics'})"
+            )
+        ns = max(
+            waves,
+            key=lambda k: (
+                len(waves[k]),
+                sum(bag.topics[t].message_count for t in waves[k].values()),
+            ),
+        )
         if len(waves) > 1:
             notes.append(f"several namespaces recorded ({', '.join(sorted(waves))}); using {ns}")
         topics = waves[ns]
@@ -177,10 +199,14 @@ def read_bag(path: Path, fs=None) -> Recording:
         k_live = int(round(live_start * rate))
         if k_live >= k_start:
             k_start = k_live
-            notes.append(f"starts at t = {k_live / rate:.4f} s, where the live monitor's analysis started")
+            notes.append(
+                f"starts at t = {k_live / rate:.4f} s, where the live monitor's analysis started"
+            )
         else:
-            notes.append(f"the live monitor started at t = {live_start:.4f} s, before the bag's common start "
-                         f"t = {k_start / rate:.4f} s: alarm times may differ")
+            notes.append(
+                f"the live monitor started at t = {live_start:.4f} s, before the bag's common start "
+                f"t = {k_start / rate:.4f} s: alarm times may differ"
+            )
     k_end = min(int(v["k"][-1]) for v in series.values())
     if k_end < k_start:
         raise InputError(f"{path}: the sensors' waveforms do not overlap in time")
@@ -197,21 +223,46 @@ def read_bag(path: Path, fs=None) -> Recording:
             raise InputError(f"{path}: {topics[s]} has no field {axis!r}")
     shaft = extra.get("disk_shaft_angle")
     bearing = None
-    if all(k in twin_params for k in ("bearing.n_balls", "bearing.ball_diameter_m", "bearing.pitch_diameter_m")):
-        bearing = {"n_balls": int(twin_params["bearing.n_balls"]),
-                   "ball_diameter_m": float(twin_params["bearing.ball_diameter_m"]),
-                   "pitch_diameter_m": float(twin_params["bearing.pitch_diameter_m"])}
+    if all(
+        k in twin_params
+        for k in ("bearing.n_balls", "bearing.ball_diameter_m", "bearing.pitch_diameter_m")
+    ):
+        bearing = {
+            "n_balls": int(twin_params["bearing.n_balls"]),
+            "ball_diameter_m": float(twin_params["bearing.ball_diameter_m"]),
+            "pitch_diameter_m": float(twin_params["bearing.pitch_diameter_m"]),
+        }
     elif mon_params.get("bearing") not in (None, "", "twin"):
         bearing = str(mon_params["bearing"])
     roles = {s: ("disk" if s == "disk" else "bearing") for s in sensors}
-    meta = {"t0_s": k_start / rate, "namespace": ns, "live_alarms": alarms, "live_start_t_s": live_start,
-            "monitor_params": mon_params, "notes": notes,
-            "bag": {"path": info["path"], "files": info["files"], "complete": info["complete"],
-                    "topics": {t["name"]: t["message_count"] for t in info["topics"]},
-                    "problems": info["problems"]}}
-    return Recording(path=str(path), format="bag", fs=rate, channels=chans, units={s: "m/s^2" for s in chans},
-                     shaft_angle=shaft, extra=extra, roles=roles, bearing=bearing, default_channels=list(chans),
-                     meta=meta)
+    meta = {
+        "t0_s": k_start / rate,
+        "namespace": ns,
+        "live_alarms": alarms,
+        "live_start_t_s": live_start,
+        "monitor_params": mon_params,
+        "notes": notes,
+        "bag": {
+            "path": info["path"],
+            "files": info["files"],
+            "complete": info["complete"],
+            "topics": {t["name"]: t["message_count"] for t in info["topics"]},
+            "problems": info["problems"],
+        },
+    }
+    return Recording(
+        path=str(path),
+        format="bag",
+        fs=rate,
+        channels=chans,
+        units={s: "m/s^2" for s in chans},
+        shaft_angle=shaft,
+        extra=extra,
+        roles=roles,
+        bearing=bearing,
+        default_channels=list(chans),
+        meta=meta,
+    )
 
 
 def _contiguous(blocks, fs, sensor, notes):
@@ -222,12 +273,18 @@ def _contiguous(blocks, fs, sensor, notes):
         k = np.rint(b["t"] * fs).astype(np.int64)
         if next_k is not None and int(k[0]) != next_k:
             if int(k[0]) < next_k and int(k[-1]) < next_k and float(b["t"][0]) >= 1.0:
-                continue                                         # a duplicate block
-            what = "restarts (twin reset)" if int(k[0]) < next_k else f"has a gap of {int(k[0]) - next_k} samples"
+                continue  # a duplicate block
+            what = (
+                "restarts (twin reset)"
+                if int(k[0]) < next_k
+                else f"has a gap of {int(k[0]) - next_k} samples"
+            )
             notes.append(f"{sensor}: t {what} at {float(b['t'][0]):.4f} s; analysed up to there")
             break
         if k.size > 1 and not np.all(np.diff(k) == 1):
-            notes.append(f"{sensor}: gap inside the block at {float(b['t'][0]):.4f} s; analysed up to there")
+            notes.append(
+                f"{sensor}: gap inside the block at {float(b['t'][0]):.4f} s; analysed up to there"
+            )
             break
         keep.append(b)
         next_k = int(k[-1]) + 1

@@ -36,7 +36,7 @@ def _is_number(s: str) -> bool:
 
 def read_csv(path: Path, fs=None) -> Recording:
     try:
-        with open(path, "r", encoding="utf-8-sig") as fh:
+        with open(path, encoding="utf-8-sig") as fh:
             lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
     except (OSError, UnicodeDecodeError) as err:
         raise InputError(f"{path}: cannot read as text ({err})") from None
@@ -52,7 +52,9 @@ def read_csv(path: Path, fs=None) -> Recording:
     try:
         data = np.array([[float(c) for c in _split(ln, delim)] for ln in body], dtype=np.float64)
     except ValueError:
-        raise InputError(f"{path}: non-numeric value in the data rows (one header row at most)") from None
+        raise InputError(
+            f"{path}: non-numeric value in the data rows (one header row at most)"
+        ) from None
     if data.ndim != 2:
         raise InputError(f"{path}: rows have different numbers of columns")
     ncol = data.shape[1]
@@ -92,5 +94,14 @@ def read_csv(path: Path, fs=None) -> Recording:
         cu[nm] = un
     if not np.all(np.isfinite(data)):
         raise InputError(f"{path}: contains NaN or infinite values")
-    return Recording(path=str(path), format="csv", fs=file_fs, channels=chans, units=cu, rpm=rpm,
-                     shaft_angle=angle, speed_hz=speed, roles={k: "bearing" for k in chans})
+    return Recording(
+        path=str(path),
+        format="csv",
+        fs=file_fs,
+        channels=chans,
+        units=cu,
+        rpm=rpm,
+        shaft_angle=angle,
+        speed_hz=speed,
+        roles={k: "bearing" for k in chans},
+    )

@@ -33,7 +33,9 @@ def _loadmat(path: Path) -> dict:
     try:
         return scipy.io.loadmat(str(path))
     except NotImplementedError:
-        raise InputError(f"{path}: MATLAB v7.3 (HDF5) files are not supported; save with -v7 or older") from None
+        raise InputError(
+            f"{path}: MATLAB v7.3 (HDF5) files are not supported; save with -v7 or older"
+        ) from None
     except (ValueError, TypeError, OSError) as err:
         raise InputError(f"{path}: not a readable MATLAB file ({err})") from None
 
@@ -52,7 +54,9 @@ def read_mat(path: Path, fs=None) -> Recording:
     for k, v in d.items():
         m = _CWRU.match(k)
         if m:
-            records.setdefault(m.group(1), {})[m.group(2)] = np.asarray(v, dtype=np.float64).reshape(-1)
+            records.setdefault(m.group(1), {})[m.group(2)] = np.asarray(
+                v, dtype=np.float64
+            ).reshape(-1)
             continue
         m = _CWRU_RPM.match(k)
         if m and _scalar(v) is not None:
@@ -70,7 +74,9 @@ def read_mat(path: Path, fs=None) -> Recording:
         # all channels of one recording must have one length: keep the primary's length
         n = min(len(v) for v in records[primary].values())
         for rec in [primary] + [r for r in sorted(records) if r != primary]:
-            for pos, a in sorted(records[rec].items(), key=lambda kv: ("DE", "FE", "BA").index(kv[0])):
+            for pos, a in sorted(
+                records[rec].items(), key=lambda kv: ("DE", "FE", "BA").index(kv[0])
+            ):
                 if len(a) < n:
                     continue
                 name = pos if rec == primary else f"X{rec}_{pos}"
@@ -83,10 +89,17 @@ def read_mat(path: Path, fs=None) -> Recording:
                 fs_source = f"file name ({m.group(0)})"
         rpm = rpms.get(primary)
         default = ["DE"] if "DE" in chans else [next(iter(chans))]
-        return Recording(path=str(path), format="mat", fs=file_fs, channels=chans, units=units, rpm=rpm,
-                         roles={k: "bearing" for k in chans}, default_channels=default,
-                         meta={"layout": "cwru", "record": f"X{primary}",
-                               "fs_source": fs_source})
+        return Recording(
+            path=str(path),
+            format="mat",
+            fs=file_fs,
+            channels=chans,
+            units=units,
+            rpm=rpm,
+            roles={k: "bearing" for k in chans},
+            default_channels=default,
+            meta={"layout": "cwru", "record": f"X{primary}", "fs_source": fs_source},
+        )
     # generic: numeric vectors of the most common length
     vecs = {}
     for k, v in d.items():
@@ -101,6 +114,15 @@ def read_mat(path: Path, fs=None) -> Recording:
     for key in ("rpm", "RPM", "speed_rpm"):
         if key in d and _scalar(d[key]):
             rpm = _scalar(d[key])
-    chans = {k: v for k, v in vecs.items() if len(v) == n and k.lower() not in ("t", "time", "time_s")}
-    return Recording(path=str(path), format="mat", fs=file_fs, channels=chans, rpm=rpm,
-                     roles={k: "bearing" for k in chans}, meta={"layout": "generic", "fs_source": fs_source})
+    chans = {
+        k: v for k, v in vecs.items() if len(v) == n and k.lower() not in ("t", "time", "time_s")
+    }
+    return Recording(
+        path=str(path),
+        format="mat",
+        fs=file_fs,
+        channels=chans,
+        rpm=rpm,
+        roles={k: "bearing" for k in chans},
+        meta={"layout": "generic", "fs_source": fs_source},
+    )

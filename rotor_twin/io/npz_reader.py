@@ -54,9 +54,14 @@ def read_npz(path: Path, fs=None) -> Recording:
         extra["disk_contact"] = np.asarray(files["disk_contact"])
     if not chans:
         # a plain npz: every 1-D float array of the most common length
-        vec = {k: np.asarray(v, dtype=np.float64) for k, v in files.items()
-               if np.asarray(v).ndim == 1 and np.asarray(v).dtype.kind in "biuf" and np.asarray(v).size > 1
-               and k not in ("t", "shaft_angle", "speed_hz")}
+        vec = {
+            k: np.asarray(v, dtype=np.float64)
+            for k, v in files.items()
+            if np.asarray(v).ndim == 1
+            and np.asarray(v).dtype.kind in "biuf"
+            and np.asarray(v).size > 1
+            and k not in ("t", "shaft_angle", "speed_hz")
+        }
         if not vec:
             raise InputError(f"{path}: no signal arrays (expected a rotor_twin run file)")
         n = max(set(len(v) for v in vec.values()), key=[len(v) for v in vec.values()].count)
@@ -65,13 +70,18 @@ def read_npz(path: Path, fs=None) -> Recording:
     angle = np.asarray(files["shaft_angle"], dtype=np.float64) if "shaft_angle" in files else None
     speed = np.asarray(files["speed_hz"], dtype=np.float64) if "speed_hz" in files else None
     bearing = None
-    if all(k in params for k in ("bearing.n_balls", "bearing.ball_diameter_m", "bearing.pitch_diameter_m")):
-        bearing = {"n_balls": int(params["bearing.n_balls"]),
-                   "ball_diameter_m": float(params["bearing.ball_diameter_m"]),
-                   "pitch_diameter_m": float(params["bearing.pitch_diameter_m"])}
+    if all(
+        k in params
+        for k in ("bearing.n_balls", "bearing.ball_diameter_m", "bearing.pitch_diameter_m")
+    ):
+        bearing = {
+            "n_balls": int(params["bearing.n_balls"]),
+            "ball_diameter_m": float(params["bearing.ball_diameter_m"]),
+            "pitch_diameter_m": float(params["bearing.pitch_diameter_m"]),
+        }
     meta = {"params": params, "info": info}
     if "t" in files and np.asarray(files["t"]).size:
-        meta["t0_s"] = float(np.asarray(files["t"]).reshape(-1)[0])     # simulation time of sample 0
+        meta["t0_s"] = float(np.asarray(files["t"]).reshape(-1)[0])  # simulation time of sample 0
     displacement = {}
     if params.get("rub.enabled"):
         meta["clearance_m"] = float(params["rub.clearance_m"])
@@ -81,6 +91,18 @@ def read_npz(path: Path, fs=None) -> Recording:
         if "disk_x" in extra and "disk_y" in extra:
             displacement = {k: ("disk_x", "disk_y") for k, r in roles.items() if r == "disk"}
     default = list(chans)
-    return Recording(path=str(path), format="npz", fs=file_fs, channels=chans, units=units, shaft_angle=angle,
-                     speed_hz=speed, extra=extra, roles=roles, displacement=displacement, bearing=bearing,
-                     default_channels=default, meta=meta)
+    return Recording(
+        path=str(path),
+        format="npz",
+        fs=file_fs,
+        channels=chans,
+        units=units,
+        shaft_angle=angle,
+        speed_hz=speed,
+        extra=extra,
+        roles=roles,
+        displacement=displacement,
+        bearing=bearing,
+        default_channels=default,
+        meta=meta,
+    )

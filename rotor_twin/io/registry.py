@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 from rotor_twin.errors import InputError, ParameterError
 from rotor_twin.io.recording import check_fs
@@ -34,8 +34,9 @@ class Reader:
 _READERS: dict[str, Reader] = {}
 
 
-def register_reader(name: str, suffixes, func: Callable, accepts: Callable | None = None,
-                    replace: bool = False) -> None:
+def register_reader(
+    name: str, suffixes, func: Callable, accepts: Callable | None = None, replace: bool = False
+) -> None:
     """Register ``func`` for files ending in any of ``suffixes`` (case-insensitive).
 
     ``accepts(path) -> bool`` optionally claims paths by content (checked before suffixes).
@@ -54,7 +55,9 @@ def readers() -> dict:
 
 
 def _supported():
-    return ", ".join(f"{r.name} ({' '.join(r.suffixes) or 'by content'})" for r in _READERS.values())
+    return ", ".join(
+        f"{r.name} ({' '.join(r.suffixes) or 'by content'})" for r in _READERS.values()
+    )
 
 
 def read_recording(path, fs=None, format: str | None = None):
@@ -102,8 +105,10 @@ def read_recording(path, fs=None, format: str | None = None):
                     reader = r
                     break
         if reader is None:
-            raise InputError(f"path = {str(path)!r}: unknown file type {p.suffix or '(none)'!r}; "
-                             f"supported: {_supported()}")
+            raise InputError(
+                f"path = {str(path)!r}: unknown file type {p.suffix or '(none)'!r}; "
+                f"supported: {_supported()}"
+            )
     if p.is_dir() and reader.accepts is None:
         raise InputError(f"path = {str(path)!r}: is a directory, expected a file")
     rec = reader.func(p, fs)

@@ -23,7 +23,7 @@ def read_wav(path: Path, fs=None) -> Recording:
 
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", wavfile.WavFileWarning)   # unknown chunks are skipped
+            warnings.simplefilter("ignore", wavfile.WavFileWarning)  # unknown chunks are skipped
             rate, data = wavfile.read(str(path))
     except (ValueError, OSError, EOFError) as err:
         raise InputError(f"{path}: not a readable WAV file ({err})") from None
@@ -39,5 +39,11 @@ def read_wav(path: Path, fs=None) -> Recording:
     if a.ndim == 1:
         a = a[:, None]
     chans = {f"ch{i}": a[:, i].copy() for i in range(a.shape[1])}
-    return Recording(path=str(path), format="wav", fs=float(rate), channels=chans,
-                     roles={k: "bearing" for k in chans}, meta={"wav_dtype": str(np.asarray(data).dtype)})
+    return Recording(
+        path=str(path),
+        format="wav",
+        fs=float(rate),
+        channels=chans,
+        roles={k: "bearing" for k in chans},
+        meta={"wav_dtype": str(np.asarray(data).dtype)},
+    )

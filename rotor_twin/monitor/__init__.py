@@ -25,7 +25,22 @@ from rotor_twin.monitor.monitor import (
 from rotor_twin.monitor.ringbuffer import RingBuffer
 
 __all__ = [
-    "Monitor", "MonitorConfig", "ChannelConfig", "BearingThresholds", "RubThresholds",
-    "SeverityThresholds", "Verdict", "AlarmState", "EnvelopeSpectrum", "AlarmTracker", "RingBuffer",
-    "FAULTS", "BEARING_FAULTS", "LEVELS", "OK", "WARN", "ERROR", "unit_scale",
+    "Monitor",
+    "MonitorConfig",
+    "ChannelConfig",
+    "BearingThresholds",
+    "RubThresholds",
+    "SeverityThresholds",
+    "Verdict",
+    "AlarmState",
+    "EnvelopeSpectrum",
+    "AlarmTracker",
+    "RingBuffer",
+    "FAULTS",
+    "BEARING_FAULTS",
+    "LEVELS",
+    "OK",
+    "WARN",
+    "ERROR",
+    "unit_scale",
 ]

@@ -176,9 +176,26 @@ def warm_up():
     """Compile (or load from cache) both kernels on tiny inputs."""
     x = np.zeros(4)
     sos = np.array([[1.0, 0, 0, 1.0, 0, 0]])
-    envelope_bank(x, sos[None], np.zeros((1, 1, 2)), sos, np.zeros((1, 1, 2)), 1, 0, np.zeros((1, 4)))
+    envelope_bank(
+        x, sos[None], np.zeros((1, 1, 2)), sos, np.zeros((1, 1, 2)), 1, 0, np.zeros((1, 4))
+    )
     sos2 = np.repeat(sos, 2, axis=0)
-    envelope_bank(x, sos2[None], np.zeros((1, 2, 2)), sos2, np.zeros((1, 2, 2)), 1, 0, np.zeros((1, 4)))
+    envelope_bank(
+        x, sos2[None], np.zeros((1, 2, 2)), sos2, np.zeros((1, 2, 2)), 1, 0, np.zeros((1, 4))
+    )
     sos_sumsq(sos, np.zeros((1, 2)), x)
-    disk_block(x, x.copy(), sos, np.zeros((1, 2)), sos, np.zeros((1, 2)), 1, 0, -16.0,
-               np.zeros(36, dtype=np.int64), np.zeros(4), np.zeros(4), np.zeros(4))
+    disk_block(
+        x,
+        x.copy(),
+        sos,
+        np.zeros((1, 2)),
+        sos,
+        np.zeros((1, 2)),
+        1,
+        0,
+        -16.0,
+        np.zeros(36, dtype=np.int64),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(4),
+    )

@@ -42,8 +42,16 @@ class AlarmTracker:
         Consecutive windows needed to lower it (default: ``persistence``).
     """
 
-    __slots__ = ("persistence", "clear_persistence", "level", "since_t", "_up", "_up_target",
-                 "_down", "_down_target")
+    __slots__ = (
+        "persistence",
+        "clear_persistence",
+        "level",
+        "since_t",
+        "_up",
+        "_up_target",
+        "_down",
+        "_down_target",
+    )
 
     def __init__(self, persistence: int = 3, clear_persistence: int | None = None):
         for key, v in (("persistence", persistence), ("clear_persistence", clear_persistence)):
@@ -65,13 +73,17 @@ class AlarmTracker:
         self._up = self._down = 0
         self._up_target, self._down_target = ERROR, OK
 
-    def update(self, raise_level: int, hold_level: int | None = None, t: float | None = None) -> bool:
+    def update(
+        self, raise_level: int, hold_level: int | None = None, t: float | None = None
+    ) -> bool:
         """Feed one window's levels; returns True if the state changed."""
         if hold_level is None:
             hold_level = raise_level
         raise_level, hold_level = int(raise_level), int(hold_level)
         if not (OK <= raise_level <= ERROR and OK <= hold_level <= ERROR):
-            raise ParameterError("level", (raise_level, hold_level), "0 (ok), 1 (warn) or 2 (error)")
+            raise ParameterError(
+                "level", (raise_level, hold_level), "0 (ok), 1 (warn) or 2 (error)"
+            )
         hold_level = max(hold_level, raise_level)
         if raise_level > self.level:
             self._down, self._down_target = 0, OK

@@ -56,8 +56,11 @@ class Line:
     bin: int
 
     def as_dict(self):
-        return {"frequency_hz": round(self.freq_hz, 3), "score_db": round(self.score_db, 2),
-                "modulation": round(self.modulation, 4)}
+        return {
+            "frequency_hz": round(self.freq_hz, 3),
+            "score_db": round(self.score_db, 2),
+            "modulation": round(self.modulation, 4),
+        }
 
 
 @dataclass
@@ -68,14 +71,14 @@ class FamilyResult:
     nominal_hz: float
     band: tuple
     fundamental: Line | None = None
-    harmonics: list = field(default_factory=list)        # Line or None for k = 2..K
-    sidebands: list = field(default_factory=list)        # (label, Line)
+    harmonics: list = field(default_factory=list)  # Line or None for k = 2..K
+    sidebands: list = field(default_factory=list)  # (label, Line)
     sideband_db: float | None = None
     score_db: float | None = None
     modulation: float = 0.0
     confirmed: bool = False
     note: str = ""
-    lost_lines: list = field(default_factory=list)   # frequencies claimed by stronger families
+    lost_lines: list = field(default_factory=list)  # frequencies claimed by stronger families
     raise_level: int = OK
     hold_level: int = OK
 
@@ -99,12 +102,16 @@ class FamilyResult:
         return {
             "fault": self.fault,
             "nominal_hz": round(self.nominal_hz, 3),
-            "frequency_hz": None if self.fundamental is None else round(self.fundamental.freq_hz, 3),
+            "frequency_hz": None
+            if self.fundamental is None
+            else round(self.fundamental.freq_hz, 3),
             "score_db": None if self.score_db is None else round(self.score_db, 2),
             "modulation": round(self.modulation, 4),
             "confirmed": self.confirmed,
             "band_hz": [round(self.band[0], 1), round(self.band[1], 1)],
-            "harmonics": [None if h is None else h.as_dict() for h in ([self.fundamental] + self.harmonics)],
+            "harmonics": [
+                None if h is None else h.as_dict() for h in ([self.fundamental] + self.harmonics)
+            ],
             "sidebands": [{"which": lab, **ln.as_dict()} for lab, ln in self.sidebands],
             "sideband_db": None if self.sideband_db is None else round(self.sideband_db, 2),
             "note": self.note,
@@ -179,7 +186,7 @@ class _Spec:
         if i1 < i0:
             return None
         mx = self._max
-        cand = mx[bisect_left(mx, i0):bisect_right(mx, i1)]
+        cand = mx[bisect_left(mx, i0) : bisect_right(mx, i1)]
         if not cand:
             return None
         P, lg = self._P, self._lg
@@ -197,7 +204,7 @@ class _Spec:
             if fr > 0:
                 nh = round(f / fr)
                 if nh >= 1 and abs(f - nh * fr) <= tol:
-                    continue                       # a shaft harmonic: not a bearing line
+                    continue  # a shaft harmonic: not a bearing line
             if exclude and exclude.near(f, df):
                 continue
             p = P[i]
@@ -273,7 +280,7 @@ def _levels(res: FamilyResult, th, needs):
     def level(d_db, k_mod):
         if needs == "sidebands":
             conf = res.sideband_db is not None and res.sideband_db >= th.sideband_db - d_db
-        else:      # outer race / cage: confirmed unless lines were lost to a stronger family
+        else:  # outer race / cage: confirmed unless lines were lost to a stronger family
             conf = not res.lost_lines
         lv = OK
         if s >= th.line_warn_db - d_db and m >= th.modulation_warn * k_mod:
@@ -294,8 +301,12 @@ _NEEDS = {"outer_race": None, "inner_race": "sidebands", "ball": "sidebands", "c
 def _evaluate(f, F, sb, sp, th, band, claimed):
     r = _series(f, F, sp, th, band, claimed)
     # sidebands only matter (and are only searched) once the series itself would alarm
-    if sb and r.score_db is not None and r.score_db >= th.line_warn_db - th.hysteresis_db \
-            and r.modulation >= th.modulation_warn * th.hysteresis_modulation:
+    if (
+        sb
+        and r.score_db is not None
+        and r.score_db >= th.line_warn_db - th.hysteresis_db
+        and r.modulation >= th.modulation_warn * th.hysteresis_modulation
+    ):
         _sidebands(r, sp, sb, claimed)
     r.raise_level, r.hold_level = _levels(r, th, _NEEDS.get(f))
     return r
@@ -340,8 +351,11 @@ def analyze_spectrum(P, mean_e, df, fr, families: dict, th, band=(0.0, 0.0)) -> 
                 F, sb = families[f]
                 r = _evaluate(f, F, sb, sp, th, band, claimed)
                 r.lost_lines = lost
-                r.note = (r.note + "; " if r.note else "") + "lines explained by a stronger family: " + \
-                    ", ".join(f"{g:.1f} Hz" for g in lost)
+                r.note = (
+                    (r.note + "; " if r.note else "")
+                    + "lines explained by a stronger family: "
+                    + ", ".join(f"{g:.1f} Hz" for g in lost)
+                )
                 r.raise_level, r.hold_level = _levels(r, th, _NEEDS.get(f))
         final[f] = r
         if r.hold_level > OK:

@@ -11,8 +11,14 @@ from dataclasses import dataclass, field, fields
 from rotor_twin.errors import ParameterError
 
 __all__ = [
-    "ROLES", "UNITS", "unit_scale", "ChannelConfig", "BearingThresholds", "RubThresholds",
-    "SeverityThresholds", "MonitorConfig",
+    "ROLES",
+    "UNITS",
+    "unit_scale",
+    "ChannelConfig",
+    "BearingThresholds",
+    "RubThresholds",
+    "SeverityThresholds",
+    "MonitorConfig",
 ]
 
 ROLES = ("bearing", "disk")
@@ -27,7 +33,9 @@ def unit_scale(unit) -> float | None:
     try:
         return UNITS[str(unit).strip().lower().replace(" ", "")]
     except KeyError:
-        raise ParameterError("unit", unit, f"one of {sorted(set(UNITS))} or None (unknown)") from None
+        raise ParameterError(
+            "unit", unit, f"one of {sorted(set(UNITS))} or None (unknown)"
+        ) from None
 
 
 def _num(key, v, lo=None, hi=None, lo_open=False, allow_none=False):
@@ -92,13 +100,20 @@ class ChannelConfig:
         unit_scale(self.unit)
         if self.displacement is not None:
             d = self.displacement
-            if (not isinstance(d, (tuple, list)) or len(d) != 2
-                    or not all(isinstance(s, str) and s for s in d)):
-                raise ParameterError(f"channel[{self.name}].displacement", d,
-                                     "a pair of channel names (x, y) or None")
+            if (
+                not isinstance(d, (tuple, list))
+                or len(d) != 2
+                or not all(isinstance(s, str) and s for s in d)
+            ):
+                raise ParameterError(
+                    f"channel[{self.name}].displacement",
+                    d,
+                    "a pair of channel names (x, y) or None",
+                )
             if self.role != "disk":
-                raise ParameterError(f"channel[{self.name}].displacement", d,
-                                     "only for a channel with role 'disk'")
+                raise ParameterError(
+                    f"channel[{self.name}].displacement", d, "only for a channel with role 'disk'"
+                )
             self.displacement = (d[0], d[1])
 
     @property
@@ -132,11 +147,14 @@ class BearingThresholds:
         self.line_warn_db = _num(p + "line_warn_db", self.line_warn_db, 0.0, 100.0, lo_open=True)
         self.line_error_db = _num(p + "line_error_db", self.line_error_db, self.line_warn_db, 100.0)
         self.modulation_warn = _num(p + "modulation_warn", self.modulation_warn, 0.0, 2.0)
-        self.modulation_error = _num(p + "modulation_error", self.modulation_error, self.modulation_warn, 2.0)
+        self.modulation_error = _num(
+            p + "modulation_error", self.modulation_error, self.modulation_warn, 2.0
+        )
         self.sideband_db = _num(p + "sideband_db", self.sideband_db, 0.0, 100.0)
         self.hysteresis_db = _num(p + "hysteresis_db", self.hysteresis_db, 0.0, self.line_warn_db)
-        self.hysteresis_modulation = _num(p + "hysteresis_modulation", self.hysteresis_modulation, 0.0, 1.0,
-                                          lo_open=True)
+        self.hysteresis_modulation = _num(
+            p + "hysteresis_modulation", self.hysteresis_modulation, 0.0, 1.0, lo_open=True
+        )
         self.harmonic_tol = _num(p + "harmonic_tol", self.harmonic_tol, 0.0, 0.2, lo_open=True)
         self.n_harmonics = _int(p + "n_harmonics", self.n_harmonics, 2)
         self.floor_bins = _int(p + "floor_bins", self.floor_bins, 5)
@@ -163,17 +181,23 @@ class RubThresholds:
     def __post_init__(self):
         p = "rub_thresholds."
         self.kurtosis_warn = _num(p + "kurtosis_warn", self.kurtosis_warn, 3.0, 1e6, lo_open=True)
-        self.kurtosis_error = _num(p + "kurtosis_error", self.kurtosis_error, self.kurtosis_warn, 1e6)
+        self.kurtosis_error = _num(
+            p + "kurtosis_error", self.kurtosis_error, self.kurtosis_warn, 1e6
+        )
         self.sync_min = _num(p + "sync_min", self.sync_min, 0.0, 1.0)
         self.impact_sigma = _num(p + "impact_sigma", self.impact_sigma, 1.0, 100.0)
         self.orbit_warn = _num(p + "orbit_warn", self.orbit_warn, 0.0, 1.0, lo_open=True)
         self.orbit_error = _num(p + "orbit_error", self.orbit_error, self.orbit_warn, 1.0)
         self.orbit_tolerance = _num(p + "orbit_tolerance", self.orbit_tolerance, 0.0, 0.5)
-        self.subharmonic_warn_db = _num(p + "subharmonic_warn_db", self.subharmonic_warn_db, -200.0, 100.0)
-        self.subharmonic_error_db = _num(p + "subharmonic_error_db", self.subharmonic_error_db,
-                                         self.subharmonic_warn_db, 100.0)
-        self.subharmonic_growth_db = _num(p + "subharmonic_growth_db", self.subharmonic_growth_db, 0.0, 200.0,
-                                          lo_open=True)
+        self.subharmonic_warn_db = _num(
+            p + "subharmonic_warn_db", self.subharmonic_warn_db, -200.0, 100.0
+        )
+        self.subharmonic_error_db = _num(
+            p + "subharmonic_error_db", self.subharmonic_error_db, self.subharmonic_warn_db, 100.0
+        )
+        self.subharmonic_growth_db = _num(
+            p + "subharmonic_growth_db", self.subharmonic_growth_db, 0.0, 200.0, lo_open=True
+        )
         self.drop_1x_db = _num(p + "drop_1x_db", self.drop_1x_db, 0.0, 100.0, lo_open=True)
         self.growth_db = _num(p + "growth_db", self.growth_db, 0.0, 100.0, lo_open=True)
         self.hysteresis = _num(p + "hysteresis", self.hysteresis, 0.0, 1.0, lo_open=True)
@@ -198,15 +222,22 @@ class SeverityThresholds:
         try:
             z = tuple(float(v) for v in z)
         except (TypeError, ValueError):
-            raise ParameterError(p + "zones_mm_s", self.zones_mm_s, "three increasing positive numbers") from None
+            raise ParameterError(
+                p + "zones_mm_s", self.zones_mm_s, "three increasing positive numbers"
+            ) from None
         if len(z) != 3 or not (0 < z[0] < z[1] < z[2]) or not all(math.isfinite(v) for v in z):
-            raise ParameterError(p + "zones_mm_s", self.zones_mm_s,
-                                 "three increasing positive numbers (A/B, B/C, C/D in mm/s)")
+            raise ParameterError(
+                p + "zones_mm_s",
+                self.zones_mm_s,
+                "three increasing positive numbers (A/B, B/C, C/D in mm/s)",
+            )
         self.zones_mm_s = z
         try:
             lo, hi = (float(v) for v in self.band_hz)
         except (TypeError, ValueError):
-            raise ParameterError(p + "band_hz", self.band_hz, "a pair (lo_hz, hi_hz), 0 < lo < hi") from None
+            raise ParameterError(
+                p + "band_hz", self.band_hz, "a pair (lo_hz, hi_hz), 0 < lo < hi"
+            ) from None
         if not (0 < lo < hi and math.isfinite(hi)):
             raise ParameterError(p + "band_hz", self.band_hz, "a pair (lo_hz, hi_hz), 0 < lo < hi")
         self.band_hz = (lo, hi)
@@ -276,7 +307,9 @@ class MonitorConfig:
         self.fs = _num("monitor.fs", self.fs, 0.0, 1e8, lo_open=True)
         chans = self.channels
         if isinstance(chans, (str, ChannelConfig, dict)) or not hasattr(chans, "__iter__"):
-            raise ParameterError("monitor.channels", chans, "a non-empty list of ChannelConfig / names")
+            raise ParameterError(
+                "monitor.channels", chans, "a non-empty list of ChannelConfig / names"
+            )
         out = []
         for c in chans:
             if isinstance(c, str):
@@ -297,46 +330,68 @@ class MonitorConfig:
             raise ParameterError("monitor.channels", names, "unique channel names")
         for c in out:
             if c.displacement and set(c.displacement) & set(names):
-                raise ParameterError(f"channel[{c.name}].displacement", c.displacement,
-                                     "names different from the acceleration channels")
+                raise ParameterError(
+                    f"channel[{c.name}].displacement",
+                    c.displacement,
+                    "names different from the acceleration channels",
+                )
         self.channels = out
         self.window_s = _num("monitor.window_s", self.window_s, 0.0, 3600.0, lo_open=True)
         self.update_s = _num("monitor.update_s", self.update_s, 0.0, self.window_s, lo_open=True)
         ratio = self.window_s / self.update_s
         if abs(ratio - round(ratio)) > 1e-6:
-            raise ParameterError("monitor.update_s", self.update_s,
-                                 f"a divisor of window_s = {self.window_s:g} s (window_s / update_s an integer)")
+            raise ParameterError(
+                "monitor.update_s",
+                self.update_s,
+                f"a divisor of window_s = {self.window_s:g} s (window_s / update_s an integer)",
+            )
         self.segment_s = _num("monitor.segment_s", self.segment_s, 0.0, self.window_s, lo_open=True)
         if self.update_s * self.fs < 1:
-            raise ParameterError("monitor.update_s", self.update_s, f"at least one sample (1/fs = {1 / self.fs:g} s)")
+            raise ParameterError(
+                "monitor.update_s", self.update_s, f"at least one sample (1/fs = {1 / self.fs:g} s)"
+            )
         self.persistence = _int("monitor.persistence", self.persistence, 1)
         self.clear_persistence = _int("monitor.clear_persistence", self.clear_persistence, 1)
-        self.speed_hz = _num("monitor.speed_hz", self.speed_hz, 0.0, 1e5, lo_open=True, allow_none=True)
-        self.max_speed_hz = _num("monitor.max_speed_hz", self.max_speed_hz, 0.0, 1e5, lo_open=True,
-                                 allow_none=True)
+        self.speed_hz = _num(
+            "monitor.speed_hz", self.speed_hz, 0.0, 1e5, lo_open=True, allow_none=True
+        )
+        self.max_speed_hz = _num(
+            "monitor.max_speed_hz", self.max_speed_hz, 0.0, 1e5, lo_open=True, allow_none=True
+        )
         self.min_speed_hz = _num("monitor.min_speed_hz", self.min_speed_hz, 0.0, 1e5)
         for key in ("detect_ball", "detect_cage", "learn_baseline"):
             if not isinstance(getattr(self, key), bool):
                 raise ParameterError(f"monitor.{key}", getattr(self, key), "True or False")
-        self.clearance_m = _num("monitor.clearance_m", self.clearance_m, 0.0, 10.0, lo_open=True, allow_none=True)
+        self.clearance_m = _num(
+            "monitor.clearance_m", self.clearance_m, 0.0, 10.0, lo_open=True, allow_none=True
+        )
         try:
             sc = tuple(float(v) for v in self.stator_center_m)
             if len(sc) != 2 or not all(math.isfinite(v) for v in sc):
                 raise ValueError
         except (TypeError, ValueError):
-            raise ParameterError("monitor.stator_center_m", self.stator_center_m, "a pair (x_m, y_m)") from None
+            raise ParameterError(
+                "monitor.stator_center_m", self.stator_center_m, "a pair (x_m, y_m)"
+            ) from None
         self.stator_center_m = sc
         self.baseline_windows = _int("monitor.baseline_windows", self.baseline_windows, 1)
         if self.rub_baseline is not None and not isinstance(self.rub_baseline, dict):
-            raise ParameterError("monitor.rub_baseline", self.rub_baseline, "a dict per disk channel or None")
-        for key, cls in (("bearing_thresholds", BearingThresholds), ("rub_thresholds", RubThresholds),
-                         ("severity_thresholds", SeverityThresholds)):
+            raise ParameterError(
+                "monitor.rub_baseline", self.rub_baseline, "a dict per disk channel or None"
+            )
+        for key, cls in (
+            ("bearing_thresholds", BearingThresholds),
+            ("rub_thresholds", RubThresholds),
+            ("severity_thresholds", SeverityThresholds),
+        ):
             v = getattr(self, key)
             if isinstance(v, dict):
                 allowed = {f.name for f in fields(cls)}
                 bad = set(v) - allowed
                 if bad:
-                    raise ParameterError(f"{key}.{sorted(bad)[0]}", v[sorted(bad)[0]], f"one of {sorted(allowed)}")
+                    raise ParameterError(
+                        f"{key}.{sorted(bad)[0]}", v[sorted(bad)[0]], f"one of {sorted(allowed)}"
+                    )
                 setattr(self, key, cls(**v))
             elif not isinstance(v, cls):
                 raise ParameterError(f"monitor.{key}", v, f"a {cls.__name__} or dict")

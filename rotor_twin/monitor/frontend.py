@@ -31,8 +31,8 @@ from rotor_twin.monitor.ringbuffer import RingBuffer
 
 __all__ = ["band_plan", "EnvelopeBank", "VelocityRMS", "DiskStats", "velocity_sos"]
 
-_BP_ORDER = 2      # band-pass prototype order (4 poles, 2 sections)
-_LP_ORDER = 4      # envelope low-pass order (2 sections)
+_BP_ORDER = 2  # band-pass prototype order (4 poles, 2 sections)
+_LP_ORDER = 4  # envelope low-pass order (2 sections)
 
 
 def band_plan(fs: float, f_env_max: float, top_fraction: float = 0.45) -> list:
@@ -44,7 +44,7 @@ def band_plan(fs: float, f_env_max: float, top_fraction: float = 0.45) -> list:
     """
     top = top_fraction * fs
     lo = f_env_max
-    if lo >= top / 2:                       # low sample rate: a single band
+    if lo >= top / 2:  # low sample rate: a single band
         lo = min(lo, top / 2)
         return [(float(lo), float(top))]
     bands = []
@@ -53,7 +53,9 @@ def band_plan(fs: float, f_env_max: float, top_fraction: float = 0.45) -> list:
         bands.append([lo, hi])
         lo = hi
     # a last band narrower than the envelope bandwidth or than half an octave joins its neighbour
-    if len(bands) > 1 and (bands[-1][1] - bands[-1][0] < f_env_max or bands[-1][1] < 1.5 * bands[-1][0]):
+    if len(bands) > 1 and (
+        bands[-1][1] - bands[-1][0] < f_env_max or bands[-1][1] < 1.5 * bands[-1][0]
+    ):
         last = bands.pop()
         bands[-1][1] = last[1]
     return [(float(a), float(b)) for a, b in bands]
@@ -78,7 +80,9 @@ class EnvelopeBank:
     def __init__(self, fs, f_env_max, segment_s, window_s, bands=None):
         self.fs = float(fs)
         self.f_env_max = float(f_env_max)
-        self.bands = band_plan(fs, f_env_max) if bands is None else [tuple(map(float, b)) for b in bands]
+        self.bands = (
+            band_plan(fs, f_env_max) if bands is None else [tuple(map(float, b)) for b in bands]
+        )
         lp_cut = min(self.f_env_max, 0.4 * self.fs)
         # decimate so that fs_env >= 4 f_env_max: what folds onto [0, f_env_max] comes from
         # >= 3 f_env_max, where the order-4 low-pass attenuates >= 38 dB
@@ -102,7 +106,7 @@ class EnvelopeBank:
             self._bp.append(sos)
         ns = max(s.shape[0] for s in self._bp)
         bp = np.zeros((len(self._bp), ns, 6))
-        bp[:, :, 0] = 1.0                     # pad with identity sections
+        bp[:, :, 0] = 1.0  # pad with identity sections
         bp[:, :, 3] = 1.0
         for b, s in enumerate(self._bp):
             bp[b, : s.shape[0]] = s
@@ -117,8 +121,8 @@ class EnvelopeBank:
         self._rings = [RingBuffer(self.n_env_window + self.nseg) for _ in self._bp]
         max_segs = (self.n_env_window - self.nseg) // self.hop + 3
         self._segs = [deque(maxlen=max_segs) for _ in self._bp]
-        self.n_in = 0          # input samples seen
-        self.n_env = 0         # envelope samples produced
+        self.n_in = 0  # input samples seen
+        self.n_env = 0  # envelope samples produced
 
     # -- hot path
     def process(self, x: np.ndarray) -> None:
@@ -131,8 +135,20 @@ class EnvelopeBank:
         n_max = (n - offset + self.D - 1) // self.D if n > offset else 0
         if self._out.shape[1] < n_max:
             self._out = np.zeros((len(self._bp), n_max))
-        n_new = envelope_bank(np.ascontiguousarray(x, dtype=np.float64), self._bp_arr, self._zbp, self._lp,
-                              self._zlp, self.D, offset, self._out) if n_max else 0
+        n_new = (
+            envelope_bank(
+                np.ascontiguousarray(x, dtype=np.float64),
+                self._bp_arr,
+                self._zbp,
+                self._lp,
+                self._zlp,
+                self.D,
+                offset,
+                self._out,
+            )
+            if n_max
+            else 0
+        )
         for b in range(len(self._bp)):
             self._rings[b].extend(self._out[b, :n_new])
         start = self.n_env
@@ -148,7 +164,7 @@ class EnvelopeBank:
             tail = ring.latest(min(held, self.nseg + (self.n_env - ends[0])))
             base = self.n_env - tail.shape[0]
             for end in ends:
-                s = tail[end - self.nseg - base:end - base]
+                s = tail[end - self.nseg - base : end - base]
                 m = s.mean()
                 X = np.fft.rfft((s - m) * self._win)[: self.n_bins]
                 P = (X.real * X.real + X.imag * X.imag) * self._scale
@@ -241,8 +257,11 @@ class DiskStats:
         self._zhp = None
         lp_cut = min(f_orders_max, 0.4 * self.fs)
         self.D = max(1, int(self.fs // (4 * lp_cut)))
-        self._lp = np.ascontiguousarray(sig.butter(4, lp_cut, "lowpass", fs=self.fs, output="sos")) \
-            if self.D > 1 else np.zeros((0, 6))
+        self._lp = (
+            np.ascontiguousarray(sig.butter(4, lp_cut, "lowpass", fs=self.fs, output="sos"))
+            if self.D > 1
+            else np.zeros((0, 6))
+        )
         self._zlp = None
         self._scratch = np.empty(0)
         self._ydec = np.empty(0)
@@ -270,7 +289,7 @@ class DiskStats:
             return
         x = np.ascontiguousarray(x, dtype=np.float64)
         phi = np.ascontiguousarray(phi, dtype=np.float64)
-        if self._zhp is None:                  # start in steady state (no step from an offset)
+        if self._zhp is None:  # start in steady state (no step from an offset)
             self._zhp = np.ascontiguousarray(sig.sosfilt_zi(self.hp) * x[0])
             self._zlp = np.zeros((self._lp.shape[0], 2))
         if self._scratch.shape[0] < n:
@@ -279,9 +298,22 @@ class DiskStats:
             self._pdec = np.empty(n // self.D + 2)
         offset = (-self.n_in) % self.D
         self.n_in += n
-        thr2 = (self.impact_sigma * self.ref_rms) ** 2 if self.ref_rms else -self.impact_sigma ** 2
-        s2, s4, peak, k = disk_block(x, phi, self.hp, self._zhp, self._lp, self._zlp, self.D, offset, thr2,
-                                     self.hist, self._ydec, self._pdec, self._scratch)
+        thr2 = (self.impact_sigma * self.ref_rms) ** 2 if self.ref_rms else -(self.impact_sigma**2)
+        s2, s4, peak, k = disk_block(
+            x,
+            phi,
+            self.hp,
+            self._zhp,
+            self._lp,
+            self._zlp,
+            self.D,
+            offset,
+            thr2,
+            self.hist,
+            self._ydec,
+            self._pdec,
+            self._scratch,
+        )
         self.s2 += s2
         self.s4 += s4
         self.peak = max(self.peak, peak)

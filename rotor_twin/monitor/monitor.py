@@ -31,7 +31,7 @@ from rotor_twin.monitor.severity import severity_levels, zone
 
 __all__ = ["Monitor", "Verdict", "AlarmState", "EnvelopeSpectrum", "BEARING_FAULTS", "FAULTS"]
 
-BEARING_FAULTS = FAMILY_ORDER            # outer_race, inner_race, ball, cage
+BEARING_FAULTS = FAMILY_ORDER  # outer_race, inner_race, ball, cage
 FAULTS = BEARING_FAULTS + ("rub", "severity")
 
 
@@ -78,11 +78,20 @@ class Verdict:
         return self.level != self.previous
 
     def as_dict(self) -> dict:
-        return {"t": round(self.t, 6), "sensor": self.sensor, "fault": self.fault, "level": self.level,
-                "raw_level": self.raw_level, "previous": self.previous, "changed": self.changed,
-                "score": _r(self.score), "threshold_warn": self.threshold_warn,
-                "threshold_error": self.threshold_error, "frequency_hz": _r(self.frequency_hz),
-                "evidence": self.evidence}
+        return {
+            "t": round(self.t, 6),
+            "sensor": self.sensor,
+            "fault": self.fault,
+            "level": self.level,
+            "raw_level": self.raw_level,
+            "previous": self.previous,
+            "changed": self.changed,
+            "score": _r(self.score),
+            "threshold_warn": self.threshold_warn,
+            "threshold_error": self.threshold_error,
+            "frequency_hz": _r(self.frequency_hz),
+            "evidence": self.evidence,
+        }
 
 
 @dataclass
@@ -103,8 +112,8 @@ class EnvelopeSpectrum:
     channel: str
     t: float
     freqs_hz: np.ndarray
-    amplitude: np.ndarray          # amplitude of the squared envelope (channel unit ** 2)
-    floor: np.ndarray              # noise floor, same unit
+    amplitude: np.ndarray  # amplitude of the squared envelope (channel unit ** 2)
+    floor: np.ndarray  # noise floor, same unit
     band_hz: tuple
     shaft_hz: float
     n_segments: int
@@ -176,16 +185,16 @@ class Monitor:
             for f in faults:
                 self._trackers[(ch.name, f)] = AlarmTracker(cfg.persistence, cfg.clear_persistence)
                 self._states[(ch.name, f)] = AlarmState(ch.name, f, "ok", None, None)
-        self.events = []             # verdicts that changed a state (the alarm timeline)
-        self.n_samples = 0           # samples fed per channel
+        self.events = []  # verdicts that changed a state (the alarm timeline)
+        self.n_samples = 0  # samples fed per channel
         self.n_evaluations = 0
         self._t_start = None
-        self._fill = 0               # samples in the current period
-        self._phi_last = None        # shaft angle of the last sample fed
+        self._fill = 0  # samples in the current period
+        self._phi_last = None  # shaft angle of the last sample fed
         self._phi_period_end = deque(maxlen=cfg.n_periods + 1)
         self._period_speed = deque(maxlen=cfg.n_periods)
         self._fr_design = None
-        self._built_at = None        # n_samples when the front ends were (re)built
+        self._built_at = None  # n_samples when the front ends were (re)built
         self._notes = deque(maxlen=50)
 
     @property
@@ -220,7 +229,9 @@ class Monitor:
             missing, extra = sorted(need - got), sorted(got - need)
             if extra:
                 raise ParameterError("channel", extra[0], f"one of {sorted(need)}")
-            raise InputError(f"feed: missing block for channel {missing[0]!r} (need all of {sorted(need)})")
+            raise InputError(
+                f"feed: missing block for channel {missing[0]!r} (need all of {sorted(need)})"
+            )
         arrs = {}
         n = None
         for k in sorted(need):
@@ -281,8 +292,12 @@ class Monitor:
             for (s, ff), st in self._states.items():
                 if ff != f:
                     continue
-                key = (("ok", "warn", "error").index(st.level),
-                       -math.inf if st.verdict is None or st.verdict.score is None else st.verdict.score)
+                key = (
+                    ("ok", "warn", "error").index(st.level),
+                    -math.inf
+                    if st.verdict is None or st.verdict.score is None
+                    else st.verdict.score,
+                )
                 if best is None or key > best[0]:
                     best = (key, st)
             if best is not None:
@@ -306,24 +321,37 @@ class Monitor:
         if shaft_angle is not None:
             phi = np.asarray(shaft_angle, dtype=np.float64)
             if phi.ndim != 1 or phi.shape[0] != n:
-                raise InputError(f"feed: shaft_angle must be 1-D with {n} samples, got shape {phi.shape}")
+                raise InputError(
+                    f"feed: shaft_angle must be 1-D with {n} samples, got shape {phi.shape}"
+                )
             if not np.all(np.isfinite(phi)):
                 raise InputError("feed: shaft_angle contains NaN or infinite samples")
-            if (n > 1 and np.any(np.diff(phi) < 0)) or (self._phi_last is not None and phi[0] < self._phi_last):
-                raise InputError("feed: shaft_angle must be unwrapped and non-decreasing (rad); for the other "
-                                 "direction of rotation pass -shaft_angle")
+            if (n > 1 and np.any(np.diff(phi) < 0)) or (
+                self._phi_last is not None and phi[0] < self._phi_last
+            ):
+                raise InputError(
+                    "feed: shaft_angle must be unwrapped and non-decreasing (rad); for the other "
+                    "direction of rotation pass -shaft_angle"
+                )
         else:
             if speed_hz is None:
                 speed_hz = self.config.speed_hz
             if speed_hz is None:
-                raise ParameterError("speed_hz", None, "a shaft speed in Hz, or shaft_angle (rad), in feed() "
-                                     "or MonitorConfig.speed_hz")
+                raise ParameterError(
+                    "speed_hz",
+                    None,
+                    "a shaft speed in Hz, or shaft_angle (rad), in feed() "
+                    "or MonitorConfig.speed_hz",
+                )
             sp = np.asarray(speed_hz, dtype=np.float64)
             if sp.ndim == 0:
                 sp = np.full(n, float(sp))
             if sp.shape != (n,) or not np.all(np.isfinite(sp)) or np.any(sp < 0):
-                raise ParameterError("speed_hz", speed_hz if np.ndim(speed_hz) == 0 else f"array{sp.shape}",
-                                     f"a finite speed >= 0 Hz (scalar or {n} samples)")
+                raise ParameterError(
+                    "speed_hz",
+                    speed_hz if np.ndim(speed_hz) == 0 else f"array{sp.shape}",
+                    f"a finite speed >= 0 Hz (scalar or {n} samples)",
+                )
             start = 0.0 if self._phi_last is None else self._phi_last
             phi = start + np.cumsum(sp) * (2 * math.pi / fs)
             if self._phi_last is None:
@@ -345,7 +373,9 @@ class Monitor:
                 ch.bank = EnvelopeBank(cfg.fs, f_env_max, cfg.segment_s, cfg.window_s)
                 ch.spectrum = None
             else:
-                ch.disk = DiskStats(cfg.fs, cfg.n_window, 5.0 * fr_design, cfg.rub_thresholds.impact_sigma)
+                ch.disk = DiskStats(
+                    cfg.fs, cfg.n_window, 5.0 * fr_design, cfg.rub_thresholds.impact_sigma
+                )
                 ch.disk_periods.clear()
         self._built_at = self.n_samples
         self._notes.append(f"front ends built for shaft speeds up to {fr_design:.3g} Hz")
@@ -354,7 +384,7 @@ class Monitor:
         cfg = self.config
         m = phi.shape[0]
         if self._phi_last is None:
-            self._phi_period_end.append(phi[0])      # the first sample starts the clock
+            self._phi_period_end.append(phi[0])  # the first sample starts the clock
         if self._fr_design is None:
             if m >= 2:
                 fr = (phi[-1] - phi[0]) / (2 * math.pi * (m - 1) / cfg.fs)
@@ -405,10 +435,14 @@ class Monitor:
         fr = float(np.mean(speeds))
         t = self.t
         if fr < cfg.min_speed_hz:
-            self._notes.append(f"t={t:.2f} s: shaft speed {fr:.3g} Hz below min_speed_hz; not evaluated")
+            self._notes.append(
+                f"t={t:.2f} s: shaft speed {fr:.3g} Hz below min_speed_hz; not evaluated"
+            )
             return []
         if fr > 1.02 * self._fr_design:
-            self._notes.append(f"t={t:.2f} s: shaft speed {fr:.3g} Hz above the design speed; rebuilding")
+            self._notes.append(
+                f"t={t:.2f} s: shaft speed {fr:.3g} Hz above the design speed; rebuilding"
+            )
             self._build(fr)
             return []
         spread = (max(speeds) - min(speeds)) / fr if fr > 0 else 0.0
@@ -427,9 +461,19 @@ class Monitor:
         tr = self._trackers[(ch.name, fault)]
         prev = tr.level
         changed = tr.update(raise_lv, hold_lv, t)
-        v = Verdict(t=t, sensor=ch.name, fault=fault, level=level_name(tr.level), raw_level=level_name(raise_lv),
-                    previous=level_name(prev), score=score, threshold_warn=thr_w, threshold_error=thr_e,
-                    frequency_hz=freq, evidence=evidence)
+        v = Verdict(
+            t=t,
+            sensor=ch.name,
+            fault=fault,
+            level=level_name(tr.level),
+            raw_level=level_name(raise_lv),
+            previous=level_name(prev),
+            score=score,
+            threshold_warn=thr_w,
+            threshold_error=thr_e,
+            frequency_hz=freq,
+            evidence=evidence,
+        )
         st = self._states[(ch.name, fault)]
         st.level = v.level
         if changed:
@@ -453,18 +497,35 @@ class Monitor:
         specs = bank.spectra()
         if spread > th.harmonic_tol:
             # the lines would smear over more than the search window: hold the states
-            self._notes.append(f"t={t:.2f} s: speed varied by {100 * spread:.1f} % in the window; bearing faults "
-                               "not evaluated")
+            self._notes.append(
+                f"t={t:.2f} s: speed varied by {100 * spread:.1f} % in the window; bearing faults "
+                "not evaluated"
+            )
             out = []
             for f in fams:
                 tr = self._trackers[(ch.name, f)]
-                out.append(self._verdict(ch, f, t, tr.level, tr.level, None,
-                                         th.line_warn_db, th.line_error_db, None,
-                                         {"skipped": f"speed varied by {100 * spread:.1f} % in the window",
-                                          "shaft_hz": fr}))
+                out.append(
+                    self._verdict(
+                        ch,
+                        f,
+                        t,
+                        tr.level,
+                        tr.level,
+                        None,
+                        th.line_warn_db,
+                        th.line_error_db,
+                        None,
+                        {
+                            "skipped": f"speed varied by {100 * spread:.1f} % in the window",
+                            "shaft_hz": fr,
+                        },
+                    )
+                )
             return out
         # only the bins the searches can reach (plus the floor's half width) are analysed
-        top = max(F * (1 + th.harmonic_tol) * th.n_harmonics + (sb or 0.0) for F, sb in fams.values())
+        top = max(
+            F * (1 + th.harmonic_tol) * th.n_harmonics + (sb or 0.0) for F, sb in fams.values()
+        )
         n_use = min(bank.n_bins, int(math.ceil(top / bank.df)) + th.floor_bins + 4)
         for b, sp in enumerate(specs):
             if sp is None:
@@ -483,23 +544,56 @@ class Monitor:
                 continue
             r, b, nseg = best[f]
             ev = r.as_dict()
-            ev.update({"shaft_hz": round(fr, 4), "n_segments": nseg, "resolution_hz": round(bank.df, 4),
-                       "thresholds": {"line_warn_db": th.line_warn_db, "line_error_db": th.line_error_db,
-                                      "modulation_warn": th.modulation_warn,
-                                      "modulation_error": th.modulation_error,
-                                      "sideband_db": th.sideband_db},
-                       "bearing": getattr(ch.geometry, "name", "") or "custom"})
-            out.append(self._verdict(ch, f, t, r.raise_level, r.hold_level, r.score_db, th.line_warn_db,
-                                     th.line_error_db, r.frequency_hz, ev))
+            ev.update(
+                {
+                    "shaft_hz": round(fr, 4),
+                    "n_segments": nseg,
+                    "resolution_hz": round(bank.df, 4),
+                    "thresholds": {
+                        "line_warn_db": th.line_warn_db,
+                        "line_error_db": th.line_error_db,
+                        "modulation_warn": th.modulation_warn,
+                        "modulation_error": th.modulation_error,
+                        "sideband_db": th.sideband_db,
+                    },
+                    "bearing": getattr(ch.geometry, "name", "") or "custom",
+                }
+            )
+            out.append(
+                self._verdict(
+                    ch,
+                    f,
+                    t,
+                    r.raise_level,
+                    r.hold_level,
+                    r.score_db,
+                    th.line_warn_db,
+                    th.line_error_db,
+                    r.frequency_hz,
+                    ev,
+                )
+            )
         # spectrum for publishing: the band with the strongest evidence (widest if all quiet)
         if best_band is not None:
-            b = best_band[1] if best_band[0][0] > OK or best_band[0][1] > OK else len(bank.bands) - 1
+            b = (
+                best_band[1]
+                if best_band[0][0] > OK or best_band[0][1] > OK
+                else len(bank.bands) - 1
+            )
             sp = specs[b] if specs[b] is not None else specs[best_band[1]]
             P, mean_e, nseg = sp
             ch.spectrum = EnvelopeSpectrum(
-                channel=ch.name, t=t, freqs_hz=bank.freqs.copy(), amplitude=np.sqrt(P),
-                floor=np.sqrt(noise_floor(P, th.floor_bins)), band_hz=bank.bands[b], shaft_hz=fr,
-                n_segments=nseg, mean_envelope=mean_e, fault_frequencies_hz={k: v * fr for k, v in o.items()})
+                channel=ch.name,
+                t=t,
+                freqs_hz=bank.freqs.copy(),
+                amplitude=np.sqrt(P),
+                floor=np.sqrt(noise_floor(P, th.floor_bins)),
+                band_hz=bank.bands[b],
+                shaft_hz=fr,
+                n_segments=nseg,
+                mean_envelope=mean_e,
+                fault_frequencies_hz={k: v * fr for k, v in o.items()},
+            )
         return out
 
     def _eval_severity(self, ch, t):
@@ -509,14 +603,27 @@ class Monitor:
         nn = sum(n for _, n in ch.vel_periods)
         v_rms = math.sqrt(ss / nn) if nn else 0.0
         if ch.scale is None:
-            ev = {"v_rms_channel_unit_s": v_rms, "zone": None, "band_hz": list(th.band_hz),
-                  "note": "channel unit unknown: no ISO zone (give the unit, e.g. g or m/s^2)"}
-            return self._verdict(ch, "severity", t, OK, OK, None, th.zones_mm_s[1], th.zones_mm_s[2], None, ev)
+            ev = {
+                "v_rms_channel_unit_s": v_rms,
+                "zone": None,
+                "band_hz": list(th.band_hz),
+                "note": "channel unit unknown: no ISO zone (give the unit, e.g. g or m/s^2)",
+            }
+            return self._verdict(
+                ch, "severity", t, OK, OK, None, th.zones_mm_s[1], th.zones_mm_s[2], None, ev
+            )
         v_mm = v_rms * ch.scale * 1e3
         r, h = severity_levels(v_mm, th)
-        ev = {"v_rms_mm_s": round(v_mm, 4), "zone": zone(v_mm, th.zones_mm_s), "band_hz": list(th.band_hz),
-              "zones_mm_s": list(th.zones_mm_s), "unit": ch.cfg.unit}
-        return self._verdict(ch, "severity", t, r, h, v_mm, th.zones_mm_s[1], th.zones_mm_s[2], None, ev)
+        ev = {
+            "v_rms_mm_s": round(v_mm, 4),
+            "zone": zone(v_mm, th.zones_mm_s),
+            "band_hz": list(th.band_hz),
+            "zones_mm_s": list(th.zones_mm_s),
+            "unit": ch.cfg.unit,
+        }
+        return self._verdict(
+            ch, "severity", t, r, h, v_mm, th.zones_mm_s[1], th.zones_mm_s[2], None, ev
+        )
 
     def _eval_rub(self, ch, fr, t):
         cfg = self.config
@@ -546,20 +653,47 @@ class Monitor:
         stats = {"kurtosis": kurt, "crest": crest, "sync": sync, "n_impacts": n_imp}
         res = rub_evaluate(stats, orders, th, base, orbit)
         hold = rub_evaluate(stats, orders, th, base, orbit, hysteresis=True)
-        if base is None and cfg.learn_baseline and res["strong_points"] == 0 and hold["strong_points"] == 0:
+        if (
+            base is None
+            and cfg.learn_baseline
+            and res["strong_points"] == 0
+            and hold["strong_points"] == 0
+        ):
             ch.baseline_acc.append((fr, orders))
             if len(ch.baseline_acc) >= cfg.baseline_windows:
                 f0 = float(np.mean([f for f, _ in ch.baseline_acc]))
-                ch.baseline = {"speed_hz": f0, **{k: float(np.mean([o[k] for _, o in ch.baseline_acc]))
-                                                  for k in orders if k != "floor"}}
+                ch.baseline = {
+                    "speed_hz": f0,
+                    **{
+                        k: float(np.mean([o[k] for _, o in ch.baseline_acc]))
+                        for k in orders
+                        if k != "floor"
+                    },
+                }
                 ch.baseline_acc = []
                 self._notes.append(f"t={t:.2f} s: rub baseline of {ch.name} learned at {f0:.3g} Hz")
-        ev = {"shaft_hz": round(fr, 4), "orders": {k: float(f"{v:.6g}") for k, v in orders.items()},
-              "baseline": None if base is None else {k: float(f"{v:.6g}") for k, v in base.items()},
-              "indicators": _round_tree(res["indicators"]), "points": res["points"],
-              "strong_points": res["strong_points"]}
-        return [self._verdict(ch, "rub", t, res["level"], max(res["level"], hold["level"]), float(res["points"]),
-                              1.0, 2.0, fr, ev)]
+        ev = {
+            "shaft_hz": round(fr, 4),
+            "orders": {k: float(f"{v:.6g}") for k, v in orders.items()},
+            "baseline": None if base is None else {k: float(f"{v:.6g}") for k, v in base.items()},
+            "indicators": _round_tree(res["indicators"]),
+            "points": res["points"],
+            "strong_points": res["strong_points"],
+        }
+        return [
+            self._verdict(
+                ch,
+                "rub",
+                t,
+                res["level"],
+                max(res["level"], hold["level"]),
+                float(res["points"]),
+                1.0,
+                2.0,
+                fr,
+                ev,
+            )
+        ]
 
     def _baseline_for(self, ch, fr):
         cfg = self.config

@@ -36,8 +36,8 @@ class RingBuffer:
         if cap < 1 or cap != capacity:
             raise ParameterError("capacity", capacity, "an integer >= 1")
         self._buf = np.zeros(cap, dtype=dtype)
-        self._pos = 0          # index of the next write
-        self._len = 0          # valid samples (<= capacity)
+        self._pos = 0  # index of the next write
+        self._len = 0  # valid samples (<= capacity)
         self.total = 0
 
     @property
@@ -65,16 +65,16 @@ class RingBuffer:
         cap = self.capacity
         self.total += n
         if n >= cap:
-            self._buf[:] = x[n - cap:]
+            self._buf[:] = x[n - cap :]
             self._pos = 0
             self._len = cap
             return
         end = self._pos + n
         if end <= cap:
-            self._buf[self._pos:end] = x
+            self._buf[self._pos : end] = x
         else:
             k = cap - self._pos
-            self._buf[self._pos:] = x[:k]
+            self._buf[self._pos :] = x[:k]
             self._buf[: n - k] = x[k:]
         self._pos = end % cap
         self._len = min(cap, self._len + n)
@@ -89,5 +89,5 @@ class RingBuffer:
         cap = self.capacity
         start = (self._pos - n) % cap
         if start + n <= cap:
-            return self._buf[start:start + n].copy()
+            return self._buf[start : start + n].copy()
         return np.concatenate((self._buf[start:], self._buf[: (start + n) - cap]))

@@ -33,7 +33,9 @@ __all__ = ["ORDERS", "order_key", "rub_evaluate"]
 
 ORDERS = (1.0 / 3.0, 0.5, 1.0, 2.0, 3.0)
 #: non-synchronous orders whose median amplitude is the noise floor of the order analysis
-OFF_ORDERS = tuple(k / 24.0 for k in (6, 7, 9, 10, 14, 15, 17, 18))   # 0.25 .. 0.75, multiples of 1/24
+OFF_ORDERS = tuple(
+    k / 24.0 for k in (6, 7, 9, 10, 14, 15, 17, 18)
+)  # 0.25 .. 0.75, multiples of 1/24
 #: a subharmonic counts only this far above the order-analysis floor (dB)
 SUB_ABOVE_FLOOR_DB = 10.0
 
@@ -69,8 +71,14 @@ def _grade(value, warn, error):
     return 2 if value >= error else 1 if value >= warn else 0
 
 
-def rub_evaluate(stats: dict, orders: dict, th, baseline: dict | None = None, orbit_fraction=None,
-                 hysteresis=False) -> dict:
+def rub_evaluate(
+    stats: dict,
+    orders: dict,
+    th,
+    baseline: dict | None = None,
+    orbit_fraction=None,
+    hysteresis=False,
+) -> dict:
     """Evaluate the rub indicators of one window.
 
     Parameters
@@ -100,43 +108,92 @@ def rub_evaluate(stats: dict, orders: dict, th, baseline: dict | None = None, or
     synced = sync is not None and sync >= th.sync_min * k
     kw, ke = 3.0 + (th.kurtosis_warn - 3.0) * k, 3.0 + (th.kurtosis_error - 3.0) * k
     p_imp = _grade(kurt, kw, ke) if synced else 0
-    ind["impacts"] = {"kurtosis": kurt, "crest": stats.get("crest"), "sync": sync,
-                      "n_impact_samples": stats.get("n_impacts"), "warn": th.kurtosis_warn,
-                      "error": th.kurtosis_error, "sync_min": th.sync_min, "points": p_imp,
-                      "strong": True}
+    ind["impacts"] = {
+        "kurtosis": kurt,
+        "crest": stats.get("crest"),
+        "sync": sync,
+        "n_impact_samples": stats.get("n_impacts"),
+        "warn": th.kurtosis_warn,
+        "error": th.kurtosis_error,
+        "sync_min": th.sync_min,
+        "points": p_imp,
+        "strong": True,
+    }
     # orbit at the clearance
-    p_orb = _grade(orbit_fraction, th.orbit_warn * k, th.orbit_error * k) if orbit_fraction is not None else 0
-    ind["orbit"] = {"fraction": orbit_fraction, "warn": th.orbit_warn, "error": th.orbit_error,
-                    "points": p_orb, "strong": True, "evaluated": orbit_fraction is not None}
+    p_orb = (
+        _grade(orbit_fraction, th.orbit_warn * k, th.orbit_error * k)
+        if orbit_fraction is not None
+        else 0
+    )
+    ind["orbit"] = {
+        "fraction": orbit_fraction,
+        "warn": th.orbit_warn,
+        "error": th.orbit_error,
+        "points": p_orb,
+        "strong": True,
+        "evaluated": orbit_fraction is not None,
+    }
     # subharmonics relative to 1x
     a1 = orders.get("1x", 0.0)
     a_sub = max(orders.get("0.5x", 0.0), orders.get("0.333x", 0.0))
     sub = _db(a_sub, a1)
     sub_v = None if not math.isfinite(sub) else sub
     above = _db(a_sub, orders.get("floor", 0.0)) if orders.get("floor", 0.0) > 0 else math.inf
-    p_sub = _grade(sub_v, th.subharmonic_warn_db - d_db, th.subharmonic_error_db - d_db) \
-        if above >= SUB_ABOVE_FLOOR_DB - d_db else 0
-    ind["subharmonic"] = {"re_1x_db": sub_v, "above_floor_db": above if math.isfinite(above) else None,
-                          "warn": th.subharmonic_warn_db, "error": th.subharmonic_error_db,
-                          "min_above_floor_db": SUB_ABOVE_FLOOR_DB, "points": p_sub, "strong": True}
+    p_sub = (
+        _grade(sub_v, th.subharmonic_warn_db - d_db, th.subharmonic_error_db - d_db)
+        if above >= SUB_ABOVE_FLOOR_DB - d_db
+        else 0
+    )
+    ind["subharmonic"] = {
+        "re_1x_db": sub_v,
+        "above_floor_db": above if math.isfinite(above) else None,
+        "warn": th.subharmonic_warn_db,
+        "error": th.subharmonic_error_db,
+        "min_above_floor_db": SUB_ABOVE_FLOOR_DB,
+        "points": p_sub,
+        "strong": True,
+    }
     support = 0
     if baseline:
         drop = _db(baseline.get("1x", 0.0), a1)
         p_drop = 1 if math.isfinite(drop) and drop >= th.drop_1x_db - d_db / 2 else 0
-        grow = max(_db(orders.get("2x", 0.0), baseline.get("2x", 0.0)),
-                   _db(orders.get("3x", 0.0), baseline.get("3x", 0.0)))
+        grow = max(
+            _db(orders.get("2x", 0.0), baseline.get("2x", 0.0)),
+            _db(orders.get("3x", 0.0), baseline.get("3x", 0.0)),
+        )
         p_grow = 1 if math.isfinite(grow) and grow >= th.growth_db - d_db else 0
-        sgrow = max(_db(orders.get("0.5x", 0.0), baseline.get("0.5x", 0.0)),
-                    _db(orders.get("0.333x", 0.0), baseline.get("0.333x", 0.0)))
+        sgrow = max(
+            _db(orders.get("0.5x", 0.0), baseline.get("0.5x", 0.0)),
+            _db(orders.get("0.333x", 0.0), baseline.get("0.333x", 0.0)),
+        )
         # a subharmonic "grows" only if it now stands out of the order floor (else: noise vs noise)
-        p_sg = 1 if (math.isfinite(sgrow) and sgrow >= th.subharmonic_growth_db - d_db
-                     and above >= SUB_ABOVE_FLOOR_DB - d_db) else 0
-        ind["drop_1x"] = {"db": drop if math.isfinite(drop) else None, "threshold": th.drop_1x_db,
-                          "points": p_drop, "strong": False}
-        ind["growth_2x_3x"] = {"db": grow if math.isfinite(grow) else None, "threshold": th.growth_db,
-                               "points": p_grow, "strong": False}
-        ind["growth_subharmonic"] = {"db": sgrow if math.isfinite(sgrow) else None,
-                                     "threshold": th.subharmonic_growth_db, "points": p_sg, "strong": False}
+        p_sg = (
+            1
+            if (
+                math.isfinite(sgrow)
+                and sgrow >= th.subharmonic_growth_db - d_db
+                and above >= SUB_ABOVE_FLOOR_DB - d_db
+            )
+            else 0
+        )
+        ind["drop_1x"] = {
+            "db": drop if math.isfinite(drop) else None,
+            "threshold": th.drop_1x_db,
+            "points": p_drop,
+            "strong": False,
+        }
+        ind["growth_2x_3x"] = {
+            "db": grow if math.isfinite(grow) else None,
+            "threshold": th.growth_db,
+            "points": p_grow,
+            "strong": False,
+        }
+        ind["growth_subharmonic"] = {
+            "db": sgrow if math.isfinite(sgrow) else None,
+            "threshold": th.subharmonic_growth_db,
+            "points": p_sg,
+            "strong": False,
+        }
         support = p_drop + p_grow + p_sg
     strong = p_imp + p_orb + p_sub
     points = strong + support

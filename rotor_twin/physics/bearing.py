@@ -38,7 +38,7 @@ class BearingGeometry:
     poisson_ratio: float
 
     @classmethod
-    def from_params(cls, p) -> "BearingGeometry":
+    def from_params(cls, p) -> BearingGeometry:
         return cls(
             n_balls=p["bearing.n_balls"],
             ball_diameter_m=p["bearing.ball_diameter_m"],
@@ -83,7 +83,7 @@ def hertz_point_contact_constant(sum_rho: float, f_rho: float, e_pa: float, nu: 
     delta_star = (2 * K / math.pi) * (math.pi / (2 * kappa**2 * E)) ** (1 / 3)
     # Harris: delta = delta* * (3 Q / (2 sum_rho) * 2 (1 - nu^2)/E)^(2/3) * sum_rho / 2
     c = delta_star * (sum_rho / 2) * (3 / (2 * sum_rho) * 2 * (1 - nu**2) / e_pa) ** (2 / 3)
-    return c ** -1.5
+    return c**-1.5
 
 
 def hertz_stiffness(geom: BearingGeometry) -> dict:
@@ -101,7 +101,9 @@ def hertz_stiffness(geom: BearingGeometry) -> dict:
         rho_groove = -1.0 / (f * d)  # concave groove
         sum_rho = 2 * rho_ball + rho_roll + rho_groove
         f_rho = abs(rho_roll - rho_groove) / sum_rho
-        out[race] = hertz_point_contact_constant(sum_rho, f_rho, geom.youngs_modulus_pa, geom.poisson_ratio)
+        out[race] = hertz_point_contact_constant(
+            sum_rho, f_rho, geom.youngs_modulus_pa, geom.poisson_ratio
+        )
     out["ball"] = (out["inner"] ** (-2 / 3) + out["outer"] ** (-2 / 3)) ** -1.5
     return out
 
@@ -109,7 +111,7 @@ def hertz_stiffness(geom: BearingGeometry) -> dict:
 # ----------------------------------------------------------------------------- compiled force
 from numba import njit  # noqa: E402
 
-from rotor_twin.physics._jit import INLINE, JIT  # noqa: E402
+from rotor_twin.physics._jit import INLINE  # noqa: E402
 
 
 @njit(**INLINE)

@@ -13,7 +13,9 @@ from rotor_twin.errors import RunawayError
 from rotor_twin.physics import kernel as K
 
 
-def static_equilibrium(P: np.ndarray, modes: np.ndarray, S, W, guess: np.ndarray, weight_n: float) -> np.ndarray:
+def static_equilibrium(
+    P: np.ndarray, modes: np.ndarray, S, W, guess: np.ndarray, weight_n: float
+) -> np.ndarray:
     """Positions (6,) where the static forces balance, for the given parameter vector and modes.
 
     ``P`` must describe a shaft at rest (its speed entries are overwritten on a copy).
@@ -49,8 +51,10 @@ def static_equilibrium(P: np.ndarray, modes: np.ndarray, S, W, guess: np.ndarray
     K.static_residual(y, Ps, modes, S, W, r, dyw)
     if np.max(np.abs(r)) <= 1e-9 * weight_n:
         return y[:6].copy()
-    raise RunawayError(f"static equilibrium not found: residual force {np.max(np.abs(r)):.3g} N "
-                       "(check bearing.clearance_m, bearing.hertz_stiffness_n_per_m1_5 and the masses)")
+    raise RunawayError(
+        f"static equilibrium not found: residual force {np.max(np.abs(r)):.3g} N "
+        "(check bearing.clearance_m, bearing.hertz_stiffness_n_per_m1_5 and the masses)"
+    )
 
 
 def residual(P: np.ndarray, modes, S, W, pos: np.ndarray) -> np.ndarray:
@@ -66,7 +70,9 @@ def residual(P: np.ndarray, modes, S, W, pos: np.ndarray) -> np.ndarray:
     return r
 
 
-def bearing_jacobian(P: np.ndarray, modes, S, W, pos: np.ndarray, side: int) -> tuple[np.ndarray, np.ndarray]:
+def bearing_jacobian(
+    P: np.ndarray, modes, S, W, pos: np.ndarray, side: int
+) -> tuple[np.ndarray, np.ndarray]:
     """(F0 (2,), K (2, 2)): static Hertz force of bearing ``side`` (0 left, 1 right) at ``pos``
     and its stiffness matrix K = -dF/dq (central differences)."""
     Ps = P.copy()

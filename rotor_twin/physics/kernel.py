@@ -35,17 +35,51 @@ from rotor_twin.physics.randomness import std_normal
 from rotor_twin.physics.rub import rub_force, rub_gap
 
 # ------------------------------------------------------------------ layout of the parameter vector P
-(I_MB, I_MR, I_K, I_CR, I_CB, I_G, I_E, I_UPH, I_KB, I_GAM, I_NB, I_RHO, I_CD, I_SD,
- I_RUB, I_KC, I_DELTA, I_FRIC, I_XS, I_YS,
- I_IN_ON, I_IN_B, I_IN_TE, I_IN_DH, I_IN_A0,
- I_OUT_ON, I_OUT_B, I_OUT_TE, I_OUT_DH, I_OUT_A0,
- I_SLIP_SIG, I_SLIP_SEED,
- I_TA, I_OMA, I_ALPHA,
- I_FS, I_NSUB, I_BOUND, I_EQ) = range(39)
+(
+    I_MB,
+    I_MR,
+    I_K,
+    I_CR,
+    I_CB,
+    I_G,
+    I_E,
+    I_UPH,
+    I_KB,
+    I_GAM,
+    I_NB,
+    I_RHO,
+    I_CD,
+    I_SD,
+    I_RUB,
+    I_KC,
+    I_DELTA,
+    I_FRIC,
+    I_XS,
+    I_YS,
+    I_IN_ON,
+    I_IN_B,
+    I_IN_TE,
+    I_IN_DH,
+    I_IN_A0,
+    I_OUT_ON,
+    I_OUT_B,
+    I_OUT_TE,
+    I_OUT_DH,
+    I_OUT_A0,
+    I_SLIP_SIG,
+    I_SLIP_SEED,
+    I_TA,
+    I_OMA,
+    I_ALPHA,
+    I_FS,
+    I_NSUB,
+    I_BOUND,
+    I_EQ,
+) = range(39)
 I_PHIA = I_EQ + 6  # shaft angle at the start of the current speed segment (rad)
 I_LIN = I_PHIA + 1  # 1: bearings replaced by their linearisation at the static equilibrium
 I_KLIN = I_LIN + 1  # 2 x (2x2) stiffness matrices, row-major, left then right (N/m)
-I_F0 = I_KLIN + 8   # static bearing forces at equilibrium (fx1, fy1, fx2, fy2) (N)
+I_F0 = I_KLIN + 8  # static bearing forces at equilibrium (fx1, fy1, fx2, fy2) (N)
 I_NSUBF = I_F0 + 4  # steps per sample while the disk is clear of the stator (0: always I_NSUB)
 N_P = I_NSUBF + 1
 
@@ -61,12 +95,14 @@ N_STATE = 13
 
 MAX_SUBSTEPS = 256
 # rows of the scratch array S (see scratch_arrays)
-R_GRID_T = 4      # times of the half-step grid of the current sample
-R_GRID = 5        # cos(phi+u), sin(phi+u), cos(theta_c), sin(theta_c) on that grid (4 rows)
-R_ROT = 9         # rotations by the grid offsets: cos/sin of omega*dt, cos/sin of rho*omega*dt (4 rows)
-R_BALL = 13       # cos, sin of the ball offsets 2 pi i / N_b (2 rows)
-R_ROT_F = 15      # the rotations of R_ROT for the free-flight step count P[I_NSUBF] (4 rows)
-R_META = 19       # [steps per sample of the current sample, coarse contact onsets, fine samples, all samples]
+R_GRID_T = 4  # times of the half-step grid of the current sample
+R_GRID = 5  # cos(phi+u), sin(phi+u), cos(theta_c), sin(theta_c) on that grid (4 rows)
+R_ROT = 9  # rotations by the grid offsets: cos/sin of omega*dt, cos/sin of rho*omega*dt (4 rows)
+R_BALL = 13  # cos, sin of the ball offsets 2 pi i / N_b (2 rows)
+R_ROT_F = 15  # the rotations of R_ROT for the free-flight step count P[I_NSUBF] (4 rows)
+R_META = (
+    19  # [steps per sample of the current sample, coarse contact onsets, fine samples, all samples]
+)
 N_ROWS_S = 20
 #: a sample runs at the contact step when the disk is in contact at its start or could reach
 #: the stator within it; the acceleration bound of that estimate is multiplied by this (see
@@ -302,7 +338,9 @@ def rhs(t, y, P, modes, S, W, dy):
         fby2 = P[I_F0 + 3] - P[I_KLIN + 6] * d2x - P[I_KLIN + 7] * d2y
     else:
         fbx1, fby1 = bearing_force(y[0], y[1], S, row, 3, 3 + n, n, P[I_KB], P[I_GAM], 0)
-        c2 = 3 + 2 * n if P[I_SLIP_SIG] > 0.0 else 3  # without slip both bearings share the ball angles
+        c2 = (
+            3 + 2 * n if P[I_SLIP_SIG] > 0.0 else 3
+        )  # without slip both bearings share the ball angles
         fbx2, fby2 = bearing_force(y[4], y[5], S, row, c2, c2 + n, n, P[I_KB], P[I_GAM], 1)
     cp = S[row, 1]
     sp = S[row, 2]
@@ -518,7 +556,9 @@ def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
                             rel_start = _rel_from_phi(y[12], P, W, n, d)
                             have_start = True
                         g0 = te - abs(wrap_angle(rel_start + i * spacing))
-                        s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i, y)
+                        s = _defect_root(
+                            0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i, y
+                        )
                 elif g1 >= 0.0:
                     if not have_start:
                         rel_start = _rel_from_phi(y[12], P, W, n, d)
@@ -533,9 +573,13 @@ def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
                     if abs(w0) < 0.5 * math.pi and (w0 > 0.0) != (w1 > 0.0):
                         # jumped over the whole defect within the step: find its centre,
                         # then the entry edge before it
-                        sc = _defect_root(0.0, 1.0, w0, w1, True, te, remaining, tt, P, W, n, d, i, y)
+                        sc = _defect_root(
+                            0.0, 1.0, w0, w1, True, te, remaining, tt, P, W, n, d, i, y
+                        )
                         g0 = te - abs(w0)
-                        s = _defect_root(0.0, sc, g0, te, False, te, remaining, tt, P, W, n, d, i, y)
+                        s = _defect_root(
+                            0.0, sc, g0, te, False, te, remaining, tt, P, W, n, d, i, y
+                        )
                 if s <= 1.0:
                     E[0, n_ev] = d * n + i
                     E[1, n_ev] = s
@@ -617,11 +661,17 @@ def _near_contact(t, y, P, modes, n):
     ph = shaft_angle(t, P) + P[I_UPH]
     cp = math.cos(ph)
     sp = math.sin(ph)
-    ax = (me * (om * om * cp + P[I_ALPHA] * sp) - P[I_CR] * vx - k * (2.0 * y[2] - y[0] - y[4])) / mr
-    ay = (me * (om * om * sp - P[I_ALPHA] * cp) - P[I_CR] * vy - k * (2.0 * y[3] - y[1] - y[5])) / mr - P[I_G]
+    ax = (
+        me * (om * om * cp + P[I_ALPHA] * sp) - P[I_CR] * vx - k * (2.0 * y[2] - y[0] - y[4])
+    ) / mr
+    ay = (
+        me * (om * om * sp - P[I_ALPHA] * cp) - P[I_CR] * vy - k * (2.0 * y[3] - y[1] - y[5])
+    ) / mr - P[I_G]
     a0 = math.sqrt(ax * ax + ay * ay)
     vr = math.sqrt(vx * vx + vy * vy)
-    vrel = 2.0 * vr + math.sqrt(y[6] * y[6] + y[7] * y[7]) + math.sqrt(y[10] * y[10] + y[11] * y[11])
+    vrel = (
+        2.0 * vr + math.sqrt(y[6] * y[6] + y[7] * y[7]) + math.sqrt(y[10] * y[10] + y[11] * y[11])
+    )
     jerk = k / mr * vrel + P[I_E] * abs(om) * (om * om + 3.0 * abs(P[I_ALPHA])) + P[I_CR] / mr * a0
     A = CONTACT_REACH_SAFETY * (a0 + jerk * T)
     return max(r0, r1) + 0.5 * A * T * T >= P[I_DELTA]

@@ -13,7 +13,8 @@ samples; parameter changes (``stepper.update({...})``) take effect at the next c
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -34,14 +35,25 @@ BODIES = ("bearing_left", "disk", "bearing_right")  # kernel order
 #: 15 um, is larger than the 9.5 um clearance), and friction then makes such runs run away.
 RUB_ENGAGE_FRACTION = 0.9
 RUB_ENGAGE_CHECK = 16
-CHANNELS = tuple(f"{b}_{q}" for b in ("disk", "bearing_left", "bearing_right") for q in ("x", "y", "vx", "vy", "ax", "ay"))
+CHANNELS = tuple(
+    f"{b}_{q}"
+    for b in ("disk", "bearing_left", "bearing_right")
+    for q in ("x", "y", "vx", "vy", "ax", "ay")
+)
 _BODY_INDEX = {"bearing_left": 0, "disk": 1, "bearing_right": 2}
 
 
 def _fault_frequencies(geom: BearingGeometry, f_r: float) -> dict:
-    from rotor_twin.analysis.bearing_frequencies import BearingGeometry as KinematicGeometry, fault_frequencies
+    from rotor_twin.analysis.bearing_frequencies import (
+        BearingGeometry as KinematicGeometry,
+        fault_frequencies,
+    )
 
-    kin = KinematicGeometry(n_balls=geom.n_balls, ball_diameter_m=geom.ball_diameter_m, pitch_diameter_m=geom.pitch_diameter_m)
+    kin = KinematicGeometry(
+        n_balls=geom.n_balls,
+        ball_diameter_m=geom.ball_diameter_m,
+        pitch_diameter_m=geom.pitch_diameter_m,
+    )
     return {f"{k}_hz": float(v) for k, v in fault_frequencies(kin, f_r).items()}
 
 
@@ -74,7 +86,9 @@ def fill_live(P: np.ndarray, p: Params, g: BearingGeometry) -> None:
     P[K.I_DELTA] = p["rub.clearance_m"]
     P[K.I_FRIC] = p["rub.friction"]
     r_ball = g.ball_diameter_m / 2
-    for d, (part, race_d) in enumerate((("inner_defect", g.inner_race_diameter_m), ("outer_defect", g.outer_race_diameter_m))):
+    for d, (part, race_d) in enumerate(
+        (("inner_defect", g.inner_race_diameter_m), ("outer_defect", g.outer_race_diameter_m))
+    ):
         base = K.I_IN_ON if d == 0 else K.I_OUT_ON
         P[base] = 1.0 if p[f"{part}.enabled"] else 0.0
         P[base + 1] = 0.0 if p[f"{part}.bearing"] == "left" else 1.0
@@ -83,7 +97,11 @@ def fill_live(P: np.ndarray, p: Params, g: BearingGeometry) -> None:
         P[base + 4] = p[f"{part}.angle_rad"]
     P[K.I_SLIP_SIG] = p["slip.fraction"] * 2 * math.pi / g.n_balls  # per ball spacing
     P[K.I_SLIP_SEED] = p["slip.seed"]
-    scale = max(p["bearing.clearance_m"], p["rub.clearance_m"] if p["rub.enabled"] else 0.0, p["unbalance.eccentricity_m"])
+    scale = max(
+        p["bearing.clearance_m"],
+        p["rub.clearance_m"] if p["rub.enabled"] else 0.0,
+        p["unbalance.eccentricity_m"],
+    )
     P[K.I_BOUND] = p["sim.runaway_clearances"] * scale
 
 
@@ -134,46 +152,78 @@ class Rotor:
         self._weight = weight
         gam = p["bearing.clearance_m"]
         sag_b = -(gam + (weight / 2 / (1.5 * kb)) ** (2 / 3))
-        guess = np.array([0.0, sag_b, 0.0, sag_b - p["disk.mass_kg"] * p["gravity_m_per_s2"] / (2 * p["shaft.stiffness_n_per_m"]), 0.0, sag_b])
+        guess = np.array(
+            [
+                0.0,
+                sag_b,
+                0.0,
+                sag_b
+                - p["disk.mass_kg"] * p["gravity_m_per_s2"] / (2 * p["shaft.stiffness_n_per_m"]),
+                0.0,
+                sag_b,
+            ]
+        )
         if p["gravity_m_per_s2"] == 0.0:
             guess[:] = 0.0  # no load: centred journals are in equilibrium (balls unloaded)
         modes0 = np.zeros(2 * n + 1, dtype=np.int8)
         self.healthy_equilibrium = static_equilibrium(P_h, modes0, self._S, self._W, guess, weight)
-        self.stator_center = self.healthy_equilibrium[2:4] + np.array([p["rub.stator_offset_x_m"], p["rub.stator_offset_y_m"]])
+        self.stator_center = self.healthy_equilibrium[2:4] + np.array(
+            [p["rub.stator_offset_x_m"], p["rub.stator_offset_y_m"]]
+        )
         P[K.I_XS], P[K.I_YS] = self.stator_center
         # linearised bearings (validation mode): Jacobian at the healthy equilibrium
         if p["bearing.model"] == "linear":
             for side in (0, 1):
-                F0, Km = bearing_jacobian(P_h, modes0, self._S, self._W, self.healthy_equilibrium, side)
-                P[K.I_F0 + 2 * side: K.I_F0 + 2 * side + 2] = F0
-                P[K.I_KLIN + 4 * side: K.I_KLIN + 4 * side + 4] = Km.ravel()
+                F0, Km = bearing_jacobian(
+                    P_h, modes0, self._S, self._W, self.healthy_equilibrium, side
+                )
+                P[K.I_F0 + 2 * side : K.I_F0 + 2 * side + 2] = F0
+                P[K.I_KLIN + 4 * side : K.I_KLIN + 4 * side + 4] = Km.ravel()
             P[K.I_LIN] = 1.0
-        P[K.I_EQ:K.I_EQ + 6] = self.healthy_equilibrium
+        P[K.I_EQ : K.I_EQ + 6] = self.healthy_equilibrium
         # starting equilibrium with this run's faults (balls at their phi = 0 positions)
         y0 = np.zeros(K.N_STATE)
         y0[:6] = self.healthy_equilibrium
         modes = np.zeros(2 * n + 1, dtype=np.int8)
         K.init_modes(0.0, y0, P, modes, self._W)
-        self.equilibrium = static_equilibrium(P, modes, self._S, self._W, self.healthy_equilibrium, weight)
+        self.equilibrium = static_equilibrium(
+            P, modes, self._S, self._W, self.healthy_equilibrium, weight
+        )
         y0[:6] = self.equilibrium
         K.init_modes(0.0, y0, P, modes, self._W)
         if modes[2 * n]:  # misaligned stator: equilibrium with the stator pushing
-            self.equilibrium = static_equilibrium(P, modes, self._S, self._W, self.equilibrium, weight)
-        P[K.I_EQ:K.I_EQ + 6] = self.equilibrium
+            self.equilibrium = static_equilibrium(
+                P, modes, self._S, self._W, self.equilibrium, weight
+            )
+        P[K.I_EQ : K.I_EQ + 6] = self.equilibrium
         # time step: fixed, or chosen from the stiffest active mode
-        kb_lin = max(np.max(np.abs(bearing_jacobian(P_h, modes0, self._S, self._W, self.healthy_equilibrium, s)[1])) for s in (0, 1))
+        kb_lin = max(
+            np.max(
+                np.abs(
+                    bearing_jacobian(P_h, modes0, self._S, self._W, self.healthy_equilibrium, s)[1]
+                )
+            )
+            for s in (0, 1)
+        )
         w_bearing = math.sqrt((kb_lin + p["shaft.stiffness_n_per_m"]) / p["bearing.mass_kg"])
         w_disk = math.sqrt(2 * p["shaft.stiffness_n_per_m"] / p["disk.mass_kg"])
-        self._omega_fixed = max(w_bearing, w_disk)       # of the parameters that cannot change live
+        self._omega_fixed = max(w_bearing, w_disk)  # of the parameters that cannot change live
         self.omega_max = max(self._omega_fixed, self.live_rate(p)[0])
         self.auto_step = p["sim.substeps"] == 0
         self.substeps = p["sim.substeps"] or auto_substeps(self.omega_max, p["sim.fs_hz"])
         if self.substeps > MAX_SUBSTEPS:
-            raise ParameterError("sim.substeps", p["sim.substeps"], f"auto step needs {self.substeps} RK4 steps per sample for the stiffest mode "
-                                 f"({self.omega_max:.3g} rad/s); allowed at most {MAX_SUBSTEPS}: raise sim.fs_hz or check the masses and stiffnesses")
+            raise ParameterError(
+                "sim.substeps",
+                p["sim.substeps"],
+                f"auto step needs {self.substeps} RK4 steps per sample for the stiffest mode "
+                f"({self.omega_max:.3g} rad/s); allowed at most {MAX_SUBSTEPS}: raise sim.fs_hz or check the masses and stiffnesses",
+            )
         if rub_ready and self.auto_step and not p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
             w_rub = self.live_rate(p.with_updates({"rub.enabled": True}))[0]
-            self.substeps = max(self.substeps, min(MAX_SUBSTEPS, auto_substeps(max(w_rub, self.omega_max), p["sim.fs_hz"])))
+            self.substeps = max(
+                self.substeps,
+                min(MAX_SUBSTEPS, auto_substeps(max(w_rub, self.omega_max), p["sim.fs_hz"])),
+            )
         # steps per sample while the disk is clear of the stator: the contact mode does not act there
         self._free_fixed = p["sim.substeps_free"] or (0 if self.auto_step else self.substeps)
         self.substeps_free = min(self.substeps, self._free_fixed or self._auto_free(p))
@@ -190,11 +240,20 @@ class Rotor:
         the parameter responsible: the rub contact frequency sqrt((k_c + 2k)/m_r) when rub is
         on, and the damping rates c/m (an overdamped mode decays at about c/m; RK4 needs
         |lambda| h <= 2.8 to stay stable, and the same omega h <= 0.2 keeps it accurate)."""
-        rates = [(p["disk.damping_n_s_per_m"] / p["disk.mass_kg"], "disk.damping_n_s_per_m"),
-                 (p["bearing.damping_n_s_per_m"] / p["bearing.mass_kg"], "bearing.damping_n_s_per_m")]
+        rates = [
+            (p["disk.damping_n_s_per_m"] / p["disk.mass_kg"], "disk.damping_n_s_per_m"),
+            (p["bearing.damping_n_s_per_m"] / p["bearing.mass_kg"], "bearing.damping_n_s_per_m"),
+        ]
         if p["rub.enabled"]:
-            rates.append((math.sqrt((p["rub.stiffness_n_per_m"] + 2 * p["shaft.stiffness_n_per_m"]) / p["disk.mass_kg"]),
-                          "rub.stiffness_n_per_m"))
+            rates.append(
+                (
+                    math.sqrt(
+                        (p["rub.stiffness_n_per_m"] + 2 * p["shaft.stiffness_n_per_m"])
+                        / p["disk.mass_kg"]
+                    ),
+                    "rub.stiffness_n_per_m",
+                )
+            )
         return max(rates)
 
     def substeps_for(self, p: Params) -> int:
@@ -206,9 +265,13 @@ class Rotor:
         rate, key = self.live_rate(p)
         need = max(self.substeps, auto_substeps(max(self._omega_fixed, rate), p["sim.fs_hz"]))
         if need > MAX_SUBSTEPS:
-            raise ParameterError(key, p[key], f"needs {need} RK4 steps per sample (rate {rate:.3g} 1/s at "
-                                 f"{p['sim.fs_hz']:g} Hz); allowed: at most {MAX_SUBSTEPS}, i.e. a rate up to "
-                                 f"{0.2 * p['sim.fs_hz'] * MAX_SUBSTEPS:.3g} 1/s")
+            raise ParameterError(
+                key,
+                p[key],
+                f"needs {need} RK4 steps per sample (rate {rate:.3g} 1/s at "
+                f"{p['sim.fs_hz']:g} Hz); allowed: at most {MAX_SUBSTEPS}, i.e. a rate up to "
+                f"{0.2 * p['sim.fs_hz'] * MAX_SUBSTEPS:.3g} 1/s",
+            )
         return need
 
     def substeps_free_for(self, p: Params, substeps: int) -> int:
@@ -227,13 +290,24 @@ class Rotor:
             "hertz_stiffness_computed_n_per_m1_5": self.hertz_stiffness_computed,
             "cage_ratio": g.cage_ratio,
             "stator_center_m": [float(v) for v in self.stator_center],
-            "equilibrium_m": {b: [float(self.equilibrium[2 * i]), float(self.equilibrium[2 * i + 1])] for b, i in _BODY_INDEX.items()},
+            "equilibrium_m": {
+                b: [float(self.equilibrium[2 * i]), float(self.equilibrium[2 * i + 1])]
+                for b, i in _BODY_INDEX.items()
+            },
             "fault_frequencies_hz": _fault_frequencies(g, p["speed_hz"]),
             "fault_orders": _fault_frequencies(g, 1.0),
-            "inner_defect_half_angle_rad": half_angle(p["inner_defect.width_m"], g.inner_race_diameter_m / 2),
-            "outer_defect_half_angle_rad": half_angle(p["outer_defect.width_m"], g.outer_race_diameter_m / 2),
-            "inner_defect_extra_clearance_m": extra_clearance(p["inner_defect.width_m"], p["inner_defect.depth_m"], g.ball_diameter_m / 2),
-            "outer_defect_extra_clearance_m": extra_clearance(p["outer_defect.width_m"], p["outer_defect.depth_m"], g.ball_diameter_m / 2),
+            "inner_defect_half_angle_rad": half_angle(
+                p["inner_defect.width_m"], g.inner_race_diameter_m / 2
+            ),
+            "outer_defect_half_angle_rad": half_angle(
+                p["outer_defect.width_m"], g.outer_race_diameter_m / 2
+            ),
+            "inner_defect_extra_clearance_m": extra_clearance(
+                p["inner_defect.width_m"], p["inner_defect.depth_m"], g.ball_diameter_m / 2
+            ),
+            "outer_defect_extra_clearance_m": extra_clearance(
+                p["outer_defect.width_m"], p["outer_defect.depth_m"], g.ball_diameter_m / 2
+            ),
             "runaway_bound_m": float(self._P[K.I_BOUND]),
             "substeps": int(self.substeps),
             "substeps_free": int(self.substeps_free),
@@ -244,7 +318,7 @@ class Rotor:
         return out
 
     # ------------------------------------------------------------------ running
-    def stepper(self) -> "Stepper":
+    def stepper(self) -> Stepper:
         """A fresh stepper at the static equilibrium (t = 0)."""
         return Stepper(self)
 
@@ -256,7 +330,9 @@ class Rotor:
         """
         from rotor_twin.physics.runfile import Run
 
-        if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
+        if not (
+            isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0
+        ):
             raise ParameterError("duration_s", duration_s, "allowed: a finite number > 0 s")
         settle = self.params["sim.settle_s"] if settle_s is None else settle_s
         if not (math.isfinite(settle) and settle >= 0):
@@ -265,14 +341,22 @@ class Rotor:
         n_settle = int(round(settle * fs))
         n = int(round(duration_s * fs))
         if n < 1:
-            raise ParameterError("duration_s", duration_s, f"allowed: at least one sample (1/{fs:g} s)")
+            raise ParameterError(
+                "duration_s", duration_s, f"allowed: at least one sample (1/{fs:g} s)"
+            )
         st = self.stepper()
         chunk = int(fs // 2)
         bar = None
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=round((n_settle + n) / fs, 3), unit="sim s", desc="simulating", leave=False, dynamic_ncols=True)
+            bar = tqdm(
+                total=round((n_settle + n) / fs, 3),
+                unit="sim s",
+                desc="simulating",
+                leave=False,
+                dynamic_ncols=True,
+            )
         try:
             left = n_settle
             scratch = np.empty((K.N_OUT, min(chunk, n_settle))) if n_settle else None
@@ -283,11 +367,11 @@ class Rotor:
                 if bar:
                     bar.update(round(m / fs, 3))
             k0 = st.k
-            raw = np.empty((K.N_OUT, n))          # the kernel writes the record in place
+            raw = np.empty((K.N_OUT, n))  # the kernel writes the record in place
             done = 0
             while done < n:
                 m = min(chunk, n - done)
-                st.advance(m, raw=True, out=raw[:, done:done + m])
+                st.advance(m, raw=True, out=raw[:, done : done + m])
                 done += m
                 if bar:
                     bar.update(round(m / fs, 3))
@@ -295,7 +379,12 @@ class Rotor:
             if bar:
                 bar.close()
         data = st._channels(raw, k0, copy=False)  # rows of ``raw``: no copy of the record
-        return Run(fs=fs, data=data, params=self.params, info={**self.info(), "step_stats": st.step_stats()})
+        return Run(
+            fs=fs,
+            data=data,
+            params=self.params,
+            info={**self.info(), "step_stats": st.step_stats()},
+        )
 
 
 class Stepper:
@@ -326,7 +415,9 @@ class Stepper:
         K.clear_step_stats(self._S)
         self.failed: RunawayError | None = None
         self._rub_wait = 0
-        self.rub_pending = False  # rub requested live, waiting for the disk to be inside the clearance
+        self.rub_pending = (
+            False  # rub requested live, waiting for the disk to be inside the clearance
+        )
         self.rub_engaged_at: float | None = None  # sim time of the last live engagement
 
     @property
@@ -347,8 +438,12 @@ class Stepper:
         event is still located exactly, the rest of that sample runs at the coarser step) and
         ``contact_step_fraction``."""
         onsets, fine, total = K.step_stats(self._S)
-        return {"samples": int(total), "contact_step_samples": int(fine), "coarse_contact_onsets": int(onsets),
-                "contact_step_fraction": fine / total if total else 0.0}
+        return {
+            "samples": int(total),
+            "contact_step_samples": int(fine),
+            "coarse_contact_onsets": int(onsets),
+            "contact_step_fraction": fine / total if total else 0.0,
+        }
 
     @property
     def t(self) -> float:
@@ -370,20 +465,28 @@ class Stepper:
         for key in changes:
             spec = SPECS.get(key)
             if spec is not None and not spec.live and changes[key] != self.params[key]:
-                raise ParameterError(key, changes[key], "cannot change while running (restart the twin with the new value)")
+                raise ParameterError(
+                    key,
+                    changes[key],
+                    "cannot change while running (restart the twin with the new value)",
+                )
         new = self.params.with_updates(changes)
-        substeps = self.rotor.substeps_for(new)          # ParameterError: too stiff for any step
+        substeps = self.rotor.substeps_for(new)  # ParameterError: too stiff for any step
         rub_request = new["rub.enabled"] and not self.params["rub.enabled"]
         speed_keys = ("speed_hz", "speed.ramp_to_hz", "speed.ramp_start_s", "speed.ramp_duration_s")
         speed_changed = any(new[k] != self.params[k] for k in speed_keys)
         self.params = new
         fill_live(self._P, new, self.rotor.geometry)
-        self._P[K.I_NSUB] = substeps                      # automatic step: follows the stiffest live mode
+        self._P[K.I_NSUB] = substeps  # automatic step: follows the stiffest live mode
         self._P[K.I_NSUBF] = self.rotor.substeps_free_for(new, substeps)
         # (the cage-slip random walk in self._W is state: it carries on with the new values)
         if not new["rub.enabled"]:
             self.rub_pending = False
-        elif rub_request and self.k > 0 and self._disk_radius() >= RUB_ENGAGE_FRACTION * new["rub.clearance_m"]:
+        elif (
+            rub_request
+            and self.k > 0
+            and self._disk_radius() >= RUB_ENGAGE_FRACTION * new["rub.clearance_m"]
+        ):
             self.rub_pending = True
         if self.rub_pending:
             self._P[K.I_RUB] = 0.0
@@ -411,7 +514,9 @@ class Stepper:
     def set_speed(self, speed_hz: float, ramp_s: float = 0.0) -> None:
         """Change the speed from the next sample on: a step, or a linear ramp over ``ramp_s``."""
         self.speed.change(self.k, float(speed_hz), float(ramp_s))
-        self.params = self.params.with_updates({"speed_hz": float(speed_hz), "speed.ramp_duration_s": 0.0})
+        self.params = self.params.with_updates(
+            {"speed_hz": float(speed_hz), "speed.ramp_duration_s": 0.0}
+        )
 
     # -- integration
     def advance(self, n: int, raw: bool = False, out: np.ndarray | None = None):
@@ -435,7 +540,18 @@ class Stepper:
             self._P[K.I_OMA] = om_a
             self._P[K.I_ALPHA] = alpha
             self._P[K.I_PHIA] = phi_a
-            m, status = K.advance(self.y, self.modes, self._S, self._W, self._B, self._E, self.k, chunk, self._P, out[:, done:])
+            m, status = K.advance(
+                self.y,
+                self.modes,
+                self._S,
+                self._W,
+                self._B,
+                self._E,
+                self.k,
+                chunk,
+                self._P,
+                out[:, done:],
+            )
             self.k += m
             done += m
             if status != K.STATUS_OK:
@@ -461,9 +577,11 @@ class Stepper:
         fs = p["sim.fs_hz"]
         n = out.shape[1]
         row = (lambda r: out[r].copy()) if copy else (lambda r: out[r])
-        d = {"t": (np.arange(k0, k0 + n, dtype=np.float64)) / fs,
-             "shaft_angle": row(K.COL_PHI),
-             "speed_hz": out[K.COL_OMEGA] / (2 * math.pi)}
+        d = {
+            "t": (np.arange(k0, k0 + n, dtype=np.float64)) / fs,
+            "shaft_angle": row(K.COL_PHI),
+            "speed_hz": out[K.COL_OMEGA] / (2 * math.pi),
+        }
         for body, i in _BODY_INDEX.items():
             d[f"{body}_x"] = row(K.COL_POS + 2 * i)
             d[f"{body}_y"] = row(K.COL_POS + 2 * i + 1)
@@ -485,18 +603,25 @@ class Stepper:
 
     def _runaway_message(self, status: int) -> str:
         p = self.params
-        what = "the state became non-finite" if status == K.STATUS_NONFINITE else \
-            f"a displacement left the bound of {self._P[K.I_BOUND] * 1e3:.3g} mm from equilibrium ({p['sim.runaway_clearances']:g} clearances, sim.runaway_clearances)"
+        what = (
+            "the state became non-finite"
+            if status == K.STATUS_NONFINITE
+            else f"a displacement left the bound of {self._P[K.I_BOUND] * 1e3:.3g} mm from equilibrium ({p['sim.runaway_clearances']:g} clearances, sim.runaway_clearances)"
+        )
         if p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
             h = 1.0 / (p["sim.fs_hz"] * self.substeps)
             w = math.sqrt(p["rub.stiffness_n_per_m"] / p["disk.mass_kg"])
             if w * h > 2.0:
-                cause = (f"the rub contact is too stiff for the time step (sqrt(k_c/m_r) * h = {w * h:.2f} > 2): "
-                         f"set sim.substeps above {self.substeps} or lower rub.stiffness_n_per_m")
+                cause = (
+                    f"the rub contact is too stiff for the time step (sqrt(k_c/m_r) * h = {w * h:.2f} > 2): "
+                    f"set sim.substeps above {self.substeps} or lower rub.stiffness_n_per_m"
+                )
             else:
-                cause = (f"friction-driven rub instability (rub.friction = {p['rub.friction']:g}, rub.stiffness_n_per_m = "
-                         f"{p['rub.stiffness_n_per_m']:g}, stator offset {p['rub.stator_offset_x_m']:g}, {p['rub.stator_offset_y_m']:g} m): "
-                         "lower the friction or the contact stiffness, or align the stator")
+                cause = (
+                    f"friction-driven rub instability (rub.friction = {p['rub.friction']:g}, rub.stiffness_n_per_m = "
+                    f"{p['rub.stiffness_n_per_m']:g}, stator offset {p['rub.stator_offset_x_m']:g}, {p['rub.stator_offset_y_m']:g} m): "
+                    "lower the friction or the contact stiffness, or align the stator"
+                )
         else:
             cause = "unbounded resonance or an unphysical parameter set (check speed against the critical speed, damping, eccentricity)"
         return f"simulation ran away at t = {self.t:.6f} s: {what}; likely cause: {cause}"

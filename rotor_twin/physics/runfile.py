@@ -6,7 +6,8 @@ import json
 import os
 import zipfile
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -17,7 +18,9 @@ from rotor_twin.physics.params import Params
 class Run(Mapping[str, np.ndarray]):
     """Samples of a simulation: ``run["disk_x"]``, ``run.fs``, ``run.params``, ``run.info``."""
 
-    def __init__(self, fs: float, data: Mapping[str, np.ndarray], params: Params, info: Mapping[str, Any]):
+    def __init__(
+        self, fs: float, data: Mapping[str, np.ndarray], params: Params, info: Mapping[str, Any]
+    ):
         self.fs = float(fs)
         self.data = dict(data)
         self.params = params
@@ -45,15 +48,20 @@ class Run(Mapping[str, np.ndarray]):
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_name(path.name + ".part")
             with open(tmp, "wb") as fh:
-                np.savez(fh, fs=np.float64(self.fs), params_json=np.str_(self.params.to_json()),
-                         info_json=np.str_(json.dumps(self.info)), **self.data)
+                np.savez(
+                    fh,
+                    fs=np.float64(self.fs),
+                    params_json=np.str_(self.params.to_json()),
+                    info_json=np.str_(json.dumps(self.info)),
+                    **self.data,
+                )
             os.replace(tmp, path)
         except OSError as err:
             raise InputError(f"--out {str(path)!r}: cannot write ({err.strerror or err})") from None
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "Run":
+    def load(cls, path: str | os.PathLike) -> Run:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as z:
@@ -64,5 +72,7 @@ class Run(Mapping[str, np.ndarray]):
         except FileNotFoundError:
             raise InputError(f"{str(path)!r}: no such file") from None
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
-            raise InputError(f"{str(path)!r}: not a rotor_twin run file ({err.__class__.__name__}: {err})") from None
+            raise InputError(
+                f"{str(path)!r}: not a rotor_twin run file ({err.__class__.__name__}: {err})"
+            ) from None
         return cls(fs, data, params, info)

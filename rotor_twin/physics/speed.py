@@ -20,10 +20,12 @@ from rotor_twin.errors import ParameterError
 @dataclass
 class SpeedProfile:
     fs_hz: float
-    knots: list[tuple[int, float, float]] = field(default_factory=list)  # (sample, Hz, shaft angle rad)
+    knots: list[tuple[int, float, float]] = field(
+        default_factory=list
+    )  # (sample, Hz, shaft angle rad)
 
     @classmethod
-    def from_params(cls, p) -> "SpeedProfile":
+    def from_params(cls, p) -> SpeedProfile:
         fs = p["sim.fs_hz"]
         prof = cls(fs, [(0, p["speed_hz"], 0.0)])
         if p["speed.ramp_duration_s"] > 0:
@@ -68,7 +70,11 @@ class SpeedProfile:
 
     def change(self, k_now: int, target_hz: float, ramp_s: float = 0.0) -> None:
         """From sample k_now, go to ``target_hz`` as a step (ramp_s = 0) or a linear ramp."""
-        if not (isinstance(target_hz, (int, float)) and math.isfinite(target_hz) and 0.0 <= target_hz <= 1000.0):
+        if not (
+            isinstance(target_hz, (int, float))
+            and math.isfinite(target_hz)
+            and 0.0 <= target_hz <= 1000.0
+        ):
             raise ParameterError("speed_hz", target_hz, "allowed: a finite number in [0, 1000] Hz")
         if not (isinstance(ramp_s, (int, float)) and math.isfinite(ramp_s) and ramp_s >= 0.0):
             raise ParameterError("speed.ramp_duration_s", ramp_s, "allowed: a finite number >= 0 s")

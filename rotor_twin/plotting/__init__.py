@@ -12,11 +12,40 @@ Never imported by ``rotor_twin.physics`` or ``rotor_twin.analysis``.
   :func:`save_figure` writes PNG.
 """
 
-from rotor_twin.plotting.data import BODIES, BodyData, body_data, describe_text, minmax_decimate, run_description
-from rotor_twin.plotting.figures import (bifurcation_figure, comparison_figure, load_run, new_figure, panel_figure,
-                                         plot_run, run_figure, save_figure)
+from rotor_twin.plotting.data import (
+    BODIES,
+    BodyData,
+    body_data,
+    describe_text,
+    minmax_decimate,
+    run_description,
+)
+from rotor_twin.plotting.figures import (
+    bifurcation_figure,
+    comparison_figure,
+    load_run,
+    new_figure,
+    panel_figure,
+    plot_run,
+    run_figure,
+    save_figure,
+)
 from rotor_twin.plotting.panels import PANELS
 
-__all__ = ["BODIES", "BodyData", "body_data", "describe_text", "run_description", "minmax_decimate",
-           "bifurcation_figure", "comparison_figure", "load_run", "new_figure", "panel_figure", "plot_run",
-           "run_figure", "save_figure", "PANELS"]
+__all__ = [
+    "BODIES",
+    "BodyData",
+    "body_data",
+    "describe_text",
+    "run_description",
+    "minmax_decimate",
+    "bifurcation_figure",
+    "comparison_figure",
+    "load_run",
+    "new_figure",
+    "panel_figure",
+    "plot_run",
+    "run_figure",
+    "save_figure",
+    "PANELS",
+]

@@ -12,7 +12,8 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -148,8 +149,17 @@ def _num(params, key, default=None):
         return default
 
 
-def body_data(run, body="disk", zoom_revs=5, orbit_revs=30, spectrum="displacement", fmax=None,
-              env_fmax=None, skip_s=0.0, max_decimated=2000) -> BodyData:
+def body_data(
+    run,
+    body="disk",
+    zoom_revs=5,
+    orbit_revs=30,
+    spectrum="displacement",
+    fmax=None,
+    env_fmax=None,
+    skip_s=0.0,
+    max_decimated=2000,
+) -> BodyData:
     """Reduce ``run`` to the plot data of ``body`` (``disk``, ``bearing_left``, ``bearing_right``).
 
     Parameters
@@ -174,8 +184,15 @@ def body_data(run, body="disk", zoom_revs=5, orbit_revs=30, spectrum="displaceme
         raise ParameterError("body", body, "allowed: " + ", ".join(BODIES))
     if spectrum not in SPECTRUM_KINDS:
         raise ParameterError("spectrum", spectrum, "allowed: " + ", ".join(SPECTRUM_KINDS))
-    from rotor_twin.analysis import (amplitude_spectrum, envelope_spectrum, fault_frequencies,
-                                     get_bearing, order_amplitudes, poincare_section, signal_stats)
+    from rotor_twin.analysis import (
+        amplitude_spectrum,
+        envelope_spectrum,
+        fault_frequencies,
+        get_bearing,
+        order_amplitudes,
+        poincare_section,
+        signal_stats,
+    )
     from rotor_twin.analysis.bearing_frequencies import BearingGeometry
 
     v = _View(run)
@@ -198,7 +215,9 @@ def body_data(run, body="disk", zoom_revs=5, orbit_revs=30, spectrum="displaceme
     phi = phi[:n].astype(float)
     i0 = int(round(skip_s * fs)) if skip_s else 0
     if i0 >= n - 16:
-        raise InputError(f"--skip {skip_s:g} s leaves fewer than 16 samples of the {n / fs:g} s record")
+        raise InputError(
+            f"--skip {skip_s:g} s leaves fewer than 16 samples of the {n / fs:g} s record"
+        )
     t, phi, x, y, vx, ax_ = (a[i0:n] for a in (t, phi, x, y, vx, ax_))
     n = x.size
     duration = n / fs
@@ -208,8 +227,11 @@ def body_data(run, body="disk", zoom_revs=5, orbit_revs=30, spectrum="displaceme
 
     # bearing geometry -> defect frequencies at the mean speed
     try:
-        geom = BearingGeometry(int(v.params["bearing.n_balls"]), float(v.params["bearing.ball_diameter_m"]),
-                               float(v.params["bearing.pitch_diameter_m"]))
+        geom = BearingGeometry(
+            int(v.params["bearing.n_balls"]),
+            float(v.params["bearing.ball_diameter_m"]),
+            float(v.params["bearing.pitch_diameter_m"]),
+        )
     except (KeyError, TypeError, ValueError):
         geom = get_bearing("paper")
     ff = fault_frequencies(geom, f_r) if f_r > 0 else {"bpfo": float("nan"), "bpfi": float("nan")}
@@ -263,16 +285,34 @@ def body_data(run, body="disk", zoom_revs=5, orbit_revs=30, spectrum="displaceme
     band = None
     if n >= 256 and np.all(np.isfinite(ax_)) and math.isfinite(bpfi):
         try:
-            env_f, env_s, band = envelope_spectrum(ax_, fs, band="kurtogram", min_bandwidth_hz=min(4 * bpfi, 0.24 * fs),
-                                                   max_freq=min(env_fmax, fs / 2), return_band=True)
+            env_f, env_s, band = envelope_spectrum(
+                ax_,
+                fs,
+                band="kurtogram",
+                min_bandwidth_hz=min(4 * bpfi, 0.24 * fs),
+                max_freq=min(env_fmax, fs / 2),
+                return_band=True,
+            )
         except (InputError, ParameterError):
             pass
 
     rms, kurt = signal_stats(ax_)
-    summary = {"duration_s": duration, "speed_hz": f_r, "accel_rms_m_per_s2": rms, "accel_kurtosis": kurt}
+    summary = {
+        "duration_s": duration,
+        "speed_hz": f_r,
+        "accel_rms_m_per_s2": rms,
+        "accel_kurtosis": kurt,
+    }
     try:
         oa = order_amplitudes(xc, phi, fs, orders=(1, 2, 3, 0.5))
-        summary.update({"x_1x_m": float(oa[1]), "x_2x_m": float(oa[2]), "x_3x_m": float(oa[3]), "x_0.5x_m": float(oa[0.5])})
+        summary.update(
+            {
+                "x_1x_m": float(oa[1]),
+                "x_2x_m": float(oa[2]),
+                "x_3x_m": float(oa[3]),
+                "x_0.5x_m": float(oa[0.5]),
+            }
+        )
     except (InputError, ParameterError):
         pass
     r = np.hypot(xc, y - center[1])
@@ -280,20 +320,49 @@ def body_data(run, body="disk", zoom_revs=5, orbit_revs=30, spectrum="displaceme
     if body == "disk":
         contact = v.get("disk_contact")
         if contact is not None and contact.size >= n + i0:
-            summary["contact_fraction"] = float(np.mean(contact[i0:i0 + n] > 0))
-    return BodyData(body=body, title=BODY_TITLES[body], fs=fs, f_r=f_r, bpfo_hz=bpfo, bpfi_hz=bpfi,
-                    t_full=tb, a_full_lo=lo, a_full_hi=hi, t_zoom=t_zoom, a_zoom=a_zoom, zoom_revs=zrevs,
-                    ph_x=ph_x, ph_v=ph_v, pc_x=pc_x, pc_v=pc_v, orb_x=orb_x, orb_y=orb_y, orbit_revs=orevs,
-                    orbit_center=center, orbit_center_label=center_label, clearance_m=clearance,
-                    clearance_label=clearance_label, spec_f=spec_f, spec_a=spec_a, spec_kind=spectrum,
-                    env_f=env_f, env_s=env_s, env_band=band, summary=summary)
+            summary["contact_fraction"] = float(np.mean(contact[i0 : i0 + n] > 0))
+    return BodyData(
+        body=body,
+        title=BODY_TITLES[body],
+        fs=fs,
+        f_r=f_r,
+        bpfo_hz=bpfo,
+        bpfi_hz=bpfi,
+        t_full=tb,
+        a_full_lo=lo,
+        a_full_hi=hi,
+        t_zoom=t_zoom,
+        a_zoom=a_zoom,
+        zoom_revs=zrevs,
+        ph_x=ph_x,
+        ph_v=ph_v,
+        pc_x=pc_x,
+        pc_v=pc_v,
+        orb_x=orb_x,
+        orb_y=orb_y,
+        orbit_revs=orevs,
+        orbit_center=center,
+        orbit_center_label=center_label,
+        clearance_m=clearance,
+        clearance_label=clearance_label,
+        spec_f=spec_f,
+        spec_a=spec_a,
+        spec_kind=spectrum,
+        env_f=env_f,
+        env_s=env_s,
+        env_band=band,
+        summary=summary,
+    )
 
 
 def run_description(run) -> dict[str, Any]:
     """A few parameters that identify a run (for titles): speed, e, rub, defects."""
     v = _View(run)
     p = v.params
-    out: dict[str, Any] = {"speed_hz": _num(p, "speed_hz"), "eccentricity_m": _num(p, "unbalance.eccentricity_m")}
+    out: dict[str, Any] = {
+        "speed_hz": _num(p, "speed_hz"),
+        "eccentricity_m": _num(p, "unbalance.eccentricity_m"),
+    }
     if p.get("rub.enabled"):
         out["rub_k_c_n_per_m"] = _num(p, "rub.stiffness_n_per_m")
         out["rub_friction"] = _num(p, "rub.friction")
@@ -317,5 +386,7 @@ def describe_text(desc: Mapping[str, Any]) -> str:
         parts.append("no rub")
     for part, name in (("inner_defect", "inner"), ("outer_defect", "outer")):
         if f"{part}_width_m" in desc:
-            parts.append(f"{name}-race defect {desc[f'{part}_width_m'] * 1e3:g} mm ({desc[f'{part}_bearing']})")
+            parts.append(
+                f"{name}-race defect {desc[f'{part}_width_m'] * 1e3:g} mm ({desc[f'{part}_bearing']})"
+            )
     return ", ".join(parts)

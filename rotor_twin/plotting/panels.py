@@ -45,7 +45,9 @@ def _finish(ax, title, show_title=True):
 
 
 def _empty(ax, msg):
-    ax.text(0.5, 0.5, msg, ha="center", va="center", transform=ax.transAxes, fontsize=8, color="0.4")
+    ax.text(
+        0.5, 0.5, msg, ha="center", va="center", transform=ax.transAxes, fontsize=8, color="0.4"
+    )
 
 
 def draw_time(ax, d: BodyData, color=C_TRACE, show_title=True):
@@ -71,8 +73,15 @@ def draw_zoom(ax, d: BodyData, color=C_TRACE, show_title=True):
         ax.margins(x=0)
         if d.f_r > 0:
             t0 = d.t_zoom[0]
-            _vline_labels(ax, [t0 + k / d.f_r for k in range(d.zoom_revs + 1)], [""] * (d.zoom_revs + 1), C_HARM,
-                          ls=":", lw=0.4, alpha=1.0)
+            _vline_labels(
+                ax,
+                [t0 + k / d.f_r for k in range(d.zoom_revs + 1)],
+                [""] * (d.zoom_revs + 1),
+                C_HARM,
+                ls=":",
+                lw=0.4,
+                alpha=1.0,
+            )
     ax.set_xlabel("time [s]", fontsize=8)
     ax.set_ylabel("x acceleration [m/s²]", fontsize=8)
     _finish(ax, f"{PANEL_TITLES['zoom']}, last {d.zoom_revs} rev", show_title)
@@ -110,7 +119,14 @@ def draw_orbit(ax, d: BodyData, color=C_TRACE, show_title=True):
     if d.clearance_m:
         th = np.linspace(0, 2 * math.pi, 361)
         r = d.clearance_m * UM
-        ax.plot(r * np.cos(th), r * np.sin(th), color=C_CLEAR, lw=1.0, ls="--", label=f"{d.clearance_label} = {r:.3g} µm")
+        ax.plot(
+            r * np.cos(th),
+            r * np.sin(th),
+            color=C_CLEAR,
+            lw=1.0,
+            ls="--",
+            label=f"{d.clearance_label} = {r:.3g} µm",
+        )
         lim = max(lim, r)
         ax.legend(fontsize=6.5, loc="upper right", framealpha=0.7)
     ax.plot([0], [0], "+", color=C_CLEAR, ms=6)
@@ -129,12 +145,30 @@ def _vline_labels(ax, freqs, labels, color, ls="--", lw=0.8, alpha=0.9, y=0.98, 
     keep = [(f0, lab) for f0, lab in zip(freqs, labels) if math.isfinite(f0) and lo <= f0 <= hi]
     if not keep:
         return
-    ax.vlines([f for f, _ in keep], 0, 1, transform=ax.get_xaxis_transform(), colors=color, linestyles=ls,
-              linewidths=lw, alpha=alpha, zorder=0)
+    ax.vlines(
+        [f for f, _ in keep],
+        0,
+        1,
+        transform=ax.get_xaxis_transform(),
+        colors=color,
+        linestyles=ls,
+        linewidths=lw,
+        alpha=alpha,
+        zorder=0,
+    )
     for f0, lab in keep:
         if lab:
-            ax.text(f0, y, lab, transform=ax.get_xaxis_transform(), rotation=90, ha="right", va="top",
-                    fontsize=fontsize, color=color)
+            ax.text(
+                f0,
+                y,
+                lab,
+                transform=ax.get_xaxis_transform(),
+                rotation=90,
+                ha="right",
+                va="top",
+                fontsize=fontsize,
+                color=color,
+            )
 
 
 def draw_spectrum(ax, d: BodyData, color=C_TRACE, show_title=True, n_harmonics=3):
@@ -187,9 +221,11 @@ def draw_envelope(ax, d: BodyData, color=C_TRACE, show_title=True, n_harmonics=4
     # legend for the marker styles
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color=C_BPFO, ls="--", lw=0.8, label=f"BPFO {d.bpfo_hz:.1f} Hz ×k"),
-               Line2D([], [], color=C_BPFI, ls="--", lw=0.8, label=f"BPFI {d.bpfi_hz:.1f} Hz ×k"),
-               Line2D([], [], color="0.4", ls=":", lw=0.6, label="±1× sidebands")]
+    handles = [
+        Line2D([], [], color=C_BPFO, ls="--", lw=0.8, label=f"BPFO {d.bpfo_hz:.1f} Hz ×k"),
+        Line2D([], [], color=C_BPFI, ls="--", lw=0.8, label=f"BPFI {d.bpfi_hz:.1f} Hz ×k"),
+        Line2D([], [], color="0.4", ls=":", lw=0.6, label="±1× sidebands"),
+    ]
     ax.legend(handles=handles, fontsize=6, loc="center right", framealpha=0.7)
 
 
@@ -197,7 +233,10 @@ def draw_summary(ax, d: BodyData, title_lines=()):
     """A text box with the headline numbers of the body."""
     ax.axis("off")
     s = d.summary
-    lines = list(title_lines) + [f"{d.title}", f"shaft speed {d.f_r:.2f} Hz, {s.get('duration_s', float('nan')):.3g} s"]
+    lines = list(title_lines) + [
+        f"{d.title}",
+        f"shaft speed {d.f_r:.2f} Hz, {s.get('duration_s', float('nan')):.3g} s",
+    ]
 
     def add(label, key, scale, unit, fmt=".3g"):
         val = s.get(key)
@@ -213,8 +252,16 @@ def draw_summary(ax, d: BodyData, title_lines=()):
     add("x accel. RMS", "accel_rms_m_per_s2", 1, "m/s²")
     add("x accel. kurtosis", "accel_kurtosis", 1, "")
     lines.append(f"BPFO {d.bpfo_hz:.2f} Hz, BPFI {d.bpfi_hz:.2f} Hz")
-    ax.text(0.02, 0.98, "\n".join(lines), transform=ax.transAxes, va="top", ha="left", fontsize=8,
-            family="monospace")
+    ax.text(
+        0.02,
+        0.98,
+        "\n".join(lines),
+        transform=ax.transAxes,
+        va="top",
+        ha="left",
+        fontsize=8,
+        family="monospace",
+    )
 
 
 DRAW = {

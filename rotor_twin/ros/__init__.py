@@ -1,5 +1,5 @@
 """Thin rclpy nodes around the simulator and the monitor; the topic contract is in
-:mod:`rotor_twin.ros.contract` (see ``msgs_docs/``).
+:mod:`rotor_twin.contract` (see ``msgs_docs/``).
 
 Importing this package does not import rclpy. :func:`safe_environment` applies the safe
 defaults every entry point uses before ``rclpy.init``: DDS discovery stays on this machine

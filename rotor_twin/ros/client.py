@@ -15,10 +15,17 @@ import math
 import time
 
 from rotor_twin.errors import InputError
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 
-__all__ = ["typed_value", "parse_assignments", "ros_session", "TwinClient", "DiagnosticsWatcher",
-           "status_to_dict", "LEVEL_NAMES"]
+__all__ = [
+    "typed_value",
+    "parse_assignments",
+    "ros_session",
+    "TwinClient",
+    "DiagnosticsWatcher",
+    "status_to_dict",
+    "LEVEL_NAMES",
+]
 
 LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 _BOOL = {"true": True, "false": False, "on": True, "off": False, "yes": True, "no": False}
@@ -65,7 +72,7 @@ def typed_value(key: str, text: str):
                 return int(f) if math.isfinite(f) and f == int(f) else f
             except ValueError:
                 return text
-    if kind is bool:                 # as --set / TOML accept them (Spec.coerce): also 1 / 0
+    if kind is bool:  # as --set / TOML accept them (Spec.coerce): also 1 / 0
         return _BOOL.get(s.lower(), {"1": True, "0": False}.get(s, text))
     if kind is str:
         return text
@@ -132,14 +139,18 @@ class TwinClient:
         self.node, self.ex, self.ns = node, ex, C.normalize_namespace(ns)
         base = C.twin_node_name(self.ns)
         self._set = node.create_client(SetParameters, f"{base}/set_parameters")
-        self._set_atomic = node.create_client(SetParametersAtomically, f"{base}/set_parameters_atomically")
+        self._set_atomic = node.create_client(
+            SetParametersAtomically, f"{base}/set_parameters_atomically"
+        )
         self._get = node.create_client(GetParameters, f"{base}/get_parameters")
         self._reset = node.create_client(Trigger, C.reset_service(self.ns))
 
     def _wait(self, client, timeout):
         if not _spin_until(self.ex, client.service_is_ready, timeout):
-            raise InputError(f"no twin answers at {C.twin_node_name(self.ns)} within {timeout:g} s (is `rotor-twin up` "
-                             "running with this --namespace, the same ROS_DOMAIN_ID and discovery range?)")
+            raise InputError(
+                f"no twin answers at {C.twin_node_name(self.ns)} within {timeout:g} s (is `rotor-twin up` "
+                "running with this --namespace, the same ROS_DOMAIN_ID and discovery range?)"
+            )
 
     def _call(self, client, request, timeout):
         self._wait(client, timeout)
@@ -158,7 +169,9 @@ class TwinClient:
 
         params = [Parameter(k, value=v).to_parameter_msg() for k, v in changes.items()]
         if atomic:
-            res = self._call(self._set_atomic, SetParametersAtomically.Request(parameters=params), timeout).result
+            res = self._call(
+                self._set_atomic, SetParametersAtomically.Request(parameters=params), timeout
+            ).result
             if res.successful:
                 return [(k, v, True, "") for k, v in changes.items()]
             bad = res.reason.split(" = ", 1)[0] if " = " in res.reason else None
@@ -167,7 +180,7 @@ class TwinClient:
                 if k == bad or bad not in changes:
                     out.append((k, v, False, res.reason))
                     if bad not in changes:
-                        bad = k        # report the reason once
+                        bad = k  # report the reason once
                 else:
                     out.append((k, v, False, "not applied (the change is atomic)"))
             return out
@@ -190,8 +203,13 @@ class TwinClient:
 
 def status_to_dict(st) -> dict:
     lv = st.level if isinstance(st.level, int) else int.from_bytes(st.level, "little")
-    return {"name": st.name, "level": LEVEL_NAMES.get(lv, str(lv)), "message": st.message,
-            "hardware_id": st.hardware_id, "values": {kv.key: kv.value for kv in st.values}}
+    return {
+        "name": st.name,
+        "level": LEVEL_NAMES.get(lv, str(lv)),
+        "message": st.message,
+        "hardware_id": st.hardware_id,
+        "values": {kv.key: kv.value for kv in st.values},
+    }
 
 
 class DiagnosticsWatcher:
@@ -203,12 +221,16 @@ class DiagnosticsWatcher:
         self.ns = None if ns is None else C.normalize_namespace(ns)
         self.latest: dict[str, dict] = {}
         self.callback = callback
-        self._sub = node.create_subscription(DiagnosticArray, C.DIAGNOSTICS_TOPIC, self._on, _diag_sub_qos())
+        self._sub = node.create_subscription(
+            DiagnosticArray, C.DIAGNOSTICS_TOPIC, self._on, _diag_sub_qos()
+        )
 
     def _mine(self, name: str) -> bool:
         if self.ns is None:
             return True
-        return name.startswith(f"{self.ns}/{C.TWIN_NODE}: ") or name.startswith(f"{self.ns}/{C.MONITOR_NODE}: ")
+        return name.startswith(f"{self.ns}/{C.TWIN_NODE}: ") or name.startswith(
+            f"{self.ns}/{C.MONITOR_NODE}: "
+        )
 
     def _on(self, msg):
         for st in msg.status:
@@ -232,6 +254,9 @@ def _diag_sub_qos():
     """Reliable, transient-local, depth 10: gets each publisher's latest array at once."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=10,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )

@@ -27,12 +27,20 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 from rotor_twin.ros import safe_environment
 
-__all__ = ["ChildSpec", "CHILDREN", "PLUGIN_MODULES", "children", "register_child", "Launcher", "Child",
-           "STOP_TIMEOUT_S"]
+__all__ = [
+    "ChildSpec",
+    "CHILDREN",
+    "PLUGIN_MODULES",
+    "children",
+    "register_child",
+    "Launcher",
+    "Child",
+    "STOP_TIMEOUT_S",
+]
 
 #: every child is stopped within this time after a stop request (SIGINT, then SIGTERM, then SIGKILL)
 STOP_TIMEOUT_S = 4.5
@@ -86,16 +94,25 @@ class ChildSpec:
 
 CHILDREN: list[ChildSpec] = [
     ChildSpec("twin", _twin_command),
-    ChildSpec("monitor", lambda a: ["monitor", "--namespace", a.namespace],
-              enabled=lambda a: not getattr(a, "no_monitor", False),
-              add_arguments=lambda p: p.add_argument("--no-monitor", action="store_true", help="start the twin only")),
+    ChildSpec(
+        "monitor",
+        lambda a: ["monitor", "--namespace", a.namespace],
+        enabled=lambda a: not getattr(a, "no_monitor", False),
+        add_arguments=lambda p: p.add_argument(
+            "--no-monitor", action="store_true", help="start the twin only"
+        ),
+    ),
 ]
 
 
-def _viewer_child() -> ChildSpec:  # `up --view`: the rerun bridge (rotor_twin.ros.viewer, no rclpy at import)
+def _viewer_child() -> (
+    ChildSpec
+):  # `up --view`: the rerun bridge (rotor_twin.ros.viewer, no rclpy at import)
     from rotor_twin.ros.viewer import add_up_view_arguments, up_view_command, up_view_enabled
 
-    return ChildSpec("viewer", up_view_command, enabled=up_view_enabled, add_arguments=add_up_view_arguments)
+    return ChildSpec(
+        "viewer", up_view_command, enabled=up_view_enabled, add_arguments=add_up_view_arguments
+    )
 
 
 CHILDREN.append(_viewer_child())
@@ -104,7 +121,10 @@ CHILDREN.append(_viewer_child())
 #: Modules that may contribute a child (imported lazily; a missing or broken module is skipped).
 #: A module contributes by defining ``UP_CHILD = ChildSpec(...)``, or (the viewer bridge's
 #: convention) ``up_<x>_command``, ``up_<x>_enabled`` and ``add_up_<x>_arguments``.
-PLUGIN_MODULES = (("viewer", "rotor_twin.ros.viewer", "view"), ("recorder", "rotor_twin.ros.recorder", "record"))
+PLUGIN_MODULES = (
+    ("viewer", "rotor_twin.ros.viewer", "view"),
+    ("recorder", "rotor_twin.ros.recorder", "record"),
+)
 
 
 def _plugin_children() -> list[ChildSpec]:
@@ -123,12 +143,23 @@ def _plugin_children() -> list[ChildSpec]:
         if isinstance(spec, ChildSpec):
             out.append(spec)
             continue
-        fns = [getattr(mod, f"up_{short}_command", None), getattr(mod, f"up_{short}_enabled", None),
-               getattr(mod, f"add_up_{short}_arguments", None)]
+        fns = [
+            getattr(mod, f"up_{short}_command", None),
+            getattr(mod, f"up_{short}_enabled", None),
+            getattr(mod, f"add_up_{short}_arguments", None),
+        ]
         if all(callable(f) for f in fns):
             again = getattr(mod, f"up_{short}_restart", None)
-            out.append(ChildSpec(name, fns[0], fns[1], fns[2], again if callable(again) else None,
-                                 bool(getattr(mod, f"up_{short}_stop_last", False))))
+            out.append(
+                ChildSpec(
+                    name,
+                    fns[0],
+                    fns[1],
+                    fns[2],
+                    again if callable(again) else None,
+                    bool(getattr(mod, f"up_{short}_stop_last", False)),
+                )
+            )
     return out
 
 
@@ -161,8 +192,16 @@ def _pdeathsig():  # children die with the launcher, even if it is killed
 class Child:
     """A running child: the process, a thread forwarding its output with a prefix."""
 
-    def __init__(self, name: str, argv: list[str], env: dict, out, log_dir: Path | None, on_restart=None,
-                 stop_last: bool = False):
+    def __init__(
+        self,
+        name: str,
+        argv: list[str],
+        env: dict,
+        out,
+        log_dir: Path | None,
+        on_restart=None,
+        stop_last: bool = False,
+    ):
         self.name, self.argv, self.env, self.out, self.log_dir = name, list(argv), env, out, log_dir
         self.first_argv = list(argv)
         self.on_restart = on_restart
@@ -175,12 +214,20 @@ class Child:
 
     def start(self):
         cmd = [sys.executable, "-m", "rotor_twin", *self.argv]
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     env=self.env, start_new_session=True,
-                                     preexec_fn=_pdeathsig if sys.platform.startswith("linux") else None)
+        self.proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env=self.env,
+            start_new_session=True,
+            preexec_fn=_pdeathsig if sys.platform.startswith("linux") else None,
+        )
         if self.log_dir is not None and self._log is None:
             self._log = open(self.log_dir / f"{self.name}.log", "a", buffering=1)
-        self._thread = threading.Thread(target=self._forward, args=(self.proc,), daemon=True, name=f"log-{self.name}")
+        self._thread = threading.Thread(
+            target=self._forward, args=(self.proc,), daemon=True, name=f"log-{self.name}"
+        )
         self._thread.start()
 
     def _forward(self, proc):
@@ -242,14 +289,16 @@ class Launcher:
         env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
         root = str(Path(__file__).resolve().parents[2])
         if root not in env.get("PYTHONPATH", "").split(os.pathsep):
-            env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+            env["PYTHONPATH"] = root + (
+                os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else ""
+            )
         self.log_dir = Path(log_dir) if log_dir else None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         self.out = out
         self.children = [Child(k[0], k[1], env, out, self.log_dir, *k[2:4]) for k in children]
         self.restart = restart
-        self.failed: tuple | None = None        # (name, returncode) of a child that died
+        self.failed: tuple | None = None  # (name, returncode) of a child that died
         self._stop = threading.Event()
 
     def say(self, msg: str):
@@ -281,14 +330,18 @@ class Launcher:
                 c.join_output(0.5)
                 c.restarts += 1
                 c.restart_times.append(now)
-                self.say(f"{c.name} (pid {c.pid}) exited with code {rc}; restarting it (restart {c.restarts})")
+                self.say(
+                    f"{c.name} (pid {c.pid}) exited with code {rc}; restarting it (restart {c.restarts})"
+                )
                 if c.on_restart is not None:
                     c.argv = list(c.on_restart(list(c.first_argv), c.restarts))
                 c.start()
                 self.say(f"restarted {c.name} (pid {c.pid}): rotor-twin {' '.join(c.argv)}")
                 continue
             why = " (restarted 5 times within a minute: giving up)" if self.restart else ""
-            self.say(f"error: child {c.name!r} (pid {c.pid}) exited with code {rc}{why}; stopping the others")
+            self.say(
+                f"error: child {c.name!r} (pid {c.pid}) exited with code {rc}{why}; stopping the others"
+            )
             self.failed = (c.name, rc)
             return False
         return True
@@ -343,5 +396,9 @@ class Launcher:
             c.join_output(1.0)
             if c in alive:
                 rc = c.poll()
-                how = {0: "stopped", 1: "SIGTERM", 2: "SIGKILL"}[stage] if rc is not None else "still running"
+                how = (
+                    {0: "stopped", 1: "SIGTERM", 2: "SIGKILL"}[stage]
+                    if rc is not None
+                    else "still running"
+                )
                 self.say(f"{c.name} exited with code {rc}" + (f" (after {how})" if stage else ""))

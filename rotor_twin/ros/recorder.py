@@ -39,14 +39,16 @@ from dataclasses import dataclass
 
 from rotor_twin.bag import qos as bag_qos
 from rotor_twin.bag.writer import BagWriter
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 
 __all__ = ["Recorder", "default_topics", "resolve_topic", "msg_class", "RECORDER_NODE"]
 
 RECORDER_NODE = "recorder"
 HIDDEN = re.compile(r"(^|/)_")
-ALWAYS_TYPES = {C.DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
-                "/parameter_events": "rcl_interfaces/msg/ParameterEvent"}
+ALWAYS_TYPES = {
+    C.DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
+    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+}
 SUB_DEPTH = 1000
 #: messages are written in receive-time order once they are this old (ns)
 REORDER_WINDOW_NS = 50_000_000
@@ -85,13 +87,13 @@ class _TopicState:
     type: str
     sub: object = None
     qos_key: tuple = ()
-    bag_topic: object = None        # BagWriter Topic (set by the writer thread)
-    offered: list | None = None     # offered QoS profiles (set on the first message)
+    bag_topic: object = None  # BagWriter Topic (set by the writer thread)
+    offered: list | None = None  # offered QoS profiles (set on the first message)
     type_hash: str = ""
     received: int = 0
     dropped: int = 0
     gaps: int = 0
-    written_pending: int = 0        # handed to the bag (counted on commit by the bag)
+    written_pending: int = 0  # handed to the bag (counted on commit by the bag)
     last_seq: int | None = None
     npub: int = -1
     single_publisher: bool = True
@@ -106,10 +108,21 @@ class Recorder:
     refused a write; :attr:`stop_requested` becomes True then.
     """
 
-    def __init__(self, bag: BagWriter, context=None, namespace: str = C.DEFAULT_NAMESPACE, topics=None,
-                 all_topics: bool = False, exclude=None, flush_period_s: float = 0.5,
-                 discovery_period_s: float = 0.5, max_queue_bytes: int = 512 << 20, publish_status: bool = True,
-                 fetch_params: bool = True, node_name: str = RECORDER_NODE):
+    def __init__(
+        self,
+        bag: BagWriter,
+        context=None,
+        namespace: str = C.DEFAULT_NAMESPACE,
+        topics=None,
+        all_topics: bool = False,
+        exclude=None,
+        flush_period_s: float = 0.5,
+        discovery_period_s: float = 0.5,
+        max_queue_bytes: int = 512 << 20,
+        publish_status: bool = True,
+        fetch_params: bool = True,
+        node_name: str = RECORDER_NODE,
+    ):
         from rclpy.node import Node
 
         self.bag = bag
@@ -119,8 +132,13 @@ class Recorder:
         self.exclude = re.compile(exclude) if exclude else None
         self.flush_period_s = float(flush_period_s)
         self.max_queue_bytes = int(max_queue_bytes)
-        self.node = Node(node_name, namespace=self.ns, context=context,
-                         start_parameter_services=False, enable_rosout=False)
+        self.node = Node(
+            node_name,
+            namespace=self.ns,
+            context=context,
+            start_parameter_services=False,
+            enable_rosout=False,
+        )
         self._log = self.node.get_logger()
         self.topics: dict[str, _TopicState] = {}
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
@@ -138,19 +156,27 @@ class Recorder:
         if publish_status:
             from diagnostic_msgs.msg import DiagnosticArray
 
-            self._status_pub = self.node.create_publisher(DiagnosticArray, C.DIAGNOSTICS_TOPIC,
-                                                          C.DIAGNOSTICS_QOS.profile())
+            self._status_pub = self.node.create_publisher(
+                DiagnosticArray, C.DIAGNOSTICS_TOPIC, C.DIAGNOSTICS_QOS.profile()
+            )
         self._param_clients = {}
         if fetch_params:
             from rcl_interfaces.srv import GetParameters, ListParameters
 
             for who in (C.TWIN_NODE, C.MONITOR_NODE):
                 self._param_clients[who] = {
-                    "list": self.node.create_client(ListParameters, f"{self.ns}/{who}/list_parameters"),
-                    "get": self.node.create_client(GetParameters, f"{self.ns}/{who}/get_parameters"),
-                    "state": "waiting"}
+                    "list": self.node.create_client(
+                        ListParameters, f"{self.ns}/{who}/list_parameters"
+                    ),
+                    "get": self.node.create_client(
+                        GetParameters, f"{self.ns}/{who}/get_parameters"
+                    ),
+                    "state": "waiting",
+                }
         self._discovery_timer = self.node.create_timer(discovery_period_s, self._discover)
-        self._status_timer = self.node.create_timer(1.0, self._publish_status) if publish_status else None
+        self._status_timer = (
+            self.node.create_timer(1.0, self._publish_status) if publish_status else None
+        )
 
     # ------------------------------------------------------------------ selection
     def _wanted(self, name: str) -> bool:
@@ -164,7 +190,7 @@ class Recorder:
             return True
         return name.startswith(self.ns + "/") or name in ALWAYS_TYPES
 
-    def start(self) -> "Recorder":
+    def start(self) -> Recorder:
         self._t_start = time.monotonic()
         self._writer.start()
         known = default_topics(self.ns)
@@ -184,8 +210,9 @@ class Recorder:
                 rel = ReliabilityPolicy.BEST_EFFORT
             if all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos):
                 dur = DurabilityPolicy.TRANSIENT_LOCAL
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUB_DEPTH, reliability=rel, durability=dur), \
-            (int(rel), int(dur))
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=SUB_DEPTH, reliability=rel, durability=dur
+        ), (int(rel), int(dur))
 
     def _subscribe(self, name, tname, infos):
         try:
@@ -205,8 +232,9 @@ class Recorder:
         st.qos_key = key
         if infos and st.offered is None:
             self._set_offered(st, infos)
-        st.sub = self.node.create_subscription(cls, name, lambda data, info, st=st: self._on_message(st, data, info),
-                                               profile, raw=True)
+        st.sub = self.node.create_subscription(
+            cls, name, lambda data, info, st=st: self._on_message(st, data, info), profile, raw=True
+        )
 
     def _discover(self):
         try:
@@ -226,7 +254,7 @@ class Recorder:
             infos = self.node.get_publishers_info_by_topic(name)
             if st is None:
                 if not infos:
-                    continue                    # wait for a publisher (gives the offered QoS)
+                    continue  # wait for a publisher (gives the offered QoS)
                 self._subscribe(name, types[0], infos)
                 self._log.info(f"recording {name} [{types[0]}]")
                 continue
@@ -235,7 +263,9 @@ class Recorder:
                 _, key = self._qos_for(infos)
                 # a best-effort publisher cannot reach a reliable subscription: adapt
                 if key[0] != st.qos_key[0]:
-                    self._log.info(f"{name}: publishers offer {bag_qos.RELIABILITY.get(key[0])}; resubscribing")
+                    self._log.info(
+                        f"{name}: publishers offer {bag_qos.RELIABILITY.get(key[0])}; resubscribing"
+                    )
                     self._subscribe(name, st.type, infos)
         self._fetch_params()
 
@@ -243,7 +273,11 @@ class Recorder:
         from rcl_interfaces.srv import GetParameters, ListParameters
 
         for who, c in self._param_clients.items():
-            if c["state"] == "waiting" and c["list"].service_is_ready() and c["get"].service_is_ready():
+            if (
+                c["state"] == "waiting"
+                and c["list"].service_is_ready()
+                and c["get"].service_is_ready()
+            ):
                 c["state"] = "listing"
                 fut = c["list"].call_async(ListParameters.Request())
 
@@ -270,7 +304,9 @@ class Recorder:
             c["state"] = "waiting"
             return
         c["state"] = "done"
-        self.bag.set_custom(**{f"rotor_twin.{who}_params": json.dumps(params, sort_keys=True, default=str)})
+        self.bag.set_custom(
+            **{f"rotor_twin.{who}_params": json.dumps(params, sort_keys=True, default=str)}
+        )
 
     @staticmethod
     def _set_offered(st, infos):
@@ -383,7 +419,9 @@ class Recorder:
             self.failed = err
             self._accepting = False
             self.stop_requested = True
-            self._log.error(f"recording stopped: cannot write to {self.bag.path}: {err.strerror or err}")
+            self._log.error(
+                f"recording stopped: cannot write to {self.bag.path}: {err.strerror or err}"
+            )
 
     # ------------------------------------------------------------------ reporting
     def counts(self) -> dict:
@@ -391,15 +429,26 @@ class Recorder:
         received = sum(t.received for t in self.topics.values())
         dropped = sum(t.dropped for t in self.topics.values())
         gaps = sum(t.gaps for t in self.topics.values())
-        return {"received": received, "written": self.bag.written, "dropped": dropped, "transport_gaps": gaps,
-                "pending": received - dropped - self.bag.written}
+        return {
+            "received": received,
+            "written": self.bag.written,
+            "dropped": dropped,
+            "transport_gaps": gaps,
+            "pending": received - dropped - self.bag.written,
+        }
 
     def _custom_stats(self) -> dict:
         c = self.counts()
-        return {"rotor_twin.received": c["received"], "rotor_twin.written": c["written"],
-                "rotor_twin.dropped": c["dropped"], "rotor_twin.transport_gaps": c["transport_gaps"],
-                "rotor_twin.status": "failed: " + str(getattr(self.failed, "strerror", None) or self.failed)
-                if self.failed else ("closed" if self.bag.closed else "recording")}
+        return {
+            "rotor_twin.received": c["received"],
+            "rotor_twin.written": c["written"],
+            "rotor_twin.dropped": c["dropped"],
+            "rotor_twin.transport_gaps": c["transport_gaps"],
+            "rotor_twin.status": "failed: "
+            + str(getattr(self.failed, "strerror", None) or self.failed)
+            if self.failed
+            else ("closed" if self.bag.closed else "recording"),
+        }
 
     def _publish_status(self):
         try:
@@ -420,13 +469,22 @@ class Recorder:
             st.level, st.message = DiagnosticStatus.ERROR, f"stopped: {self.failed}"
         elif c["dropped"] or c["transport_gaps"]:
             st.level = DiagnosticStatus.WARN
-            st.message = f"recording; {c['dropped']} dropped, {c['transport_gaps']} lost in transport"
+            st.message = (
+                f"recording; {c['dropped']} dropped, {c['transport_gaps']} lost in transport"
+            )
         else:
             st.level, st.message = DiagnosticStatus.OK, "recording"
-        vals = {"bag": str(self.bag.path), "topics": str(len(self.topics)), "received": str(c["received"]),
-                "written": str(c["written"]), "dropped": str(c["dropped"]),
-                "transport_gaps": str(c["transport_gaps"]), "bytes": str(size),
-                "mb_per_s": f"{size / el / 1e6:.3f}", "files": str(len(self.bag.files))}
+        vals = {
+            "bag": str(self.bag.path),
+            "topics": str(len(self.topics)),
+            "received": str(c["received"]),
+            "written": str(c["written"]),
+            "dropped": str(c["dropped"]),
+            "transport_gaps": str(c["transport_gaps"]),
+            "bytes": str(size),
+            "mb_per_s": f"{size / el / 1e6:.3f}",
+            "files": str(len(self.bag.files)),
+        }
         st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.node.get_clock().now().to_msg()
@@ -440,15 +498,28 @@ class Recorder:
         per = {}
         for name, st in sorted(self.topics.items()):
             t = self.bag.topic(name)
-            per[name] = {"type": st.type, "received": st.received, "dropped": st.dropped, "transport_gaps": st.gaps,
-                         "written": st.written_pending if self.failed is None else None,
-                         "recorded": t is not None}
-        missing = [t for t in (self.explicit or []) if not (t in self.topics and self.topics[t].received)]
-        return {"bag": str(self.bag.path), "files": self.bag.files, "bytes": self.bag.bytes_written,
-                "never_received": missing,
-                "duration_s": round(time.monotonic() - (self._t_start or time.monotonic()), 3),
-                "failed": None if self.failed is None else str(self.failed), **c, "topics": per,
-                "reordered": self.bag.reordered}
+            per[name] = {
+                "type": st.type,
+                "received": st.received,
+                "dropped": st.dropped,
+                "transport_gaps": st.gaps,
+                "written": st.written_pending if self.failed is None else None,
+                "recorded": t is not None,
+            }
+        missing = [
+            t for t in (self.explicit or []) if not (t in self.topics and self.topics[t].received)
+        ]
+        return {
+            "bag": str(self.bag.path),
+            "files": self.bag.files,
+            "bytes": self.bag.bytes_written,
+            "never_received": missing,
+            "duration_s": round(time.monotonic() - (self._t_start or time.monotonic()), 3),
+            "failed": None if self.failed is None else str(self.failed),
+            **c,
+            "topics": per,
+            "reordered": self.bag.reordered,
+        }
 
     # ------------------------------------------------------------------ stopping
     def stop(self, timeout_s: float = 30.0) -> dict:
@@ -488,11 +559,21 @@ class Recorder:
 # (picked up by rotor_twin.ros.launcher's plugin registry: up_<short>_command / _enabled /
 # add_up_<short>_arguments)
 def add_up_record_arguments(p) -> None:
-    p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
-                   help="also record the topics (rotor-twin record) into DIR "
-                        "(default recordings/rotor_twin_YYYY_MM_DD-HH_MM_SS)")
-    p.add_argument("--record-compression", choices=("zstd", "lz4", "none"), default="zstd",
-                   help="chunk compression of --record (default zstd)")
+    p.add_argument(
+        "--record",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="DIR",
+        help="also record the topics (rotor-twin record) into DIR "
+        "(default recordings/rotor_twin_YYYY_MM_DD-HH_MM_SS)",
+    )
+    p.add_argument(
+        "--record-compression",
+        choices=("zstd", "lz4", "none"),
+        default="zstd",
+        help="chunk compression of --record (default zstd)",
+    )
 
 
 def up_record_enabled(args) -> bool:
@@ -517,5 +598,12 @@ def up_record_command(args) -> list:
     """``rotor-twin record`` arguments for the recorder child of ``up``."""
     out = getattr(args, "record", None) or time.strftime("recordings/rotor_twin_%Y_%m_%d-%H_%M_%S")
     ns = C.normalize_namespace(getattr(args, "namespace", None))
-    return ["record", "--namespace", ns, "--out", out,
-            "--compression", getattr(args, "record_compression", "zstd") or "zstd"]
+    return [
+        "record",
+        "--namespace",
+        ns,
+        "--out",
+        out,
+        "--compression",
+        getattr(args, "record_compression", "zstd") or "zstd",
+    ]

@@ -35,7 +35,7 @@ from rotor_twin.ros.recorder import msg_class
 __all__ = ["Replayer", "parse_remap", "NOT_REPLAYED"]
 
 NOT_REPLAYED = ("/rosout", "/parameter_events")
-PREFETCH_CHUNKS = 2             # chunks decompressed ahead of the publishing thread
+PREFETCH_CHUNKS = 2  # chunks decompressed ahead of the publishing thread
 
 
 def parse_remap(items) -> dict:
@@ -50,9 +50,9 @@ def parse_remap(items) -> dict:
     return out
 
 
-PUBLISHER_PRIORITY = 2          # SCHED_RR priority of the publishing thread (where allowed)
-WORKER_PRIORITY = 1             # ... and of the chunk-decompressing worker (below the publisher)
-GIL_SWITCH_S = 0.0005           # the interpreter's switch interval while playing
+PUBLISHER_PRIORITY = 2  # SCHED_RR priority of the publishing thread (where allowed)
+WORKER_PRIORITY = 1  # ... and of the chunk-decompressing worker (below the publisher)
+GIL_SWITCH_S = 0.0005  # the interpreter's switch interval while playing
 
 
 def _raise_priority(priority: int = PUBLISHER_PRIORITY) -> bool:
@@ -89,9 +89,16 @@ def _qos_profile(profiles, depth):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     p = profiles[0] if profiles else {}
-    rel = ReliabilityPolicy.BEST_EFFORT if p.get("reliability") == "best_effort" else ReliabilityPolicy.RELIABLE
-    dur = (DurabilityPolicy.TRANSIENT_LOCAL if p.get("durability") == "transient_local"
-           else DurabilityPolicy.VOLATILE)
+    rel = (
+        ReliabilityPolicy.BEST_EFFORT
+        if p.get("reliability") == "best_effort"
+        else ReliabilityPolicy.RELIABLE
+    )
+    dur = (
+        DurabilityPolicy.TRANSIENT_LOCAL
+        if p.get("durability") == "transient_local"
+        else DurabilityPolicy.VOLATILE
+    )
     d = max(int(depth), int(p.get("depth") or 0))
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=d, reliability=rel, durability=dur)
 
@@ -116,8 +123,18 @@ class Replayer:
         fall behind before the oldest unacknowledged messages are overwritten.
     """
 
-    def __init__(self, node, bag, topics=None, remap=None, rate: float = 1.0, start_s: float = 0.0,
-                 loop: bool = False, depth: int = 1000, realtime: bool = True):
+    def __init__(
+        self,
+        node,
+        bag,
+        topics=None,
+        remap=None,
+        rate: float = 1.0,
+        start_s: float = 0.0,
+        loop: bool = False,
+        depth: int = 1000,
+        realtime: bool = True,
+    ):
         if not rate > 0:
             raise InputError(f"--rate = {rate!r}: allowed: a number > 0")
         self.node = node
@@ -133,7 +150,9 @@ class Replayer:
             want = ["/" + t.strip().strip("/") for t in topics]
             missing = [t for t in want if t not in self.reader.topics]
             if missing:
-                raise InputError(f"--topics {missing[0]!r}: not in the bag (it has {', '.join(sorted(names))})")
+                raise InputError(
+                    f"--topics {missing[0]!r}: not in the bag (it has {', '.join(sorted(names))})"
+                )
             names = want
         else:
             names = [n for n in names if n not in NOT_REPLAYED]
@@ -144,7 +163,9 @@ class Replayer:
         if start is None:
             raise InputError(f"bag {str(self.reader.path)!r}: holds no messages")
         if start_s < 0 or start_s * 1e9 > end - start:
-            raise InputError(f"--start = {start_s!r}: allowed: 0 to {(end - start) / 1e9:.3f} s (the bag's duration)")
+            raise InputError(
+                f"--start = {start_s!r}: allowed: 0 to {(end - start) / 1e9:.3f} s (the bag's duration)"
+            )
         self.start_ns = start + int(round(start_s * 1e9))
         self.publishers = {}
         self.skipped = {}
@@ -155,10 +176,14 @@ class Replayer:
             except (ImportError, AttributeError, ValueError):
                 self.skipped[n] = f"message type {t.type} is not installed"
                 continue
-            self.publishers[n] = node.create_publisher(cls, self.remap.get(n, n), _qos_profile(t.offered_qos_profiles,
-                                                                                           depth))
+            self.publishers[n] = node.create_publisher(
+                cls, self.remap.get(n, n), _qos_profile(t.offered_qos_profiles, depth)
+            )
         if not self.publishers:
-            raise InputError("nothing to replay" + (f" ({next(iter(self.skipped.values()))})" if self.skipped else ""))
+            raise InputError(
+                "nothing to replay"
+                + (f" ({next(iter(self.skipped.values()))})" if self.skipped else "")
+            )
         self.published = {n: 0 for n in self.publishers}
         self.lateness_ns: list = []
         self.loops = 0
@@ -193,8 +218,12 @@ class Replayer:
         thread only decompresses chunks ahead (without the GIL), so no Python thread
         competes with the publishing one."""
         while not self._stop.is_set():
-            yield from self.reader.messages(topics=list(self.publishers), start=self.start_ns, prefetch=PREFETCH_CHUNKS,
-                                            worker_init=_worker_priority if self._rt else None)
+            yield from self.reader.messages(
+                topics=list(self.publishers),
+                start=self.start_ns,
+                prefetch=PREFETCH_CHUNKS,
+                worker_init=_worker_priority if self._rt else None,
+            )
             yield None
             if not self.loop:
                 return
@@ -203,9 +232,9 @@ class Replayer:
         """Publish until the end of the bag (or :meth:`stop` / ``ok()`` False); returns the report."""
         self._rt = self.realtime and realtime_allowed()
         it = self._passes()
-        m = next(it, None)           # the first chunk is decoded before the clock starts
+        m = next(it, None)  # the first chunk is decoded before the clock starts
         gc_was = gc.isenabled()
-        gc.disable()                 # no collector pauses while publishing (the loop makes no cycles)
+        gc.disable()  # no collector pauses while publishing (the loop makes no cycles)
         switch_was = sys.getswitchinterval()
         sys.setswitchinterval(GIL_SWITCH_S)
         self.realtime_applied = self._rt and _raise_priority(PUBLISHER_PRIORITY)
@@ -218,7 +247,7 @@ class Replayer:
         t_begin = time.monotonic()
         try:
             while not self._stop.is_set() and ok():
-                if m is None:                  # a pass ended
+                if m is None:  # a pass ended
                     self.loops += 1
                     if not self.loop:
                         break
@@ -229,7 +258,7 @@ class Replayer:
                     continue
                 if t_bag0 is None:
                     t_bag0 = m.log_time
-                    t_wall0 = clock() + 5_000_000           # 5 ms lead: the first sleeps are on time
+                    t_wall0 = clock() + 5_000_000  # 5 ms lead: the first sleeps are on time
                 due = t_wall0 + int((m.log_time - t_bag0) / rate)
                 while True:
                     wait = due - clock()
@@ -243,7 +272,7 @@ class Replayer:
                 late.append(clock() - due)
                 pubs[m.topic].publish(m.data)
                 self.published[m.topic] += 1
-                m = next(it, None)             # read the next one while there is time
+                m = next(it, None)  # read the next one while there is time
         finally:
             it.close()
             sys.setswitchinterval(switch_was)
@@ -267,12 +296,27 @@ class Replayer:
 
     def report(self) -> dict:
         lat = np.asarray(self.lateness_ns, dtype=np.float64) / 1e6
-        timing = ({"p50_ms": round(float(np.percentile(lat, 50)), 3), "p99_ms": round(float(np.percentile(lat, 99)), 3),
-                   "max_ms": round(float(lat.max()), 3)} if lat.size else {})
-        return {"bag": str(self.reader.path), "rate": self.rate, "published": dict(self.published),
-                "messages": int(sum(self.published.values())), "loops": self.loops, "skipped": dict(self.skipped),
-                "remap": dict(self.remap), "lateness": timing, "elapsed_s": round(getattr(self, "elapsed_s", 0.0), 3),
-                "realtime": self.realtime_applied}
+        timing = (
+            {
+                "p50_ms": round(float(np.percentile(lat, 50)), 3),
+                "p99_ms": round(float(np.percentile(lat, 99)), 3),
+                "max_ms": round(float(lat.max()), 3),
+            }
+            if lat.size
+            else {}
+        )
+        return {
+            "bag": str(self.reader.path),
+            "rate": self.rate,
+            "published": dict(self.published),
+            "messages": int(sum(self.published.values())),
+            "loops": self.loops,
+            "skipped": dict(self.skipped),
+            "remap": dict(self.remap),
+            "lateness": timing,
+            "elapsed_s": round(getattr(self, "elapsed_s", 0.0), 3),
+            "realtime": self.realtime_applied,
+        }
 
     def close(self):
         self.reader.close()

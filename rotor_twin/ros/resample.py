@@ -60,8 +60,8 @@ class Resampler:
     def reset(self) -> None:
         """Forget the filter state and the position (next block starts anywhere)."""
         self._zi = None if self.sos is None else np.zeros((self.sos.shape[0], self.n, 2))
-        self._prev = None          # (k, values) of the last sample of the previous block
-        self._m = None             # index of the next output sample
+        self._prev = None  # (k, values) of the last sample of the previous block
+        self._m = None  # index of the next output sample
 
     def process(self, k0: int, x: np.ndarray):
         """Feed samples ``k0 .. k0 + n - 1`` (``x``: (n_channels, n)); returns
@@ -78,7 +78,7 @@ class Resampler:
             y = x
         if self._prev is not None and self._prev[0] == k0 - 1:
             kk0, yy = k0 - 1, np.concatenate([self._prev[1][:, None], y], axis=1)
-        else:                                   # first block (or a restart): start at k0
+        else:  # first block (or a restart): start at k0
             kk0, yy = k0, y
             self._m = math.ceil(k0 * self.rate / self.fs - 1e-9)
         k_last = k0 + n - 1
@@ -88,9 +88,13 @@ class Resampler:
         if ms.size == 0:
             return np.empty(0), np.empty((self.n, 0))
         self._m = int(ms[-1]) + 1
-        u = ms * (self.fs / self.rate) - kk0     # fractional index into yy
+        u = ms * (self.fs / self.rate) - kk0  # fractional index into yy
         u = np.clip(u, 0.0, yy.shape[1] - 1)
-        i = np.minimum(np.floor(u).astype(np.int64), yy.shape[1] - 2) if yy.shape[1] > 1 else np.zeros(ms.size, np.int64)
+        i = (
+            np.minimum(np.floor(u).astype(np.int64), yy.shape[1] - 2)
+            if yy.shape[1] > 1
+            else np.zeros(ms.size, np.int64)
+        )
         w = u - i if yy.shape[1] > 1 else np.zeros(ms.size)
         if yy.shape[1] > 1:
             vals = yy[:, i] * (1.0 - w) + yy[:, i + 1] * w

@@ -9,7 +9,14 @@ import time
 
 from rotor_twin.ros import safe_environment
 
-__all__ = ["init_context", "make_executor", "spin_until", "shutdown", "TERMINATE", "check_no_other_publisher"]
+__all__ = [
+    "init_context",
+    "make_executor",
+    "spin_until",
+    "shutdown",
+    "TERMINATE",
+    "check_no_other_publisher",
+]
 
 #: set by SIGTERM (and SIGINT) in the node processes (see :func:`init_context`): :func:`spin_until` returns
 TERMINATE = threading.Event()
@@ -79,7 +86,9 @@ def shutdown(context) -> None:
 CONFLICT_CHECK_S = 4.0
 
 
-def check_no_other_publisher(node, topic: str, since: float, wait_s: float, what: str, own: int = 0) -> None:
+def check_no_other_publisher(
+    node, topic: str, since: float, wait_s: float, what: str, own: int = 0
+) -> None:
     """Raise InputError if something already publishes ``topic`` (e.g. a second twin in the
     same namespace), looking until ``since + wait_s`` (monotonic): discovery takes a moment,
     so call this after the slow part of a node's start-up, before publishing anything.
@@ -89,8 +98,10 @@ def check_no_other_publisher(node, topic: str, since: float, wait_s: float, what
     end = since + wait_s
     while True:
         if node.count_publishers(topic) > own:
-            raise InputError(f"--namespace {node.get_namespace()}: {what} is already publishing {topic} on this ROS "
-                             "domain; stop it, or use another --namespace or ROS_DOMAIN_ID")
+            raise InputError(
+                f"--namespace {node.get_namespace()}: {what} is already publishing {topic} on this ROS "
+                "domain; stop it, or use another --namespace or ROS_DOMAIN_ID"
+            )
         if time.monotonic() >= end:
             return
         time.sleep(0.05)

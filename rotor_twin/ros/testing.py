@@ -68,7 +68,11 @@ def up_children(pid: int) -> dict:
             cmd = c.cmdline()
         except psutil.Error:
             continue
-        name = UP_CHILD_NAMES.get(cmd[3]) if len(cmd) > 3 and cmd[1:3] == ["-m", "rotor_twin"] else None
+        name = (
+            UP_CHILD_NAMES.get(cmd[3])
+            if len(cmd) > 3 and cmd[1:3] == ["-m", "rotor_twin"]
+            else None
+        )
         if name is not None and c.is_running():
             kids[name] = c
     return kids

@@ -41,16 +41,25 @@ import numpy as np
 
 from rotor_twin.errors import ParameterError, RunawayError
 from rotor_twin.physics.params import SPECS, Params, coerce_one
-from rotor_twin.ros import contract as C
-from rotor_twin.ros.pointcloud import pack, pointfields, record_dtype, to_pointcloud
+from rotor_twin import contract as C
+from rotor_twin.contract.pointcloud import pack, pointfields, record_dtype, to_pointcloud
 from rotor_twin.ros.resample import Resampler
 
-__all__ = ["TwinNode", "build_rotor", "validate_changes", "TWIN_PARAM", "NOT_APPLIED_LIVE", "is_live"]
+__all__ = [
+    "TwinNode",
+    "build_rotor",
+    "validate_changes",
+    "TWIN_PARAM",
+    "NOT_APPLIED_LIVE",
+    "is_live",
+]
 
 TWIN_PARAM = {p.key: p for p in C.TWIN_PARAMS}
 #: Extra reasons given when a live change of these (non-live) model parameters is refused.
-NOT_APPLIED_LIVE = {"rub.stator_offset_x_m": "the stator centre is fixed when the model is built",
-                    "rub.stator_offset_y_m": "the stator centre is fixed when the model is built"}
+NOT_APPLIED_LIVE = {
+    "rub.stator_offset_x_m": "the stator centre is fixed when the model is built",
+    "rub.stator_offset_y_m": "the stator centre is fixed when the model is built",
+}
 
 
 def is_live(key: str) -> bool:
@@ -107,24 +116,38 @@ def validate_changes(model: Params, node: dict, changes: dict):
         np_ = TWIN_PARAM.get(key)
         spec = SPECS.get(key)
         kind = np_.kind if np_ is not None else (spec.kind if spec is not None else None)
-        if kind is not None and value is not None and _ros_kind(value) != _KIND_NAME[kind] \
-                and not (kind is float and _ros_kind(value) == "integer"):
+        if (
+            kind is not None
+            and value is not None
+            and _ros_kind(value) != _KIND_NAME[kind]
+            and not (kind is float and _ros_kind(value) == "integer")
+        ):
             allowed = np_.allowed() if np_ is not None else spec.allowed()
-            raise ParameterError(key, value, f"wrong type {_ros_kind(value)}, expected {_KIND_NAME[kind]}; {allowed}")
+            raise ParameterError(
+                key, value, f"wrong type {_ros_kind(value)}, expected {_KIND_NAME[kind]}; {allowed}"
+            )
         if value is None:
             raise ParameterError(key, value, "cannot be unset")
         if np_ is not None:
             v = np_.coerce(value)
             if v != node[key]:
                 if not np_.live:
-                    raise ParameterError(key, value, "cannot change while running (restart the twin with the new value)")
+                    raise ParameterError(
+                        key,
+                        value,
+                        "cannot change while running (restart the twin with the new value)",
+                    )
                 node_changes[key] = v
             continue
-        v = coerce_one(key, value)              # unknown name -> "did you mean ...?"
+        v = coerce_one(key, value)  # unknown name -> "did you mean ...?"
         if v != model[key]:
             if not is_live(key):
                 why = f" ({NOT_APPLIED_LIVE[key]})" if key in NOT_APPLIED_LIVE else ""
-                raise ParameterError(key, value, f"cannot change while running{why} (restart the twin with the new value)")
+                raise ParameterError(
+                    key,
+                    value,
+                    f"cannot change while running{why} (restart the twin with the new value)",
+                )
             model_changes[key] = v
     new = model.with_updates(model_changes) if model_changes else model
     if "block_s" in node_changes:
@@ -146,7 +169,7 @@ class _Block:
     data: dict
     stamp_ns: int
     fs: float
-    reset: bool             # first block after a (re)start: resamplers restart
+    reset: bool  # first block after a (re)start: resamplers restart
 
 
 class TwinNode:
@@ -166,8 +189,14 @@ class TwinNode:
         runtime.CONFLICT_CHECK_S).
     """
 
-    def __init__(self, params: Params, namespace: str = C.DEFAULT_NAMESPACE, node_params: dict | None = None,
-                 context=None, check_conflict_s: float | None = None):
+    def __init__(
+        self,
+        params: Params,
+        namespace: str = C.DEFAULT_NAMESPACE,
+        node_params: dict | None = None,
+        context=None,
+        check_conflict_s: float | None = None,
+    ):
         from rclpy.node import Node
 
         ns = C.normalize_namespace(namespace)
@@ -175,24 +204,36 @@ class TwinNode:
         node_vals = {p.key: p.default for p in C.TWIN_PARAMS}
         for k, v in (node_params or {}).items():
             if k not in TWIN_PARAM:
-                raise ParameterError(k, v, "unknown twin node parameter; allowed: " + ", ".join(TWIN_PARAM))
+                raise ParameterError(
+                    k, v, "unknown twin node parameter; allowed: " + ", ".join(TWIN_PARAM)
+                )
             node_vals[k] = TWIN_PARAM[k].coerce(v)
         node_vals["namespace"] = ns
         fs = params["sim.fs_hz"]
         if node_vals["imu_rate_hz"] > fs / 20:
-            raise ParameterError("imu_rate_hz", node_vals["imu_rate_hz"], f"allowed: at most sim.fs_hz / 20 = {fs / 20:g} Hz")
+            raise ParameterError(
+                "imu_rate_hz",
+                node_vals["imu_rate_hz"],
+                f"allowed: at most sim.fs_hz / 20 = {fs / 20:g} Hz",
+            )
         if node_vals["joint_rate_hz"] > fs / 2:
-            raise ParameterError("joint_rate_hz", node_vals["joint_rate_hz"], f"allowed: at most sim.fs_hz / 2 = {fs / 2:g} Hz")
+            raise ParameterError(
+                "joint_rate_hz",
+                node_vals["joint_rate_hz"],
+                f"allowed: at most sim.fs_hz / 2 = {fs / 2:g} Hz",
+            )
         if round(node_vals["block_s"] * fs) < 1:
             raise ParameterError("block_s", node_vals["block_s"], "allowed: at least one sample")
-        self._model = params                    # accepted (ROS-level) model parameters
+        self._model = params  # accepted (ROS-level) model parameters
         self._node_vals = node_vals
         self._lock = threading.Lock()
         self._pending_model: dict = {}
         self._pending_node: dict = {}
         self._model_next = params
         self._diag_lock = threading.Lock()
-        self.node = node = Node(C.TWIN_NODE, namespace=ns, context=context, allow_undeclared_parameters=True)
+        self.node = node = Node(
+            C.TWIN_NODE, namespace=ns, context=context, allow_undeclared_parameters=True
+        )
         self._t_node = time.monotonic()
         if check_conflict_s is None:
             from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
@@ -212,10 +253,19 @@ class TwinNode:
         from std_srvs.srv import Trigger
 
         self._pc_cls, self._imu_cls, self._js_cls = PointCloud2, Imu, JointState
-        self._wave_pub = {s: node.create_publisher(PointCloud2, f"{s}/waveform", C.WAVEFORM_QOS.profile()) for s in C.SENSORS}
-        self._imu_pub = {s: node.create_publisher(Imu, f"{s}/imu", C.IMU_QOS.profile()) for s in C.SENSORS}
-        self._js_pub = node.create_publisher(JointState, "shaft/joint_states", C.JOINT_STATES_QOS.profile())
-        self._diag_pub = node.create_publisher(DiagnosticArray, C.DIAGNOSTICS_TOPIC, C.DIAGNOSTICS_QOS.profile())
+        self._wave_pub = {
+            s: node.create_publisher(PointCloud2, f"{s}/waveform", C.WAVEFORM_QOS.profile())
+            for s in C.SENSORS
+        }
+        self._imu_pub = {
+            s: node.create_publisher(Imu, f"{s}/imu", C.IMU_QOS.profile()) for s in C.SENSORS
+        }
+        self._js_pub = node.create_publisher(
+            JointState, "shaft/joint_states", C.JOINT_STATES_QOS.profile()
+        )
+        self._diag_pub = node.create_publisher(
+            DiagnosticArray, C.DIAGNOSTICS_TOPIC, C.DIAGNOSTICS_QOS.profile()
+        )
         self._reset_srv = node.create_service(Trigger, "~/reset", self._on_reset)
         self._fields = {s: C.waveform_fields(s) for s in C.SENSORS}
         self._pfields = {s: pointfields(self._fields[s]) for s in C.SENSORS}
@@ -227,8 +277,13 @@ class TwinNode:
         # state shared between threads (guarded by self._lock where it matters)
         self.state = "starting"
         self.runaway_cause = ""
-        self.stats = {"blocks": 0, "overruns": 0, "max_lateness_s": 0.0, "resets": 0,
-                      **{f"samples_{s}": 0 for s in C.SENSORS}}
+        self.stats = {
+            "blocks": 0,
+            "overruns": 0,
+            "max_lateness_s": 0.0,
+            "resets": 0,
+            **{f"samples_{s}": 0 for s in C.SENSORS},
+        }
         self._final_sent = False
         self._period = {"sim_s": 0.0, "wall0": time.monotonic(), "compute_s": 0.0, "overruns": 0}
         self._last_change = ""
@@ -242,23 +297,35 @@ class TwinNode:
         self._reset_done = threading.Condition(self._lock)
         self._reset_count = 0
         self._reset_error = None
-        self._diag_timer = node.create_timer(node_vals["diagnostics_period_s"], self.publish_diagnostics)
-        self._threads = [threading.Thread(target=self._step_loop, name="twin-stepper", daemon=True),
-                         threading.Thread(target=self._publish_loop, name="twin-publisher", daemon=True)]
-        self.on_block = None          # optional hook(k0, n) for tests / benchmarks
-        self._warm_up()               # before the schedule starts
-        if check_conflict_s > 0:      # discovery had the warm-up's time; before publishing anything
+        self._diag_timer = node.create_timer(
+            node_vals["diagnostics_period_s"], self.publish_diagnostics
+        )
+        self._threads = [
+            threading.Thread(target=self._step_loop, name="twin-stepper", daemon=True),
+            threading.Thread(target=self._publish_loop, name="twin-publisher", daemon=True),
+        ]
+        self.on_block = None  # optional hook(k0, n) for tests / benchmarks
+        self._warm_up()  # before the schedule starts
+        if check_conflict_s > 0:  # discovery had the warm-up's time; before publishing anything
             from rotor_twin.ros.runtime import check_no_other_publisher
 
             try:
-                check_no_other_publisher(node, C.waveform_topic(ns, "disk"), self._t_node, check_conflict_s,
-                                         "another twin", own=1)
+                check_no_other_publisher(
+                    node,
+                    C.waveform_topic(ns, "disk"),
+                    self._t_node,
+                    check_conflict_s,
+                    "another twin",
+                    own=1,
+                )
             except Exception:
                 node.destroy_node()
                 raise
 
     # ------------------------------------------------------------------ lifecycle
-    def await_subscribers(self, settle_s: float = START_SETTLE_S, timeout_s: float = START_MATCH_S) -> dict:
+    def await_subscribers(
+        self, settle_s: float = START_SETTLE_S, timeout_s: float = START_MATCH_S
+    ) -> dict:
         """Before the first block: wait until every subscription discovery knows of on the
         waveform topics is matched, the counts unchanged for ``settle_s``, at most
         ``timeout_s``.  Samples published before a reader is matched never reach it
@@ -274,11 +341,13 @@ class TwinNode:
             known = tuple(self.node.count_subscribers(p.topic_name) for p in pubs)
             if matched != last:
                 last, since = matched, now
-            if (all(m >= k for m, k in zip(matched, known)) and now - since >= settle_s) or now - t0 >= timeout_s:
+            if (
+                all(m >= k for m, k in zip(matched, known)) and now - since >= settle_s
+            ) or now - t0 >= timeout_s:
                 return {p.topic_name: m for p, m in zip(pubs, matched)}
             time.sleep(0.02)
 
-    def start(self, await_subscribers: bool = True) -> "TwinNode":
+    def start(self, await_subscribers: bool = True) -> TwinNode:
         """Start stepping and publishing (after :meth:`await_subscribers`, unless told not to)."""
         if await_subscribers:
             self.await_subscribers()
@@ -302,7 +371,7 @@ class TwinNode:
         from rclpy.duration import Duration
 
         if not any(t.ident is not None for t in self._threads):
-            return                    # never started: nothing published, nothing to report
+            return  # never started: nothing published, nothing to report
         end = time.monotonic() + FINAL_ACK_S
         try:
             for pub in self._wave_pub.values():
@@ -330,14 +399,21 @@ class TwinNode:
 
         decl = []
         for spec in SPECS.values():
-            live = "live: changes apply at the next block boundary" if is_live(spec.key) else "not live: fixed while running"
+            live = (
+                "live: changes apply at the next block boundary"
+                if is_live(spec.key)
+                else "not live: fixed while running"
+            )
             unit = f" [{spec.unit}]" if spec.unit not in ("", "-") else ""
-            d = ParameterDescriptor(description=f"{spec.doc}{unit}; {spec.allowed()}; {live}", dynamic_typing=True)
+            d = ParameterDescriptor(
+                description=f"{spec.doc}{unit}; {spec.allowed()}; {live}", dynamic_typing=True
+            )
             decl.append((spec.key, self._model[spec.key], d))
         for p in C.TWIN_PARAMS:
             live = "live" if p.live else "not live: fixed while running"
-            d = ParameterDescriptor(description=f"{p.doc}; {p.allowed()}; {live}", dynamic_typing=True,
-                                    read_only=False)
+            d = ParameterDescriptor(
+                description=f"{p.doc}; {p.allowed()}; {live}", dynamic_typing=True, read_only=False
+            )
             decl.append((p.key, self._node_vals[p.key], d))
         for key, value, d in decl:
             self.node.declare_parameter(key, value, d)
@@ -353,10 +429,20 @@ class TwinNode:
         for p in params:
             spec = TWIN_PARAM.get(p.name) or SPECS.get(p.name)
             v = p.value
-            if spec is not None and spec.kind is float and isinstance(v, int) and not isinstance(v, bool):
+            if (
+                spec is not None
+                and spec.kind is float
+                and isinstance(v, int)
+                and not isinstance(v, bool)
+            ):
                 p = Parameter(p.name, value=float(v))
-            elif spec is not None and getattr(spec, "choices", None) and isinstance(v, str) \
-                    and v.strip().lower() in spec.choices and v != v.strip().lower():
+            elif (
+                spec is not None
+                and getattr(spec, "choices", None)
+                and isinstance(v, str)
+                and v.strip().lower() in spec.choices
+                and v != v.strip().lower()
+            ):
                 p = Parameter(p.name, value=v.strip().lower())
             out.append(p)
         return out
@@ -371,7 +457,7 @@ class TwinNode:
             try:
                 new, model_changes, node_changes = validate_changes(model, node, changes)
                 if model_changes and self._rotor is not None:
-                    self._rotor.substeps_for(new)    # a live change the time step cannot follow
+                    self._rotor.substeps_for(new)  # a live change the time step cannot follow
             except ParameterError as err:
                 self._last_refusal = str(err)
                 self.node.get_logger().warning(f"refused: {err}")
@@ -379,7 +465,10 @@ class TwinNode:
             self._pending_model.update(model_changes)
             self._pending_node.update(node_changes)
             self._model_next = new
-        desc = ", ".join(f"{k}={v}" for k, v in {**model_changes, **node_changes}.items()) or "no change"
+        desc = (
+            ", ".join(f"{k}={v}" for k, v in {**model_changes, **node_changes}.items())
+            or "no change"
+        )
         self._last_change = desc
         self.node.get_logger().info(f"accepted: {desc} (applies at the next block boundary)")
         return SetParametersResult(successful=True, reason="")
@@ -395,14 +484,19 @@ class TwinNode:
             before = self._reset_count
             t_before = self._t_next
             self._reset_req.set()
-            ok = self._reset_done.wait_for(lambda: self._reset_count > before or self._stop.is_set(), timeout=5.0)
+            ok = self._reset_done.wait_for(
+                lambda: self._reset_count > before or self._stop.is_set(), timeout=5.0
+            )
             failed = self._reset_error
         response.success = bool(ok and not self._stop.is_set() and not failed)
         if failed:
             response.message = f"reset failed: {failed}"
         else:
-            response.message = (f"reset to the static equilibrium at t = 0 (was t = {t_before:.3f} s)"
-                                if response.success else "reset did not complete within 5 s")
+            response.message = (
+                f"reset to the static equilibrium at t = 0 (was t = {t_before:.3f} s)"
+                if response.success
+                else "reset did not complete within 5 s"
+            )
         return response
 
     # ------------------------------------------------------------------ stepping thread
@@ -417,7 +511,7 @@ class TwinNode:
             try:
                 if live:
                     self._stepper.update(live)
-            except ParameterError as err:      # should not happen: validated already
+            except ParameterError as err:  # should not happen: validated already
                 self.node.get_logger().error(f"could not apply {live}: {err}")
         if nc:
             self._node_vals.update(nc)
@@ -427,14 +521,16 @@ class TwinNode:
         before = st.rub_engaged_at
         data = st.advance(n)
         if st.rub_engaged_at is not None and st.rub_engaged_at != before:
-            self.node.get_logger().info(f"rub engaged at t = {st.rub_engaged_at:.6f} s (disk inside the clearance)")
+            self.node.get_logger().info(
+                f"rub engaged at t = {st.rub_engaged_at:.6f} s (disk inside the clearance)"
+            )
         return data
 
     def _do_reset(self):
         try:
             rotor = build_rotor(self._model, self._node_vals["rub_ready_substeps"])
             err = None
-        except Exception as e:       # e.g. the current parameters need too small a time step
+        except Exception as e:  # e.g. the current parameters need too small a time step
             rotor, err = None, e
         with self._lock:
             if rotor is not None:
@@ -489,11 +585,16 @@ class TwinNode:
             self._apply_pending()
             st = self._stepper
             fs = st.params["sim.fs_hz"]
-            if first:                      # (re)anchor the schedule at the current wall time
+            if first:  # (re)anchor the schedule at the current wall time
                 anchor_mono, anchor_ns, k_anchor = time.monotonic(), clock.now().nanoseconds, st.k
                 with self._lock:
                     self.state = "running"
-                    self._period = {"sim_s": 0.0, "wall0": anchor_mono, "compute_s": 0.0, "overruns": 0}
+                    self._period = {
+                        "sim_s": 0.0,
+                        "wall0": anchor_mono,
+                        "compute_s": 0.0,
+                        "overruns": 0,
+                    }
             n = max(1, round(self._node_vals["block_s"] * fs))
             k0 = st.k
             c0 = time.perf_counter()
@@ -531,7 +632,9 @@ class TwinNode:
                 with self._lock:
                     self.state = "runaway"
                     self.runaway_cause = str(failed)
-                log.error(f"{failed}; waveforms stopped, call {C.reset_service(self.ns)} to restart")
+                log.error(
+                    f"{failed}; waveforms stopped, call {C.reset_service(self.ns)} to restart"
+                )
                 self.publish_diagnostics()
 
     # ------------------------------------------------------------------ publishing thread
@@ -543,7 +646,9 @@ class TwinNode:
             except queue.Empty:
                 continue
             if b.reset or imu is None or imu.fs != b.fs:
-                imu = Resampler(b.fs, self._node_vals["imu_rate_hz"], 2 * len(C.SENSORS), antialias=True)
+                imu = Resampler(
+                    b.fs, self._node_vals["imu_rate_hz"], 2 * len(C.SENSORS), antialias=True
+                )
                 jst = Resampler(b.fs, self._node_vals["joint_rate_hz"], 2, antialias=False)
             try:
                 self._publish_block(b, imu, jst)
@@ -599,7 +704,13 @@ class TwinNode:
         d = b.data
         out = []
         for s in C.SENSORS:
-            cols = {"t": d["t"], "x": d[f"{s}_x"], "y": d[f"{s}_y"], "ax": d[f"{s}_ax"], "ay": d[f"{s}_ay"]}
+            cols = {
+                "t": d["t"],
+                "x": d[f"{s}_x"],
+                "y": d[f"{s}_y"],
+                "ax": d[f"{s}_ax"],
+                "ay": d[f"{s}_ay"],
+            }
             if s == "disk":
                 cols["shaft_angle"] = d["shaft_angle"]
             rec = pack(self._fields[s], cols)
@@ -613,8 +724,8 @@ class TwinNode:
     def _new_imu(self, sensor):
         m = self._imu_cls()
         m.header.frame_id = self._frames[sensor]
-        m.orientation_covariance[0] = -1.0          # orientation not provided (REP 145)
-        m.angular_velocity_covariance[0] = -1.0     # angular velocity not provided
+        m.orientation_covariance[0] = -1.0  # orientation not provided (REP 145)
+        m.angular_velocity_covariance[0] = -1.0  # angular velocity not provided
         return m
 
     def _new_js(self):
@@ -645,19 +756,37 @@ class TwinNode:
             state, cause = self.state, self.runaway_cause
         p = self._model
         ss = self._stepper.step_stats()
-        faults = [k for k, on in (("inner_defect", p["inner_defect.enabled"]), ("outer_defect", p["outer_defect.enabled"]),
-                                  ("rub", p["rub.enabled"])) if on]
+        faults = [
+            k
+            for k, on in (
+                ("inner_defect", p["inner_defect.enabled"]),
+                ("outer_defect", p["outer_defect.enabled"]),
+                ("rub", p["rub.enabled"]),
+            )
+            if on
+        ]
         vals = {
-            "state": state, "real_time_factor": f"{rtf:.4f}", "overruns": str(st["overruns"]),
-            "overruns_last_period": str(ov_last), "max_lateness_s": f"{st['max_lateness_s']:.4f}",
-            "compute_load": f"{load:.4f}", "blocks": str(st["blocks"]), "sim_time_s": f"{self._t_next:.4f}",
-            "speed_hz": f"{self._speed_hz:.4f}", "fs_hz": f"{p['sim.fs_hz']:g}",
-            "block_s": f"{self._node_vals['block_s']:g}", "substeps": str(self._stepper.substeps),
+            "state": state,
+            "real_time_factor": f"{rtf:.4f}",
+            "overruns": str(st["overruns"]),
+            "overruns_last_period": str(ov_last),
+            "max_lateness_s": f"{st['max_lateness_s']:.4f}",
+            "compute_load": f"{load:.4f}",
+            "blocks": str(st["blocks"]),
+            "sim_time_s": f"{self._t_next:.4f}",
+            "speed_hz": f"{self._speed_hz:.4f}",
+            "fs_hz": f"{p['sim.fs_hz']:g}",
+            "block_s": f"{self._node_vals['block_s']:g}",
+            "substeps": str(self._stepper.substeps),
             "substeps_free": str(self._stepper.substeps_free),
             "contact_step_fraction": f"{ss['contact_step_fraction']:.4f}",
-            "faults": ", ".join(faults) or "none", "publish_queue": str(self._queue.qsize()),
-            "resets": str(st["resets"]), "last_change": self._last_change, "last_refusal": self._last_refusal,
-            "runaway_cause": cause, **{f"samples_{s}": str(st[f"samples_{s}"]) for s in C.SENSORS},
+            "faults": ", ".join(faults) or "none",
+            "publish_queue": str(self._queue.qsize()),
+            "resets": str(st["resets"]),
+            "last_change": self._last_change,
+            "last_refusal": self._last_refusal,
+            "runaway_cause": cause,
+            **{f"samples_{s}": str(st[f"samples_{s}"]) for s in C.SENSORS},
         }
         return vals
 

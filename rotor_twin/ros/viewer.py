@@ -25,7 +25,7 @@ import collections
 import threading
 import time
 
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 
 __all__ = ["ViewerBridge", "up_view_command", "up_view_enabled", "add_up_view_arguments"]
 
@@ -86,8 +86,19 @@ class ViewerBridge:
     queue_mb : bound of the receive queue
     """
 
-    def __init__(self, context, namespace, rec, cfg=None, settings=None, params_wait_s: float = 3.0,
-                 queue_mb: float = 128.0, blueprint_sender=None, log=None, overrides=None):
+    def __init__(
+        self,
+        context,
+        namespace,
+        rec,
+        cfg=None,
+        settings=None,
+        params_wait_s: float = 3.0,
+        queue_mb: float = 128.0,
+        blueprint_sender=None,
+        log=None,
+        overrides=None,
+    ):
         self.context = context
         self.ns = C.normalize_namespace(namespace)
         self.rec = rec
@@ -118,11 +129,11 @@ class ViewerBridge:
         self._lag_n = 0
         self.geometry_source = "none"
         self.t_start = None
-        self._steady0 = None   # (cpu s, wall s) when the start-up backlog was logged
+        self._steady0 = None  # (cpu s, wall s) when the start-up backlog was logged
         self._steady1 = None
 
     # ------------------------------------------------------------------ setup
-    def start(self) -> "ViewerBridge":
+    def start(self) -> ViewerBridge:
         from diagnostic_msgs.msg import DiagnosticArray
         from rcl_interfaces.msg import ParameterEvent
         from rcl_interfaces.srv import GetParameters
@@ -135,7 +146,9 @@ class ViewerBridge:
         from rotor_twin.viz.logger import TwinLogger
 
         self.t_start = time.monotonic()
-        self.node = Node("viewer", namespace=self.ns, context=self.context, start_parameter_services=False)
+        self.node = Node(
+            "viewer", namespace=self.ns, context=self.context, start_parameter_services=False
+        )
         cfg = self.fixed_cfg or VizConfig(**self.settings)
         if self.fixed_cfg is not None:
             self.geometry_source = cfg.geometry_source
@@ -148,17 +161,28 @@ class ViewerBridge:
         for s in C.BEARING_SENSORS:
             subs.append((C.spectrum_topic(self.ns, s), PointCloud2, C.SPECTRUM_QOS.profile()))
         subs.append((C.joint_states_topic(self.ns), JointState, C.JOINT_STATES_QOS.profile()))
-        diag_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        diag_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=10,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
         subs.append((C.DIAGNOSTICS_TOPIC, DiagnosticArray, diag_qos))
         self._subs = []
         for topic, cls, qos in subs:
             self._types[topic] = cls
-            self._subs.append(self.node.create_subscription(cls, topic, self._make_cb(topic), qos, raw=True))
+            self._subs.append(
+                self.node.create_subscription(cls, topic, self._make_cb(topic), qos, raw=True)
+            )
         if self.fixed_cfg is None:
-            self._param_client = self.node.create_client(GetParameters, f"{C.twin_node_name(self.ns)}/get_parameters")
-            self._subs.append(self.node.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event,
-                                                            QoSProfile(depth=100)))
+            self._param_client = self.node.create_client(
+                GetParameters, f"{C.twin_node_name(self.ns)}/get_parameters"
+            )
+            self._subs.append(
+                self.node.create_subscription(
+                    ParameterEvent, "/parameter_events", self._on_param_event, QoSProfile(depth=100)
+                )
+            )
             self._retry_timer = self.node.create_timer(1.0, self._request_params)
             self._request_params()
         else:
@@ -174,6 +198,7 @@ class ViewerBridge:
         def cb(raw):
             rc[topic] += 1
             q.put((topic, raw, time.monotonic()))
+
         return cb
 
     # ------------------------------------------------------------------ twin parameters
@@ -243,7 +268,9 @@ class ViewerBridge:
 
         params = params_from_twin_values(values)
         if params is None:
-            self.log("twin parameters: not a valid parameter set; drawing without the stator geometry")
+            self.log(
+                "twin parameters: not a valid parameter set; drawing without the stator geometry"
+            )
             return
         src = f"the twin's ROS parameters ({C.twin_node_name(self.ns)})"
         if self.overrides:
@@ -251,7 +278,9 @@ class ViewerBridge:
                 params = params.with_updates(self.overrides)
                 src += " with --set"
             except RotorTwinError as err:
-                self.log(f"--set does not apply to the twin's parameters ({err}); using them unchanged")
+                self.log(
+                    f"--set does not apply to the twin's parameters ({err}); using them unchanged"
+                )
         cfg = VizConfig.from_params(params, source=src, **self.settings)
         if cfg == self.logger.cfg:
             return
@@ -259,10 +288,16 @@ class ViewerBridge:
         self.geometry_source = src
         if self.blueprint_sender is not None:
             self.blueprint_sender(cfg, first)
-        what = (f"stator clearance {cfg.clearance_m * 1e6:.3g} um at ({cfg.stator_center_m[0] * 1e6:.3g}, "
-                f"{cfg.stator_center_m[1] * 1e6:.3g}) um" if cfg.has_stator else "no rub (no stator circle)")
-        self.log(f"geometry from {src}: {what}; bearing BPFO {cfg.fault_orders['bpfo']:.3f}x, BPFI "
-                 f"{cfg.fault_orders['bpfi']:.3f}x")
+        what = (
+            f"stator clearance {cfg.clearance_m * 1e6:.3g} um at ({cfg.stator_center_m[0] * 1e6:.3g}, "
+            f"{cfg.stator_center_m[1] * 1e6:.3g}) um"
+            if cfg.has_stator
+            else "no rub (no stator circle)"
+        )
+        self.log(
+            f"geometry from {src}: {what}; bearing BPFO {cfg.fault_orders['bpfo']:.3f}x, BPFI "
+            f"{cfg.fault_orders['bpfi']:.3f}x"
+        )
 
     # ------------------------------------------------------------------ worker
     def _work(self):
@@ -273,8 +308,10 @@ class ViewerBridge:
             if self._params_event.is_set():
                 self._apply_params(first=True)
             else:
-                self.log(f"no answer from {C.twin_node_name(self.ns)} within {self.params_wait_s:g} s: drawing "
-                         "without the stator geometry until its parameters arrive")
+                self.log(
+                    f"no answer from {C.twin_node_name(self.ns)} within {self.params_wait_s:g} s: drawing "
+                    "without the stator geometry until its parameters arrive"
+                )
         if self.blueprint_sender is not None and self.geometry_source == "none":
             self.blueprint_sender(self.logger.cfg, True)
         self.logger.log_static()
@@ -317,7 +354,12 @@ class ViewerBridge:
         if self._retry_timer is not None:
             self._retry_timer.cancel()
         end = time.monotonic() + drain_timeout
-        while len(self.queue) and time.monotonic() < end and self._worker is not None and self._worker.is_alive():
+        while (
+            len(self.queue)
+            and time.monotonic() < end
+            and self._worker is not None
+            and self._worker.is_alive()
+        ):
             time.sleep(0.02)
         self._stop.set()
         if self._worker is not None:
@@ -366,13 +408,23 @@ class ViewerBridge:
 # ---------------------------------------------------------------------------- rotor-twin up --view
 def add_up_view_arguments(p) -> None:
     """Options ``rotor-twin up`` gets for the viewer child."""
-    p.add_argument("--view", nargs="?", const="auto", choices=("auto", "spawn", "serve", "save"), default=None,
-                   metavar="MODE",
-                   help="also start the rerun viewer bridge (`rotor-twin view`); MODE: spawn (a local viewer), serve "
-                        "(the web viewer on 127.0.0.1, prints the URL), save (only --view-save, default "
-                        "recordings/viewer.rrd), auto (default: spawn if there is a display, else serve)")
-    p.add_argument("--view-save", metavar="FILE.rrd", default=None,
-                   help="with --view: also write the rerun recording to FILE.rrd")
+    p.add_argument(
+        "--view",
+        nargs="?",
+        const="auto",
+        choices=("auto", "spawn", "serve", "save"),
+        default=None,
+        metavar="MODE",
+        help="also start the rerun viewer bridge (`rotor-twin view`); MODE: spawn (a local viewer), serve "
+        "(the web viewer on 127.0.0.1, prints the URL), save (only --view-save, default "
+        "recordings/viewer.rrd), auto (default: spawn if there is a display, else serve)",
+    )
+    p.add_argument(
+        "--view-save",
+        metavar="FILE.rrd",
+        default=None,
+        help="with --view: also write the rerun recording to FILE.rrd",
+    )
 
 
 def up_view_enabled(a) -> bool:

@@ -14,5 +14,15 @@ from rotor_twin.sweep.grid import Vary, grid_points, parse_vary, parse_varies, v
 from rotor_twin.sweep.runner import local_cores, run_tasks
 from rotor_twin.sweep.table import columns, read_table, write_table
 
-__all__ = ["Vary", "grid_points", "parse_vary", "parse_varies", "validate_points", "local_cores", "run_tasks",
-           "columns", "read_table", "write_table"]
+__all__ = [
+    "Vary",
+    "grid_points",
+    "parse_vary",
+    "parse_varies",
+    "validate_points",
+    "local_cores",
+    "run_tasks",
+    "columns",
+    "read_table",
+    "write_table",
+]

@@ -5,7 +5,8 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -33,9 +34,13 @@ def _number(item, key, field, text):
     try:
         v = float(text.strip())
     except (TypeError, ValueError):
-        raise InputError(f"--vary {item!r}: {field} {text.strip()!r} of {key} is not a number ({_EXAMPLE})") from None
+        raise InputError(
+            f"--vary {item!r}: {field} {text.strip()!r} of {key} is not a number ({_EXAMPLE})"
+        ) from None
     if not math.isfinite(v):
-        raise InputError(f"--vary {item!r}: {field} {text.strip()!r} of {key} is not a finite number")
+        raise InputError(
+            f"--vary {item!r}: {field} {text.strip()!r} of {key} is not a finite number"
+        )
     return v
 
 
@@ -63,7 +68,11 @@ def parse_vary(item: str) -> Vary:
     s = SPECS[key]
     if s.kind not in (float, int):
         kind = "a switch (true/false)" if s.kind is bool else "a text choice"
-        raise ParameterError(f"--vary {key}", spec, f"{key} is {kind}; only numeric parameters can be swept (vary it with separate runs and --set)")
+        raise ParameterError(
+            f"--vary {key}",
+            spec,
+            f"{key} is {kind}; only numeric parameters can be swept (vary it with separate runs and --set)",
+        )
     if ":" in spec:
         parts = spec.split(":")
         log = False
@@ -71,7 +80,9 @@ def parse_vary(item: str) -> Vary:
             log = True
             parts = parts[:3]
         if len(parts) != 3:
-            raise InputError(f"--vary {item!r}: expected key=start:stop:count or key=start:stop:count:log ({_EXAMPLE})")
+            raise InputError(
+                f"--vary {item!r}: expected key=start:stop:count or key=start:stop:count:log ({_EXAMPLE})"
+            )
         start = _number(item, key, "start", parts[0])
         stop = _number(item, key, "stop", parts[1])
         c = parts[2].strip()
@@ -83,14 +94,18 @@ def parse_vary(item: str) -> Vary:
             except ValueError:
                 cf = math.nan
             if not (math.isfinite(cf) and cf == int(cf)):
-                raise InputError(f"--vary {item!r}: count {c!r} of {key} is not an integer >= 1") from None
+                raise InputError(
+                    f"--vary {item!r}: count {c!r} of {key} is not an integer >= 1"
+                ) from None
             count = int(cf)
         if count < 1:
             raise InputError(f"--vary {item!r}: count {c!r} of {key} must be an integer >= 1")
         if count > MAX_POINTS:
             raise InputError(f"--vary {item!r}: count {count} of {key} exceeds {MAX_POINTS}")
         if count == 1 and start != stop:
-            raise InputError(f"--vary {item!r}: count 1 needs start = stop (one value); use key=VALUE for a single value")
+            raise InputError(
+                f"--vary {item!r}: count 1 needs start = stop (one value); use key=VALUE for a single value"
+            )
         if log:
             if not (start > 0 and stop > 0):
                 raise InputError(f"--vary {item!r}: log spacing needs start and stop > 0")
@@ -111,11 +126,17 @@ def parse_vary(item: str) -> Vary:
     for v in raw:
         if s.kind is int:
             if abs(v - round(v)) > 1e-9 * max(1.0, abs(v)):
-                raise ParameterError(key, v, f"{key} is an integer parameter: choose start, stop and count so that every value is an integer")
+                raise ParameterError(
+                    key,
+                    v,
+                    f"{key} is an integer parameter: choose start, stop and count so that every value is an integer",
+                )
             v = int(round(v))
         values.append(s.coerce(v))  # range check, error names the key
     if len(set(values)) != len(values):
-        raise InputError(f"--vary {item!r}: the values of {key} repeat ({', '.join(f'{v:g}' for v in values[:6])}...)")
+        raise InputError(
+            f"--vary {item!r}: the values of {key} repeat ({', '.join(f'{v:g}' for v in values[:6])}...)"
+        )
     return Vary(key, tuple(values), item)
 
 
@@ -154,5 +175,7 @@ def validate_points(base, points: Sequence[Mapping[str, Any]]):
             out.append(base.with_updates(pt))
         except ParameterError as err:
             where = ", ".join(f"{k}={v:g}" for k, v in pt.items())
-            raise ParameterError(err.key, err.value, f"{err.allowed} (at grid point {where})") from None
+            raise ParameterError(
+                err.key, err.value, f"{err.allowed} (at grid point {where})"
+            ) from None
     return out

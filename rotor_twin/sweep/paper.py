@@ -57,39 +57,91 @@ def studies() -> list[Study]:
     """The eight study families of the paper (Figs 6-26), in order."""
     k = lambda v: ((KC, v),)  # noqa: E731
     return [
-        Study("rub_kc", "Rub only: stator contact stiffness k_c", "Figs 6-8",
-              (Case("k0: k_c = 0", "rub", k(0.0)), Case("k1: k_c = 1e10 N/m", "rub", k(1e10)),
-               Case("k2: k_c = 2e10 N/m", "rub", k(2e10)), Case("k3: k_c = 3e10 N/m", "rub", k(3e10))),
-              "time history, Poincaré section, orbit (ellipse -> flower), disk spectrum (sidebands, sub-harmonics, 1x falls with k_c)",
-              note="k0 has rub enabled with k_c = 0: no contact force, identical to the healthy run; its contact fraction "
-                   "counts the time the free orbit spends outside the 9.5 um clearance circle"),
-        Study("rub_ecc", "Rub only: eccentricity e", "Figs 9-11",
-              (Case("e0: no rub, e = 0.05 mm", "healthy"), Case("e1: e = 0.047 mm", "rub", ((ECC, 4.7e-5),)),
-               Case("e2: e = 0.05 mm", "rub", ((ECC, 5.0e-5),)), Case("e3: e = 0.06 mm", "rub", ((ECC, 6.0e-5),))),
-              "peaks grow with e, orbit fills (towards full annular rub), 1x falls with e",
-              note="e0 is the healthy preset (no rub) at e = 0.05 mm, the paper's non-rub reference"),
-        Study("rub_inner_vs_rub", "Pure rub vs rub + 2 mm inner-race defect (left bearing)", "Figs 12-13",
-              (Case("pure rub", "rub"), Case("rub + inner race 2 mm", "rub_inner")),
-              "disk dominated by rub; bearing shows both; envelope shows f_r, f_i and sidebands"),
-        Study("rub_inner_kc", "Rub + inner race (2 mm): contact stiffness k_c", "Figs 14-16",
-              (Case("k_c1 = 1e10 N/m", "rub_inner", k(1e10)), Case("k_c2 = 2e10 N/m", "rub_inner", k(2e10)),
-               Case("k_c3 = 3e10 N/m", "rub_inner", k(3e10))),
-              "disk: more impacts; bearing: more complex but lower amplitude; envelope f_r, f_i, sidebands"),
-        Study("rub_inner_width", "Rub + inner race: defect width", "Figs 17-19",
-              (Case("L_di1 = 3 mm", "rub_inner", ((W_IN, 3e-3),)), Case("L_di2 = 4 mm", "rub_inner", ((W_IN, 4e-3),)),
-               Case("L_di3 = 5 mm", "rub_inner", ((W_IN, 5e-3),))),
-              "disk barely changes; bearing amplitude and f_i harmonics grow"),
-        Study("rub_outer_vs_rub", "Pure rub vs rub + 2 mm outer-race defect (left bearing)", "Fig 20",
-              (Case("pure rub", "rub"), Case("rub + outer race 2 mm", "rub_outer")),
-              "disk dominated by rub; envelope spectra show f_o and sidebands"),
-        Study("rub_outer_kc", "Rub + outer race (2 mm): contact stiffness k_c", "Figs 21-23",
-              (Case("k_c1 = 1e10 N/m", "rub_outer", k(1e10)), Case("k_c2 = 2e10 N/m", "rub_outer", k(2e10)),
-               Case("k_c3 = 3e10 N/m", "rub_outer", k(3e10))),
-              "sharper impacts; a prominent 4 f_r line at high k_c; envelope keeps f_o"),
-        Study("rub_outer_width", "Rub + outer race: defect width", "Figs 24-26",
-              (Case("L_do1 = 3 mm", "rub_outer", ((W_OUT, 3e-3),)), Case("L_do2 = 4 mm", "rub_outer", ((W_OUT, 4e-3),)),
-               Case("L_do3 = 5 mm", "rub_outer", ((W_OUT, 5e-3),))),
-              "disk barely changes; bearing amplitude and f_o harmonics grow"),
+        Study(
+            "rub_kc",
+            "Rub only: stator contact stiffness k_c",
+            "Figs 6-8",
+            (
+                Case("k0: k_c = 0", "rub", k(0.0)),
+                Case("k1: k_c = 1e10 N/m", "rub", k(1e10)),
+                Case("k2: k_c = 2e10 N/m", "rub", k(2e10)),
+                Case("k3: k_c = 3e10 N/m", "rub", k(3e10)),
+            ),
+            "time history, Poincaré section, orbit (ellipse -> flower), disk spectrum (sidebands, sub-harmonics, 1x falls with k_c)",
+            note="k0 has rub enabled with k_c = 0: no contact force, identical to the healthy run; its contact fraction "
+            "counts the time the free orbit spends outside the 9.5 um clearance circle",
+        ),
+        Study(
+            "rub_ecc",
+            "Rub only: eccentricity e",
+            "Figs 9-11",
+            (
+                Case("e0: no rub, e = 0.05 mm", "healthy"),
+                Case("e1: e = 0.047 mm", "rub", ((ECC, 4.7e-5),)),
+                Case("e2: e = 0.05 mm", "rub", ((ECC, 5.0e-5),)),
+                Case("e3: e = 0.06 mm", "rub", ((ECC, 6.0e-5),)),
+            ),
+            "peaks grow with e, orbit fills (towards full annular rub), 1x falls with e",
+            note="e0 is the healthy preset (no rub) at e = 0.05 mm, the paper's non-rub reference",
+        ),
+        Study(
+            "rub_inner_vs_rub",
+            "Pure rub vs rub + 2 mm inner-race defect (left bearing)",
+            "Figs 12-13",
+            (Case("pure rub", "rub"), Case("rub + inner race 2 mm", "rub_inner")),
+            "disk dominated by rub; bearing shows both; envelope shows f_r, f_i and sidebands",
+        ),
+        Study(
+            "rub_inner_kc",
+            "Rub + inner race (2 mm): contact stiffness k_c",
+            "Figs 14-16",
+            (
+                Case("k_c1 = 1e10 N/m", "rub_inner", k(1e10)),
+                Case("k_c2 = 2e10 N/m", "rub_inner", k(2e10)),
+                Case("k_c3 = 3e10 N/m", "rub_inner", k(3e10)),
+            ),
+            "disk: more impacts; bearing: more complex but lower amplitude; envelope f_r, f_i, sidebands",
+        ),
+        Study(
+            "rub_inner_width",
+            "Rub + inner race: defect width",
+            "Figs 17-19",
+            (
+                Case("L_di1 = 3 mm", "rub_inner", ((W_IN, 3e-3),)),
+                Case("L_di2 = 4 mm", "rub_inner", ((W_IN, 4e-3),)),
+                Case("L_di3 = 5 mm", "rub_inner", ((W_IN, 5e-3),)),
+            ),
+            "disk barely changes; bearing amplitude and f_i harmonics grow",
+        ),
+        Study(
+            "rub_outer_vs_rub",
+            "Pure rub vs rub + 2 mm outer-race defect (left bearing)",
+            "Fig 20",
+            (Case("pure rub", "rub"), Case("rub + outer race 2 mm", "rub_outer")),
+            "disk dominated by rub; envelope spectra show f_o and sidebands",
+        ),
+        Study(
+            "rub_outer_kc",
+            "Rub + outer race (2 mm): contact stiffness k_c",
+            "Figs 21-23",
+            (
+                Case("k_c1 = 1e10 N/m", "rub_outer", k(1e10)),
+                Case("k_c2 = 2e10 N/m", "rub_outer", k(2e10)),
+                Case("k_c3 = 3e10 N/m", "rub_outer", k(3e10)),
+            ),
+            "sharper impacts; a prominent 4 f_r line at high k_c; envelope keeps f_o",
+        ),
+        Study(
+            "rub_outer_width",
+            "Rub + outer race: defect width",
+            "Figs 24-26",
+            (
+                Case("L_do1 = 3 mm", "rub_outer", ((W_OUT, 3e-3),)),
+                Case("L_do2 = 4 mm", "rub_outer", ((W_OUT, 4e-3),)),
+                Case("L_do3 = 5 mm", "rub_outer", ((W_OUT, 5e-3),)),
+            ),
+            "disk barely changes; bearing amplitude and f_o harmonics grow",
+        ),
     ]
 
 
@@ -106,18 +158,30 @@ class Settings:
     orbit_revs: int = 30
     n_windows: int = 4
     quick: bool = False
-    common: dict = field(default_factory=dict)  # applied to every case (e.g. sim.fs_hz); empty = model defaults
+    common: dict = field(
+        default_factory=dict
+    )  # applied to every case (e.g. sim.fs_hz); empty = model defaults
     runup_speeds_hz: tuple = tuple(range(40, 321, 10))
     runup_duration_s: float = 1.0
     runup_settle_s: float = 0.5
 
 
 FULL = Settings(duration_s=20.0, settle_s=1.0, divergence_s=1.5)
-QUICK = Settings(duration_s=1.0, settle_s=0.3, divergence_s=0.6, orbit_revs=15, n_windows=2, quick=True,
-                 runup_speeds_hz=tuple(range(40, 321, 20)), runup_duration_s=0.3, runup_settle_s=0.3)
+QUICK = Settings(
+    duration_s=1.0,
+    settle_s=0.3,
+    divergence_s=0.6,
+    orbit_revs=15,
+    n_windows=2,
+    quick=True,
+    runup_speeds_hz=tuple(range(40, 321, 20)),
+    runup_duration_s=0.3,
+    runup_settle_s=0.3,
+)
 
 
 # ------------------------------------------------------------------ measurements
+
 
 def _orders(x, phi, fs, orders):
     from rotor_twin.analysis import order_amplitudes
@@ -167,7 +231,13 @@ def _line(f, s, f0, df):
 
 def measure(run, st: Settings) -> dict[str, Any]:
     """All numbers the claims need from one run (SI units)."""
-    from rotor_twin.analysis import amplitude_spectrum, envelope_spectrum, run_features, select_band, signal_stats
+    from rotor_twin.analysis import (
+        amplitude_spectrum,
+        envelope_spectrum,
+        run_features,
+        select_band,
+        signal_stats,
+    )
 
     fs = run.fs
     phi = np.asarray(run["shaft_angle"], dtype=float)
@@ -179,10 +249,16 @@ def measure(run, st: Settings) -> dict[str, Any]:
     dy = np.asarray(run["disk_y"], dtype=float) - ys
     ff = run.info.get("fault_frequencies_hz", {})
     orders_ = (1 / 3, 0.5, 1, 2, 3, 4, 5)
-    m: dict[str, Any] = {"f_r_hz": f_r, "duration_s": dur, "fs_hz": fs, "df_hz": fs / n,
-                         "step_s": run.info.get("step_s"), "substeps": run.info.get("substeps"),
-                         "bpfo_hz": float(ff.get("bpfo_hz", math.nan)) * f_r / run.params["speed_hz"],
-                         "bpfi_hz": float(ff.get("bpfi_hz", math.nan)) * f_r / run.params["speed_hz"]}
+    m: dict[str, Any] = {
+        "f_r_hz": f_r,
+        "duration_s": dur,
+        "fs_hz": fs,
+        "df_hz": fs / n,
+        "step_s": run.info.get("step_s"),
+        "substeps": run.info.get("substeps"),
+        "bpfo_hz": float(ff.get("bpfo_hz", math.nan)) * f_r / run.params["speed_hz"],
+        "bpfi_hz": float(ff.get("bpfi_hz", math.nan)) * f_r / run.params["speed_hz"],
+    }
     m["features"] = run_features(run)
     m["disk_x_peak_m"] = float(np.max(np.abs(dx)))
     m["disk_x_max_m"] = float(np.max(dx))
@@ -205,7 +281,10 @@ def measure(run, st: Settings) -> dict[str, Any]:
     fe, se = envelope_spectrum(ab, fs, band=band, nperseg=n, max_freq=5 * bpfi)
     dfe = fe[1] - fe[0]
     m["env_df_hz"] = float(dfe)
-    m["table3"] = {name: [_line(fe, se, k * f0, dfe) for k in (1, 2, 3, 4)] for name, f0 in (("bpfo", bpfo), ("bpfi", bpfi))}
+    m["table3"] = {
+        name: [_line(fe, se, k * f0, dfe) for k in (1, 2, 3, 4)]
+        for name, f0 in (("bpfo", bpfo), ("bpfi", bpfi))
+    }
     # transmission bearing -> disk: raw acceleration spectrum and (non-squared) envelope, same band for both
     f, sb = amplitude_spectrum(ab - ab.mean(), fs)
     _, sd = amplitude_spectrum(ad - ad.mean(), fs)
@@ -214,8 +293,12 @@ def measure(run, st: Settings) -> dict[str, Any]:
     _, ed = envelope_spectrum(ad, fs, band=band, nperseg=n, max_freq=5 * bpfi, squared=False)
     tr = {}
     for name, f0 in (("bpfi", bpfi), ("bpfo", bpfo)):
-        tr[name] = {"raw_bearing": _line(f, sb, f0, df), "raw_disk": _line(f, sd, f0, df),
-                    "env_bearing": _line(fe_b, eb, f0, dfe), "env_disk": _line(fe_b, ed, f0, dfe)}
+        tr[name] = {
+            "raw_bearing": _line(f, sb, f0, df),
+            "raw_disk": _line(f, sd, f0, df),
+            "env_bearing": _line(fe_b, eb, f0, dfe),
+            "env_disk": _line(fe_b, ed, f0, dfe),
+        }
     m["transmission"] = tr
     return m
 
@@ -230,15 +313,24 @@ def digest_task(task: dict) -> dict[str, Any]:
     out = {"key": task["key"], "status": "ok", "error": ""}
     t0 = time.perf_counter()
     try:
-        run = Rotor(Params.from_json(task["params_json"])).simulate(st.duration_s, settle_s=st.settle_s)
+        run = Rotor(Params.from_json(task["params_json"])).simulate(
+            st.duration_s, settle_s=st.settle_s
+        )
     except (RunawayError, RotorTwinError) as err:
         out.update(status="runaway" if isinstance(err, RunawayError) else "error", error=str(err))
         return out
     out["sim_wall_s"] = time.perf_counter() - t0
     out["bodies"] = {
-        "disk": body_data(run, "disk", zoom_revs=st.zoom_revs, orbit_revs=st.orbit_revs, spectrum="displacement"),
-        "bearing_left": body_data(run, "bearing_left", zoom_revs=st.zoom_revs, orbit_revs=st.orbit_revs,
-                                  spectrum="acceleration"),
+        "disk": body_data(
+            run, "disk", zoom_revs=st.zoom_revs, orbit_revs=st.orbit_revs, spectrum="displacement"
+        ),
+        "bearing_left": body_data(
+            run,
+            "bearing_left",
+            zoom_revs=st.zoom_revs,
+            orbit_revs=st.orbit_revs,
+            spectrum="acceleration",
+        ),
     }
     out["metrics"] = measure(run, st)
     out["wall_s"] = time.perf_counter() - t0
@@ -280,6 +372,15 @@ def divergence_task(task: dict) -> dict[str, Any]:
         sel[first_hi:] = False
         if sel.sum() >= 3:
             lam = float(np.polyfit(t_rev[sel], np.log(s_rev[sel]), 1)[0])
-    return {"key": task["key"], "status": "ok", "error": "", "rel": rel, "t_rev": t_rev, "sep_rev": s_rev,
-            "lambda_per_s": lam, "fs": fs, "final_sep_m": float(s_rev[-1]) if n_rev else math.nan,
-            "max_sep_m": float(s_rev.max()) if n_rev else math.nan}
+    return {
+        "key": task["key"],
+        "status": "ok",
+        "error": "",
+        "rel": rel,
+        "t_rev": t_rev,
+        "sep_rev": s_rev,
+        "lambda_per_s": lam,
+        "fs": fs,
+        "final_sep_m": float(s_rev[-1]) if n_rev else math.nan,
+        "max_sep_m": float(s_rev.max()) if n_rev else math.nan,
+    }

@@ -12,7 +12,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
-from typing import Any, Callable, Sequence
+from typing import Any
+from collections.abc import Callable, Sequence
 
 from rotor_twin.errors import InputError
 
@@ -29,8 +30,16 @@ def _bar(total, desc, progress):
     from tqdm import tqdm
 
     # progress=None: show on a terminal only
-    return tqdm(total=total, desc=desc, unit="run", file=sys.stderr, dynamic_ncols=True, leave=False,
-                disable=(None if progress is None else not progress), smoothing=0.1)
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit="run",
+        file=sys.stderr,
+        dynamic_ncols=True,
+        leave=False,
+        disable=(None if progress is None else not progress),
+        smoothing=0.1,
+    )
 
 
 def _orphan_watchdog(parent_pid: int) -> None:
@@ -56,8 +65,12 @@ def _worker_init(parent_pid: int, user_init: Callable | None) -> None:
 def _executor(jobs: int, initializer: Callable | None):
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_worker_init, initargs=(os.getpid(), initializer))
+    return ProcessPoolExecutor(
+        max_workers=jobs,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(os.getpid(), initializer),
+    )
 
 
 def local_pool(jobs: int | None = None, initializer: Callable | None = None):
@@ -69,10 +82,18 @@ def local_pool(jobs: int | None = None, initializer: Callable | None = None):
     return _executor(jobs, initializer)
 
 
-def run_tasks(fn: Callable[[dict], Any], tasks: Sequence[dict], jobs: int | None = None, scheduler: str | None = None,
-              progress: bool | None = None, desc: str = "sweep", initializer: Callable | None = None,
-              on_result: Callable[[int, Any], None] | None = None, connect_timeout_s: float = 20.0,
-              executor=None) -> list:
+def run_tasks(
+    fn: Callable[[dict], Any],
+    tasks: Sequence[dict],
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    desc: str = "sweep",
+    initializer: Callable | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
+    connect_timeout_s: float = 20.0,
+    executor=None,
+) -> list:
     """``[fn(t) for t in tasks]``, computed in parallel.
 
     Parameters
@@ -139,11 +160,15 @@ def connect(scheduler: str, timeout_s: float = 20.0):
     try:
         from dask.distributed import Client
     except ImportError as err:  # pragma: no cover - dask is a dependency
-        raise InputError(f"--scheduler {scheduler!r}: dask.distributed is not installed ({err})") from None
+        raise InputError(
+            f"--scheduler {scheduler!r}: dask.distributed is not installed ({err})"
+        ) from None
     try:
         return Client(scheduler, timeout=f"{timeout_s:g}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as err:
-        raise InputError(f"--scheduler {scheduler!r}: cannot connect ({err.__class__.__name__}: {err})") from None
+        raise InputError(
+            f"--scheduler {scheduler!r}: cannot connect ({err.__class__.__name__}: {err})"
+        ) from None
 
 
 def _run_dask(fn, tasks, scheduler, progress, desc, on_result, connect_timeout_s=20.0):

@@ -6,7 +6,8 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -16,7 +17,9 @@ from rotor_twin.sweep.runner import run_tasks
 from rotor_twin.sweep.worker import make_task, simulate_features, simulate_poincare
 
 
-def base_params(preset: str | None = None, config: str | None = None, sets: Sequence[str] | None = None):
+def base_params(
+    preset: str | None = None, config: str | None = None, sets: Sequence[str] | None = None
+):
     """The fixed part of a sweep: a preset (default ``healthy``) or TOML file, plus ``--set`` items."""
     from rotor_twin.physics.params import Params, load_preset, parse_set
 
@@ -27,27 +30,44 @@ def base_params(preset: str | None = None, config: str | None = None, sets: Sequ
 def _check_duration(duration_s, revs, settle_s):
     if (duration_s is None) == (revs is None):
         raise InputError("give exactly one of --duration and --revs")
-    for name, v, lo_open in (("--duration", duration_s, True), ("--revs", revs, True), ("--settle", settle_s, False)):
+    for name, v, lo_open in (
+        ("--duration", duration_s, True),
+        ("--revs", revs, True),
+        ("--settle", settle_s, False),
+    ):
         if v is None:
             continue
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 if lo_open else v >= 0)):
-            raise InputError(f"{name} = {v!r}: allowed: a finite number {'>' if lo_open else '>='} 0")
+        if not (
+            isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 if lo_open else v >= 0)
+        ):
+            raise InputError(
+                f"{name} = {v!r}: allowed: a finite number {'>' if lo_open else '>='} 0"
+            )
 
 
 def _tasks(base, varies, duration_s, revs, settle_s, **extra):
     points = grid_points(varies)
     params = validate_points(base, points)
-    return [make_task(i, p, pt, duration_s=duration_s, revs=revs, settle_s=settle_s, **extra)
-            for i, (p, pt) in enumerate(zip(params, points))]
+    return [
+        make_task(i, p, pt, duration_s=duration_s, revs=revs, settle_s=settle_s, **extra)
+        for i, (p, pt) in enumerate(zip(params, points))
+    ]
 
 
 def sweep_meta(base, varies: Sequence[Vary], duration_s, revs, settle_s, **more) -> dict[str, Any]:
     from rotor_twin import __version__
 
     changed = {k: v for k, v in base.items() if v != _defaults()[k]}
-    return {"rotor_twin_version": __version__, "vary": [{"key": v.key, "values": list(v.values), "spec": v.text} for v in varies],
-            "duration_s": duration_s, "revs": revs, "settle_s": settle_s if settle_s is not None else base["sim.settle_s"],
-            "base_changed_from_defaults": changed, "base_params": dict(base), **more}
+    return {
+        "rotor_twin_version": __version__,
+        "vary": [{"key": v.key, "values": list(v.values), "spec": v.text} for v in varies],
+        "duration_s": duration_s,
+        "revs": revs,
+        "settle_s": settle_s if settle_s is not None else base["sim.settle_s"],
+        "base_changed_from_defaults": changed,
+        "base_params": dict(base),
+        **more,
+    }
 
 
 def _defaults():
@@ -56,9 +76,18 @@ def _defaults():
     return DEFAULTS
 
 
-def run_sweep(base, varies: Sequence[Vary], duration_s: float | None = 1.0, settle_s: float | None = None,
-              revs: float | None = None, jobs: int | None = None, scheduler: str | None = None,
-              progress: bool | None = None, feature_kw: Mapping[str, Any] | None = None, connect_timeout_s: float = 20.0):
+def run_sweep(
+    base,
+    varies: Sequence[Vary],
+    duration_s: float | None = 1.0,
+    settle_s: float | None = None,
+    revs: float | None = None,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    feature_kw: Mapping[str, Any] | None = None,
+    connect_timeout_s: float = 20.0,
+):
     """Simulate every grid point and return ``(rows, meta)``; one feature row per point, in grid order.
 
     Row keys: ``run_index``, the swept parameters (dotted keys), ``status`` (``ok`` /
@@ -69,17 +98,41 @@ def run_sweep(base, varies: Sequence[Vary], duration_s: float | None = 1.0, sett
     _check_duration(duration_s, revs, settle_s)
     tasks = _tasks(base, varies, duration_s, revs, settle_s, feature_kw=dict(feature_kw or {}))
     t0 = time.perf_counter()
-    rows = run_tasks(simulate_features, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="sweep",
-                     connect_timeout_s=connect_timeout_s)
-    meta = sweep_meta(base, varies, duration_s, revs, settle_s, wall_s=time.perf_counter() - t0,
-                      n_runs=len(rows), scheduler=scheduler or None,
-                      jobs=None if scheduler else jobs)
+    rows = run_tasks(
+        simulate_features,
+        tasks,
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=progress,
+        desc="sweep",
+        connect_timeout_s=connect_timeout_s,
+    )
+    meta = sweep_meta(
+        base,
+        varies,
+        duration_s,
+        revs,
+        settle_s,
+        wall_s=time.perf_counter() - t0,
+        n_runs=len(rows),
+        scheduler=scheduler or None,
+        jobs=None if scheduler else jobs,
+    )
     return rows, meta
 
 
-def run_bifurcation(base, vary: Vary, duration_s: float | None = 1.0, settle_s: float | None = None,
-                    revs: float | None = None, angle0: float = 0.0, jobs: int | None = None,
-                    scheduler: str | None = None, progress: bool | None = None, connect_timeout_s: float = 20.0) -> dict[str, Any]:
+def run_bifurcation(
+    base,
+    vary: Vary,
+    duration_s: float | None = 1.0,
+    settle_s: float | None = None,
+    revs: float | None = None,
+    angle0: float = 0.0,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    connect_timeout_s: float = 20.0,
+) -> dict[str, Any]:
     """Poincaré points of the disk for every value of one swept parameter.
 
     Returns a dict of arrays: ``values`` (n,), ``status`` (n,), ``error`` (n,),
@@ -92,11 +145,27 @@ def run_bifurcation(base, vary: Vary, duration_s: float | None = 1.0, settle_s: 
     _check_duration(duration_s, revs, settle_s)
     tasks = _tasks(base, [vary], duration_s, revs, settle_s, angle0=float(angle0))
     t0 = time.perf_counter()
-    res = run_tasks(simulate_poincare, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="bifurcation",
-                    connect_timeout_s=connect_timeout_s)
+    res = run_tasks(
+        simulate_poincare,
+        tasks,
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=progress,
+        desc="bifurcation",
+        connect_timeout_s=connect_timeout_s,
+    )
     n_pts = np.array([r["x"].size for r in res], dtype=np.int64)
-    meta = sweep_meta(base, [vary], duration_s, revs, settle_s, angle0_rad=float(angle0),
-                      wall_s=time.perf_counter() - t0, n_runs=len(res), scheduler=scheduler or None)
+    meta = sweep_meta(
+        base,
+        [vary],
+        duration_s,
+        revs,
+        settle_s,
+        angle0_rad=float(angle0),
+        wall_s=time.perf_counter() - t0,
+        n_runs=len(res),
+        scheduler=scheduler or None,
+    )
     return {
         "key": vary.key,
         "unit": SPECS[vary.key].unit,
@@ -112,7 +181,9 @@ def run_bifurcation(base, vary: Vary, duration_s: float | None = 1.0, settle_s: 
     }
 
 
-def save_bifurcation(result: Mapping[str, Any], png_path, coordinate: str = "x", dpi: int = 130) -> tuple[Path, Path]:
+def save_bifurcation(
+    result: Mapping[str, Any], png_path, coordinate: str = "x", dpi: int = 130
+) -> tuple[Path, Path]:
     """Write the diagram (PNG) and its data (``.npz`` beside it, same stem)."""
     import os
 
@@ -120,21 +191,40 @@ def save_bifurcation(result: Mapping[str, Any], png_path, coordinate: str = "x",
 
     png = Path(png_path)
     if png.suffix.lower() != ".png":
-        raise InputError(f"--out {str(png)!r}: the diagram must end in .png (the data go beside it as .npz)")
+        raise InputError(
+            f"--out {str(png)!r}: the diagram must end in .png (the data go beside it as .npz)"
+        )
     npz = png.with_suffix(".npz")
     if coordinate not in ("x", "y"):
         raise InputError(f"--coordinate = {coordinate!r}: allowed: x, y")
     col = f"{coordinate}_m"
-    fig = bifurcation_figure(result["values"], result["index"], result[col], result["key"], result["unit"],
-                             status=result["status"], coordinate=coordinate)
+    fig = bifurcation_figure(
+        result["values"],
+        result["index"],
+        result[col],
+        result["key"],
+        result["unit"],
+        status=result["status"],
+        coordinate=coordinate,
+    )
     save_figure(fig, png, dpi=dpi)
     tmp = npz.with_name(npz.name + ".part")
     try:
         with open(tmp, "wb") as fh:
-            np.savez(fh, key=np.str_(result["key"]), unit=np.str_(result["unit"]), values=result["values"],
-                     status=result["status"], error=result["error"], n_points=result["n_points"], index=result["index"],
-                     x_m=result["x_m"], y_m=result["y_m"], vx_m_per_s=result["vx_m_per_s"],
-                     meta_json=np.str_(json.dumps(result["meta"], sort_keys=True, default=str)))
+            np.savez(
+                fh,
+                key=np.str_(result["key"]),
+                unit=np.str_(result["unit"]),
+                values=result["values"],
+                status=result["status"],
+                error=result["error"],
+                n_points=result["n_points"],
+                index=result["index"],
+                x_m=result["x_m"],
+                y_m=result["y_m"],
+                vx_m_per_s=result["vx_m_per_s"],
+                meta_json=np.str_(json.dumps(result["meta"], sort_keys=True, default=str)),
+            )
         os.replace(tmp, npz)
     except OSError as err:
         raise InputError(f"{str(npz)!r}: cannot write ({err.strerror or err})") from None

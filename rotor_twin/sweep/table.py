@@ -12,7 +12,8 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -31,7 +32,9 @@ def check_out_path(path) -> Path:
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InputError(f"--out {str(p)!r}: cannot create the directory ({err.strerror or err})") from None
+        raise InputError(
+            f"--out {str(p)!r}: cannot create the directory ({err.strerror or err})"
+        ) from None
     if not os.access(p.parent, os.W_OK):
         raise InputError(f"--out {str(p)!r}: the directory is not writable")
     return p
@@ -85,7 +88,9 @@ def columns(rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
     return {k: _np_column(kind, vals) for k, (kind, vals) in _typed(rows).items()}
 
 
-def write_table(rows: Sequence[Mapping[str, Any]], path, meta: Mapping[str, Any] | None = None) -> Path:
+def write_table(
+    rows: Sequence[Mapping[str, Any]], path, meta: Mapping[str, Any] | None = None
+) -> Path:
     """Write ``rows`` to ``path`` (.parquet or .npz), atomically."""
     p = check_out_path(path)
     typed = _typed(rows)
@@ -99,7 +104,9 @@ def write_table(rows: Sequence[Mapping[str, Any]], path, meta: Mapping[str, Any]
             arrays = {}
             for k, (kind, vals) in typed.items():
                 if kind == "str":
-                    arrays[k] = pa.array([None if v is None else str(v) for v in vals], type=pa.string())
+                    arrays[k] = pa.array(
+                        [None if v is None else str(v) for v in vals], type=pa.string()
+                    )
                 else:
                     arrays[k] = pa.array(_np_column(kind, vals))
             table = pa.table(arrays).replace_schema_metadata({"rotor_twin": meta_json})
@@ -107,7 +114,12 @@ def write_table(rows: Sequence[Mapping[str, Any]], path, meta: Mapping[str, Any]
         else:
             cols = {k: _np_column(kind, vals) for k, (kind, vals) in typed.items()}
             with open(tmp, "wb") as fh:
-                np.savez(fh, meta_json=np.str_(meta_json), columns=np.array(list(cols), dtype=np.str_), **cols)
+                np.savez(
+                    fh,
+                    meta_json=np.str_(meta_json),
+                    columns=np.array(list(cols), dtype=np.str_),
+                    **cols,
+                )
         os.replace(tmp, p)
     except OSError as err:
         raise InputError(f"--out {str(p)!r}: cannot write ({err.strerror or err})") from None
@@ -134,7 +146,9 @@ def read_table(path) -> tuple[dict[str, np.ndarray], dict]:
             for name in t.column_names:
                 c = t.column(name)
                 if pa.types.is_string(c.type) or pa.types.is_large_string(c.type):
-                    cols[name] = np.array(["" if v is None else v for v in c.to_pylist()], dtype=np.str_)
+                    cols[name] = np.array(
+                        ["" if v is None else v for v in c.to_pylist()], dtype=np.str_
+                    )
                 else:
                     cols[name] = c.to_numpy()
             return cols, meta

@@ -18,17 +18,32 @@ import numpy as np
 from rotor_twin.errors import InputError, RotorTwinError, RunawayError
 
 
-def make_task(index: int, params, point: dict, duration_s: float | None = None, revs: float | None = None,
-              settle_s: float | None = None, **extra) -> dict[str, Any]:
+def make_task(
+    index: int,
+    params,
+    point: dict,
+    duration_s: float | None = None,
+    revs: float | None = None,
+    settle_s: float | None = None,
+    **extra,
+) -> dict[str, Any]:
     """A task for the worker functions. Exactly one of ``duration_s`` / ``revs`` (revolutions
     at the point's ``speed_hz``)."""
     if revs is not None:
         speed = float(params["speed_hz"])
         if not speed > 0:
-            raise InputError(f"--revs needs speed_hz > 0 (the grid point {point} has speed_hz = {speed:g})")
+            raise InputError(
+                f"--revs needs speed_hz > 0 (the grid point {point} has speed_hz = {speed:g})"
+            )
         duration_s = float(revs) / speed
-    return {"index": int(index), "params_json": params.to_json(), "point": dict(point),
-            "duration_s": float(duration_s), "settle_s": None if settle_s is None else float(settle_s), **extra}
+    return {
+        "index": int(index),
+        "params_json": params.to_json(),
+        "point": dict(point),
+        "duration_s": float(duration_s),
+        "settle_s": None if settle_s is None else float(settle_s),
+        **extra,
+    }
 
 
 def _simulate(task):
@@ -49,8 +64,14 @@ def _settle_of(task):
 
 
 def _base_row(task) -> dict[str, Any]:
-    return {"run_index": task["index"], **task["point"], "status": "ok", "error": "",
-            "sim_duration_s": task["duration_s"], "sim_settle_s": _settle_of(task)}
+    return {
+        "run_index": task["index"],
+        **task["point"],
+        "status": "ok",
+        "error": "",
+        "sim_duration_s": task["duration_s"],
+        "sim_settle_s": _settle_of(task),
+    }
 
 
 def simulate_features(task: dict) -> dict[str, Any]:
@@ -68,11 +89,23 @@ def simulate_features(task: dict) -> dict[str, Any]:
         feats = run_features(run, **task.get("feature_kw", {}))
         row.update(feature_wall_s=time.perf_counter() - t1, feature_cpu_s=time.process_time() - c1)
     except RunawayError as err:
-        row.update(status="runaway", error=str(err), sim_wall_s=time.perf_counter() - t0,
-                   sim_cpu_s=time.process_time() - c0, feature_wall_s=0.0, feature_cpu_s=0.0)
+        row.update(
+            status="runaway",
+            error=str(err),
+            sim_wall_s=time.perf_counter() - t0,
+            sim_cpu_s=time.process_time() - c0,
+            feature_wall_s=0.0,
+            feature_cpu_s=0.0,
+        )
     except RotorTwinError as err:
-        row.update(status="error", error=str(err), sim_wall_s=time.perf_counter() - t0,
-                   sim_cpu_s=time.process_time() - c0, feature_wall_s=0.0, feature_cpu_s=0.0)
+        row.update(
+            status="error",
+            error=str(err),
+            sim_wall_s=time.perf_counter() - t0,
+            sim_cpu_s=time.process_time() - c0,
+            feature_wall_s=0.0,
+            feature_cpu_s=0.0,
+        )
     row.update(feats)
     return row
 
@@ -90,8 +123,14 @@ def simulate_poincare(task: dict) -> dict[str, Any]:
     try:
         run = _simulate(task)
         xs, ys = run.info.get("stator_center_m", (0.0, 0.0))
-        ps = poincare_section(run["shaft_angle"], run["disk_x"] - xs, run["disk_y"] - ys, run["disk_vx"],
-                              angle0=float(task.get("angle0", 0.0)), interp="cubic")
+        ps = poincare_section(
+            run["shaft_angle"],
+            run["disk_x"] - xs,
+            run["disk_y"] - ys,
+            run["disk_vx"],
+            angle0=float(task.get("angle0", 0.0)),
+            interp="cubic",
+        )
         pts = ps.points
         out.update(x=pts[:, 0].copy(), y=pts[:, 1].copy(), vx=pts[:, 2].copy())
     except RunawayError as err:

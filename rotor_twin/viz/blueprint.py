@@ -23,7 +23,12 @@ def _bounds(cfg: VizConfig, sensor: str):
     if sensor == "disk" and cfg.has_stator:
         cx, cy = (v * P.UM_PER_M for v in cfg.stator_center_m)
         r = 1.6 * cfg.clearance_m * P.UM_PER_M
-    elif sensor != "disk" and cfg.equilibrium_m and cfg.bearing_clearance_m and sensor in cfg.equilibrium_m:
+    elif (
+        sensor != "disk"
+        and cfg.equilibrium_m
+        and cfg.bearing_clearance_m
+        and sensor in cfg.equilibrium_m
+    ):
         cx, cy = (v * P.UM_PER_M for v in cfg.equilibrium_m[sensor])
         r = 2.5 * cfg.bearing_clearance_m * P.UM_PER_M
     else:
@@ -35,25 +40,49 @@ def _bounds(cfg: VizConfig, sensor: str):
 def _column(cfg: VizConfig, s: str):
     title = _TITLE.get(s, s)
     extra = [P.stator(s), P.stator(s) + "/**"] if (s == "disk" and cfg.has_stator) else []
-    orbit = rrb.Spatial2DView(origin=P.orbit(s), name=f"{title} orbit (um)", visual_bounds=_bounds(cfg, s))
+    orbit = rrb.Spatial2DView(
+        origin=P.orbit(s), name=f"{title} orbit (um)", visual_bounds=_bounds(cfg, s)
+    )
     poincare = rrb.Spatial2DView(
-        origin=P.poincare(s), contents=["$origin/**", *extra], name=f"{title} Poincaré (um)",
+        origin=P.poincare(s),
+        contents=["$origin/**", *extra],
+        name=f"{title} Poincaré (um)",
         visual_bounds=_bounds(cfg, s),
-        time_ranges=rrb.VisibleTimeRange(P.TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
-                                         end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0)),
+        time_ranges=rrb.VisibleTimeRange(
+            P.TIMELINE,
+            start=rrb.TimeRangeBoundary.infinite(),
+            end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
+        ),
     )
     wave = rrb.TimeSeriesView(
-        origin=P.accel(s), name=f"{title} acceleration (m/s²)",
-        time_ranges=rrb.VisibleTimeRange(P.TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-cfg.waveform_view_s),
-                                         end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0)),
+        origin=P.accel(s),
+        name=f"{title} acceleration (m/s²)",
+        time_ranges=rrb.VisibleTimeRange(
+            P.TIMELINE,
+            start=rrb.TimeRangeBoundary.cursor_relative(seconds=-cfg.waveform_view_s),
+            end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
+        ),
         plot_legend=rrb.PlotLegend(corner="RightTop"),
     )
     ch = cfg.spectrum_channel
-    spec = rrb.BarChartView(origin=P.spectrum(s), name=f"{title} spectrum {ch} (m/s²){MARK_KEY}",
-                            plot_legend=rrb.PlotLegend(visible=False))
-    env = rrb.BarChartView(origin=P.envelope(s), name=f"{title} envelope {ch} ((m/s²)²){MARK_KEY}",
-                           plot_legend=rrb.PlotLegend(visible=False))
-    return rrb.Vertical(rrb.Horizontal(orbit, poincare), wave, spec, env, row_shares=[3.2, 1.6, 1.6, 1.6], name=title)
+    spec = rrb.BarChartView(
+        origin=P.spectrum(s),
+        name=f"{title} spectrum {ch} (m/s²){MARK_KEY}",
+        plot_legend=rrb.PlotLegend(visible=False),
+    )
+    env = rrb.BarChartView(
+        origin=P.envelope(s),
+        name=f"{title} envelope {ch} ((m/s²)²){MARK_KEY}",
+        plot_legend=rrb.PlotLegend(visible=False),
+    )
+    return rrb.Vertical(
+        rrb.Horizontal(orbit, poincare),
+        wave,
+        spec,
+        env,
+        row_shares=[3.2, 1.6, 1.6, 1.6],
+        name=title,
+    )
 
 
 def default_blueprint(cfg: VizConfig | None = None) -> rrb.Blueprint:
@@ -61,14 +90,21 @@ def default_blueprint(cfg: VizConfig | None = None) -> rrb.Blueprint:
     cfg = cfg or VizConfig()
     columns = [_column(cfg, s) for s in cfg.sensors]
     bottom = rrb.Horizontal(
-        rrb.TextLogView(origin=P.ALARMS, name="monitor alarms (changes)",
-                        columns=rrb.TextLogColumns(
-                            timeline_columns=[rrb.encodings.TimelineColumn(P.TIMELINE)],
-                            text_log_columns=[rrb.encodings.TextLogColumn("LogLevel"),
-                                              rrb.encodings.TextLogColumn("EntityPath", visible=False),
-                                              rrb.encodings.TextLogColumn("Body")])),
-        rrb.TimeSeriesView(origin=P.SHAFT_SPEED, name="shaft speed (Hz)",
-                           plot_legend=rrb.PlotLegend(visible=False)),
+        rrb.TextLogView(
+            origin=P.ALARMS,
+            name="monitor alarms (changes)",
+            columns=rrb.TextLogColumns(
+                timeline_columns=[rrb.encodings.TimelineColumn(P.TIMELINE)],
+                text_log_columns=[
+                    rrb.encodings.TextLogColumn("LogLevel"),
+                    rrb.encodings.TextLogColumn("EntityPath", visible=False),
+                    rrb.encodings.TextLogColumn("Body"),
+                ],
+            ),
+        ),
+        rrb.TimeSeriesView(
+            origin=P.SHAFT_SPEED, name="shaft speed (Hz)", plot_legend=rrb.PlotLegend(visible=False)
+        ),
         column_shares=[2, 1],
     )
     return rrb.Blueprint(
@@ -76,5 +112,6 @@ def default_blueprint(cfg: VizConfig | None = None) -> rrb.Blueprint:
         rrb.TimePanel(timeline=P.TIMELINE, state="collapsed", play_state="following"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        auto_layout=False, auto_views=False,
+        auto_layout=False,
+        auto_views=False,
     )

@@ -21,7 +21,12 @@ SPECTRUM_CHANNELS = ("ax", "ay")
 
 
 def _positive(key, value, lo=0.0, integer=False):
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > lo
+    ok = (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and value > lo
+    )
     if integer:
         ok = ok and float(value) == int(value)
     if not ok:
@@ -83,24 +88,38 @@ class VizConfig:
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        for key in ("orbit_revs", "spectrum_period_s", "spectrum_window_s", "spectrum_max_orders",
-                    "envelope_period_s", "envelope_window_s", "envelope_max_orders", "waveform_view_s"):
+        for key in (
+            "orbit_revs",
+            "spectrum_period_s",
+            "spectrum_window_s",
+            "spectrum_max_orders",
+            "envelope_period_s",
+            "envelope_window_s",
+            "envelope_max_orders",
+            "waveform_view_s",
+        ):
             _positive(key, getattr(self, key))
         _positive("orbit_max_points", self.orbit_max_points, lo=1, integer=True)
         _positive("waveform_stride", self.waveform_stride, lo=0, integer=True)
         if self.spectrum_channel not in SPECTRUM_CHANNELS:
             raise ParameterError("spectrum_channel", self.spectrum_channel, "allowed: 'ax', 'ay'")
         if self.envelope_source not in ("auto", "topic", "compute"):
-            raise ParameterError("envelope_source", self.envelope_source, "allowed: 'auto', 'topic', 'compute'")
+            raise ParameterError(
+                "envelope_source", self.envelope_source, "allowed: 'auto', 'topic', 'compute'"
+            )
         bad = [s for s in self.sensors if s not in SENSORS]
         if bad or not self.sensors:
-            raise ParameterError("sensors", list(self.sensors), "allowed: a non-empty subset of " + ", ".join(SENSORS))
+            raise ParameterError(
+                "sensors",
+                list(self.sensors),
+                "allowed: a non-empty subset of " + ", ".join(SENSORS),
+            )
         if self.clearance_m is not None:
             _positive("clearance_m", self.clearance_m)
         if self.stator_center_m is not None and len(self.stator_center_m) != 2:
             raise ParameterError("stator_center_m", self.stator_center_m, "allowed: [x, y] in m")
 
-    def with_(self, **changes) -> "VizConfig":
+    def with_(self, **changes) -> VizConfig:
         return replace(self, **changes)
 
     @property
@@ -108,7 +127,7 @@ class VizConfig:
         return self.clearance_m is not None and self.stator_center_m is not None
 
     @classmethod
-    def from_params(cls, params, source: str = "params", **settings) -> "VizConfig":
+    def from_params(cls, params, source: str = "params", **settings) -> VizConfig:
         """Geometry from a twin parameter set (``Params`` or a mapping of dotted keys).
 
         The stator centre is computed by the physics model (the disk's static equilibrium
@@ -121,7 +140,9 @@ class VizConfig:
 
         p = params if isinstance(params, Params) else Params(dict(params))
         rotor = Rotor(p)
-        geom = BearingGeometry(p["bearing.n_balls"], p["bearing.ball_diameter_m"], p["bearing.pitch_diameter_m"])
+        geom = BearingGeometry(
+            p["bearing.n_balls"], p["bearing.ball_diameter_m"], p["bearing.pitch_diameter_m"]
+        )
         rub = bool(p["rub.enabled"])
         return cls(
             fs_hz=float(p["sim.fs_hz"]),
@@ -129,8 +150,10 @@ class VizConfig:
             stator_center_m=tuple(float(v) for v in rotor.stator_center) if rub else None,
             fault_orders={k: float(v) for k, v in fault_orders(geom).items()},
             speed_hz=float(p["speed_hz"]),
-            equilibrium_m={b: (float(rotor.equilibrium[2 * i]), float(rotor.equilibrium[2 * i + 1]))
-                           for i, b in enumerate(("bearing_left", "disk", "bearing_right"))},
+            equilibrium_m={
+                b: (float(rotor.equilibrium[2 * i]), float(rotor.equilibrium[2 * i + 1]))
+                for i, b in enumerate(("bearing_left", "disk", "bearing_right"))
+            },
             bearing_clearance_m=float(p["bearing.clearance_m"]),
             geometry_source=source,
             **settings,

@@ -19,12 +19,18 @@ from pathlib import Path
 import numpy as np
 
 from rotor_twin.errors import InputError
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.viz import paths as P
 from rotor_twin.viz.config import VizConfig
 
-__all__ = ["bag_to_rrd", "run_to_rrd", "rrd_beside_bag", "params_from_twin_values", "bag_namespace",
-           "open_recording"]
+__all__ = [
+    "bag_to_rrd",
+    "run_to_rrd",
+    "rrd_beside_bag",
+    "params_from_twin_values",
+    "bag_namespace",
+    "open_recording",
+]
 
 
 def params_from_twin_values(values: dict):
@@ -73,7 +79,9 @@ def _cfg_for(params, source, settings):
     return VizConfig(geometry_source="none", **settings)
 
 
-def bag_to_rrd(bag, out=None, *, params=None, namespace=None, sinks=None, settings=None, progress=None) -> dict:
+def bag_to_rrd(
+    bag, out=None, *, params=None, namespace=None, sinks=None, settings=None, progress=None
+) -> dict:
     """Convert bag directory / ``.mcap`` ``bag`` to rerun (``out`` .rrd and/or ``sinks``).
 
     Returns a summary dict: ``namespace``, ``geometry`` (where it came from), ``counts``
@@ -92,7 +100,9 @@ def bag_to_rrd(bag, out=None, *, params=None, namespace=None, sinks=None, settin
         topics = [t["name"] for t in info.get("topics", [])] or list(reader.topics)
         ns = C.normalize_namespace(namespace) if namespace else bag_namespace(topics)
         if ns is None:
-            raise InputError(f"bag {str(bag)!r}: no <ns>/<sensor>/waveform topic (is it a rotor_twin bag?)")
+            raise InputError(
+                f"bag {str(bag)!r}: no <ns>/<sensor>/waveform topic (is it a rotor_twin bag?)"
+            )
         source = "given parameters"
         if params is None:
             raw = (info.get("custom_data") or {}).get("rotor_twin.twin_params")
@@ -105,9 +115,13 @@ def bag_to_rrd(bag, out=None, *, params=None, namespace=None, sinks=None, settin
         cfg = _cfg_for(params, source if params is not None else "none", settings)
         if sinks is None:
             if out is None:
-                raise InputError("bag conversion needs an output: --save FILE.rrd (or --spawn / --serve)")
+                raise InputError(
+                    "bag conversion needs an output: --save FILE.rrd (or --spawn / --serve)"
+                )
             sinks = Sinks.open(save=out)
-        rec = open_recording(sinks, cfg, recording_id=f"bag:{Path(bag).resolve()}", name=Path(bag).name)
+        rec = open_recording(
+            sinks, cfg, recording_id=f"bag:{Path(bag).resolve()}", name=Path(bag).name
+        )
         logger = TwinLogger(rec, cfg)
         logger.log_static()
         feeder = Feeder(logger, ns)
@@ -119,7 +133,9 @@ def bag_to_rrd(bag, out=None, *, params=None, namespace=None, sinks=None, settin
             except Exception as err:  # a damaged message: count it, go on
                 logger.counts["decode_errors"] += 1
                 if logger.counts["decode_errors"] == 1 and progress:
-                    progress(f"skipping undecodable message on {m.topic} ({err.__class__.__name__})")
+                    progress(
+                        f"skipping undecodable message on {m.topic} ({err.__class__.__name__})"
+                    )
                 continue
             feeder.feed(m.topic, msg)
             n += 1
@@ -143,11 +159,17 @@ def run_to_rrd(path, out=None, *, params=None, sinks=None, settings=None, block_
         z = np.load(path)
         data = {k: z[k] for k in z.files}
     except (OSError, ValueError) as err:
-        raise InputError(f"run file {str(path)!r}: cannot read ({err.__class__.__name__})") from None
-    need = ["t", "shaft_angle", "speed_hz"] + [f"{s}_{c}" for s in C.SENSORS for c in ("x", "y", "ax", "ay")]
+        raise InputError(
+            f"run file {str(path)!r}: cannot read ({err.__class__.__name__})"
+        ) from None
+    need = ["t", "shaft_angle", "speed_hz"] + [
+        f"{s}_{c}" for s in C.SENSORS for c in ("x", "y", "ax", "ay")
+    ]
     missing = [k for k in need if k not in data]
     if missing:
-        raise InputError(f"run file {str(path)!r}: missing {', '.join(missing)} (not a rotor-twin simulate file?)")
+        raise InputError(
+            f"run file {str(path)!r}: missing {', '.join(missing)} (not a rotor-twin simulate file?)"
+        )
     source = "given parameters"
     if params is None and "params_json" in data:
         params = Params.from_json(str(data["params_json"]))
@@ -155,9 +177,13 @@ def run_to_rrd(path, out=None, *, params=None, sinks=None, settings=None, block_
     cfg = _cfg_for(params, source if params is not None else "none", settings)
     if sinks is None:
         if out is None:
-            raise InputError("run conversion needs an output: --save FILE.rrd (or --spawn / --serve)")
+            raise InputError(
+                "run conversion needs an output: --save FILE.rrd (or --spawn / --serve)"
+            )
         sinks = Sinks.open(save=out)
-    rec = open_recording(sinks, cfg, recording_id=f"run:{Path(path).resolve()}", name=Path(path).name)
+    rec = open_recording(
+        sinks, cfg, recording_id=f"run:{Path(path).resolve()}", name=Path(path).name
+    )
     logger = TwinLogger(rec, cfg)
     logger.log_static()
     fs = float(data["fs"]) if "fs" in data else cfg.fs_hz or 25600.0
@@ -166,8 +192,15 @@ def run_to_rrd(path, out=None, *, params=None, sinks=None, settings=None, block_
     for k in range(0, t.size, b):
         sl = slice(k, k + b)
         for s in cfg.sensors:
-            logger.waveform(s, t[sl], data[f"{s}_x"][sl], data[f"{s}_y"][sl], data[f"{s}_ax"][sl], data[f"{s}_ay"][sl],
-                            shaft_angle=data["shaft_angle"][sl] if s == "disk" else None)
+            logger.waveform(
+                s,
+                t[sl],
+                data[f"{s}_x"][sl],
+                data[f"{s}_y"][sl],
+                data[f"{s}_ax"][sl],
+                data[f"{s}_ay"][sl],
+                shaft_angle=data["shaft_angle"][sl] if s == "disk" else None,
+            )
     step = max(1, int(fs // 100))
     logger.shaft_speed_columns(t[::step], data["speed_hz"][::step])
     logger.flush()
@@ -196,6 +229,8 @@ def rrd_beside_bag(bag, out=None, log=print) -> Path:
     out = Path(out) if out is not None else bag.parent / (bag.name.removesuffix(".mcap") + ".rrd")
     s = bag_to_rrd(bag, out)
     if log is not None:
-        log(f"viewer recording: {out} ({s['sim_s']:.1f} s of simulation, converted in {s['wall_s']:.1f} s)")
+        log(
+            f"viewer recording: {out} ({s['sim_s']:.1f} s of simulation, converted in {s['wall_s']:.1f} s)"
+        )
         log(f"  open it with:  rerun {out}      (or: rotor-twin view {bag} --spawn / --serve)")
     return out

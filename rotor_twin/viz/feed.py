@@ -15,8 +15,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from rotor_twin.ros import contract as C
-from rotor_twin.ros.pointcloud import decode as decode_pointcloud
+from rotor_twin import contract as C
+from rotor_twin.contract.pointcloud import decode as decode_pointcloud
 from rotor_twin.viz.logger import TwinLogger
 
 __all__ = ["Feeder", "StampClock", "get", "stamp_ns"]
@@ -40,9 +40,14 @@ def stamp_ns(msg) -> int | None:
 def _as_cloud(msg):
     if not isinstance(msg, dict):
         return msg
-    return SimpleNamespace(fields=[SimpleNamespace(**f) for f in msg["fields"]], point_step=msg["point_step"],
-                           width=msg["width"], height=msg["height"], is_bigendian=msg["is_bigendian"],
-                           data=msg["data"])
+    return SimpleNamespace(
+        fields=[SimpleNamespace(**f) for f in msg["fields"]],
+        point_step=msg["point_step"],
+        width=msg["width"],
+        height=msg["height"],
+        is_bigendian=msg["is_bigendian"],
+        data=msg["data"],
+    )
 
 
 class StampClock:
@@ -109,7 +114,15 @@ class Feeder:
         if t is None or t.size == 0:
             return
         self.clock.observe(stamp_ns(msg), float(t[0]))
-        self.logger.waveform(sensor, t, cols["x"], cols["y"], cols["ax"], cols["ay"], shaft_angle=cols.get("shaft_angle"))
+        self.logger.waveform(
+            sensor,
+            t,
+            cols["x"],
+            cols["y"],
+            cols["ax"],
+            cols["ay"],
+            shaft_angle=cols.get("shaft_angle"),
+        )
 
     def envelope(self, sensor: str, msg) -> None:
         t = self.clock.sim(stamp_ns(msg), fallback=self.logger.t_last_raw())
@@ -118,7 +131,9 @@ class Feeder:
         cols = decode_pointcloud(_as_cloud(msg))
         if "frequency" not in cols or "amplitude" not in cols:
             return
-        self.logger.envelope_spectrum(sensor, t, cols["frequency"].astype(np.float64), cols["amplitude"].astype(np.float64))
+        self.logger.envelope_spectrum(
+            sensor, t, cols["frequency"].astype(np.float64), cols["amplitude"].astype(np.float64)
+        )
 
     def joint_states(self, msg) -> None:
         t = self.clock.sim(stamp_ns(msg))
@@ -130,13 +145,18 @@ class Feeder:
         pos = get(msg, "position", [])
         if vel is None or len(vel) <= i:
             return
-        self.logger.joint_state(t, position=float(pos[i]) if pos is not None and len(pos) > i else None,
-                                velocity=float(vel[i]))
+        self.logger.joint_state(
+            t,
+            position=float(pos[i]) if pos is not None and len(pos) > i else None,
+            velocity=float(vel[i]),
+        )
 
     def diagnostics(self, msg) -> None:
         t = self.clock.sim(stamp_ns(msg), fallback=self.logger.t_last_raw())
         statuses = []
         for st in get(msg, "status", []) or []:
             values = {get(kv, "key"): get(kv, "value") for kv in (get(st, "values", []) or [])}
-            statuses.append((get(st, "name", ""), get(st, "level", 0), get(st, "message", ""), values))
+            statuses.append(
+                (get(st, "name", ""), get(st, "level", 0), get(st, "message", ""), values)
+            )
         self.logger.diagnostics(t, statuses, namespace=self.ns)

@@ -20,7 +20,7 @@ from collections import Counter, deque
 import numpy as np
 import rerun as rr
 
-from rotor_twin.ros import contract as C
+from rotor_twin import contract as C
 from rotor_twin.viz import paths as P
 from rotor_twin.viz.config import VizConfig
 
@@ -28,7 +28,7 @@ __all__ = ["TwinLogger", "level_of"]
 
 ORBIT_PERIOD_S = 0.1
 BAND_RESELECT_S = 10.0
-BATCH_S = 0.25          # Poincaré points and shaft speed are sent in columns every BATCH_S of sim time
+BATCH_S = 0.25  # Poincaré points and shaft speed are sent in columns every BATCH_S of sim time
 HISTORY_S = 2.0
 MAX_BARS = 2000
 
@@ -67,19 +67,19 @@ class _Ring:
     def append(self, rows: np.ndarray) -> None:
         m = rows.shape[0]
         if m >= self.cap:
-            self.buf[: self.cap] = rows[-self.cap:]
+            self.buf[: self.cap] = rows[-self.cap :]
             self.n = self.cap
             return
         if self.n + m > self.buf.shape[0]:
             keep = self.cap - m
-            self.buf[:keep] = self.buf[self.n - keep: self.n]
+            self.buf[:keep] = self.buf[self.n - keep : self.n]
             self.n = keep
-        self.buf[self.n: self.n + m] = rows
+        self.buf[self.n : self.n + m] = rows
         self.n += m
 
     def last(self, m: int | None = None) -> np.ndarray:
         m = min(self.n, self.cap) if m is None else min(int(m), self.n, self.cap)
-        return self.buf[self.n - m: self.n]
+        return self.buf[self.n - m : self.n]
 
     def __len__(self):
         return min(self.n, self.cap)
@@ -134,8 +134,8 @@ class TwinLogger:
         self._pc_last: dict[str, tuple] = {}
         self._alarm: dict[str, tuple] = {}
         self._marks_key: dict[str, tuple] = {}
-        self._pc_out: dict[str, list] = {}       # sensor -> [(times, points)] not yet sent
-        self._speed_out: list = []               # [(t, speed_hz)] not yet sent
+        self._pc_out: dict[str, list] = {}  # sensor -> [(times, points)] not yet sent
+        self._speed_out: list = []  # [(t, speed_hz)] not yet sent
         self._next_batch = -math.inf
         self._band: dict[str, tuple] = {}
         self._static_done = False
@@ -151,27 +151,72 @@ class TwinLogger:
         """Series names/colours, point styles, the y-up frames, the stator circle: once,
         before the data."""
         rec = self.rec
-        flip = rr.Transform3D(scale=[1.0, -1.0, 1.0])  # rerun's 2D views have y down; the twin's y is up
+        flip = rr.Transform3D(
+            scale=[1.0, -1.0, 1.0]
+        )  # rerun's 2D views have y down; the twin's y is up
         for s in self.cfg.sensors:
-            rec.log(P.accel(s), rr.SeriesLines(names=["ax", "ay"], colors=[C_AX, C_AY], widths=[1.0, 1.0],
-                                               aggregation_policy="MinMax"), static=True)
+            rec.log(
+                P.accel(s),
+                rr.SeriesLines(
+                    names=["ax", "ay"],
+                    colors=[C_AX, C_AY],
+                    widths=[1.0, 1.0],
+                    aggregation_policy="MinMax",
+                ),
+                static=True,
+            )
             rec.log(P.orbit_xy(s), flip, static=True)
-            rec.log(P.orbit_path(s), rr.LineStrips2D.from_fields(colors=[C_ORBIT], radii=rr.Radius.ui_points(1.0)),
-                    static=True)
-            rec.log(P.orbit_now(s), rr.Points2D.from_fields(colors=[C_NOW], radii=rr.Radius.ui_points(4.0)), static=True)
+            rec.log(
+                P.orbit_path(s),
+                rr.LineStrips2D.from_fields(colors=[C_ORBIT], radii=rr.Radius.ui_points(1.0)),
+                static=True,
+            )
+            rec.log(
+                P.orbit_now(s),
+                rr.Points2D.from_fields(colors=[C_NOW], radii=rr.Radius.ui_points(4.0)),
+                static=True,
+            )
             rec.log(P.poincare_xy(s), flip, static=True)
-            rec.log(P.poincare_points(s), rr.Points2D.from_fields(colors=[C_POINCARE], radii=rr.Radius.ui_points(2.0)),
-                    static=True)
-        rec.log(P.SHAFT_SPEED, rr.SeriesLines(names=["shaft speed (Hz)"], colors=[(200, 200, 200)]), static=True)
+            rec.log(
+                P.poincare_points(s),
+                rr.Points2D.from_fields(colors=[C_POINCARE], radii=rr.Radius.ui_points(2.0)),
+                static=True,
+            )
+        rec.log(
+            P.SHAFT_SPEED,
+            rr.SeriesLines(names=["shaft speed (Hz)"], colors=[(200, 200, 200)]),
+            static=True,
+        )
         if self.cfg.has_stator and "disk" in self.cfg.sensors:
-            rec.log(P.contact("disk"), rr.Points2D.from_fields(colors=[C_CONTACT], radii=rr.Radius.ui_points(2.5)),
-                    static=True)
+            rec.log(
+                P.contact("disk"),
+                rr.Points2D.from_fields(colors=[C_CONTACT], radii=rr.Radius.ui_points(2.5)),
+                static=True,
+            )
             c = np.asarray(self.cfg.stator_center_m) * P.UM_PER_M
             r = self.cfg.clearance_m * P.UM_PER_M
-            rec.log(P.stator("disk"), rr.LineStrips2D([_circle(c, r)], colors=[C_STATOR], radii=rr.Radius.ui_points(1.0),
-                                                      labels=[f"stator clearance {r:.3g} um"], show_labels=False), static=True)
-            rec.log(P.stator("disk") + "/center", rr.Points2D([c], colors=[C_STATOR], radii=rr.Radius.ui_points(3.0),
-                                                               labels=["stator centre"], show_labels=False), static=True)
+            rec.log(
+                P.stator("disk"),
+                rr.LineStrips2D(
+                    [_circle(c, r)],
+                    colors=[C_STATOR],
+                    radii=rr.Radius.ui_points(1.0),
+                    labels=[f"stator clearance {r:.3g} um"],
+                    show_labels=False,
+                ),
+                static=True,
+            )
+            rec.log(
+                P.stator("disk") + "/center",
+                rr.Points2D(
+                    [c],
+                    colors=[C_STATOR],
+                    radii=rr.Radius.ui_points(3.0),
+                    labels=["stator centre"],
+                    show_labels=False,
+                ),
+                static=True,
+            )
         self._static_done = True
 
     def update_config(self, cfg: VizConfig) -> None:
@@ -204,9 +249,14 @@ class TwinLogger:
                 base = self.t_last if self.t_last is not None else 0.0
                 self._offsets.append(base + 1.0 / self.fs - t0)
                 self.rec.set_time(P.TIMELINE, duration=base + 1.0 / self.fs)
-                self.rec.log(P.alarms("twin"), rr.TextLog(
-                    f"twin reset: simulation time restarted at {t0:.3f} s; sim_time continues from {base:.3f} s "
-                    f"(offset {self._offsets[-1]:.3f} s)", level="INFO"))
+                self.rec.log(
+                    P.alarms("twin"),
+                    rr.TextLog(
+                        f"twin reset: simulation time restarted at {t0:.3f} s; sim_time continues from {base:.3f} s "
+                        f"(offset {self._offsets[-1]:.3f} s)",
+                        level="INFO",
+                    ),
+                )
             self._sensor_epoch[sensor] = e
             self._hist.pop(sensor, None)
             self._pc_pending[sensor].clear()
@@ -258,7 +308,15 @@ class TwinLogger:
         self._raw_last[sensor] = float(t[-1])
         if off:
             t = t + off
-        cols = np.column_stack([t, np.asarray(x, float), np.asarray(y, float), np.asarray(ax, float), np.asarray(ay, float)])
+        cols = np.column_stack(
+            [
+                t,
+                np.asarray(x, float),
+                np.asarray(y, float),
+                np.asarray(ax, float),
+                np.asarray(ay, float),
+            ]
+        )
         self.counts[f"samples/{sensor}"] += n
         self.counts[f"blocks/{sensor}"] += 1
         self.t_first = t[0] if self.t_first is None else min(self.t_first, t[0])
@@ -266,8 +324,11 @@ class TwinLogger:
         # accelerations: every sample (or every stride-th), columnar
         k = self.cfg.waveform_stride
         sl = slice(None, None, k) if k > 1 else slice(None)
-        self.rec.send_columns(P.accel(sensor), indexes=[rr.TimeColumn(P.TIMELINE, duration=t[sl])],
-                              columns=rr.Scalars.columns(scalars=cols[sl, 3:5]))
+        self.rec.send_columns(
+            P.accel(sensor),
+            indexes=[rr.TimeColumn(P.TIMELINE, duration=t[sl])],
+            columns=rr.Scalars.columns(scalars=cols[sl, 3:5]),
+        )
         self.counts[f"accel_rows/{sensor}"] += cols[sl].shape[0]
         ring = self._ring(sensor)
         ring.append(cols)
@@ -285,11 +346,16 @@ class TwinLogger:
         if t_end >= self._next_orbit.get(sensor, -math.inf):
             self._log_orbit(sensor, t_end)
             self._next_orbit[sensor] = t_end + ORBIT_PERIOD_S - 0.5 / self.fs
-        if t_end >= self._next_spec.get(sensor, -math.inf) and len(ring) >= int(self.cfg.spectrum_window_s * self.fs):
+        if t_end >= self._next_spec.get(sensor, -math.inf) and len(ring) >= int(
+            self.cfg.spectrum_window_s * self.fs
+        ):
             self._log_spectrum(sensor, t_end)
             self._next_spec[sensor] = t_end + self.cfg.spectrum_period_s - 0.5 / self.fs
-        if self._compute_envelope(sensor) and t_end >= self._next_env.get(sensor, -math.inf) \
-                and len(ring) >= int(self.cfg.envelope_window_s * self.fs):
+        if (
+            self._compute_envelope(sensor)
+            and t_end >= self._next_env.get(sensor, -math.inf)
+            and len(ring) >= int(self.cfg.envelope_window_s * self.fs)
+        ):
             self._log_local_envelope(sensor, t_end)
             self._next_env[sensor] = t_end + self.cfg.envelope_period_s - 0.5 / self.fs
 
@@ -306,15 +372,23 @@ class TwinLogger:
         rec = self.rec
         rec.set_time(P.TIMELINE, duration=t_end)
         rec.log(P.orbit_path(sensor), rr.LineStrips2D.from_fields(strips=[xy.astype(np.float32)]))
-        rec.log(P.orbit_now(sensor), rr.Points2D.from_fields(positions=(w[-1:, 1:3] * P.UM_PER_M).astype(np.float32)))
+        rec.log(
+            P.orbit_now(sensor),
+            rr.Points2D.from_fields(positions=(w[-1:, 1:3] * P.UM_PER_M).astype(np.float32)),
+        )
         if sensor == "disk" and self.cfg.has_stator:
             c = np.asarray(self.cfg.stator_center_m)
             r = np.hypot(w[:, 1] - c[0], w[:, 2] - c[1])
             hit = w[r >= self.cfg.clearance_m, 1:3]
             if hit.shape[0] > self.cfg.orbit_max_points:
                 hit = hit[:: int(math.ceil(hit.shape[0] / self.cfg.orbit_max_points))]
-            rec.log(P.contact(sensor), rr.Points2D.from_fields(positions=(hit * P.UM_PER_M).astype(np.float32)))
-            self.counts[f"contact_samples/{sensor}"] += int(np.count_nonzero(r[-int(ORBIT_PERIOD_S * self.fs):] >= self.cfg.clearance_m))
+            rec.log(
+                P.contact(sensor),
+                rr.Points2D.from_fields(positions=(hit * P.UM_PER_M).astype(np.float32)),
+            )
+            self.counts[f"contact_samples/{sensor}"] += int(
+                np.count_nonzero(r[-int(ORBIT_PERIOD_S * self.fs) :] >= self.cfg.clearance_m)
+            )
         self.counts[f"orbit/{sensor}"] += 1
 
     # -- Poincaré
@@ -376,17 +450,25 @@ class TwinLogger:
                 continue
             t = np.concatenate([p[0] for p in parts])
             pts = np.concatenate([p[1] for p in parts]) * P.UM_PER_M
-            self.rec.send_columns(P.poincare_points(sensor), indexes=[rr.TimeColumn(P.TIMELINE, duration=t)],
-                                  columns=rr.Points2D.columns(positions=pts.astype(np.float32)))
+            self.rec.send_columns(
+                P.poincare_points(sensor),
+                indexes=[rr.TimeColumn(P.TIMELINE, duration=t)],
+                columns=rr.Points2D.columns(positions=pts.astype(np.float32)),
+            )
             parts.clear()
         if self._speed_out:
             arr = np.asarray(self._speed_out)
             self._speed_out.clear()
-            self.rec.send_columns(P.SHAFT_SPEED, indexes=[rr.TimeColumn(P.TIMELINE, duration=arr[:, 0])],
-                                  columns=rr.Scalars.columns(scalars=arr[:, 1]))
+            self.rec.send_columns(
+                P.SHAFT_SPEED,
+                indexes=[rr.TimeColumn(P.TIMELINE, duration=arr[:, 0])],
+                columns=rr.Scalars.columns(scalars=arr[:, 1]),
+            )
 
     # -- spectra
-    def _marks(self, root: str, fmax: float, ymax: float, df: float, f_r: float | None, max_orders: int) -> None:
+    def _marks(
+        self, root: str, fmax: float, ymax: float, df: float, f_r: float | None, max_orders: int
+    ) -> None:
         """BarChart 'marks' at 1x .. max_orders x and the BPFO/BPFI harmonics (Hz) up to fmax."""
         fam = {}
         if f_r and f_r > 0:
@@ -397,8 +479,13 @@ class TwinLogger:
                 fam["bpfi"] = (fo["bpfi"] * f_r, None)
         height = ymax if ymax > 0 else 1.0
         old = self._marks_key.get(root)
-        if old is not None and old[1] == fmax and old[3] == (self.cfg.fault_orders is not None) and \
-                abs(old[0] - (f_r or 0.0)) <= 2e-3 * max(f_r or 0.0, 1e-9) and 0.5 * old[2] <= height <= 1.25 * old[2]:
+        if (
+            old is not None
+            and old[1] == fmax
+            and old[3] == (self.cfg.fault_orders is not None)
+            and abs(old[0] - (f_r or 0.0)) <= 2e-3 * max(f_r or 0.0, 1e-9)
+            and 0.5 * old[2] <= height <= 1.25 * old[2]
+        ):
             return  # the marks logged last time still fit (speed and scale unchanged)
         self._marks_key[root] = (f_r or 0.0, fmax, height, self.cfg.fault_orders is not None)
         width = max(df, fmax / 700.0)
@@ -411,8 +498,15 @@ class TwinLogger:
             if h.size == 0:
                 self.rec.log(f"{root}/{name}", rr.Clear(recursive=False))
                 continue
-            self.rec.log(f"{root}/{name}", rr.BarChart(np.full(h.size, height, np.float32), abscissa=h.astype(np.float32),
-                                                       color=C_MARK[name], widths=np.full(h.size, width, np.float32)))
+            self.rec.log(
+                f"{root}/{name}",
+                rr.BarChart(
+                    np.full(h.size, height, np.float32),
+                    abscissa=h.astype(np.float32),
+                    color=C_MARK[name],
+                    widths=np.full(h.size, width, np.float32),
+                ),
+            )
 
     def _log_spectrum(self, sensor: str, t_end: float) -> None:
         from rotor_twin.analysis import amplitude_spectrum
@@ -428,9 +522,18 @@ class TwinLogger:
         self.rec.set_time(P.TIMELINE, duration=t_end)
         root = P.spectrum(sensor)
         df = float(f[1] - f[0]) if f.size > 1 else 1.0
-        self.rec.log(f"{root}/amplitude", rr.BarChart(amp.astype(np.float32), abscissa=f.astype(np.float32), color=C_SPECTRUM,
-                                                      widths=np.full(f.size, df, np.float32)))
-        self._marks(root, fmax, float(amp[1:].max()) if amp.size > 1 else 0.0, df, f_r, max_orders=10)
+        self.rec.log(
+            f"{root}/amplitude",
+            rr.BarChart(
+                amp.astype(np.float32),
+                abscissa=f.astype(np.float32),
+                color=C_SPECTRUM,
+                widths=np.full(f.size, df, np.float32),
+            ),
+        )
+        self._marks(
+            root, fmax, float(amp[1:].max()) if amp.size > 1 else 0.0, df, f_r, max_orders=10
+        )
         self.counts[f"spectrum/{sensor}"] += 1
 
     def _spectrum_fmax(self, f_r, orders, spectrum):
@@ -477,7 +580,9 @@ class TwinLogger:
     def envelope_spectrum(self, sensor: str, t: float, freqs, amplitude) -> None:
         """An envelope spectrum published by the monitor (frequency Hz, amplitude)."""
         self._env_topic.add(sensor)
-        self._envelope(sensor, float(t) + self.offset, np.asarray(freqs, float), np.asarray(amplitude, float))
+        self._envelope(
+            sensor, float(t) + self.offset, np.asarray(freqs, float), np.asarray(amplitude, float)
+        )
 
     def _envelope(self, sensor, t, f, S):
         f_r = self.speed_hz()
@@ -489,8 +594,15 @@ class TwinLogger:
         self.rec.set_time(P.TIMELINE, duration=t)
         root = P.envelope(sensor)
         df = float(f[1] - f[0]) if f.size > 1 else 1.0
-        self.rec.log(f"{root}/amplitude", rr.BarChart(S.astype(np.float32), abscissa=f.astype(np.float32), color=C_SPECTRUM,
-                                                      widths=np.full(f.size, df, np.float32)))
+        self.rec.log(
+            f"{root}/amplitude",
+            rr.BarChart(
+                S.astype(np.float32),
+                abscissa=f.astype(np.float32),
+                color=C_SPECTRUM,
+                widths=np.full(f.size, df, np.float32),
+            ),
+        )
         self._marks(root, fmax, float(S[1:].max()) if S.size > 1 else 0.0, df, f_r, max_orders=3)
         self.counts[f"envelope/{sensor}"] += 1
 
@@ -511,8 +623,11 @@ class TwinLogger:
         if t.size == 0:
             return
         self._speed_js = float(np.asarray(speed_hz)[-1])
-        self.rec.send_columns(P.SHAFT_SPEED, indexes=[rr.TimeColumn(P.TIMELINE, duration=t + self.offset)],
-                              columns=rr.Scalars.columns(scalars=np.asarray(speed_hz, float)))
+        self.rec.send_columns(
+            P.SHAFT_SPEED,
+            indexes=[rr.TimeColumn(P.TIMELINE, duration=t + self.offset)],
+            columns=rr.Scalars.columns(scalars=np.asarray(speed_hz, float)),
+        )
         self.counts["joint_states"] += t.size
 
     # ------------------------------------------------------------------ alarms
@@ -553,7 +668,9 @@ class TwinLogger:
                 continue  # no time for it yet (no waveform seen): try again with the next array
             self._alarm[label] = (lv, message)
             word, rr_level = _LEVELS.get(lv, (str(lv), "INFO"))
-            change = word if prev is None else f"{_LEVELS.get(prev[0], (str(prev[0]),))[0]} -> {word}"
+            change = (
+                word if prev is None else f"{_LEVELS.get(prev[0], (str(prev[0]),))[0]} -> {word}"
+            )
             text = f"{label}: {change}" + (f" - {message}" if message else "")
             self.rec.set_time(P.TIMELINE, duration=float(ts) + self.offset)
             self.rec.log(path, rr.TextLog(text, level=rr_level))

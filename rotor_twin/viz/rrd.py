@@ -19,7 +19,7 @@ __all__ = ["EntityRows", "rrd_summary"]
 
 @dataclass
 class EntityRows:
-    rows: int = 0                # temporal rows
+    rows: int = 0  # temporal rows
     static_rows: int = 0
     components: set = field(default_factory=set)
     _times: list = field(default_factory=list, repr=False)

@@ -48,7 +48,9 @@ def rerun_binary() -> str:
 
     exe = which("rerun")
     if exe is None:
-        raise InputError("cannot find the rerun viewer executable (is rerun-sdk installed in this environment?)")
+        raise InputError(
+            "cannot find the rerun viewer executable (is rerun-sdk installed in this environment?)"
+        )
     return exe
 
 
@@ -77,7 +79,12 @@ def _wait_listening(proc, port, timeout, what):
         if port_open(port):
             return
         if proc.poll() is not None:
-            err = (proc.stderr.read() if proc.stderr else b"").decode("utf-8", "replace").strip().splitlines()
+            err = (
+                (proc.stderr.read() if proc.stderr else b"")
+                .decode("utf-8", "replace")
+                .strip()
+                .splitlines()
+            )
             tail = err[-1] if err else f"exit code {proc.returncode}"
             raise InputError(f"{what} did not start: {tail}")
         time.sleep(0.05)
@@ -91,21 +98,32 @@ class Sinks:
     def __init__(self):
         self.sinks: list = []
         self.save_path: Path | None = None
-        self.url: str | None = None          # web viewer address (serve)
-        self.grpc_url: str | None = None     # proxy address (serve / spawn)
+        self.url: str | None = None  # web viewer address (serve)
+        self.grpc_url: str | None = None  # proxy address (serve / spawn)
         self.server: subprocess.Popen | None = None
         self.viewer_pid: int | None = None
         self.notes: list[str] = []
 
     @classmethod
-    def open(cls, save=None, spawn: bool = False, serve: bool = False, grpc_port: int | None = None,
-             web_port: int | None = None, memory_limit: str = "25%") -> "Sinks":
+    def open(
+        cls,
+        save=None,
+        spawn: bool = False,
+        serve: bool = False,
+        grpc_port: int | None = None,
+        web_port: int | None = None,
+        memory_limit: str = "25%",
+    ) -> Sinks:
         import rerun as rr
 
         if not (save or spawn or serve):
-            raise InputError("choose an output: --save FILE.rrd, --spawn (local viewer) and/or --serve (web viewer)")
+            raise InputError(
+                "choose an output: --save FILE.rrd, --spawn (local viewer) and/or --serve (web viewer)"
+            )
         if spawn and serve:
-            raise InputError("--spawn and --serve: choose one viewer (both may be combined with --save)")
+            raise InputError(
+                "--spawn and --serve: choose one viewer (both may be combined with --save)"
+            )
         self = cls()
         try:
             if save:
@@ -121,8 +139,11 @@ class Sinks:
                 self._spawn(9876 if grpc_port is None else (grpc_port or free_port()), memory_limit)
                 self.sinks.append(rr.GrpcSink(self.grpc_url))
             if serve:
-                self._serve(grpc_port if grpc_port is not None else 9876, web_port if web_port is not None else 9090,
-                            memory_limit)
+                self._serve(
+                    grpc_port if grpc_port is not None else 9876,
+                    web_port if web_port is not None else 9090,
+                    memory_limit,
+                )
                 self.sinks.append(rr.GrpcSink(self.grpc_url))
         except BaseException:
             self._stop_server()
@@ -135,27 +156,62 @@ class Sinks:
             self.notes.append(f"a viewer already listens on {HOST}:{port}: streaming to it")
             return
         if not has_display():
-            raise InputError("--spawn: no display (DISPLAY / WAYLAND_DISPLAY unset), a local viewer cannot start; "
-                             "use --serve (web viewer on 127.0.0.1) or --save FILE.rrd")
-        cmd = [rerun_binary(), "--port", str(port), "--bind", HOST, "--expect-data-soon", "--memory-limit", memory_limit]
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                start_new_session=True)
+            raise InputError(
+                "--spawn: no display (DISPLAY / WAYLAND_DISPLAY unset), a local viewer cannot start; "
+                "use --serve (web viewer on 127.0.0.1) or --save FILE.rrd"
+            )
+        cmd = [
+            rerun_binary(),
+            "--port",
+            str(port),
+            "--bind",
+            HOST,
+            "--expect-data-soon",
+            "--memory-limit",
+            memory_limit,
+        ]
+        proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
+        )
         _wait_listening(proc, port, 15.0, "the local rerun viewer")
         proc.stderr.close()
         self.viewer_pid = proc.pid
-        self.notes.append(f"rerun viewer started (pid {proc.pid}, {HOST}:{port}); it stays open after this command")
+        self.notes.append(
+            f"rerun viewer started (pid {proc.pid}, {HOST}:{port}); it stays open after this command"
+        )
 
     def _serve(self, grpc_port: int, web_port: int, memory_limit: str) -> None:
         grpc_port = grpc_port or free_port()
         web_port = web_port or free_port()
         for port, opt in ((grpc_port, "--grpc-port"), (web_port, "--web-port")):
             if port_open(port):
-                raise InputError(f"{opt} {port}: {HOST}:{port} is already in use (another viewer?); pass another port "
-                                 f"or 0 for a free one")
-        cmd = [rerun_binary(), "--serve-web", "--bind", HOST, "--port", str(grpc_port), "--web-viewer-port", str(web_port),
-               "--server-memory-limit", memory_limit]
-        self.server = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                       start_new_session=True)
+                raise InputError(
+                    f"{opt} {port}: {HOST}:{port} is already in use (another viewer?); pass another port "
+                    f"or 0 for a free one"
+                )
+        cmd = [
+            rerun_binary(),
+            "--serve-web",
+            "--bind",
+            HOST,
+            "--port",
+            str(grpc_port),
+            "--web-viewer-port",
+            str(web_port),
+            "--server-memory-limit",
+            memory_limit,
+        ]
+        self.server = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
+        )
         _wait_listening(self.server, grpc_port, 15.0, "the rerun web-viewer server")
         _wait_listening(self.server, web_port, 15.0, "the rerun web-viewer server")
         self.server.stderr.close()

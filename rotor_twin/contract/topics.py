@@ -3,7 +3,7 @@
 Everything a node, a recorder, a viewer or a test needs to agree on lives here: topic
 names, message types, the fields of the PointCloud2 payloads (name, datatype, unit), QoS,
 frames, services, diagnostic status names and the node parameters that are not model
-parameters. ``msgs_docs/`` is generated from this module (``python -m rotor_twin.ros.docs``)
+parameters. ``msgs_docs/`` is generated from this module (``python -m rotor_twin.contract.docs``)
 and a test checks that the committed docs equal the generated ones.
 
 This module imports neither rclpy nor message packages at import time (it is used by the
@@ -22,19 +22,55 @@ from __future__ import annotations
 
 import importlib
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
-    "CONTRACT_VERSION", "DEFAULT_NAMESPACE", "SENSORS", "BEARING_SENSORS", "FAULTS", "FAULTS_OF",
-    "TWIN_NODE", "MONITOR_NODE", "SHAFT_JOINT", "Field", "Qos", "Topic", "Service", "NodeParam",
-    "POINTFIELD_DATATYPES", "WAVEFORM_QOS", "IMU_QOS", "JOINT_STATES_QOS", "SPECTRUM_QOS",
-    "DIAGNOSTICS_QOS", "DIAGNOSTICS_TOPIC", "TOPICS", "SERVICES", "TWIN_PARAMS", "MONITOR_PARAMS",
-    "TWIN_DIAG_VALUES", "MONITOR_DIAG_VALUES", "STREAM_DIAG_VALUES",
-    "normalize_namespace", "waveform_topic", "imu_topic", "joint_states_topic", "spectrum_topic",
-    "frame_id", "twin_node_name", "monitor_node_name", "reset_service", "set_parameters_service",
-    "twin_status_name", "monitor_status_name", "stream_status_name", "waveform_fields",
-    "spectrum_fields", "topic_names", "parse_monitor_status_name",
+    "CONTRACT_VERSION",
+    "DEFAULT_NAMESPACE",
+    "SENSORS",
+    "BEARING_SENSORS",
+    "FAULTS",
+    "FAULTS_OF",
+    "TWIN_NODE",
+    "MONITOR_NODE",
+    "SHAFT_JOINT",
+    "Field",
+    "Qos",
+    "Topic",
+    "Service",
+    "NodeParam",
+    "POINTFIELD_DATATYPES",
+    "WAVEFORM_QOS",
+    "IMU_QOS",
+    "JOINT_STATES_QOS",
+    "SPECTRUM_QOS",
+    "DIAGNOSTICS_QOS",
+    "DIAGNOSTICS_TOPIC",
+    "TOPICS",
+    "SERVICES",
+    "TWIN_PARAMS",
+    "MONITOR_PARAMS",
+    "TWIN_DIAG_VALUES",
+    "MONITOR_DIAG_VALUES",
+    "STREAM_DIAG_VALUES",
+    "normalize_namespace",
+    "waveform_topic",
+    "imu_topic",
+    "joint_states_topic",
+    "spectrum_topic",
+    "frame_id",
+    "twin_node_name",
+    "monitor_node_name",
+    "reset_service",
+    "set_parameters_service",
+    "twin_status_name",
+    "monitor_status_name",
+    "stream_status_name",
+    "waveform_fields",
+    "spectrum_fields",
+    "topic_names",
+    "parse_monitor_status_name",
 ]
 
 #: Bumped on any incompatible change (names, types, field layouts, QoS).
@@ -56,8 +92,16 @@ SHAFT_JOINT = "shaft"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
 #: sensor_msgs/PointField datatype constants (the message defines the same numbers).
-POINTFIELD_DATATYPES = {"int8": 1, "uint8": 2, "int16": 3, "uint16": 4, "int32": 5, "uint32": 6,
-                        "float32": 7, "float64": 8}
+POINTFIELD_DATATYPES = {
+    "int8": 1,
+    "uint8": 2,
+    "int16": 3,
+    "uint16": 4,
+    "int32": 5,
+    "uint32": 6,
+    "float32": 7,
+    "float64": 8,
+}
 
 
 # ----------------------------------------------------------------------------- building blocks
@@ -66,14 +110,22 @@ class Field:
     """One field of a PointCloud2 payload (count 1, packed in the order listed)."""
 
     name: str
-    datatype: str       # a key of POINTFIELD_DATATYPES
+    datatype: str  # a key of POINTFIELD_DATATYPES
     unit: str
     doc: str
 
     @property
     def size(self) -> int:
-        return {"int8": 1, "uint8": 1, "int16": 2, "uint16": 2, "int32": 4, "uint32": 4,
-                "float32": 4, "float64": 8}[self.datatype]
+        return {
+            "int8": 1,
+            "uint8": 1,
+            "int16": 2,
+            "uint16": 2,
+            "int32": 4,
+            "uint32": 4,
+            "float32": 4,
+            "float64": 8,
+        }[self.datatype]
 
     @property
     def pointfield_datatype(self) -> int:
@@ -84,9 +136,9 @@ class Field:
 class Qos:
     """A QoS profile as plain data (``profile()`` builds the rclpy object)."""
 
-    reliability: str            # "reliable" | "best_effort"
-    durability: str             # "volatile" | "transient_local"
-    depth: int                  # history keep-last depth
+    reliability: str  # "reliable" | "best_effort"
+    durability: str  # "volatile" | "transient_local"
+    depth: int  # history keep-last depth
     note: str = ""
 
     @property
@@ -99,10 +151,17 @@ class Qos:
 
         rel = reliability or self.reliability
         return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=self.depth,
-            reliability=ReliabilityPolicy.RELIABLE if rel == "reliable" else ReliabilityPolicy.BEST_EFFORT,
-            durability=(DurabilityPolicy.TRANSIENT_LOCAL if self.durability == "transient_local"
-                        else DurabilityPolicy.VOLATILE))
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE
+            if rel == "reliable"
+            else ReliabilityPolicy.BEST_EFFORT,
+            durability=(
+                DurabilityPolicy.TRANSIENT_LOCAL
+                if self.durability == "transient_local"
+                else DurabilityPolicy.VOLATILE
+            ),
+        )
 
     def describe(self) -> str:
         return f"{self.reliability}, {self.durability}, keep-last {self.depth}"
@@ -113,10 +172,10 @@ class Topic:
     """One topic (or one topic per sensor when ``sensors`` is set)."""
 
     key: str
-    pattern: str                # with {ns} and, per sensor, {sensor}
-    msg_type: str               # "pkg/msg/Name"
-    publisher: str              # node that publishes it
-    sensors: tuple = ()         # the {sensor} values; () = one topic
+    pattern: str  # with {ns} and, per sensor, {sensor}
+    msg_type: str  # "pkg/msg/Name"
+    publisher: str  # node that publishes it
+    sensors: tuple = ()  # the {sensor} values; () = one topic
     rate: str = ""
     qos: Qos | None = None
     frame: str = ""
@@ -126,7 +185,9 @@ class Topic:
         ns = normalize_namespace(ns)
         if self.sensors:
             if sensor not in self.sensors:
-                raise ValueError(f"topic {self.key}: sensor must be one of {self.sensors}, got {sensor!r}")
+                raise ValueError(
+                    f"topic {self.key}: sensor must be one of {self.sensors}, got {sensor!r}"
+                )
             return self.pattern.format(ns=ns, sensor=sensor)
         return self.pattern.format(ns=ns)
 
@@ -158,20 +219,29 @@ class NodeParam:
     """A ROS parameter of a node that is not a model parameter (those are physics.params.SPECS)."""
 
     key: str
-    kind: type                  # float, int, bool or str
+    kind: type  # float, int, bool or str
     default: Any
     unit: str
     doc: str
     lo: float | None = None
     hi: float | None = None
     choices: tuple = ()
-    live: bool = False          # may change while the node runs
+    live: bool = False  # may change while the node runs
 
     def _spec(self):
         from rotor_twin.physics.params import Spec  # one coercion for model and node parameters
 
-        return Spec(self.key, self.kind, self.default, self.unit, self.doc, lo=self.lo, hi=self.hi,
-                    choices=tuple(self.choices) or None, live=self.live)
+        return Spec(
+            self.key,
+            self.kind,
+            self.default,
+            self.unit,
+            self.doc,
+            lo=self.lo,
+            hi=self.hi,
+            choices=tuple(self.choices) or None,
+            live=self.live,
+        )
 
     def allowed(self) -> str:
         return self._spec().allowed()
@@ -195,8 +265,12 @@ def normalize_namespace(ns: str | None) -> str:
         raise ParameterError("namespace", ns, "allowed: a ROS namespace such as /rotor_twin")
     s = "/" + ns.strip().strip("/")
     if not _NS_RE.match(s) or "__" in s:
-        raise ParameterError("namespace", ns, "allowed: a ROS namespace such as /rotor_twin or /plant/rig_2 "
-                             "(letters, digits, '_'; each part starts with a letter)")
+        raise ParameterError(
+            "namespace",
+            ns,
+            "allowed: a ROS namespace such as /rotor_twin or /plant/rig_2 "
+            "(letters, digits, '_'; each part starts with a letter)",
+        )
     return s
 
 
@@ -227,24 +301,55 @@ def stream_status_name(ns: str = DEFAULT_NAMESPACE) -> str:
 
 def parse_monitor_status_name(name: str):
     """``"/ns/monitor: bearing_left/inner_race"`` -> ``("/ns", "bearing_left", "inner_race")`` or None."""
-    m = re.match(r"^(?P<ns>/\S*)/" + MONITOR_NODE + r": (?P<sensor>\w+)/(?P<fault>\w+)$", name or "")
+    m = re.match(
+        r"^(?P<ns>/\S*)/" + MONITOR_NODE + r": (?P<sensor>\w+)/(?P<fault>\w+)$", name or ""
+    )
     return (m["ns"], m["sensor"], m["fault"]) if m else None
 
 
 # ----------------------------------------------------------------------------- payloads
-_T = Field("t", "float64", "s", "simulation time of the sample (k / fs; contiguous across blocks, restarts at 0 after a reset)")
-_XY = (Field("x", "float64", "m", "displacement, horizontal (absolute: static sag included)"),
-       Field("y", "float64", "m", "displacement, vertical, up (absolute: static sag included)"))
-_A = (Field("ax", "float64", "m/s^2", "acceleration, horizontal (kinematic, gravity not included; sensor noise if enabled)"),
-      Field("ay", "float64", "m/s^2", "acceleration, vertical (kinematic, gravity not included; sensor noise if enabled)"))
+_T = Field(
+    "t",
+    "float64",
+    "s",
+    "simulation time of the sample (k / fs; contiguous across blocks, restarts at 0 after a reset)",
+)
+_XY = (
+    Field("x", "float64", "m", "displacement, horizontal (absolute: static sag included)"),
+    Field("y", "float64", "m", "displacement, vertical, up (absolute: static sag included)"),
+)
+_A = (
+    Field(
+        "ax",
+        "float64",
+        "m/s^2",
+        "acceleration, horizontal (kinematic, gravity not included; sensor noise if enabled)",
+    ),
+    Field(
+        "ay",
+        "float64",
+        "m/s^2",
+        "acceleration, vertical (kinematic, gravity not included; sensor noise if enabled)",
+    ),
+)
 _PHI = Field("shaft_angle", "float64", "rad", "unwrapped shaft angle phi (phi' = shaft speed)")
 _BEARING_FIELDS = (_T, *_XY, *_A)
 _DISK_FIELDS = (_T, *_XY, *_A, _PHI)
 
 _SPECTRUM_FIELDS = (
     Field("frequency", "float32", "Hz", "envelope frequency of the bin"),
-    Field("amplitude", "float32", "(m/s^2)^2", "amplitude of the squared-envelope spectrum (Welch average over the window)"),
-    Field("floor", "float32", "(m/s^2)^2", "noise floor the fault scores are measured against (moving median)"),
+    Field(
+        "amplitude",
+        "float32",
+        "(m/s^2)^2",
+        "amplitude of the squared-envelope spectrum (Welch average over the window)",
+    ),
+    Field(
+        "floor",
+        "float32",
+        "(m/s^2)^2",
+        "noise floor the fault scores are measured against (moving median)",
+    ),
 )
 
 
@@ -261,56 +366,103 @@ def spectrum_fields() -> tuple[Field, ...]:
 
 # ----------------------------------------------------------------------------- QoS
 #: 100 messages cover >= 1 s for any block_s >= 0.01 s (5 s at the default 0.05 s).
-WAVEFORM_QOS = Qos("reliable", "volatile", 100,
-                   "covers >= 1 s of blocks (block_s >= 0.01 s); viewers may subscribe best-effort")
+WAVEFORM_QOS = Qos(
+    "reliable",
+    "volatile",
+    100,
+    "covers >= 1 s of blocks (block_s >= 0.01 s); viewers may subscribe best-effort",
+)
 #: IMU and joint states keep 5 s too: a sample the transport dropped (e.g. a shared-memory
 #: segment full on a loaded machine) is resent by the reliable protocol only as long as the
 #: writer still holds it, and repairs took up to 2 s in the 10-minute soak (docs/reliability.md);
 #: with 1 s (the former depth) 10 IMU messages were lost in transport.
-IMU_QOS = Qos("reliable", "volatile", 1250,
-              "5 s at the default 250 Hz, so that the reliable protocol can still resend a sample the transport "
-              "dropped; sensor-data (best-effort) subscribers are compatible")
+IMU_QOS = Qos(
+    "reliable",
+    "volatile",
+    1250,
+    "5 s at the default 250 Hz, so that the reliable protocol can still resend a sample the transport "
+    "dropped; sensor-data (best-effort) subscribers are compatible",
+)
 JOINT_STATES_QOS = Qos("reliable", "volatile", 500, "5 s at the default 100 Hz (see imu)")
 SPECTRUM_QOS = Qos("reliable", "volatile", 10, "5 s of updates at the default update_s = 0.5 s")
-DIAGNOSTICS_QOS = Qos("reliable", "transient_local", 1,
-                      "publishers keep their latest array, so a transient-local subscriber (rotor-twin status) gets it "
-                      "at once; volatile subscribers (rqt_robot_monitor, aggregator) are compatible")
+DIAGNOSTICS_QOS = Qos(
+    "reliable",
+    "transient_local",
+    1,
+    "publishers keep their latest array, so a transient-local subscriber (rotor-twin status) gets it "
+    "at once; volatile subscribers (rqt_robot_monitor, aggregator) are compatible",
+)
 
 
 # ----------------------------------------------------------------------------- topics
 TOPICS: tuple[Topic, ...] = (
-    Topic("waveform", "{ns}/{sensor}/waveform", "sensor_msgs/msg/PointCloud2", TWIN_NODE, SENSORS,
-          rate="one block per block_s (default 0.05 s = 1280 samples at 25.6 kHz)", qos=WAVEFORM_QOS,
-          frame="<ns>/<sensor>",
-          doc="a block of full-rate samples: height 1, width = samples, is_dense, little-endian fields as listed "
-              "(all FLOAT64, count 1, packed: point_step 40 for the bearings, 48 for the disk); header.stamp = ROS "
-              "time of the first sample on the twin's real-time schedule; the block is published at its deadline "
-              "(stamp + width / fs). Read the fields by name from msg.fields."),
-    Topic("imu", "{ns}/{sensor}/imu", "sensor_msgs/msg/Imu", TWIN_NODE, SENSORS,
-          rate="imu_rate_hz (default 250 Hz), published in bursts once per block", qos=IMU_QOS,
-          frame="<ns>/<sensor>",
-          doc="linear_acceleration = (ax, ay, 0) m/s^2 after an elliptic anti-aliasing low-pass (0.1 dB ripple up "
-              "to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x imu_rate_hz), sampled at t = m / imu_rate_hz; kinematic "
-              "acceleration, gravity not included (a vibration accelerometer). orientation_covariance[0] = -1 and "
-              "angular_velocity_covariance[0] = -1 (not provided); linear_acceleration_covariance all 0 (unknown). "
-              "header.stamp = ROS time of the sample."),
-    Topic("joint_states", "{ns}/shaft/joint_states", "sensor_msgs/msg/JointState", TWIN_NODE, (),
-          rate="joint_rate_hz (default 100 Hz), published in bursts once per block", qos=JOINT_STATES_QOS,
-          frame="(none: header.frame_id empty)",
-          doc="name = ['shaft']; position = [unwrapped shaft angle, rad]; velocity = [shaft speed, rad/s]; "
-              "effort empty. header.stamp = ROS time of the sample."),
-    Topic("envelope_spectrum", "{ns}/{sensor}/envelope_spectrum", "sensor_msgs/msg/PointCloud2", MONITOR_NODE,
-          BEARING_SENSORS, rate="at each monitor update (default every 0.5 s, after the first 4 s window)",
-          qos=SPECTRUM_QOS, frame="<ns>/<sensor>",
-          doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest window, from the "
-              "demodulation band with the strongest evidence: height 1, width = bins, fields FLOAT32 as listed. "
-              "header.stamp = ROS time of the window's last sample."),
-    Topic("diagnostics", DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray", f"{TWIN_NODE}, {MONITOR_NODE}",
-          (), rate="about 1 Hz per node; the monitor also publishes at once when an alarm changes",
-          qos=DIAGNOSTICS_QOS, frame="",
-          doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, fault) "
-              "'<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = sensor) and one "
-              "'<ns>/monitor: stream' (input rate, gaps; STALE without input)."),
+    Topic(
+        "waveform",
+        "{ns}/{sensor}/waveform",
+        "sensor_msgs/msg/PointCloud2",
+        TWIN_NODE,
+        SENSORS,
+        rate="one block per block_s (default 0.05 s = 1280 samples at 25.6 kHz)",
+        qos=WAVEFORM_QOS,
+        frame="<ns>/<sensor>",
+        doc="a block of full-rate samples: height 1, width = samples, is_dense, little-endian fields as listed "
+        "(all FLOAT64, count 1, packed: point_step 40 for the bearings, 48 for the disk); header.stamp = ROS "
+        "time of the first sample on the twin's real-time schedule; the block is published at its deadline "
+        "(stamp + width / fs). Read the fields by name from msg.fields.",
+    ),
+    Topic(
+        "imu",
+        "{ns}/{sensor}/imu",
+        "sensor_msgs/msg/Imu",
+        TWIN_NODE,
+        SENSORS,
+        rate="imu_rate_hz (default 250 Hz), published in bursts once per block",
+        qos=IMU_QOS,
+        frame="<ns>/<sensor>",
+        doc="linear_acceleration = (ax, ay, 0) m/s^2 after an elliptic anti-aliasing low-pass (0.1 dB ripple up "
+        "to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x imu_rate_hz), sampled at t = m / imu_rate_hz; kinematic "
+        "acceleration, gravity not included (a vibration accelerometer). orientation_covariance[0] = -1 and "
+        "angular_velocity_covariance[0] = -1 (not provided); linear_acceleration_covariance all 0 (unknown). "
+        "header.stamp = ROS time of the sample.",
+    ),
+    Topic(
+        "joint_states",
+        "{ns}/shaft/joint_states",
+        "sensor_msgs/msg/JointState",
+        TWIN_NODE,
+        (),
+        rate="joint_rate_hz (default 100 Hz), published in bursts once per block",
+        qos=JOINT_STATES_QOS,
+        frame="(none: header.frame_id empty)",
+        doc="name = ['shaft']; position = [unwrapped shaft angle, rad]; velocity = [shaft speed, rad/s]; "
+        "effort empty. header.stamp = ROS time of the sample.",
+    ),
+    Topic(
+        "envelope_spectrum",
+        "{ns}/{sensor}/envelope_spectrum",
+        "sensor_msgs/msg/PointCloud2",
+        MONITOR_NODE,
+        BEARING_SENSORS,
+        rate="at each monitor update (default every 0.5 s, after the first 4 s window)",
+        qos=SPECTRUM_QOS,
+        frame="<ns>/<sensor>",
+        doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest window, from the "
+        "demodulation band with the strongest evidence: height 1, width = bins, fields FLOAT32 as listed. "
+        "header.stamp = ROS time of the window's last sample.",
+    ),
+    Topic(
+        "diagnostics",
+        DIAGNOSTICS_TOPIC,
+        "diagnostic_msgs/msg/DiagnosticArray",
+        f"{TWIN_NODE}, {MONITOR_NODE}",
+        (),
+        rate="about 1 Hz per node; the monitor also publishes at once when an alarm changes",
+        qos=DIAGNOSTICS_QOS,
+        frame="",
+        doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, fault) "
+        "'<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = sensor) and one "
+        "'<ns>/monitor: stream' (input rate, gaps; STALE without input).",
+    ),
 )
 TOPIC = {t.key: t for t in TOPICS}
 
@@ -338,12 +490,20 @@ def topic_names(ns: str = DEFAULT_NAMESPACE) -> dict[str, str]:
 
 # ----------------------------------------------------------------------------- services
 SERVICES: tuple[Service, ...] = (
-    Service("reset", "{ns}/twin/reset", "std_srvs/srv/Trigger",
-            "back to the static equilibrium (of the current parameters) at t = 0; clears a runaway; "
-            "the response comes after the reset happened"),
-    Service("set_parameters", "{ns}/twin/set_parameters", "rcl_interfaces/srv/SetParameters",
-            "standard parameter service (also set_parameters_atomically, get_parameters, list_parameters, "
-            "describe_parameters); refusals carry the reason"),
+    Service(
+        "reset",
+        "{ns}/twin/reset",
+        "std_srvs/srv/Trigger",
+        "back to the static equilibrium (of the current parameters) at t = 0; clears a runaway; "
+        "the response comes after the reset happened",
+    ),
+    Service(
+        "set_parameters",
+        "{ns}/twin/set_parameters",
+        "rcl_interfaces/srv/SetParameters",
+        "standard parameter service (also set_parameters_atomically, get_parameters, list_parameters, "
+        "describe_parameters); refusals carry the reason",
+    ),
 )
 SERVICE = {s.key: s for s in SERVICES}
 
@@ -360,34 +520,111 @@ def set_parameters_service(ns: str = DEFAULT_NAMESPACE) -> str:
 #: Twin node parameters besides the model parameters (every key of physics.params.SPECS is a
 #: parameter of the twin node too, with its type; live ones change at the next block boundary).
 TWIN_PARAMS: tuple[NodeParam, ...] = (
-    NodeParam("block_s", float, 0.05, "s", "length of a waveform block (rounded to whole samples); the schedule "
-              "stays absolute across a change", lo=0.01, hi=1.0, live=True),
-    NodeParam("imu_rate_hz", float, 250.0, "Hz", "rate of the decimated IMU messages (at most fs / 20)", lo=10.0, hi=2000.0),
-    NodeParam("joint_rate_hz", float, 100.0, "Hz", "rate of the joint-state messages", lo=50.0, hi=1000.0),
-    NodeParam("diagnostics_period_s", float, 1.0, "s", "period of the twin's /diagnostics", lo=0.1, hi=10.0),
-    NodeParam("rub_ready_substeps", bool, True, "", "when sim.substeps = 0 (auto), choose the time step for the rub "
-              "contact even if rub starts disabled, so that enabling rub live stays accurate (costs ~2x CPU for a "
-              "healthy start)"),
-    NodeParam("namespace", str, DEFAULT_NAMESPACE, "", "the namespace of the topics (read-only: set with --namespace)"),
+    NodeParam(
+        "block_s",
+        float,
+        0.05,
+        "s",
+        "length of a waveform block (rounded to whole samples); the schedule "
+        "stays absolute across a change",
+        lo=0.01,
+        hi=1.0,
+        live=True,
+    ),
+    NodeParam(
+        "imu_rate_hz",
+        float,
+        250.0,
+        "Hz",
+        "rate of the decimated IMU messages (at most fs / 20)",
+        lo=10.0,
+        hi=2000.0,
+    ),
+    NodeParam(
+        "joint_rate_hz", float, 100.0, "Hz", "rate of the joint-state messages", lo=50.0, hi=1000.0
+    ),
+    NodeParam(
+        "diagnostics_period_s",
+        float,
+        1.0,
+        "s",
+        "period of the twin's /diagnostics",
+        lo=0.1,
+        hi=10.0,
+    ),
+    NodeParam(
+        "rub_ready_substeps",
+        bool,
+        True,
+        "",
+        "when sim.substeps = 0 (auto), choose the time step for the rub "
+        "contact even if rub starts disabled, so that enabling rub live stays accurate (costs ~2x CPU for a "
+        "healthy start)",
+    ),
+    NodeParam(
+        "namespace",
+        str,
+        DEFAULT_NAMESPACE,
+        "",
+        "the namespace of the topics (read-only: set with --namespace)",
+    ),
 )
 MONITOR_PARAMS: tuple[NodeParam, ...] = (
-    NodeParam("bearing", str, "twin", "", "bearing geometry for the fault frequencies: 'twin' (read bearing.n_balls, "
-              "bearing.ball_diameter_m, bearing.pitch_diameter_m from the twin node) or a catalog name "
-              "(paper, skf6205, ...)"),
-    NodeParam("axis", str, "y", "", "acceleration axis analysed on every sensor", choices=("x", "y")),
+    NodeParam(
+        "bearing",
+        str,
+        "twin",
+        "",
+        "bearing geometry for the fault frequencies: 'twin' (read bearing.n_balls, "
+        "bearing.ball_diameter_m, bearing.pitch_diameter_m from the twin node) or a catalog name "
+        "(paper, skf6205, ...)",
+    ),
+    NodeParam(
+        "axis", str, "y", "", "acceleration axis analysed on every sensor", choices=("x", "y")
+    ),
     NodeParam("window_s", float, 4.0, "s", "analysis window", lo=0.5, hi=60.0),
-    NodeParam("update_s", float, 0.5, "s", "evaluation period (window_s / update_s must be an integer)", lo=0.05, hi=10.0),
+    NodeParam(
+        "update_s",
+        float,
+        0.5,
+        "s",
+        "evaluation period (window_s / update_s must be an integer)",
+        lo=0.05,
+        hi=10.0,
+    ),
     NodeParam("persistence", int, 3, "", "consecutive windows to raise an alarm", lo=1, hi=100),
-    NodeParam("clear_persistence", int, 3, "", "consecutive windows to clear an alarm", lo=1, hi=100),
+    NodeParam(
+        "clear_persistence", int, 3, "", "consecutive windows to clear an alarm", lo=1, hi=100
+    ),
     NodeParam("detect_ball", bool, True, "", "ball-fault detection (2 x BSF with FTF sidebands)"),
-    NodeParam("diagnostics_period_s", float, 1.0, "s", "period of the monitor's /diagnostics", lo=0.1, hi=10.0),
-    NodeParam("namespace", str, DEFAULT_NAMESPACE, "", "the namespace of the topics (read-only: set with --namespace)"),
+    NodeParam(
+        "diagnostics_period_s",
+        float,
+        1.0,
+        "s",
+        "period of the monitor's /diagnostics",
+        lo=0.1,
+        hi=10.0,
+    ),
+    NodeParam(
+        "namespace",
+        str,
+        DEFAULT_NAMESPACE,
+        "",
+        "the namespace of the topics (read-only: set with --namespace)",
+    ),
 )
 
 # ----------------------------------------------------------------------------- diagnostics values
 TWIN_DIAG_VALUES = (
-    ("state", "running | runaway | starting | stopped (the final status, published once when the node stops)"),
-    ("real_time_factor", "simulated seconds per wall-clock second over the last period (1.0 = on schedule)"),
+    (
+        "state",
+        "running | runaway | starting | stopped (the final status, published once when the node stops)",
+    ),
+    (
+        "real_time_factor",
+        "simulated seconds per wall-clock second over the last period (1.0 = on schedule)",
+    ),
     ("overruns", "blocks ready after their deadline since start (caught up, never dropped)"),
     ("overruns_last_period", "overruns in the last diagnostics period"),
     ("max_lateness_s", "worst lateness of a block since start (s)"),
@@ -397,8 +634,14 @@ TWIN_DIAG_VALUES = (
     ("speed_hz", "shaft speed (Hz)"),
     ("fs_hz", "sample rate (Hz)"),
     ("block_s", "block length (s)"),
-    ("substeps", "RK4 steps per sample (with rub on: in samples where the disk touches or can reach the stator)"),
-    ("substeps_free", "RK4 steps per sample while the disk is clear of the stator (docs/convergence.md)"),
+    (
+        "substeps",
+        "RK4 steps per sample (with rub on: in samples where the disk touches or can reach the stator)",
+    ),
+    (
+        "substeps_free",
+        "RK4 steps per sample while the disk is clear of the stator (docs/convergence.md)",
+    ),
     ("contact_step_fraction", "fraction of the samples since start (or reset) run at `substeps`"),
     ("faults", "active faults (inner_defect, outer_defect, rub) or none"),
     ("publish_queue", "blocks waiting to be published"),
@@ -406,15 +649,23 @@ TWIN_DIAG_VALUES = (
     ("last_change", "the last accepted parameter change"),
     ("last_refusal", "the last refused parameter change and why"),
     ("runaway_cause", "the RunawayError message (state runaway only)"),
-    *((f"samples_{s}", f"waveform samples published on <ns>/{s}/waveform since start (resets included)")
-      for s in SENSORS),
+    *(
+        (
+            f"samples_{s}",
+            f"waveform samples published on <ns>/{s}/waveform since start (resets included)",
+        )
+        for s in SENSORS
+    ),
 )
 MONITOR_DIAG_VALUES = (
     ("fault", "the fault of this status"),
     ("sensor", "the sensor (also hardware_id)"),
     ("level", "ok | warn | error (after persistence and hysteresis)"),
     ("raw_level", "what the latest window alone supports"),
-    ("score", "bearing: series score (dB over the noise floor); rub: indicator points; severity: RMS velocity (mm/s)"),
+    (
+        "score",
+        "bearing: series score (dB over the noise floor); rub: indicator points; severity: RMS velocity (mm/s)",
+    ),
     ("score_unit", "dB | points | mm/s"),
     ("threshold_warn", "score threshold for WARN"),
     ("threshold_error", "score threshold for ERROR"),
@@ -422,7 +673,10 @@ MONITOR_DIAG_VALUES = (
     ("expected_frequency_hz", "bearing: kinematic fault frequency at the current speed"),
     ("t_s", "stream time (simulation time) of the window's last sample"),
     ("since_t_s", "stream time at which the level was entered"),
-    ("evidence", "JSON: everything the decision used (lines, sidebands, modulation, indicators...)"),
+    (
+        "evidence",
+        "JSON: everything the decision used (lines, sidebands, modulation, indicators...)",
+    ),
 )
 STREAM_DIAG_VALUES = (
     ("state", "waiting | warming_up | monitoring | stale"),
@@ -433,8 +687,11 @@ STREAM_DIAG_VALUES = (
     ("missing_samples", "samples missing in those gaps"),
     ("last_gap", "where the last gap was"),
     ("restarts", "times the stream restarted at t ~ 0 (twin reset)"),
-    ("dropped", "blocks received but not analysed: unusable (bad fields), duplicated or out of order, or "
-                "beyond the backlog kept while the bearing geometry was unknown"),
+    (
+        "dropped",
+        "blocks received but not analysed: unusable (bad fields), duplicated or out of order, or "
+        "beyond the backlog kept while the bearing geometry was unknown",
+    ),
     ("lag_s", "ROS time now minus stamp of the last sample analysed"),
     ("speed_hz", "shaft speed from joint_states"),
     ("bearing", "bearing geometry used for the fault frequencies"),

@@ -5,7 +5,7 @@ by ``rosbags``...) from its own ``fields`` / ``point_step`` / ``is_bigendian``: 
 the layout is assumed, so a consumer needs only the message.
 
 >>> import numpy as np
->>> from rotor_twin.ros.contract import waveform_fields
+>>> from rotor_twin.contract.topics import waveform_fields
 >>> f = waveform_fields("bearing_left")
 >>> cols = {x.name: np.arange(3.0) for x in f}
 >>> rec = pack(f, cols)
@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from rotor_twin.errors import InputError
-from rotor_twin.ros.contract import POINTFIELD_DATATYPES, Field
+from rotor_twin.contract.topics import POINTFIELD_DATATYPES, Field
 
 __all__ = ["record_dtype", "pack", "to_pointcloud", "decode", "pointfields"]
 
@@ -49,7 +49,9 @@ def pointfields(fields: tuple[Field, ...]):
 
     out, off = [], 0
     for f in fields:
-        out.append(PointField(name=f.name, offset=off, datatype=POINTFIELD_DATATYPES[f.datatype], count=1))
+        out.append(
+            PointField(name=f.name, offset=off, datatype=POINTFIELD_DATATYPES[f.datatype], count=1)
+        )
         off += f.size
     return out
 
@@ -92,13 +94,20 @@ def decode(msg, copy: bool = False) -> dict:
         formats.append(fmt)
         offsets.append(int(f.offset))
     dt = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": step})
-    if step < 1 or any(o + np.dtype(fm if isinstance(fm, str) else fm[0]).itemsize * (1 if isinstance(fm, str) else fm[1][0]) > step
-                       for o, fm in zip(offsets, formats)):
+    if step < 1 or any(
+        o
+        + np.dtype(fm if isinstance(fm, str) else fm[0]).itemsize
+        * (1 if isinstance(fm, str) else fm[1][0])
+        > step
+        for o, fm in zip(offsets, formats)
+    ):
         raise InputError("PointCloud2: a field lies outside point_step")
     data = msg.data
     buf = data if isinstance(data, (bytes, bytearray, memoryview)) else memoryview(data)
     if len(buf) < n * step:
-        raise InputError(f"PointCloud2: data has {len(buf)} bytes, width x height x point_step needs {n * step}")
+        raise InputError(
+            f"PointCloud2: data has {len(buf)} bytes, width x height x point_step needs {n * step}"
+        )
     rec = np.frombuffer(buf, dtype=dt, count=n)
     out = {}
     for name in names:

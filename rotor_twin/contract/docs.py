@@ -6,7 +6,7 @@ The docs are hand-written Markdown with generated blocks between markers::
     ...
     <!-- END GENERATED: topics -->
 
-``python -m rotor_twin.ros.docs`` rewrites the blocks in place; ``--check`` exits 1 if a
+``python -m rotor_twin.contract.docs`` rewrites the blocks in place; ``--check`` exits 1 if a
 committed block differs from what the contract generates (the test suite runs the check).
 """
 
@@ -16,7 +16,7 @@ import re
 import sys
 from pathlib import Path
 
-from rotor_twin.ros import contract as C
+from rotor_twin.contract import topics as C
 
 __all__ = ["BLOCKS", "render", "update_text", "check", "write", "DOCS_DIR"]
 
@@ -53,21 +53,45 @@ def _topics() -> str:
     for t in C.TOPICS:
         name = t.pattern.replace("{ns}", "<ns>").replace("{sensor}", "<sensor>")
         sensors = ("<sensor> in " + ", ".join(t.sensors)) if t.sensors else ""
-        rows.append((f"`{name}`", f"`{t.msg_type}`", t.publisher, sensors, t.rate, t.qos.describe(), t.frame or "-"))
-    return _table(("topic", "type", "publisher", "sensors", "rate", "QoS (publisher)", "frame_id"), rows)
+        rows.append(
+            (
+                f"`{name}`",
+                f"`{t.msg_type}`",
+                t.publisher,
+                sensors,
+                t.rate,
+                t.qos.describe(),
+                t.frame or "-",
+            )
+        )
+    return _table(
+        ("topic", "type", "publisher", "sensors", "rate", "QoS (publisher)", "frame_id"), rows
+    )
 
 
 def _fields_table(fields) -> str:
     rows, off = [], 0
     for f in fields:
-        rows.append((f"`{f.name}`", f"{f.datatype.upper()} ({f.pointfield_datatype})", off, f.unit, f.doc))
+        rows.append(
+            (f"`{f.name}`", f"{f.datatype.upper()} ({f.pointfield_datatype})", off, f.unit, f.doc)
+        )
         off += f.size
-    return _table(("field", "datatype (PointField)", "offset", "unit", "meaning"), rows) + f"\n\npoint_step = {off} bytes"
+    return (
+        _table(("field", "datatype (PointField)", "offset", "unit", "meaning"), rows)
+        + f"\n\npoint_step = {off} bytes"
+    )
 
 
 def _waveform() -> str:
-    parts = ["**Bearings** (`bearing_left`, `bearing_right`):", "", _fields_table(C.waveform_fields("bearing_left")),
-             "", "**Disk** (`disk`):", "", _fields_table(C.waveform_fields("disk"))]
+    parts = [
+        "**Bearings** (`bearing_left`, `bearing_right`):",
+        "",
+        _fields_table(C.waveform_fields("bearing_left")),
+        "",
+        "**Disk** (`disk`):",
+        "",
+        _fields_table(C.waveform_fields("disk")),
+    ]
     return "\n".join(parts)
 
 
@@ -84,41 +108,96 @@ def _topic_docs() -> str:
 
 
 def _diagnostics() -> str:
-    names = _table(("status name", "hardware_id", "levels"), [
-        (f"`<ns>/{C.TWIN_NODE}: simulator`", "`<ns>`", "OK running (or stopped: the final status) / WARN overruns in the last period / ERROR runaway"),
-        *[(f"`<ns>/{C.MONITOR_NODE}: {s}/{f}`", f"`{s}`", "OK / WARN / ERROR")
-          for s in C.SENSORS for f in C.FAULTS_OF[s]],
-        (f"`<ns>/{C.MONITOR_NODE}: stream`", "`<ns>`", "OK / WARN (gap in the last 10 s) / STALE (no waveform for 2 s)"),
-    ])
-    parts = [names, "", "Values of the twin status:", "", _table(("key", "meaning"), C.TWIN_DIAG_VALUES),
-             "", "Values of each monitor fault status:", "", _table(("key", "meaning"), C.MONITOR_DIAG_VALUES),
-             "", "Values of the monitor stream status:", "", _table(("key", "meaning"), C.STREAM_DIAG_VALUES)]
+    names = _table(
+        ("status name", "hardware_id", "levels"),
+        [
+            (
+                f"`<ns>/{C.TWIN_NODE}: simulator`",
+                "`<ns>`",
+                "OK running (or stopped: the final status) / WARN overruns in the last period / ERROR runaway",
+            ),
+            *[
+                (f"`<ns>/{C.MONITOR_NODE}: {s}/{f}`", f"`{s}`", "OK / WARN / ERROR")
+                for s in C.SENSORS
+                for f in C.FAULTS_OF[s]
+            ],
+            (
+                f"`<ns>/{C.MONITOR_NODE}: stream`",
+                "`<ns>`",
+                "OK / WARN (gap in the last 10 s) / STALE (no waveform for 2 s)",
+            ),
+        ],
+    )
+    parts = [
+        names,
+        "",
+        "Values of the twin status:",
+        "",
+        _table(("key", "meaning"), C.TWIN_DIAG_VALUES),
+        "",
+        "Values of each monitor fault status:",
+        "",
+        _table(("key", "meaning"), C.MONITOR_DIAG_VALUES),
+        "",
+        "Values of the monitor stream status:",
+        "",
+        _table(("key", "meaning"), C.STREAM_DIAG_VALUES),
+    ]
     return "\n".join(parts)
 
 
 def _services() -> str:
-    return _table(("service", "type", "meaning"), [
-        (f"`{s.pattern.replace('{ns}', '<ns>')}`", f"`{s.srv_type}`", s.doc) for s in C.SERVICES])
+    return _table(
+        ("service", "type", "meaning"),
+        [(f"`{s.pattern.replace('{ns}', '<ns>')}`", f"`{s.srv_type}`", s.doc) for s in C.SERVICES],
+    )
 
 
 def _node_params(params) -> str:
-    return _table(("parameter", "type", "default", "unit", "live", "allowed", "meaning"), [
-        (f"`{p.key}`", _KIND[p.kind], _fmt_default(p.default), p.unit or "-", "yes" if p.live else "no",
-         p.allowed().removeprefix("allowed: "), p.doc) for p in params])
+    return _table(
+        ("parameter", "type", "default", "unit", "live", "allowed", "meaning"),
+        [
+            (
+                f"`{p.key}`",
+                _KIND[p.kind],
+                _fmt_default(p.default),
+                p.unit or "-",
+                "yes" if p.live else "no",
+                p.allowed().removeprefix("allowed: "),
+                p.doc,
+            )
+            for p in params
+        ],
+    )
 
 
 def _model_params() -> str:
     from rotor_twin.physics.params import SCHEMA
     from rotor_twin.ros.twin_node import NOT_APPLIED_LIVE, is_live
 
-    return _table(("parameter", "type", "default", "unit", "live", "allowed", "meaning"), [
-        (f"`{s.key}`", _KIND[s.kind], _fmt_default(s.default), s.unit or "-",
-         "yes" if is_live(s.key) else ("no (" + NOT_APPLIED_LIVE[s.key] + ")" if s.key in NOT_APPLIED_LIVE else "no"),
-         s.allowed().removeprefix("allowed: "), s.doc) for s in SCHEMA])
+    return _table(
+        ("parameter", "type", "default", "unit", "live", "allowed", "meaning"),
+        [
+            (
+                f"`{s.key}`",
+                _KIND[s.kind],
+                _fmt_default(s.default),
+                s.unit or "-",
+                "yes"
+                if is_live(s.key)
+                else (
+                    "no (" + NOT_APPLIED_LIVE[s.key] + ")" if s.key in NOT_APPLIED_LIVE else "no"
+                ),
+                s.allowed().removeprefix("allowed: "),
+                s.doc,
+            )
+            for s in SCHEMA
+        ],
+    )
 
 
 def _version() -> str:
-    return f"Contract version {C.CONTRACT_VERSION} (`rotor_twin/ros/contract.py`), default namespace `{C.DEFAULT_NAMESPACE}`."
+    return f"Contract version {C.CONTRACT_VERSION} (`rotor_twin/contract/topics.py`), default namespace `{C.DEFAULT_NAMESPACE}`."
 
 
 #: generated block name -> (file, renderer)
@@ -190,7 +269,10 @@ def main(argv=None) -> int:
     if "--check" in argv:
         bad = check()
         for f in bad:
-            print(f"msgs_docs/{f}: generated tables out of date; run `python -m rotor_twin.ros.docs`", file=sys.stderr)
+            print(
+                f"msgs_docs/{f}: generated tables out of date; run `python -m rotor_twin.contract.docs`",
+                file=sys.stderr,
+            )
         return 1 if bad else 0
     for f in write():
         print(f"updated msgs_docs/{f}")
