@@ -19,14 +19,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import re
 import sys
 
 from rotor_twin import __version__
 from rotor_twin.errors import RotorTwinError
 
 
+# "argument --rate: '-1': allowed: ..." (a type=_common.arg(...) refusal) -> "--rate = '-1': ..."
+_REFUSED = re.compile(r"^argument (\S+): ('.*': allowed: .*)$")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2 (argparse default prints usage too)
+        message = _REFUSED.sub(lambda m: f"{m[1]} = {m[2]}", message)
         self.exit(2, f"rotor-twin: error: {message}\n")
 
 

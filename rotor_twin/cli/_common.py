@@ -1,11 +1,18 @@
-"""Helpers shared by subcommands: building a parameter set from --preset/--config/--set."""
+"""Helpers shared by subcommands: building a parameter set from --preset/--config/--set, and
+validated number options (``type=arg(rule)``, rules from :mod:`rotor_twin.validate`)."""
 
 from __future__ import annotations
 
 import argparse
-import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
-from rotor_twin.errors import InputError
+from rotor_twin.errors import InputError, ParameterError
+from rotor_twin.validate import Rule, positive
+from rotor_twin.validate import number as number_rule
+
+if TYPE_CHECKING:
+    from rotor_twin.physics.params import Params
 
 
 def add_param_arguments(p: argparse.ArgumentParser, default_preset: str | None = "healthy") -> None:
@@ -31,7 +38,7 @@ def add_param_arguments(p: argparse.ArgumentParser, default_preset: str | None =
     p.set_defaults(_default_preset=default_preset)
 
 
-def params_from_args(args: argparse.Namespace):
+def params_from_args(args: argparse.Namespace) -> Params:
     from rotor_twin.physics.params import Params, load_preset, parse_set
 
     if getattr(args, "config", None):
@@ -41,18 +48,40 @@ def params_from_args(args: argparse.Namespace):
     return base.with_updates(parse_set(args.overrides))
 
 
-def number(name: str, value, lo: float = 0.0, lo_open: bool = True, unit: str = "") -> float:
-    """A command-line number: finite and above ``lo`` (``>`` if ``lo_open`` else ``>=``), or an
-    InputError naming the option, the value and what is allowed."""
-    what = f"a finite number {'>' if lo_open else '>='} {lo:g}{unit}"
+def arg(rule: Rule) -> Callable[[str], Any]:
+    """An argparse ``type=`` callable that validates with ``rule`` (rotor_twin.validate).
+
+    A bad value makes argparse print one line, exit 2:
+    ``rotor-twin: error: --duration = '-1': allowed: a finite number > 0 s``.
+    ``p.add_argument("--rate", type=arg(positive()), default="1")``
+    """
+
+    def parse(text: str) -> Any:
+        try:
+            return rule.check("value", text)
+        except ParameterError as err:
+            raise argparse.ArgumentTypeError(f"{text!r}: {err.allowed}") from None
+
+    parse.__name__ = f"{rule.kind.__name__} argument"
+    return parse
+
+
+#: ``type=`` of an option taking seconds > 0
+SECONDS = arg(positive(unit="s"))
+#: ``type=`` of an option taking seconds >= 0
+SECONDS_OR_ZERO = arg(number_rule(0.0, unit="s"))
+
+
+def number(name: str, value: Any, lo: float = 0.0, lo_open: bool = True, unit: str = "") -> float:
+    """A command-line number already parsed as text: finite and above ``lo`` (``>`` if
+    ``lo_open`` else ``>=``), or an InputError naming the option, the text and what is allowed.
+    (New options: ``type=arg(...)`` instead.)"""
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} = {value!r}: allowed: {what}") from None
-    if not math.isfinite(v) or v < lo or (lo_open and v == lo):
-        raise InputError(f"{name} = {value!r}: allowed: {what}")
-    return v
+        return Rule(float, lo, None, lo_open, unit=unit.strip()).check(name, value)
+    except ParameterError as err:
+        raise InputError(f"{name} = {value!r}: {err.allowed}") from None
 
 
-def positive_seconds(name: str, value: str) -> float:
-    return number(name, value, 0.0, True, " (seconds)")
+def positive_seconds(name: str, value: Any) -> float:
+    """``number(name, value)`` in seconds, > 0."""
+    return number(name, value, 0.0, True, "s")

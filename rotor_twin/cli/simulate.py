@@ -8,17 +8,19 @@ HELP = "simulate a preset or config for a duration and write a .npz run file"
 
 
 def add_arguments(p):
-    from rotor_twin.cli._common import add_param_arguments
+    from rotor_twin.cli._common import SECONDS, SECONDS_OR_ZERO, add_param_arguments
 
     add_param_arguments(p)
     p.add_argument(
         "--duration",
+        type=SECONDS,
         default="2.0",
         metavar="S",
         help="recorded duration in seconds, after the settling time (default 2)",
     )
     p.add_argument(
         "--settle",
+        type=SECONDS_OR_ZERO,
         default=None,
         metavar="S",
         help="settling time dropped first (default: sim.settle_s = 0.5 s)",
@@ -33,14 +35,11 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from rotor_twin.cli._common import number, params_from_args, positive_seconds
+    from rotor_twin.cli._common import params_from_args
     from rotor_twin.physics.rotor import Rotor
 
     params = params_from_args(args)
-    duration = positive_seconds("--duration", args.duration)
-    settle = (
-        None if args.settle is None else number("--settle", args.settle, 0.0, False, " (seconds)")
-    )
+    duration, settle = args.duration, args.settle
     rotor = Rotor(params)
     show = not args.quiet and sys.stderr.isatty() and duration > 3
     run_ = rotor.simulate(duration, settle_s=settle, progress=show)
@@ -69,11 +68,13 @@ def summary(run, path=None) -> str:
         ox = order_amplitudes(run[f"{body}_x"], run["shaft_angle"], fs=fs)
         oy = order_amplitudes(run[f"{body}_y"], run["shaft_angle"], fs=fs)
         lines.append(
-            f"{body:14s} 1x amplitude x {ox[1] * 1e6:7.3f} um, y {oy[1] * 1e6:7.3f} um; 2x x {ox[2] * 1e6:6.3f} um"
+            f"{body:14s} 1x amplitude x {ox[1] * 1e6:7.3f} um, y {oy[1] * 1e6:7.3f} um; "
+            f"2x x {ox[2] * 1e6:6.3f} um"
         )
     if run.params["rub.enabled"]:
         lines.append(
-            f"disk in contact with the stator {100 * float(np.mean(run['disk_contact'])):.1f} % of the time"
+            "disk in contact with the stator "
+            f"{100 * float(np.mean(run['disk_contact'])):.1f} % of the time"
         )
     ff = info["fault_frequencies_hz"]
     f_r = float(np.mean(run["speed_hz"]))

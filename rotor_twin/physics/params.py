@@ -20,6 +20,7 @@ from typing import Any
 from collections.abc import Callable, Mapping
 
 from rotor_twin.errors import InputError, ParameterError
+from rotor_twin.validate import Rule
 
 
 @dataclass(frozen=True)
@@ -37,76 +38,18 @@ class Spec:
     choices: tuple[str, ...] | None = None
     live: bool = True  # may change while running (applied at the next block boundary)
 
+    @property
+    def rule(self) -> Rule:
+        """The :class:`rotor_twin.validate.Rule` this parameter's values must satisfy."""
+        return Rule(self.kind, self.lo, self.hi, self.lo_open, False, self.unit, self.choices)
+
     def allowed(self) -> str:
-        if self.kind is bool:
-            return "allowed: true or false"
-        if self.choices:
-            return "allowed: " + ", ".join(repr(c) for c in self.choices)
-        if self.kind is str:
-            return "allowed: a string"
-        lo = "-inf" if self.lo is None else f"{self.lo:g}"
-        hi = "inf" if self.hi is None else f"{self.hi:g}"
-        left = "(" if (self.lo is None or self.lo_open) else "["
-        kind = "an integer" if self.kind is int else "a finite number"
-        return f"allowed: {kind} in {left}{lo}, {hi}]" + (
-            f" {self.unit}" if self.unit not in ("", "-") else ""
-        )
+        """``"allowed: ..."``: what the error message says a value may be."""
+        return self.rule.allowed()
 
     def coerce(self, value: Any) -> Any:
         """Return ``value`` converted to this parameter's type, or raise ParameterError."""
-        k = self.key
-        if self.kind is bool:
-            if isinstance(value, bool):
-                return value
-            if isinstance(value, str) and value.strip().lower() in (
-                "true",
-                "false",
-                "1",
-                "0",
-                "yes",
-                "no",
-                "on",
-                "off",
-            ):
-                return value.strip().lower() in ("true", "1", "yes", "on")
-            if isinstance(value, int) and value in (0, 1):
-                return bool(value)
-            raise ParameterError(k, value, self.allowed())
-        if self.kind is str:
-            if not isinstance(value, str):
-                raise ParameterError(k, value, self.allowed())
-            if not self.choices:
-                return value
-            v = value.strip().lower()
-            if v not in self.choices:
-                raise ParameterError(k, value, self.allowed())
-            return v
-        # numeric
-        if isinstance(value, bool):
-            raise ParameterError(k, value, self.allowed())
-        if isinstance(value, str):
-            try:
-                value = float(value.strip()) if self.kind is float else int(value.strip(), 0)
-            except ValueError:
-                raise ParameterError(k, value, self.allowed()) from None
-        if self.kind is int:
-            if isinstance(value, float):
-                if not math.isfinite(value) or value != int(value):
-                    raise ParameterError(k, value, self.allowed())
-                value = int(value)
-            if not isinstance(value, int):
-                raise ParameterError(k, value, self.allowed())
-        else:
-            if not isinstance(value, (int, float)):
-                raise ParameterError(k, value, self.allowed())
-            value = float(value)
-            if not math.isfinite(value):
-                raise ParameterError(k, value, self.allowed())
-        if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
-            raise ParameterError(k, value, self.allowed())
-        if self.hi is not None and value > self.hi:
-            raise ParameterError(k, value, self.allowed())
-        return value
+        return self.rule.check(self.key, value)
 
 
 def _s(key, kind, default, unit, doc, **kw) -> Spec:
@@ -309,7 +252,10 @@ SCHEMA: tuple[Spec, ...] = (
         str,
         "hertz",
         "",
-        "bearing force law: 'hertz' (nonlinear, the model) or 'linear' (linearised at the static equilibrium, for validation)",
+        (
+            "bearing force law: 'hertz' (nonlinear, the model) or 'linear' (linearised at the "
+            "static equilibrium, for validation)"
+        ),
         choices=("hertz", "linear"),
         live=False,
     ),
@@ -448,7 +394,10 @@ SCHEMA: tuple[Spec, ...] = (
         float,
         0.0,
         "-",
-        "random cage slip: RMS jitter of the interval between successive ball passes, as a fraction (a random walk of the cage angle; 0 = off; real bearings 0.01-0.02)",
+        (
+            "random cage slip: RMS jitter of the interval between successive ball passes, as a "
+            "fraction (a random walk of the cage angle; 0 = off; real bearings 0.01-0.02)"
+        ),
         lo=0.0,
         hi=0.1,
     ),
@@ -479,7 +428,11 @@ SCHEMA: tuple[Spec, ...] = (
         int,
         0,
         "-",
-        "RK4 steps per output sample (with rub on: in the samples where the disk touches or can reach the stator, see sim.substeps_free); 0 = auto: the stiffest active mode gets omega*h <= 0.2, at least 2 (docs/convergence.md)",
+        (
+            "RK4 steps per output sample (with rub on: in the samples where the disk touches or "
+            "can reach the stator, see sim.substeps_free); 0 = auto: the stiffest active mode gets "
+            "omega*h <= 0.2, at least 2 (docs/convergence.md)"
+        ),
         lo=0,
         hi=256,
         live=False,
@@ -489,7 +442,12 @@ SCHEMA: tuple[Spec, ...] = (
         int,
         0,
         "-",
-        "RK4 steps per sample while the disk is clear of the stator (rub on) and cannot reach it within the sample; 0 = auto: the modes except the rub contact's get omega*h <= 0.2, at least 2 (with a fixed sim.substeps: the same number, one step everywhere); at most sim.substeps (docs/convergence.md)",
+        (
+            "RK4 steps per sample while the disk is clear of the stator (rub on) and cannot reach "
+            "it within the sample; 0 = auto: the modes except the rub contact's get omega*h <= "
+            "0.2, at least 2 (with a fixed sim.substeps: the same number, one step everywhere); at "
+            "most sim.substeps (docs/convergence.md)"
+        ),
         lo=0,
         hi=256,
         live=False,
@@ -509,7 +467,10 @@ SCHEMA: tuple[Spec, ...] = (
         float,
         300.0,
         "-",
-        "a displacement beyond this many rub (or bearing) clearances from equilibrium stops the run",
+        (
+            "a displacement beyond this many rub (or bearing) clearances from equilibrium stops "
+            "the run"
+        ),
         lo=2.0,
         hi=1e6,
     ),
@@ -649,7 +610,10 @@ def _cross_check(v: dict[str, Any]) -> None:
         raise ParameterError(
             "bearing.outer_race_diameter_m",
             do,
-            f"(outer - inner raceway diameter)/2 must be close to the ball diameter {d:g} m (within 25 %)",
+            (
+                f"(outer - inner raceway diameter)/2 must be close to the ball diameter {d:g} m "
+                "(within 25 %)"
+            ),
         )
     n = v["bearing.n_balls"]
     if n * d >= math.pi * D:
@@ -669,7 +633,10 @@ def _cross_check(v: dict[str, Any]) -> None:
                 raise ParameterError(
                     f"{part}.enabled",
                     True,
-                    "a race defect acts through the Hertz contact: it needs bearing.model = 'hertz'",
+                    (
+                        "a race defect acts through the Hertz contact: it needs bearing.model = "
+                        "'hertz'"
+                    ),
                 )
     if v["sim.substeps"] and v["sim.substeps_free"] > v["sim.substeps"]:
         raise ParameterError(

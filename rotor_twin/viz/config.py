@@ -9,30 +9,27 @@ parameters, a preset, a config file, or a bag's recorded parameters) or leave th
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from typing import Any
 
 from rotor_twin.errors import ParameterError
+from rotor_twin.validate import Rule, choice, integer, positive
 
 __all__ = ["VizConfig", "SENSORS", "SPECTRUM_CHANNELS"]
 
 SENSORS = ("disk", "bearing_left", "bearing_right")
 SPECTRUM_CHANNELS = ("ax", "ay")
+ENVELOPE_SOURCES = ("auto", "topic", "compute")
 
 
-def _positive(key, value, lo=0.0, integer=False):
-    ok = (
-        isinstance(value, (int, float))
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and value > lo
-    )
-    if integer:
-        ok = ok and float(value) == int(value)
-    if not ok:
-        kind = "an integer" if integer else "a finite number"
-        raise ParameterError(key, value, f"allowed: {kind} > {lo:g}")
-    return int(value) if integer else float(value)
+_POSITIVE = positive()
+
+
+def _check(key: str, value: Any, rule: Rule = _POSITIVE) -> Any:
+    """``rule.check`` for a setting given as a number (text is refused, not converted)."""
+    if isinstance(value, str):
+        raise rule.error(key, value)
+    return rule.check(key, value)
 
 
 @dataclass(frozen=True)
@@ -87,7 +84,7 @@ class VizConfig:
     waveform_view_s: float = 0.1
     extra: dict = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for key in (
             "orbit_revs",
             "spectrum_period_s",
@@ -98,15 +95,13 @@ class VizConfig:
             "envelope_max_orders",
             "waveform_view_s",
         ):
-            _positive(key, getattr(self, key))
-        _positive("orbit_max_points", self.orbit_max_points, lo=1, integer=True)
-        _positive("waveform_stride", self.waveform_stride, lo=0, integer=True)
+            _check(key, getattr(self, key))
+        _check("orbit_max_points", self.orbit_max_points, integer(1, lo_open=True))
+        _check("waveform_stride", self.waveform_stride, integer(0, lo_open=True))
         if self.spectrum_channel not in SPECTRUM_CHANNELS:
-            raise ParameterError("spectrum_channel", self.spectrum_channel, "allowed: 'ax', 'ay'")
-        if self.envelope_source not in ("auto", "topic", "compute"):
-            raise ParameterError(
-                "envelope_source", self.envelope_source, "allowed: 'auto', 'topic', 'compute'"
-            )
+            raise choice(*SPECTRUM_CHANNELS).error("spectrum_channel", self.spectrum_channel)
+        if self.envelope_source not in ENVELOPE_SOURCES:
+            raise choice(*ENVELOPE_SOURCES).error("envelope_source", self.envelope_source)
         bad = [s for s in self.sensors if s not in SENSORS]
         if bad or not self.sensors:
             raise ParameterError(
@@ -115,12 +110,9 @@ class VizConfig:
                 "allowed: a non-empty subset of " + ", ".join(SENSORS),
             )
         if self.clearance_m is not None:
-            _positive("clearance_m", self.clearance_m)
+            _check("clearance_m", self.clearance_m)
         if self.stator_center_m is not None and len(self.stator_center_m) != 2:
             raise ParameterError("stator_center_m", self.stator_center_m, "allowed: [x, y] in m")
-
-    def with_(self, **changes) -> VizConfig:
-        return replace(self, **changes)
 
     @property
     def has_stator(self) -> bool:
