@@ -12,6 +12,12 @@ imports belong inside ``run`` so that ``rotor-twin --help`` stays fast.
 
 Errors: a :class:`rotor_twin.errors.RotorTwinError` (or argparse usage error) prints one
 line ``rotor-twin: error: ...`` to stderr and exits with code 2, without a traceback.
+
+ROS arguments: :func:`main` takes everything after ``--ros-args`` (up to an optional ``--``;
+several blocks allowed, as rclpy reads them) out of argv before argparse sees it and puts it
+in ``args.ros_args`` (a list, empty when there is none).  A command that creates ROS nodes
+sets ``ROS_ARGS = True`` in its module and passes ``args.ros_args`` on, e.g. to
+:func:`rotor_twin.ros.runtime.run_node`; any other command refuses them.
 """
 
 from __future__ import annotations
@@ -26,8 +32,34 @@ from rotor_twin.errors import RotorTwinError
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2 (argparse default prints usage too)
+    def error(self, message: str):  # type: ignore[override]  # one line, exit 2
         self.exit(2, f"rotor-twin: error: {message}\n")
+
+
+ROS_ARGS_FLAG = "--ros-args"
+
+
+def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    """``(other_args, ros_args)``: ``argv`` split as rclpy splits a command line.
+
+    Everything after ``--ros-args`` up to ``--`` (or the end) is a ROS argument; there may be
+    several such blocks, and ``--ros-args`` inside a block is allowed (it is dropped).  The
+    ROS arguments are returned without the flags, in order; rclpy parses them
+    (:func:`rotor_twin.ros.runtime.init_context`), this only keeps them from argparse.
+    """
+    other: list[str] = []
+    ros: list[str] = []
+    in_ros = False
+    for a in argv:
+        if a == ROS_ARGS_FLAG:
+            in_ros = True
+        elif in_ros and a == "--":
+            in_ros = False
+        elif in_ros:
+            ros.append(a)
+        else:
+            other.append(a)
+    return other, ros
 
 
 def _commands():
@@ -47,18 +79,30 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, mod in _commands():
         p = sub.add_parser(
-            name, help=getattr(mod, "HELP", ""), description=getattr(mod, "HELP", None)
+            name,
+            help=getattr(mod, "HELP", ""),
+            description=getattr(mod, "HELP", None),
+            epilog=getattr(mod, "EPILOG", None),
         )
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _ros_args_ok=bool(getattr(mod, "ROS_ARGS", False)))
     return parser
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    other, ros_args = split_ros_args(list(sys.argv[1:] if argv is None else argv))
+    args = parser.parse_args(other)
+    args.ros_args = ros_args
     if not getattr(args, "_run", None):
         parser.print_help()
+        return 2
+    if ros_args and not args._ros_args_ok:
+        print(
+            f"rotor-twin: error: {ROS_ARGS_FLAG} {' '.join(ros_args)}: `rotor-twin {args.command}` "
+            "creates no ROS node; ROS arguments are accepted by the node commands only",
+            file=sys.stderr,
+        )
         return 2
     try:
         return int(args._run(args) or 0)

@@ -2,7 +2,18 @@
 
 from __future__ import annotations
 
-HELP = "run the twin node: the simulator in real time, publishing waveforms, IMU, joint states, diagnostics"
+HELP = (
+    "run the twin node: the simulator in real time, publishing waveforms, IMU, joint states, "
+    "diagnostics"
+)
+#: accepts ``--ros-args ...`` (remapping, -p, --params-file, --log-level, use_sim_time)
+ROS_ARGS = True
+EPILOG = (
+    "ROS arguments: append `--ros-args ...` as for any ROS 2 node, e.g. "
+    "`--ros-args -r __ns:=/rig2 -p speed_hz:=40.0 --params-file rig.yaml --log-level debug`; "
+    "-p and params-file values (model keys such as rub.enabled, node parameters such as "
+    "block_s) are validated like --set."
+)
 
 
 def add_arguments(p):
@@ -16,7 +27,8 @@ def add_arguments(p):
     p.add_argument(
         "--exact-substeps",
         action="store_true",
-        help="auto time step for the starting configuration only (cheaper; enabling rub live is then less accurate)",
+        help="auto time step for the starting configuration only (cheaper; enabling rub live "
+        "is then less accurate)",
     )
 
 
@@ -58,36 +70,44 @@ def node_params_from_args(args) -> dict:
     return out
 
 
+def apply_overrides(params, node_params: dict, overrides: dict):
+    """``(params, node_params)`` with the ``--ros-args`` parameter values applied, validated
+    as a live change would be (ParameterError naming the parameter, the value and what is
+    allowed)."""
+    from rotor_twin.contract import TWIN_PARAMS
+    from rotor_twin.ros.twin_node import validate_changes
+
+    if not overrides:
+        return params, node_params
+    node = {p.key: p.default for p in TWIN_PARAMS}
+    node.update(node_params)
+    new, _model_changes, node_changes = validate_changes(params, node, overrides, at_start=True)
+    return new, {**node_params, **node_changes}
+
+
 def run(args) -> int:
     from rotor_twin.cli._common import params_from_args
-    from rotor_twin.contract import normalize_namespace
+    from rotor_twin.contract import TWIN_NODE, normalize_namespace
 
     params = params_from_args(args)
     ns = normalize_namespace(args.namespace)
     duration = duration_from_args(args)
     node_params = node_params_from_args(args)
 
-    from rotor_twin.ros.runtime import init_context, make_executor, shutdown, spin_until
+    from rotor_twin.ros.runtime import parameter_overrides, run_node
     from rotor_twin.ros.twin_node import TwinNode
 
-    ctx = init_context(node_process=True)
-    twin = None
-    try:
-        twin = TwinNode(params, ns, node_params, context=ctx)
-        ex = make_executor(ctx)
-        ex.add_node(twin.node)
-        twin.start()
+    def make(ctx):
+        nonlocal params, node_params
+        ov = parameter_overrides(ctx, TWIN_NODE, ns)
+        params, node_params = apply_overrides(params, node_params, ov.node_values())
+        return TwinNode(params, ns, node_params, context=ctx)
+
+    def started(twin) -> None:
         twin.node.get_logger().info(
-            f"twin running in {ns}: fs {params['sim.fs_hz']:g} Hz, block {twin._node_vals['block_s']:g} s, "
-            f"{twin._rotor.substeps} RK4 steps per sample"
+            f"twin running in {twin.ns}: fs {params['sim.fs_hz']:g} Hz, "
+            f"block {twin._node_vals['block_s']:g} s, {twin._rotor.substeps} RK4 steps per sample"
         )
-        spin_until(ex, ctx, duration)
-    finally:
-        if twin is not None:
-            twin.stop()
-            try:
-                twin.node.destroy_node()
-            except Exception:
-                pass
-        shutdown(ctx)
+
+    run_node(make, ros_args=args.ros_args, duration_s=duration, on_start=started)
     return 0

@@ -1,12 +1,31 @@
-"""Process plumbing shared by the node entry points: safe environment, rclpy context,
-spinning until Ctrl-C / SIGTERM / a duration."""
+"""Process plumbing shared by the node entry points: safe environment, rclpy context with
+the command's ROS arguments, the parameter overrides they give a node, and :func:`run_node`
+(start, spin until Ctrl-C / SIGTERM / a duration / a stop condition, clean stop, shutdown).
+
+ROS arguments (``rotor-twin CMD ... --ros-args -r __ns:=/rig2 -p speed_hz:=40.0``) are parsed
+by rclpy (:func:`init_context` passes them to ``rclpy.init``), so remapping (``-r __ns:=``,
+``-r __node:=``, ``-r FROM:=TO``), ``-p name:=value``, ``--params-file FILE.yaml``,
+``--log-level`` and ``-p use_sim_time:=true`` apply to every node created in the context.
+Before a node uses the parameter values, the command reads them with
+:func:`parameter_overrides` and validates them with the project's validators (one-line
+error, exit 2).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import re
 import signal
+import sys
+import tempfile
 import threading
 import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
+from rotor_twin.errors import InputError
 from rotor_twin.ros import safe_environment
 
 __all__ = [
@@ -14,31 +33,76 @@ __all__ = [
     "make_executor",
     "spin_until",
     "shutdown",
+    "run_node",
+    "parameter_overrides",
+    "NodeOverrides",
+    "ROS_OWN_PARAMETERS",
     "TERMINATE",
     "check_no_other_publisher",
 ]
 
-#: set by SIGTERM (and SIGINT) in the node processes (see :func:`init_context`): :func:`spin_until` returns
+#: set by SIGTERM (and SIGINT) in the node processes (see :func:`init_context`):
+#: :func:`spin_until` returns
 TERMINATE = threading.Event()
 
 
-def _on_sigterm(signum, frame):
+def _on_sigterm(_signum: int, _frame: object) -> None:
     TERMINATE.set()
 
 
-def init_context(domain_id: int | None = None, node_process: bool = False):
+@contextlib.contextmanager
+def _stderr_captured() -> Iterator[list[str]]:
+    """Capture what C code writes to file descriptor 2 (rcl logs "Failed to parse global
+    arguments" before rclpy raises); the caller decides whether to show it."""
+    out: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable fd 2 (e.g. under some test runners)
+        yield out
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            out.append(tmp.read().decode(errors="replace"))
+
+
+def _ros_args_reason(err: BaseException) -> str:
+    """rcl's reason without the C source locations (``, at /path/file.c:123``)."""
+    msg = str(err).strip()
+    if type(err).__name__ == "UnknownROSArgsError":
+        return "unknown ROS arguments " + msg
+    msg = re.sub(r"^failed to initialize rcl: ", "", msg)
+    msg = re.sub(r",? at [^,]*\.c:\d+", "", msg)
+    return " ".join(msg.split()) or type(err).__name__
+
+
+def init_context(
+    domain_id: int | None = None,
+    node_process: bool = False,
+    ros_args: Sequence[str] = (),
+) -> Any:
     """A fresh, initialised rclpy Context (after :func:`safe_environment`).
 
     ``node_process`` (the twin and monitor processes): SIGINT and SIGTERM set
     :data:`TERMINATE` instead of raising inside a callback, so :func:`spin_until` returns
     between callbacks and the caller cleans up. Otherwise rclpy's default SIGINT handling
     applies (KeyboardInterrupt).
+
+    ``ros_args``: the command's ROS arguments (what followed ``--ros-args``), given to
+    ``rclpy.init``; they apply to every node created in the context.  Arguments rclpy cannot
+    parse raise InputError (one line: the arguments and rcl's reason).
     """
     safe_environment()
     import rclpy
     from rclpy.context import Context
 
-    kw = {} if domain_id is None else {"domain_id": int(domain_id)}
+    kw: dict[str, Any] = {} if domain_id is None else {"domain_id": int(domain_id)}
     if node_process and threading.current_thread() is threading.main_thread():
         from rclpy.signals import SignalHandlerOptions
 
@@ -47,8 +111,72 @@ def init_context(domain_id: int | None = None, node_process: bool = False):
         if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
             signal.signal(signal.SIGINT, _on_sigterm)
     ctx = Context()
-    rclpy.init(args=[], context=ctx, **kw)
+    ros_args = list(ros_args)
+    if not ros_args:
+        rclpy.init(args=[], context=ctx, **kw)
+        return ctx
+    from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException
+
+    try:
+        with _stderr_captured() as logged:
+            rclpy.init(args=["rotor-twin", "--ros-args", *ros_args], context=ctx, **kw)
+    except (RuntimeError, InvalidNamespaceException, InvalidNodeNameException) as err:
+        # RCLError, UnknownROSArgsError (both RuntimeError)
+        raise InputError(
+            f"--ros-args {' '.join(ros_args)}: {_ros_args_reason(err)} "
+            "(see the ROS 2 documentation on node arguments)"
+        ) from None
+    if logged and logged[0]:
+        sys.stderr.write(logged[0])  # e.g. --log-level debug output of rcl's init
     return ctx
+
+
+#: parameters that rclpy itself declares or reads on every node (accepted from ``-p`` /
+#: params files without the node's validators)
+ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+@dataclass(frozen=True)
+class NodeOverrides:
+    """What the context's ROS arguments give a node: its final name and namespace (after
+    ``-r __node:=`` / ``-r __ns:=``) and its parameter overrides (``-p`` and params files,
+    nested YAML maps flattened to dotted names), as ``{name: python value}``."""
+
+    name: str
+    namespace: str
+    values: dict[str, Any] = field(default_factory=dict)
+
+    def node_values(self) -> dict[str, Any]:
+        """``values`` without rclpy's own parameters (use_sim_time, qos_overrides.*)."""
+        return {
+            k: v
+            for k, v in self.values.items()
+            if k not in ROS_OWN_PARAMETERS and not k.startswith("qos_overrides.")
+        }
+
+
+def parameter_overrides(context: Any, name: str, namespace: str) -> NodeOverrides:
+    """The parameter overrides that the context's ROS arguments give a node called ``name``
+    in ``namespace``, read as ``rclpy.node.Node.__init__`` reads them (rcl matches the
+    ``/**``, ``<node>`` and ``/<ns>/<node>`` sections of params files and the ``-p`` rules
+    against the node's name after remapping), without creating a full Node: an rcl node
+    handle is created and destroyed at once (no publisher, no service)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.parameter import Parameter
+
+    with context.handle:
+        handle = _rclpy.Node(name, namespace, context.handle, None, True, False)
+    try:
+        with handle:
+            params = handle.get_parameters(Parameter)
+            out = NodeOverrides(
+                handle.get_node_name(),
+                handle.get_namespace(),
+                {k: p.value for k, p in params.items()},
+            )
+    finally:
+        handle.destroy_when_not_in_use()
+    return out
 
 
 def spin_until(executor, context, duration_s: float | None = None, stop=None) -> None:
@@ -68,14 +196,54 @@ def spin_until(executor, context, duration_s: float | None = None, stop=None) ->
         pass
 
 
-def shutdown(context) -> None:
+def shutdown(context: Any) -> None:
     import rclpy
+    from rclpy.exceptions import NotInitializedException
 
     try:
         if context.ok():
             rclpy.shutdown(context=context)
-    except Exception:  # already shut down by a signal
+    except (NotInitializedException, RuntimeError):  # already shut down by a signal
         pass
+
+
+def run_node(
+    factory: Callable[[Any], Any],
+    *,
+    ros_args: Sequence[str] = (),
+    duration_s: float | None = None,
+    stop: Callable[[], bool] | None = None,
+    domain_id: int | None = None,
+    on_start: Callable[[Any], None] | None = None,
+) -> None:
+    """Run one node process: a context with ``ros_args`` (signals handled, see
+    :func:`init_context`), ``factory(context)`` -> the node (an ``rclpy.node.Node``, or an
+    object whose ``.node`` is one), an executor, ``node.start()`` if it has one, then
+    ``on_start(node)``, spin until a signal, ``duration_s`` of wall time or ``stop()``, then
+    ``node.stop()`` if it has one, destroy the node, shut the executor and context down.
+    Exceptions from ``factory`` (e.g. a ParameterError) propagate after the clean-up."""
+    ctx = init_context(domain_id, node_process=True, ros_args=ros_args)
+    obj = ex = None
+    try:
+        obj = factory(ctx)
+        node = getattr(obj, "node", obj)
+        ex = make_executor(ctx)
+        ex.add_node(node)
+        if callable(getattr(obj, "start", None)):
+            obj.start()
+        if on_start is not None:
+            on_start(obj)
+        spin_until(ex, ctx, duration_s, stop)
+    finally:
+        try:
+            if obj is not None:
+                if callable(getattr(obj, "stop", None)):
+                    obj.stop()
+                getattr(obj, "node", obj).destroy_node()
+            if ex is not None:
+                ex.shutdown(timeout_sec=1.0)
+        finally:
+            shutdown(ctx)
 
 
 #: How long a starting twin or monitor looks for a running one in its namespace (s, from the
@@ -99,8 +267,8 @@ def check_no_other_publisher(
     while True:
         if node.count_publishers(topic) > own:
             raise InputError(
-                f"--namespace {node.get_namespace()}: {what} is already publishing {topic} on this ROS "
-                "domain; stop it, or use another --namespace or ROS_DOMAIN_ID"
+                f"--namespace {node.get_namespace()}: {what} is already publishing {topic} on "
+                "this ROS domain; stop it, or use another --namespace or ROS_DOMAIN_ID"
             )
         if time.monotonic() >= end:
             return

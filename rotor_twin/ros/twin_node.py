@@ -104,12 +104,14 @@ def _ros_kind(value) -> str:
 _KIND_NAME = {float: "double", int: "integer", bool: "bool", str: "string"}
 
 
-def validate_changes(model: Params, node: dict, changes: dict):
+def validate_changes(model: Params, node: dict, changes: dict, at_start: bool = False):
     """Validate ``{name: value}`` against the current model parameters and node parameters.
 
     Returns ``(new_model_params, model_changes, node_changes)`` where the changes contain only
     values that differ from the current ones. Raises ParameterError (nothing changed) on an
     unknown name, a wrong type, a bad value, or a change of a parameter that is not live.
+    ``at_start``: the values of a starting twin (``-p`` / ``--params-file`` of
+    ``--ros-args``): parameters that are not live are accepted too.
     """
     model_changes, node_changes = {}, {}
     for key, value in changes.items():
@@ -123,15 +125,21 @@ def validate_changes(model: Params, node: dict, changes: dict):
             and not (kind is float and _ros_kind(value) == "integer")
         ):
             allowed = np_.allowed() if np_ is not None else spec.allowed()
+            if at_start:
+                raise ParameterError(key, value, f"{allowed} (a ROS {_ros_kind(value)} was given)")
             raise ParameterError(
                 key, value, f"wrong type {_ros_kind(value)}, expected {_KIND_NAME[kind]}; {allowed}"
             )
         if value is None:
             raise ParameterError(key, value, "cannot be unset")
+        if at_start and key == "namespace":
+            raise ParameterError(
+                key, value, "read-only: set the namespace with --namespace or -r __ns:=NS"
+            )
         if np_ is not None:
             v = np_.coerce(value)
             if v != node[key]:
-                if not np_.live:
+                if not np_.live and not at_start:
                     raise ParameterError(
                         key,
                         value,
@@ -141,7 +149,7 @@ def validate_changes(model: Params, node: dict, changes: dict):
             continue
         v = coerce_one(key, value)  # unknown name -> "did you mean ...?"
         if v != model[key]:
-            if not is_live(key):
+            if not is_live(key) and not at_start:
                 why = f" ({NOT_APPLIED_LIVE[key]})" if key in NOT_APPLIED_LIVE else ""
                 raise ParameterError(
                     key,
@@ -155,12 +163,6 @@ def validate_changes(model: Params, node: dict, changes: dict):
         if n < 1:
             raise ParameterError("block_s", node_changes["block_s"], "allowed: at least one sample")
     return new, model_changes, node_changes
-
-
-def _concat(parts):
-    if len(parts) == 1:
-        return parts[0]
-    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
 @dataclass
@@ -234,6 +236,8 @@ class TwinNode:
         self.node = node = Node(
             C.TWIN_NODE, namespace=ns, context=context, allow_undeclared_parameters=True
         )
+        # the namespace after remapping (-r __ns:= of --ros-args)
+        self.ns = ns = node_vals["namespace"] = node.get_namespace()
         self._t_node = time.monotonic()
         if check_conflict_s is None:
             from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
@@ -312,7 +316,7 @@ class TwinNode:
             try:
                 check_no_other_publisher(
                     node,
-                    C.waveform_topic(ns, "disk"),
+                    self._wave_pub["disk"].topic_name,
                     self._t_node,
                     check_conflict_s,
                     "another twin",
@@ -415,8 +419,8 @@ class TwinNode:
                 description=f"{p.doc}; {p.allowed()}; {live}", dynamic_typing=True, read_only=False
             )
             decl.append((p.key, self._node_vals[p.key], d))
-        for key, value, d in decl:
-            self.node.declare_parameter(key, value, d)
+        for key, value, d in decl:  # overrides (--ros-args) are in the values already
+            self.node.declare_parameter(key, value, d, ignore_override=True)
 
     def _pre_set(self, params):
         """Canonical values before validation, so the node stores what the model uses: an
