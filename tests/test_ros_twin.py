@@ -158,7 +158,7 @@ def test_reset_while_running_returns_to_equilibrium(twin_and_probe):
     assert wait_for(lambda: len(blocks) > n + 1, 10.0)
     new = [d for _, _, d in blocks.since(n - 2) if d["t"][0] == 0.0]
     assert new, "t did not restart at 0"
-    eq = twin._rotor.equilibrium
+    eq = twin.rotor.equilibrium
     d = new[0]
     assert (
         abs(d["y"][0] - eq[3]) < 1e-9 and abs(d["x"][0] - eq[2]) < 1e-9
@@ -304,7 +304,7 @@ def test_rub_switched_on_live_engages_without_a_runaway(twin_and_probe):
     for i in range(4):
         assert client.set({"rub.enabled": True})[0][2]
         assert wait_for(
-            lambda: twin._stepper.params["rub.enabled"] and not twin._stepper.rub_pending, 5.0
+            lambda: twin.stepper.params["rub.enabled"] and not twin.stepper.rub_pending, 5.0
         ), "rub never engaged"
         n = len(blocks)
         assert wait_for(lambda: len(blocks) >= n + 10, 5.0)

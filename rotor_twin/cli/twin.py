@@ -20,7 +20,7 @@ def add_arguments(p):
     from rotor_twin.cli._common import add_param_arguments
 
     add_param_arguments(p)
-    add_ros_arguments(p)
+    add_ros_arguments(p, TWIN_DURATION_HELP)
     p.add_argument("--block-s", metavar="S", help="waveform block length (default 0.05 s)")
     p.add_argument("--imu-rate-hz", metavar="HZ", help="IMU rate (default 250 Hz)")
     p.add_argument("--joint-rate-hz", metavar="HZ", help="joint-state rate (default 100 Hz)")
@@ -32,7 +32,14 @@ def add_arguments(p):
     )
 
 
-def add_ros_arguments(p):
+TWIN_DURATION_HELP = (
+    "stop after S seconds of stream: the twin publishes S s of simulated time (at real time: "
+    "S * fs samples per sensor, contiguous), then stops with its final status (default: run "
+    "until Ctrl-C / SIGTERM)"
+)
+
+
+def add_ros_arguments(p, duration_help: str | None = None):
     p.add_argument(
         "--namespace",
         default=None,
@@ -43,7 +50,7 @@ def add_ros_arguments(p):
         "--duration",
         default=None,
         metavar="S",
-        help="stop after S seconds (default: run until Ctrl-C / SIGTERM)",
+        help=duration_help or "stop after S seconds (default: run until Ctrl-C / SIGTERM)",
     )
 
 
@@ -54,7 +61,7 @@ def duration_from_args(args):
 
 
 def node_params_from_args(args) -> dict:
-    from rotor_twin.ros.twin_node import TWIN_PARAM
+    from rotor_twin.twin.params import TWIN_PARAM
 
     out = {}
     for key, opt in (
@@ -75,7 +82,7 @@ def apply_overrides(params, node_params: dict, overrides: dict):
     as a live change would be (ParameterError naming the parameter, the value and what is
     allowed)."""
     from rotor_twin.contract import TWIN_PARAMS
-    from rotor_twin.ros.twin_node import validate_changes
+    from rotor_twin.twin.params import validate_changes
 
     if not overrides:
         return params, node_params
@@ -88,6 +95,7 @@ def apply_overrides(params, node_params: dict, overrides: dict):
 def run(args) -> int:
     from rotor_twin.cli._common import params_from_args
     from rotor_twin.contract import TWIN_NODE, normalize_namespace
+    from rotor_twin.errors import InputError
 
     params = params_from_args(args)
     ns = normalize_namespace(args.namespace)
@@ -97,17 +105,26 @@ def run(args) -> int:
     from rotor_twin.ros.runtime import parameter_overrides, run_node
     from rotor_twin.ros.twin_node import TwinNode
 
+    box: list = []
+
     def make(ctx):
         nonlocal params, node_params
-        ov = parameter_overrides(ctx, TWIN_NODE, ns)
+        ov = parameter_overrides(ctx, TWIN_NODE, ns)  # (creates the participant: discovery starts)
         params, node_params = apply_overrides(params, node_params, ov.node_values())
-        return TwinNode(params, ns, node_params, context=ctx)
+        box.append(TwinNode(params, ns, node_params, context=ctx, duration_s=duration))
+        return box[0]
 
     def started(twin) -> None:
-        twin.node.get_logger().info(
+        twin.get_logger().info(
             f"twin running in {twin.ns}: fs {params['sim.fs_hz']:g} Hz, "
-            f"block {twin._node_vals['block_s']:g} s, {twin._rotor.substeps} RK4 steps per sample"
+            f"block {twin.block_s:g} s, {twin.engine.substeps} RK4 steps per sample"
+            + ("" if duration is None else f", stopping after {duration:g} s of stream")
         )
 
-    run_node(make, ros_args=args.ros_args, duration_s=duration, on_start=started)
+    def done() -> bool:
+        return bool(box) and (box[0].finished or box[0].conflict is not None)
+
+    run_node(make, ros_args=args.ros_args, stop=done, on_start=started)
+    if box and box[0].conflict is not None:
+        raise InputError(box[0].conflict)
     return 0

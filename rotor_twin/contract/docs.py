@@ -113,7 +113,7 @@ def _diagnostics() -> str:
         [
             (
                 f"`<ns>/{C.TWIN_NODE}: simulator`",
-                "`<ns>`",
+                f"`<ns>/{C.TWIN_NODE}` (the node's name)",
                 "OK running (or stopped: the final status) / WARN overruns in the last period / ERROR runaway",
             ),
             *[
@@ -173,8 +173,6 @@ def _node_params(params) -> str:
 
 def _model_params() -> str:
     from rotor_twin.physics.params import SCHEMA
-    from rotor_twin.ros.twin_node import NOT_APPLIED_LIVE, is_live
-
     return _table(
         ("parameter", "type", "default", "unit", "live", "allowed", "meaning"),
         [
@@ -183,11 +181,7 @@ def _model_params() -> str:
                 _KIND[s.kind],
                 _fmt_default(s.default),
                 s.unit or "-",
-                "yes"
-                if is_live(s.key)
-                else (
-                    "no (" + NOT_APPLIED_LIVE[s.key] + ")" if s.key in NOT_APPLIED_LIVE else "no"
-                ),
+                "yes" if s.live else (f"no ({s.why_not_live})" if s.why_not_live else "no"),
                 s.allowed().removeprefix("allowed: "),
                 s.doc,
             )

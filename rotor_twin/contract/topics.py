@@ -323,13 +323,15 @@ _A = (
         "ax",
         "float64",
         "m/s^2",
-        "acceleration, horizontal (kinematic, gravity not included; sensor noise if enabled)",
+        "acceleration, horizontal (dynamic vibration, AC-coupled: gravity not included; sensor "
+        "noise if enabled)",
     ),
     Field(
         "ay",
         "float64",
         "m/s^2",
-        "acceleration, vertical (kinematic, gravity not included; sensor noise if enabled)",
+        "acceleration, vertical (dynamic vibration, AC-coupled: gravity not included; sensor "
+        "noise if enabled)",
     ),
 )
 _PHI = Field("shaft_angle", "float64", "rad", "unwrapped shaft angle phi (phi' = shaft speed)")
@@ -416,12 +418,15 @@ TOPICS: tuple[Topic, ...] = (
         "sensor_msgs/msg/Imu",
         TWIN_NODE,
         SENSORS,
-        rate="imu_rate_hz (default 250 Hz), published in bursts once per block",
+        rate="imu_rate_hz (default 250 Hz), paced: one message per sample time, one block "
+        "(block_s) after it",
         qos=IMU_QOS,
         frame="<ns>/<sensor>",
-        doc="linear_acceleration = (ax, ay, 0) m/s^2 after an elliptic anti-aliasing low-pass (0.1 dB ripple up "
-        "to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x imu_rate_hz), sampled at t = m / imu_rate_hz; kinematic "
-        "acceleration, gravity not included (a vibration accelerometer). orientation_covariance[0] = -1 and "
+        doc="linear_acceleration = (ax, ay + g, 0) m/s^2 in the sensor frame after an elliptic "
+        "anti-aliasing low-pass (0.1 dB ripple up to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x "
+        "imu_rate_hz), sampled at t = m / imu_rate_hz: what an accelerometer measures, gravity "
+        "included as REP 145 asks (+g = gravity_m_per_s2 on y, upward, at rest; the waveform topics' "
+        "ax / ay are the dynamic vibration without gravity). orientation_covariance[0] = -1 and "
         "angular_velocity_covariance[0] = -1 (not provided); linear_acceleration_covariance all 0 (unknown). "
         "header.stamp = ROS time of the sample.",
     ),
@@ -431,7 +436,8 @@ TOPICS: tuple[Topic, ...] = (
         "sensor_msgs/msg/JointState",
         TWIN_NODE,
         (),
-        rate="joint_rate_hz (default 100 Hz), published in bursts once per block",
+        rate="joint_rate_hz (default 100 Hz), paced: one message per sample time, one block "
+        "(block_s) after it",
         qos=JOINT_STATES_QOS,
         frame="(none: header.frame_id empty)",
         doc="name = ['shaft']; position = [unwrapped shaft angle, rad]; velocity = [shaft speed, rad/s]; "

@@ -35,6 +35,7 @@ class Spec:
     hi: float | None = None  # inclusive upper bound
     lo_open: bool = False
     choices: tuple[str, ...] | None = None
+    why_not_live: str = ""  # when not live: the reason given when a live change is refused
     live: bool = True  # may change while running (applied at the next block boundary)
 
     def allowed(self) -> str:
@@ -354,6 +355,7 @@ SCHEMA: tuple[Spec, ...] = (
         lo=-1e-2,
         hi=1e-2,
         live=False,
+        why_not_live="the stator centre is fixed when the model is built",
     ),
     _s(
         "rub.stator_offset_y_m",
@@ -364,6 +366,7 @@ SCHEMA: tuple[Spec, ...] = (
         lo=-1e-2,
         hi=1e-2,
         live=False,
+        why_not_live="the stator centre is fixed when the model is built",
     ),
     # local race defects
     _s("inner_defect.enabled", bool, False, "", "local defect on the inner race"),

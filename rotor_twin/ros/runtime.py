@@ -39,6 +39,7 @@ __all__ = [
     "ROS_OWN_PARAMETERS",
     "TERMINATE",
     "check_no_other_publisher",
+    "PublisherWatch",
 ]
 
 #: set by SIGTERM (and SIGINT) in the node processes (see :func:`init_context`):
@@ -273,6 +274,73 @@ def check_no_other_publisher(
         if time.monotonic() >= end:
             return
         time.sleep(0.05)
+
+
+def _conflict_message(node: Any, topic: str, what: str) -> str:
+    return (
+        f"--namespace {node.get_namespace()}: {what} is already publishing {topic} on "
+        "this ROS domain; stop it, or use another --namespace or ROS_DOMAIN_ID"
+    )
+
+
+class PublisherWatch:
+    """Watch the ROS graph, for as long as the node lives, for another publisher of
+    ``topic`` (e.g. a second twin started in the same namespace), without delaying the
+    node's start.
+
+    :meth:`check` (call it just before publishing the first message) raises InputError if
+    one is known already, after letting discovery look until ``since + look_s`` (usually
+    past by then: the node's set-up takes longer).  Then a timer looks every ``period_s``:
+    a publisher that appears within ``newcomer_s`` of ``since`` means this node is the
+    newcomer: :attr:`conflict` is set to the reason and ``on_conflict()`` is called (stop
+    the stream; the command exits 2 with the reason).  One that appears later is the
+    newcomer's, which stops itself: this node logs a warning and goes on.
+    ``own``: publishers of ``topic`` the node itself has created.
+    """
+
+    def __init__(
+        self,
+        node: Any,
+        topic: str,
+        what: str,
+        on_conflict: Callable[[], None],
+        since: float,
+        own: int = 1,
+        look_s: float = 1.0,
+        newcomer_s: float = CONFLICT_CHECK_S,
+        period_s: float = 0.25,
+    ):
+        self.node, self.topic, self.what, self.own = node, topic, what, own
+        self.since, self.look_s, self.newcomer_s = since, look_s, newcomer_s
+        self._on_conflict = on_conflict
+        self.conflict: str | None = None
+        self._warned = False
+        self._timer = node.create_timer(period_s, self._tick)
+
+    def _others(self) -> bool:
+        return self.node.count_publishers(self.topic) > self.own
+
+    def check(self) -> None:
+        """Raise InputError if another publisher is known (see the class docstring)."""
+        while not self._others() and time.monotonic() < self.since + self.look_s:
+            time.sleep(0.02)
+        if self._others():
+            self.conflict = _conflict_message(self.node, self.topic, self.what)
+            raise InputError(self.conflict)
+
+    def _tick(self) -> None:
+        if self.conflict is not None or self._warned or not self._others():
+            return
+        if time.monotonic() - self.since < self.newcomer_s:
+            self.conflict = _conflict_message(self.node, self.topic, self.what)
+            self.node.get_logger().error(self.conflict)
+            self._on_conflict()
+        else:
+            self._warned = True
+            self.node.get_logger().warning(
+                f"another publisher of {self.topic} appeared (a second {self.what.split()[-1]} "
+                "started in this namespace?); it stops itself, this one goes on"
+            )
 
 
 def make_executor(context):
