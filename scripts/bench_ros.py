@@ -62,6 +62,32 @@ def _cpu(procs, seconds):
     return {k: (round(v, 2) if isinstance(v, float) else v) for k, v in res.items()}
 
 
+def kernel_cost_pct(changes: dict | None = None, sim_s: float = 5.0) -> dict:
+    """The kernel's cost alone, measured here: ``Stepper.advance`` in 0.05 s blocks for
+    ``sim_s`` of simulated time, on the twin's configuration (healthy preset, rub-ready time
+    step, ``changes`` applied live), as % of one core: CPU time (thread time, comparable
+    with the psutil CPU figures of the processes) and wall time (1 / real-time factor)."""
+    from rotor_twin.physics.params import load_preset
+    from rotor_twin.physics.rotor import Rotor
+
+    st = Rotor(load_preset("healthy"), rub_ready=True).stepper()
+    n = round(0.05 * st.params["sim.fs_hz"])
+    st.advance(n)
+    if changes:
+        st.update(changes)
+        for _ in range(20):  # rub engages within a revolution
+            st.advance(n)
+    blocks = max(1, round(sim_s / 0.05))
+    c0, w0 = time.thread_time(), time.perf_counter()
+    for _ in range(blocks):
+        st.advance(n)
+    cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
+    return {
+        "cpu_pct": round(100 * cpu / (blocks * 0.05), 2),
+        "wall_pct": round(100 * wall / (blocks * 0.05), 2),
+    }
+
+
 def _pct(a, q):
     return round(float(np.percentile(a, q)) * 1e3, 2) if len(a) else None
 
@@ -135,6 +161,7 @@ def main(argv=None) -> int:
             lat.clear()
         print(f"healthy: measuring CPU for {a.window:g} s ...", flush=True)
         result["cpu_healthy_pct_of_one_core"] = _cpu(kids, a.window)
+        result["kernel_healthy_pct_of_one_core"] = kernel_cost_pct()
         with lock:
             lh = np.array(lat)
         result["latency_ms"] = {
@@ -159,7 +186,7 @@ def main(argv=None) -> int:
             res = client.set(changes)
             w1 = time.monotonic()
             assert all(r[2] for r in res), res
-            ok = wait_for(lambda: (diag.latest.get(name) or {}).get("level") == "ERROR", 20.0)
+            ok = wait_for(lambda n=name: (diag.latest.get(n) or {}).get("level") == "ERROR", 20.0)
             w2 = time.monotonic()
             st = diag.latest.get(name) or {}
             since = st.get("values", {}).get("since_t_s")
@@ -179,6 +206,14 @@ def main(argv=None) -> int:
         result["alarm_latency"] = alarms
         print(f"rub: measuring CPU for {a.window:g} s ...", flush=True)
         result["cpu_rub_pct_of_one_core"] = _cpu(kids, a.window)
+        result["kernel_rub_pct_of_one_core"] = kernel_cost_pct({"rub.enabled": True})
+        for phase in ("healthy", "rub"):
+            cpu = result[f"cpu_{phase}_pct_of_one_core"]
+            k = result[f"kernel_{phase}_pct_of_one_core"]["cpu_pct"]
+            result[f"ratios_{phase}"] = {
+                "twin_per_kernel": round(cpu["twin"] / k, 2),
+                "monitor_per_kernel": round(cpu["monitor"] / k, 2),
+            }
         twin_st = diag.twin()
         result["twin_status_end"] = twin_st["values"] if twin_st else None
         mon_st = diag.latest.get(stream)
@@ -196,15 +231,18 @@ def main(argv=None) -> int:
     h, r = result["cpu_healthy_pct_of_one_core"], result["cpu_rub_pct_of_one_core"]
     L = result["latency_ms"]
     print("\n== bench_ros ==")
+    for label, c, phase in (("healthy", h, "healthy"), ("with rub", r, "rub")):
+        k = result[f"kernel_{phase}_pct_of_one_core"]
+        q = result[f"ratios_{phase}"]
+        print(
+            f"CPU {label:<8} (% of one core): twin {c['twin']:.1f}, monitor {c['monitor']:.1f}, "
+            f"total {c['total']:.1f}; kernel alone {k['cpu_pct']:.1f} (wall {k['wall_pct']:.1f}); "
+            f"twin/kernel {q['twin_per_kernel']:.2f} (target <= 1.5), "
+            f"monitor/kernel {q['monitor_per_kernel']:.2f} (target <= 1)"
+        )
     print(
-        f"CPU healthy (% of one core): twin {h['twin']:.1f}, monitor {h['monitor']:.1f}, total {h['total']:.1f} "
-        f"(target <= 30)"
-    )
-    print(
-        f"CPU with rub               : twin {r['twin']:.1f}, monitor {r['monitor']:.1f}, total {r['total']:.1f}"
-    )
-    print(
-        f"waveform publish-to-receive latency: p50 {L['p50']} ms, p99 {L['p99']} ms, max {L['max']} ms "
+        f"waveform publish-to-receive latency: p50 {L['p50']} ms, p99 {L['p99']} ms, "
+        f"max {L['max']} ms "
         f"({L['n']} blocks)"
     )
     for k, v in result["alarm_latency"].items():
@@ -213,7 +251,8 @@ def main(argv=None) -> int:
     print(
         f"twin: real-time factor {tw.get('real_time_factor')}, overruns {tw.get('overruns')}, "
         f"substeps {tw.get('substeps')} at contact / {tw.get('substeps_free')} in free flight "
-        f"(contact step in {tw.get('contact_step_fraction')} of the samples); load average {result['loadavg_start']} -> {result['loadavg_end']} "
+        f"(contact step in {tw.get('contact_step_fraction')} of the samples); "
+        f"load average {result['loadavg_start']} -> {result['loadavg_end']} "
         f"on {result['cpu_count']} CPUs"
     )
     out = Path(a.out)

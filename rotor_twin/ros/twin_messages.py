@@ -76,35 +76,100 @@ class WaveformBuilder:
         return out
 
 
+class SerializedTemplate:
+    """The CDR bytes of one message whose layout is fixed (fixed-length strings and
+    sequences), with the byte offsets of the fields that change: many messages are then
+    made at once with numpy and published serialized (``publisher.publish(bytes)``), which
+    costs a fraction of rclpy's per-field conversion of a message object.
+
+    ``fields``: ``{name: (setter(msg, value), numpy dtype)}``; each field is found in the
+    serialized message by a sentinel value written with its setter.
+    """
+
+    def __init__(self, msg: Any, fields: dict[str, tuple[Callable[[Any, Any], None], str]]):
+        from rclpy.serialization import serialize_message
+
+        self.offsets: dict[str, tuple[int, np.dtype]] = {}
+        sentinels = {}
+        for i, (name, (setter, dt)) in enumerate(fields.items()):
+            dtype = np.dtype(dt).newbyteorder("<")
+            value = (0x5A3C0000 + i) if dtype.kind in "iu" else (1.2345678901234e-300 * (i + 1))
+            setter(msg, value)
+            sentinels[name] = (np.array(value, dtype).tobytes(), dtype)
+        raw = serialize_message(msg)
+        if raw[:2] != b"\x00\x01":  # CDR little-endian encapsulation
+            raise RuntimeError("expected little-endian CDR")
+        for name, (pattern, dtype) in sentinels.items():
+            off = raw.find(pattern)
+            if off < 0 or raw.find(pattern, off + 1) >= 0:
+                raise RuntimeError(f"field {name} not found once in the serialized message")
+            self.offsets[name] = (off, dtype)
+        self.base = np.frombuffer(raw, np.uint8)
+
+    def many(self, **columns: np.ndarray) -> list[bytes]:
+        """Serialized messages, one per row of the equal-length ``columns``."""
+        n = len(next(iter(columns.values())))
+        out = np.tile(self.base, (n, 1))
+        for name, col in columns.items():
+            off, dtype = self.offsets[name]
+            view = out[:, off : off + dtype.itemsize].view(dtype)
+            view[:, 0] = col
+        return [row.tobytes() for row in out]
+
+
+def _set(path: str, seq: bool = False) -> Callable[[Any, Any], None]:
+    """A setter of the (nested) field ``path``; ``seq``: a sequence of one value."""
+    *parents, leaf = path.split(".")
+
+    def setter(msg: Any, value: Any) -> None:
+        for p in parents:
+            msg = getattr(msg, p)
+        setattr(msg, leaf, [value] if seq else value)
+
+    return setter
+
+
 class PacedSamples:
     """The IMU (per sensor) and JointState samples of the blocks, released at their times.
 
-    :meth:`add` resamples a block and queues its instants with their release times on the
-    engine clock; :meth:`release` publishes (via ``publish_imu(sensor, msg)`` and
-    ``publish_js(msg)``) every instant due by ``now``, and :meth:`next_due` says when the next
-    one is.  One preallocated message per topic is refilled (``publish`` serializes at once).
+    :meth:`add` resamples a block and queues its instants, serialized
+    (:class:`SerializedTemplate`), with their release times on the engine clock;
+    :meth:`release` publishes (via ``publish_imu(sensor, data)`` and ``publish_js(data)``)
+    every instant due by ``now``, and :meth:`next_due` says when the next one is.
     """
 
     def __init__(self, frames: dict[str, str], imu_rate_hz: float, joint_rate_hz: float):
         from sensor_msgs.msg import Imu, JointState
 
         self.imu_rate_hz, self.joint_rate_hz = float(imu_rate_hz), float(joint_rate_hz)
-        self._imu_msg = {}
+        stamp = {
+            "sec": (_set("header.stamp.sec"), "i4"),
+            "nsec": (_set("header.stamp.nanosec"), "u4"),
+        }
+        self._imu = {}
         for s in C.SENSORS:
             m = Imu()
             m.header.frame_id = frames[s]
             m.orientation_covariance[0] = -1.0  # orientation not provided (REP 145)
             m.angular_velocity_covariance[0] = -1.0  # angular velocity not provided
-            self._imu_msg[s] = m
-        self._js_msg = JointState()
-        self._js_msg.name = [C.SHAFT_JOINT]
+            acc = {a: (_set(f"linear_acceleration.{a}"), "f8") for a in ("x", "y")}
+            self._imu[s] = SerializedTemplate(m, {**stamp, **acc})
+        js = JointState()
+        js.name = [C.SHAFT_JOINT]
+        kin = {k: (_set(k, seq=True), "f8") for k in ("position", "velocity")}
+        self._js = SerializedTemplate(js, {**stamp, **kin})
         self._imu_rs: Resampler | None = None
         self._js_rs: Resampler | None = None
-        # (due, stamp_ns, kind, values): kind 0 = IMU (values: 2 per sensor), 1 = JointState
-        self._queue: deque[tuple[float, int, int, list[float]]] = deque()
+        # (due, kind, payloads): kind 0 = IMU (one payload per sensor), 1 = JointState
+        self._queue: deque[tuple[float, int, tuple[bytes, ...]]] = deque()
 
     def __len__(self) -> int:
         return len(self._queue)
+
+    def _times(self, b: Block, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        dt = t - b.k0 / b.fs
+        ns = b.stamp_ns + np.rint(dt * 1e9).astype(np.int64)
+        return b.due + dt, ns // 1_000_000_000, ns % 1_000_000_000
 
     def add(self, b: Block) -> None:
         if b.reset or self._imu_rs is None or self._imu_rs.fs != b.fs:
@@ -113,19 +178,24 @@ class PacedSamples:
             self._queue.clear()
         assert self._js_rs is not None
         d = b.data
-        t0 = b.k0 / b.fs
         x = np.stack([d[f"{s}_{a}"] for s in C.SENSORS for a in ("ax", "ay")])
         t_imu, v = self._imu_rs.process(b.k0, x)
+        items: list[tuple[float, int, tuple[bytes, ...]]] = []
         if t_imu.size:
             v[1::2] += b.gravity_m_per_s2  # REP 145: the accelerometer measures gravity (+y up)
-        items: list[tuple[float, int, int, list[float]]] = []
-        for tm, col in zip(t_imu.tolist(), v.T.tolist(), strict=True):
-            items.append((b.due + (tm - t0), b.stamp_ns + round((tm - t0) * 1e9), 0, col))
+            due, sec, nsec = self._times(b, t_imu)
+            per = [
+                self._imu[s].many(sec=sec, nsec=nsec, x=v[2 * i], y=v[2 * i + 1])
+                for i, s in enumerate(C.SENSORS)
+            ]
+            items += [(t, 0, p) for t, p in zip(due.tolist(), zip(*per, strict=True), strict=True)]
         t_js, w = self._js_rs.process(
             b.k0, np.stack([d["shaft_angle"], d["speed_hz"] * (2 * math.pi)])
         )
-        for tm, col in zip(t_js.tolist(), w.T.tolist(), strict=True):
-            items.append((b.due + (tm - t0), b.stamp_ns + round((tm - t0) * 1e9), 1, col))
+        if t_js.size:
+            due, sec, nsec = self._times(b, t_js)
+            msgs = self._js.many(sec=sec, nsec=nsec, position=w[0], velocity=w[1])
+            items += [(t, 1, (m,)) for t, m in zip(due.tolist(), msgs, strict=True)]
         items.sort(key=lambda it: it[0])
         self._queue.extend(items)
 
@@ -137,22 +207,13 @@ class PacedSamples:
         n = 0
         q = self._queue
         while q and q[0][0] <= now:
-            _, stamp, kind, vals = q.popleft()
+            _, kind, payloads = q.popleft()
             if kind == 0:
-                for i, s in enumerate(C.SENSORS):
-                    m = self._imu_msg[s]
-                    set_stamp(m.header, stamp)
-                    m.linear_acceleration.x = vals[2 * i]
-                    m.linear_acceleration.y = vals[2 * i + 1]
-                    publish_imu(s, m)
-                    n += 1
+                for s, data in zip(C.SENSORS, payloads, strict=True):
+                    publish_imu(s, data)
             else:
-                m = self._js_msg
-                set_stamp(m.header, stamp)
-                m.position = [vals[0]]
-                m.velocity = [vals[1]]
-                publish_js(m)
-                n += 1
+                publish_js(payloads[0])
+            n += len(payloads)
         return n
 
     def flush(self, publish_imu: Any, publish_js: Any) -> int:
