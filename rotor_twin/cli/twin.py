@@ -2,25 +2,44 @@
 
 from __future__ import annotations
 
-HELP = "run the twin node: the simulator in real time, publishing waveforms, IMU, joint states, diagnostics"
+HELP = (
+    "run the twin node: the simulator in real time, publishing waveforms, IMU, joint states, "
+    "diagnostics"
+)
+#: accepts ``--ros-args ...`` (remapping, -p, --params-file, --log-level, use_sim_time)
+ROS_ARGS = True
+EPILOG = (
+    "ROS arguments: append `--ros-args ...` as for any ROS 2 node, e.g. "
+    "`--ros-args -r __ns:=/rig2 -p speed_hz:=40.0 --params-file rig.yaml --log-level debug`; "
+    "-p and params-file values (model keys such as rub.enabled, node parameters such as "
+    "block_s) are validated like --set."
+)
 
 
 def add_arguments(p):
     from rotor_twin.cli._common import add_param_arguments
 
     add_param_arguments(p)
-    add_ros_arguments(p)
+    add_ros_arguments(p, TWIN_DURATION_HELP)
     p.add_argument("--block-s", metavar="S", help="waveform block length (default 0.05 s)")
     p.add_argument("--imu-rate-hz", metavar="HZ", help="IMU rate (default 250 Hz)")
     p.add_argument("--joint-rate-hz", metavar="HZ", help="joint-state rate (default 100 Hz)")
     p.add_argument(
         "--exact-substeps",
         action="store_true",
-        help="auto time step for the starting configuration only (cheaper; enabling rub live is then less accurate)",
+        help="auto time step for the starting configuration only (cheaper; enabling rub live "
+        "is then less accurate)",
     )
 
 
-def add_ros_arguments(p):
+TWIN_DURATION_HELP = (
+    "stop after S seconds of stream: the twin publishes S s of simulated time (at real time: "
+    "S * fs samples per sensor, contiguous), then stops with its final status (default: run "
+    "until Ctrl-C / SIGTERM)"
+)
+
+
+def add_ros_arguments(p, duration_help: str | None = None):
     p.add_argument(
         "--namespace",
         default=None,
@@ -31,7 +50,7 @@ def add_ros_arguments(p):
         "--duration",
         default=None,
         metavar="S",
-        help="stop after S seconds (default: run until Ctrl-C / SIGTERM)",
+        help=duration_help or "stop after S seconds (default: run until Ctrl-C / SIGTERM)",
     )
 
 
@@ -42,7 +61,7 @@ def duration_from_args(args):
 
 
 def node_params_from_args(args) -> dict:
-    from rotor_twin.ros.twin_node import TWIN_PARAM
+    from rotor_twin.twin.params import TWIN_PARAM
 
     out = {}
     for key, opt in (
@@ -58,36 +77,54 @@ def node_params_from_args(args) -> dict:
     return out
 
 
+def apply_overrides(params, node_params: dict, overrides: dict):
+    """``(params, node_params)`` with the ``--ros-args`` parameter values applied, validated
+    as a live change would be (ParameterError naming the parameter, the value and what is
+    allowed)."""
+    from rotor_twin.contract import TWIN_PARAMS
+    from rotor_twin.twin.params import validate_changes
+
+    if not overrides:
+        return params, node_params
+    node = {p.key: p.default for p in TWIN_PARAMS}
+    node.update(node_params)
+    new, _model_changes, node_changes = validate_changes(params, node, overrides, at_start=True)
+    return new, {**node_params, **node_changes}
+
+
 def run(args) -> int:
     from rotor_twin.cli._common import params_from_args
-    from rotor_twin.contract import normalize_namespace
+    from rotor_twin.contract import TWIN_NODE, normalize_namespace
+    from rotor_twin.errors import InputError
 
     params = params_from_args(args)
     ns = normalize_namespace(args.namespace)
     duration = duration_from_args(args)
     node_params = node_params_from_args(args)
 
-    from rotor_twin.ros.runtime import init_context, make_executor, shutdown, spin_until
+    from rotor_twin.ros.runtime import parameter_overrides, run_node
     from rotor_twin.ros.twin_node import TwinNode
 
-    ctx = init_context(node_process=True)
-    twin = None
-    try:
-        twin = TwinNode(params, ns, node_params, context=ctx)
-        ex = make_executor(ctx)
-        ex.add_node(twin.node)
-        twin.start()
-        twin.node.get_logger().info(
-            f"twin running in {ns}: fs {params['sim.fs_hz']:g} Hz, block {twin._node_vals['block_s']:g} s, "
-            f"{twin._rotor.substeps} RK4 steps per sample"
+    box: list = []
+
+    def make(ctx):
+        nonlocal params, node_params
+        ov = parameter_overrides(ctx, TWIN_NODE, ns)  # (creates the participant: discovery starts)
+        params, node_params = apply_overrides(params, node_params, ov.node_values())
+        box.append(TwinNode(params, ns, node_params, context=ctx, duration_s=duration))
+        return box[0]
+
+    def started(twin) -> None:
+        twin.get_logger().info(
+            f"twin running in {twin.ns}: fs {params['sim.fs_hz']:g} Hz, "
+            f"block {twin.block_s:g} s, {twin.engine.substeps} RK4 steps per sample"
+            + ("" if duration is None else f", stopping after {duration:g} s of stream")
         )
-        spin_until(ex, ctx, duration)
-    finally:
-        if twin is not None:
-            twin.stop()
-            try:
-                twin.node.destroy_node()
-            except Exception:
-                pass
-        shutdown(ctx)
+
+    def done() -> bool:
+        return bool(box) and (box[0].finished or box[0].conflict is not None)
+
+    run_node(make, ros_args=args.ros_args, stop=done, on_start=started)
+    if box and box[0].conflict is not None:
+        raise InputError(box[0].conflict)
     return 0
