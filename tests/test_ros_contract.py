@@ -273,24 +273,26 @@ def test_inject_value_typing():
     assert parse_assignments(["rub.enabled=2"]) == {"rub.enabled": "2"}
 
 
-def test_up_registry_adds_options(tmp_path):
+def test_up_children_are_one_explicit_list(tmp_path):
     from rotor_twin.cli import build_parser
+    from rotor_twin.cli.up import prepare
     from rotor_twin.ros import launcher
 
-    spec = launcher.ChildSpec(
-        "recorder",
-        command=lambda a: ["record", "--out", a.record],
-        enabled=lambda a: a.record is not None,
-        add_arguments=lambda p: p.add_argument("--record", metavar="DIR"),
-    )
-    saved = list(launcher.CHILDREN)
-    try:
-        launcher.register_child(spec)
-        args = build_parser().parse_args(["up", "--record", str(tmp_path), "--namespace", "/x"])
-        kids = [(c.name, c.command(args)) for c in launcher.children() if c.enabled(args)]
-        assert [k[0] for k in kids] == ["recorder", "twin", "monitor"]  # the recorder starts first
-    finally:
-        launcher.CHILDREN[:] = saved
+    assert [c.name for c in launcher.children()] == ["recorder", "twin", "monitor", "viewer"]
+    args = build_parser().parse_args(["up", "--record", str(tmp_path), "--namespace", "/x"])
+    prepare(args)
+    kids = launcher.launch_entries(args)
+    assert [k[0] for k in kids] == ["recorder", "twin", "monitor"]  # the recorder starts first
+    assert kids[0][1][:5] == ["record", "--namespace", "/x", "--out", str(tmp_path)]
+    args = build_parser().parse_args(["up", "--fleet", "2", "--namespace", "/plant/rig"])
+    prepare(args)
+    kids = launcher.launch_entries(args)
+    assert [(k[0], k[1][:3]) for k in kids] == [
+        ("twin1", ["twin", "--namespace", "/plant/rig1"]),
+        ("monitor1", ["monitor", "--namespace", "/plant/rig1"]),
+        ("twin2", ["twin", "--namespace", "/plant/rig2"]),
+        ("monitor2", ["monitor", "--namespace", "/plant/rig2"]),
+    ]
 
 
 @pytest.mark.parametrize(

@@ -289,7 +289,8 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
         assert diag.latest[stream]["values"]["gaps"] == "1"
         fault = diag.latest[C.monitor_status_name(ns, "bearing_left", "inner_race")]
         assert (
-            fault["values"]["sensor"] == "bearing_left" and fault["hardware_id"] == "bearing_left"
+            fault["values"]["sensor"] == "bearing_left"
+            and fault["hardware_id"] == f"{ns}/bearing_left"  # unique per rig (issue 12)
         )
     finally:
         probe.close()

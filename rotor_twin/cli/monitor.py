@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+import argparse
+
 HELP = "run the monitor node: bearing-fault, rub and severity alarms from the waveform topics"
 
 
-def add_arguments(p):
-    from rotor_twin.cli.twin import add_ros_arguments
-
-    add_ros_arguments(p)
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NS",
+        help="namespace of the topics (default /rotor_twin)",
+    )
+    p.add_argument(
+        "--duration",
+        default=None,
+        metavar="S",
+        help="stop after analysing S seconds of stream (stream time, not wall time; "
+        "default: run until Ctrl-C / SIGTERM)",
+    )
     p.add_argument(
         "--bearing",
         metavar="NAME",
@@ -20,7 +32,7 @@ def add_arguments(p):
     p.add_argument("--persistence", metavar="N", help="windows to raise an alarm (default 3)")
 
 
-def node_params_from_args(args) -> dict:
+def node_params_from_args(args: argparse.Namespace) -> dict:
     from rotor_twin.ros.monitor_node import MONITOR_PARAM
 
     out = {}
@@ -31,12 +43,13 @@ def node_params_from_args(args) -> dict:
     return out
 
 
-def run(args) -> int:
-    from rotor_twin.cli.twin import duration_from_args
+def run(args: argparse.Namespace) -> int:
+    from rotor_twin.cli._common import positive_seconds
     from rotor_twin.contract import normalize_namespace
+    from rotor_twin.errors import InputError
 
     ns = normalize_namespace(args.namespace)
-    duration = duration_from_args(args)
+    duration = None if args.duration is None else positive_seconds("--duration", args.duration)
     node_params = node_params_from_args(args)
 
     from rotor_twin.ros.monitor_node import MonitorNode
@@ -48,13 +61,18 @@ def run(args) -> int:
         mon = MonitorNode(ns, node_params, context=ctx)
         ex = make_executor(ctx)
         ex.add_node(mon.node)
-        mon.node.get_logger().info(f"monitor listening on {ns}/<sensor>/waveform")
-        spin_until(ex, ctx, duration)
+        mon.node.get_logger().info(f"monitor listening on {mon.ns}/<sensor>/waveform")
+
+        def done() -> bool:
+            return mon.conflict is not None or (
+                duration is not None and mon.stream_seconds() >= duration
+            )
+
+        spin_until(ex, ctx, None, stop=done)
+        if mon.conflict is not None:
+            raise InputError(mon.conflict)
     finally:
         if mon is not None:
-            try:
-                mon.destroy()
-            except Exception:
-                pass
+            mon.destroy()
         shutdown(ctx)
     return 0

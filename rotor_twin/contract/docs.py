@@ -117,7 +117,7 @@ def _diagnostics() -> str:
                 "OK running (or stopped: the final status) / WARN overruns in the last period / ERROR runaway",
             ),
             *[
-                (f"`<ns>/{C.MONITOR_NODE}: {s}/{f}`", f"`{s}`", "OK / WARN / ERROR")
+                (f"`<ns>/{C.MONITOR_NODE}: {s}/{f}`", f"`<ns>/{s}`", "OK / WARN / ERROR")
                 for s in C.SENSORS
                 for f in C.FAULTS_OF[s]
             ],

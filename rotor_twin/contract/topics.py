@@ -67,6 +67,7 @@ __all__ = [
     "twin_status_name",
     "monitor_status_name",
     "stream_status_name",
+    "monitor_hardware_id",
     "waveform_fields",
     "spectrum_fields",
     "topic_names",
@@ -295,12 +296,19 @@ def monitor_status_name(ns: str, sensor: str, fault: str) -> str:
     return f"{normalize_namespace(ns)}/{MONITOR_NODE}: {sensor}/{fault}"
 
 
+def monitor_hardware_id(ns: str, sensor: str) -> str:
+    """hardware_id of the monitor's statuses about ``sensor``: ``"/rig2/bearing_left"``
+    (unique per rig, so that two rigs on one /diagnostics do not collide in an aggregator)."""
+    return f"{normalize_namespace(ns)}/{sensor}"
+
+
 def stream_status_name(ns: str = DEFAULT_NAMESPACE) -> str:
     return f"{normalize_namespace(ns)}/{MONITOR_NODE}: stream"
 
 
 def parse_monitor_status_name(name: str):
-    """``"/ns/monitor: bearing_left/inner_race"`` -> ``("/ns", "bearing_left", "inner_race")`` or None."""
+    """``"/ns/monitor: bearing_left/inner_race"`` -> ``("/ns", "bearing_left", "inner_race")``,
+    or None."""
     m = re.match(
         r"^(?P<ns>/\S*)/" + MONITOR_NODE + r": (?P<sensor>\w+)/(?P<fault>\w+)$", name or ""
     )
@@ -446,9 +454,9 @@ TOPICS: tuple[Topic, ...] = (
         rate="at each monitor update (default every 0.5 s, after the first 4 s window)",
         qos=SPECTRUM_QOS,
         frame="<ns>/<sensor>",
-        doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest window, from the "
-        "demodulation band with the strongest evidence: height 1, width = bins, fields FLOAT32 as listed. "
-        "header.stamp = ROS time of the window's last sample.",
+        doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest window, "
+        "from the demodulation band with the strongest evidence: height 1, width = bins, fields "
+        "FLOAT32 as listed. header.stamp = ROS time of the window's last sample.",
     ),
     Topic(
         "diagnostics",
@@ -459,9 +467,10 @@ TOPICS: tuple[Topic, ...] = (
         rate="about 1 Hz per node; the monitor also publishes at once when an alarm changes",
         qos=DIAGNOSTICS_QOS,
         frame="",
-        doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, fault) "
-        "'<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = sensor) and one "
-        "'<ns>/monitor: stream' (input rate, gaps; STALE without input).",
+        doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, "
+        "fault) '<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = "
+        "'<ns>/<sensor>', unique per rig) and one '<ns>/monitor: stream' (input rate, gaps; STALE "
+        "without input).",
     ),
 )
 TOPIC = {t.key: t for t in TOPICS}
@@ -659,12 +668,13 @@ TWIN_DIAG_VALUES = (
 )
 MONITOR_DIAG_VALUES = (
     ("fault", "the fault of this status"),
-    ("sensor", "the sensor (also hardware_id)"),
+    ("sensor", "the sensor (hardware_id is '<ns>/<sensor>', e.g. /rig2/bearing_left)"),
     ("level", "ok | warn | error (after persistence and hysteresis)"),
     ("raw_level", "what the latest window alone supports"),
     (
         "score",
-        "bearing: series score (dB over the noise floor); rub: indicator points; severity: RMS velocity (mm/s)",
+        "bearing: series score (dB over the noise floor); rub: indicator points; "
+        "severity: RMS velocity (mm/s)",
     ),
     ("score_unit", "dB | points | mm/s"),
     ("threshold_warn", "score threshold for WARN"),

@@ -1,20 +1,12 @@
 """Process launcher behind ``rotor-twin up``: one child process per node, logs forwarded
 with a prefix, clean stop on Ctrl-C / SIGTERM, failure (or restart) when a child dies.
 
-The children come from a registry, :data:`CHILDREN`: each :class:`ChildSpec` says how to
-build the child's ``rotor-twin`` command line from the parsed ``up`` arguments, whether it
-is enabled, and which options it adds to ``up``. Adding the recorder or the rerun bridge
-is one entry, e.g.::
-
-    register_child(ChildSpec(
-        "recorder",
-        command=lambda a: ["record", "--namespace", a.namespace, "--out", a.record],
-        enabled=lambda a: a.record is not None,
-        add_arguments=lambda p: p.add_argument("--record", metavar="DIR", help="also record the topics")))
-
-(``up`` calls ``add_arguments`` of every entry when it builds its parser, so the flag
-appears in ``rotor-twin up --help``.) A module listed in :data:`PLUGIN_MODULES` can also
-contribute its child without touching this file (``UP_CHILD = ChildSpec(...)``).
+``up``'s children are one explicit list, :data:`CHILDREN` (recorder, twin, monitor,
+viewer bridge): each :class:`ChildSpec` says how to build the child's ``rotor-twin`` command
+line from the parsed ``up`` arguments and whether it is enabled. The options themselves
+(``--record``, ``--view``, ...) are declared by ``rotor_twin.cli.up``; this module only reads
+them. :func:`launch_entries` turns the parsed arguments into what :class:`Launcher` starts
+(one rig, or ``--fleet N`` rigs in N namespaces).
 """
 
 from __future__ import annotations
@@ -25,18 +17,21 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from argparse import Namespace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable
+from typing import Any, TextIO
 
+from rotor_twin import contract as C
 from rotor_twin.ros import safe_environment
 
 __all__ = [
     "ChildSpec",
     "CHILDREN",
-    "PLUGIN_MODULES",
     "children",
-    "register_child",
+    "launch_entries",
+    "fleet_namespaces",
     "Launcher",
     "Child",
     "STOP_TIMEOUT_S",
@@ -46,7 +41,7 @@ __all__ = [
 STOP_TIMEOUT_S = 4.5
 
 
-def _param_args(a) -> list[str]:
+def _param_args(a: Namespace) -> list[str]:
     out = []
     if getattr(a, "preset", None):
         out += ["--preset", a.preset]
@@ -57,135 +52,167 @@ def _param_args(a) -> list[str]:
     return out
 
 
-def _twin_command(a) -> list[str]:
+def _twin_command(a: Namespace) -> list[str]:
     cmd = ["twin", "--namespace", a.namespace, *_param_args(a)]
     if getattr(a, "block_s", None):
         cmd += ["--block-s", str(a.block_s)]
     if getattr(a, "exact_substeps", False):
         cmd.append("--exact-substeps")
+    if getattr(a, "duration", None) is not None:
+        cmd += ["--duration", str(a.duration)]  # S s of stream; `up` ends when the twin has
     return cmd
 
 
-@dataclass
-class ChildSpec:
-    """One kind of child process of ``rotor-twin up``.
-
-    name : label (log prefix, error messages)
-    command : parsed ``up`` args -> arguments of ``python -m rotor_twin`` (a subcommand)
-    enabled : parsed args -> whether to start it (default: always)
-    add_arguments : adds this child's options to the ``up`` parser (optional)
-    on_restart : ``(argv, n) -> argv`` for the ``n``-th restart (optional; default: the same
-        arguments).  The recorder uses it to write a restart into a new bag directory.
-    stop_last : stopped after the others have exited (the recorder: it records the twin's
-        last block and final status)
-    """
-
-    name: str
-    command: Callable
-    enabled: Callable = field(default=lambda a: True)
-    add_arguments: Callable | None = None
-    on_restart: Callable | None = None
-    stop_last: bool = False
-
-    def launch_entry(self, args) -> tuple:
-        """``(name, argv, on_restart, stop_last)`` for :class:`Launcher`."""
-        return (self.name, self.command(args), self.on_restart, self.stop_last)
+def _monitor_command(a: Namespace) -> list[str]:
+    return ["monitor", "--namespace", a.namespace]
 
 
-CHILDREN: list[ChildSpec] = [
-    ChildSpec("twin", _twin_command),
-    ChildSpec(
-        "monitor",
-        lambda a: ["monitor", "--namespace", a.namespace],
-        enabled=lambda a: not getattr(a, "no_monitor", False),
-        add_arguments=lambda p: p.add_argument(
-            "--no-monitor", action="store_true", help="start the twin only"
-        ),
-    ),
-]
+def _monitor_enabled(a: Namespace) -> bool:
+    return not getattr(a, "no_monitor", False)
 
 
-def _viewer_child() -> (
-    ChildSpec
-):  # `up --view`: the rerun bridge (rotor_twin.ros.viewer, no rclpy at import)
-    from rotor_twin.ros.viewer import add_up_view_arguments, up_view_command, up_view_enabled
-
-    return ChildSpec(
-        "viewer", up_view_command, enabled=up_view_enabled, add_arguments=add_up_view_arguments
-    )
+def _record_dir(a: Namespace) -> str:
+    out = getattr(a, "record", None) or time.strftime("recordings/rotor_twin_%Y_%m_%d-%H_%M_%S")
+    rig = getattr(a, "rig", None)
+    return out if rig is None else str(Path(out) / rig)
 
 
-CHILDREN.append(_viewer_child())
+def _record_command(a: Namespace) -> list[str]:
+    return [
+        "record",
+        "--namespace",
+        a.namespace,
+        "--out",
+        _record_dir(a),
+        "--compression",
+        getattr(a, "record_compression", None) or "zstd",
+    ]
 
 
-#: Modules that may contribute a child (imported lazily; a missing or broken module is skipped).
-#: A module contributes by defining ``UP_CHILD = ChildSpec(...)``, or (the viewer bridge's
-#: convention) ``up_<x>_command``, ``up_<x>_enabled`` and ``add_up_<x>_arguments``.
-PLUGIN_MODULES = (
-    ("viewer", "rotor_twin.ros.viewer", "view"),
-    ("recorder", "rotor_twin.ros.recorder", "record"),
-)
+def _record_enabled(a: Namespace) -> bool:
+    return getattr(a, "record", None) is not None
 
 
-def _plugin_children() -> list[ChildSpec]:
-    import importlib
-    import importlib.util
-
-    out = []
-    for name, mod_name, short in PLUGIN_MODULES:
-        try:
-            if importlib.util.find_spec(mod_name) is None:
-                continue
-            mod = importlib.import_module(mod_name)
-        except Exception:  # a half-written plugin must not break `up`
-            continue
-        spec = getattr(mod, "UP_CHILD", None)
-        if isinstance(spec, ChildSpec):
-            out.append(spec)
-            continue
-        fns = [
-            getattr(mod, f"up_{short}_command", None),
-            getattr(mod, f"up_{short}_enabled", None),
-            getattr(mod, f"add_up_{short}_arguments", None),
-        ]
-        if all(callable(f) for f in fns):
-            again = getattr(mod, f"up_{short}_restart", None)
-            out.append(
-                ChildSpec(
-                    name,
-                    fns[0],
-                    fns[1],
-                    fns[2],
-                    again if callable(again) else None,
-                    bool(getattr(mod, f"up_{short}_stop_last", False)),
-                )
-            )
+def _record_restart(argv: list[str], n: int) -> list[str]:
+    """The recorder restarted by ``up --restart`` (after a crash) writes a new bag directory
+    beside the first, ``<DIR>.restart-<n>``: a bag directory is never reopened, so the bag the
+    dead recorder left stays as it was (readable up to its last committed chunk)."""
+    out = list(argv)
+    i = out.index("--out") + 1
+    out[i] = f"{out[i]}.restart-{n}"
     return out
 
 
-def children() -> list[ChildSpec]:
-    """The registry: :data:`CHILDREN` plus the plugins' children (by name, registry first),
-    the recorder first of all so that it is subscribed before the twin's first block."""
-    have = {c.name for c in CHILDREN}
-    kids = list(CHILDREN) + [c for c in _plugin_children() if c.name not in have]
-    return sorted(kids, key=lambda c: c.name != "recorder")
+def _view_command(a: Namespace) -> list[str]:
+    from rotor_twin.viz.sinks import has_display
+
+    mode = getattr(a, "view", None) or "save"
+    if mode == "auto":
+        mode = "spawn" if has_display() else "serve"
+    cmd = ["view", "--namespace", a.namespace]
+    if mode in ("spawn", "serve"):
+        cmd.append(f"--{mode}")
+    save = getattr(a, "view_save", None)
+    if save:
+        cmd += ["--save", save]
+    elif mode == "save":
+        cmd += ["--save", "recordings/viewer.rrd"]
+    return cmd
 
 
-def register_child(spec: ChildSpec) -> None:
-    """Add (or replace, by name) a child kind."""
-    for i, c in enumerate(CHILDREN):
-        if c.name == spec.name:
-            CHILDREN[i] = spec
-            return
-    CHILDREN.append(spec)
+def _view_enabled(a: Namespace) -> bool:
+    return getattr(a, "view", None) is not None or getattr(a, "view_save", None) is not None
 
 
-def _pdeathsig():  # children die with the launcher, even if it is killed
+def _always(a: Namespace) -> bool:  # noqa: ARG001 (the signature of ChildSpec.enabled)
+    return True
+
+
+@dataclass(frozen=True)
+class ChildSpec:
+    """One kind of child process of ``rotor-twin up``.
+
+    name : label (log prefix, log file, error messages)
+    command : parsed ``up`` args -> arguments of ``python -m rotor_twin`` (a subcommand)
+    enabled : parsed args -> whether to start it
+    on_restart : ``(argv, n) -> argv`` for the ``n``-th restart (None: the same arguments)
+    stop_last : stopped after the others have exited (the recorder: it records the twin's
+        last block and final status)
+    ends_run : with ``--duration``: when this child exits with code 0 (every such child,
+        with ``--fleet``), the run is over (the twins after ``--duration S`` seconds of
+        stream): the others are stopped, ``up`` exits 0
+    ros_node : the node name its ``--ros-args`` section is for (``twin:`` / ``monitor:``...)
+    """
+
+    name: str
+    command: Callable[[Namespace], list[str]]
+    enabled: Callable[[Namespace], bool] = _always
+    on_restart: Callable[[list[str], int], list[str]] | None = None
+    stop_last: bool = False
+    ends_run: bool = False
+    ros_node: str = ""
+
+
+#: ``up``'s children, in start order (all are started at once; the recorder is listed first
+#: so that it is the first to subscribe).
+CHILDREN: tuple[ChildSpec, ...] = (
+    ChildSpec(
+        "recorder",
+        _record_command,
+        _record_enabled,
+        on_restart=_record_restart,
+        stop_last=True,
+        ros_node="recorder",
+    ),
+    ChildSpec("twin", _twin_command, ends_run=True, ros_node=C.TWIN_NODE),
+    ChildSpec("monitor", _monitor_command, _monitor_enabled, ros_node=C.MONITOR_NODE),
+    ChildSpec("viewer", _view_command, _view_enabled, ros_node="viewer"),
+)
+
+
+def children() -> tuple[ChildSpec, ...]:
+    """The explicit list of ``up``'s children (:data:`CHILDREN`)."""
+    return CHILDREN
+
+
+def fleet_namespaces(n: int, prefix: str | None = None) -> list[str]:
+    """The namespaces of ``up --fleet n``: ``/fleet1`` .. ``/fleetN``, or ``<prefix>1`` ..
+    ``<prefix>N`` with ``--namespace PREFIX`` (``/plant/rig`` -> ``/plant/rig1``, ...)."""
+    base = "/fleet" if prefix is None else C.normalize_namespace(prefix)
+    return [C.normalize_namespace(f"{base}{k}") for k in range(1, int(n) + 1)]
+
+
+def launch_entries(
+    args: Namespace, extra: Callable[[ChildSpec, Namespace], list[str]] | None = None
+) -> list[tuple]:
+    """``[(name, argv, on_restart, stop_last, ends_run)]`` of the enabled children for the
+    parsed ``up`` arguments. With ``args.fleet = N`` (> 0): every child once per namespace of
+    :func:`fleet_namespaces`, named ``twin1``, ``monitor1``, ... ``extra(spec, rig_args)``
+    returns arguments appended to a child's command line (``--ros-args ...``)."""
+    fleet = int(getattr(args, "fleet", None) or 0)
+    if fleet > 0:
+        rigs = [
+            (str(k), Namespace(**{**vars(args), "namespace": ns, "rig": ns.strip("/")}))
+            for k, ns in enumerate(fleet_namespaces(fleet, getattr(args, "fleet_prefix", None)), 1)
+        ]
+    else:
+        rigs = [("", args)]
+    out = []
+    for suffix, a in rigs:
+        for c in CHILDREN:
+            if c.enabled(a):
+                argv = list(c.command(a)) + (list(extra(c, a)) if extra is not None else [])
+                ends = c.ends_run and getattr(a, "duration", None) is not None
+                out.append((c.name + suffix, argv, c.on_restart, c.stop_last, ends))
+    return out
+
+
+def _pdeathsig() -> None:  # children die with the launcher, even if it is killed
     try:
         import ctypes
 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except Exception:
+    except (OSError, AttributeError):  # not glibc: the children outlive a SIGKILLed launcher
         pass
 
 
@@ -195,25 +222,30 @@ class Child:
     def __init__(
         self,
         name: str,
-        argv: list[str],
-        env: dict,
-        out,
+        argv: Sequence[str],
+        env: dict[str, str],
+        out: TextIO | None,
         log_dir: Path | None,
-        on_restart=None,
+        on_restart: Callable[[list[str], int], list[str]] | None = None,
         stop_last: bool = False,
-    ):
+        ends_run: bool = False,
+    ) -> None:
         self.name, self.argv, self.env, self.out, self.log_dir = name, list(argv), env, out, log_dir
         self.first_argv = list(argv)
         self.on_restart = on_restart
         self.stop_last = bool(stop_last)
+        self.ends_run = bool(ends_run)
+        self.done = False  # an ends_run child that completed its run
         self.proc: subprocess.Popen | None = None
         self.restarts = 0
         self.restart_times: list[float] = []
-        self._thread = None
-        self._log = None
+        self.t_start: float | None = None  # monotonic time of the (last) start
+        self._thread: threading.Thread | None = None
+        self._log: TextIO | None = None
 
-    def start(self):
+    def start(self) -> None:
         cmd = [sys.executable, "-m", "rotor_twin", *self.argv]
+        self.t_start = time.monotonic()
         self.proc = subprocess.Popen(
             cmd,
             stdin=subprocess.DEVNULL,
@@ -230,38 +262,39 @@ class Child:
         )
         self._thread.start()
 
-    def _forward(self, proc):
+    def _forward(self, proc: subprocess.Popen) -> None:
         prefix = f"[{self.name}] "
+        assert proc.stdout is not None
         for raw in iter(proc.stdout.readline, b""):
             line = raw.decode("utf-8", "replace").rstrip("\n")
             if self.out is not None:
                 try:
                     self.out.write(prefix + line + "\n")
                     self.out.flush()
-                except (ValueError, OSError):
+                except (ValueError, OSError):  # the console went away: keep the log file
                     pass
             if self._log is not None:
                 try:
                     self._log.write(line + "\n")
-                except ValueError:
+                except ValueError:  # closed by join_output during a stop
                     pass
         proc.stdout.close()
 
     @property
-    def pid(self):
+    def pid(self) -> int | None:
         return None if self.proc is None else self.proc.pid
 
-    def poll(self):
+    def poll(self) -> int | None:
         return None if self.proc is None else self.proc.poll()
 
-    def signal(self, sig):
+    def signal(self, sig: int) -> None:
         if self.proc is not None and self.proc.poll() is None:
             try:
                 self.proc.send_signal(sig)
-            except ProcessLookupError:
+            except ProcessLookupError:  # exited meanwhile
                 pass
 
-    def join_output(self, timeout=1.0):
+    def join_output(self, timeout: float = 1.0) -> None:
         if self._thread is not None:
             self._thread.join(timeout)
         if self._log is not None:
@@ -274,7 +307,8 @@ class Launcher:
 
     Parameters
     ----------
-    children : list of (name, argv[, on_restart[, stop_last]]) (see :class:`ChildSpec`)
+    children : list of (name, argv[, on_restart[, stop_last[, ends_run]]]) (see
+        :class:`ChildSpec`, :func:`launch_entries`)
     restart : bool
         Restart a child that dies (at most 5 times a minute) instead of stopping everything.
     out : text stream for the prefixed logs (default sys.stdout; None = silent)
@@ -282,7 +316,14 @@ class Launcher:
     env : environment of the children (default: os.environ + safe defaults)
     """
 
-    def __init__(self, children, restart: bool = False, out=sys.stdout, log_dir=None, env=None):
+    def __init__(
+        self,
+        children: Sequence[tuple],
+        restart: bool = False,
+        out: TextIO | None = sys.stdout,
+        log_dir: str | Path | None = None,
+        env: dict[str, str] | None = None,
+    ) -> None:
         env = dict(os.environ if env is None else env)
         safe_environment(env)
         env["PYTHONUNBUFFERED"] = "1"
@@ -296,33 +337,45 @@ class Launcher:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         self.out = out
-        self.children = [Child(k[0], k[1], env, out, self.log_dir, *k[2:4]) for k in children]
+        self.children = [Child(k[0], k[1], env, out, self.log_dir, *k[2:5]) for k in children]
         self.restart = restart
-        self.failed: tuple | None = None  # (name, returncode) of a child that died
+        self.failed: tuple[str, int] | None = None  # (name, returncode) of a child that died
+        self.finished: str | None = None  # name of the ends_run child that completed the run
         self._stop = threading.Event()
 
-    def say(self, msg: str):
+    def say(self, msg: str) -> None:
         if self.out is not None:
             self.out.write(f"[up] {msg}\n")
             self.out.flush()
 
-    def start(self):
+    def start(self) -> Launcher:
+        """Start every child at once (no waiting between them)."""
         for c in self.children:
             c.start()
             self.say(f"started {c.name} (pid {c.pid}): rotor-twin {' '.join(c.argv)}")
         return self
 
-    def request_stop(self, *_):
+    def request_stop(self, *_: Any) -> None:
         self._stop.set()
 
     def check(self) -> bool:
         """Look at the children once: restart the dead ones (``restart``) or record the
-        failure. Returns False once a child died for good (see ``failed``)."""
-        if self.failed:
+        failure. Returns False once a child died for good (see ``failed``) or an
+        ``ends_run`` child completed the run (see ``finished``)."""
+        if self.failed or self.finished:
             return False
         for c in self.children:
             rc = c.poll()
             if rc is None:
+                continue
+            if c.ends_run and (rc == 0 or c.done):
+                if not c.done:
+                    c.done = True
+                    self.say(f"{c.name} completed its run (exit code 0)")
+                if all(k.done for k in self.children if k.ends_run):
+                    self.say("the run is complete; stopping the others")
+                    self.finished = c.name
+                    return False
                 continue
             now = time.monotonic()
             c.restart_times = [t for t in c.restart_times if now - t < 60.0]
@@ -331,7 +384,8 @@ class Launcher:
                 c.restarts += 1
                 c.restart_times.append(now)
                 self.say(
-                    f"{c.name} (pid {c.pid}) exited with code {rc}; restarting it (restart {c.restarts})"
+                    f"{c.name} (pid {c.pid}) exited with code {rc}; restarting it "
+                    f"(restart {c.restarts})"
                 )
                 if c.on_restart is not None:
                     c.argv = list(c.on_restart(list(c.first_argv), c.restarts))
@@ -340,7 +394,8 @@ class Launcher:
                 continue
             why = " (restarted 5 times within a minute: giving up)" if self.restart else ""
             self.say(
-                f"error: child {c.name!r} (pid {c.pid}) exited with code {rc}{why}; stopping the others"
+                f"error: child {c.name!r} (pid {c.pid}) exited with code {rc}{why}; "
+                "stopping the others"
             )
             self.failed = (c.name, rc)
             return False
@@ -350,9 +405,9 @@ class Launcher:
     def stop_requested(self) -> bool:
         return self._stop.is_set()
 
-    def watch(self, duration_s: float | None = None, stop: Callable | None = None) -> int:
-        """Block until ``duration_s`` passed, a stop was requested, or a child died (without
-        restart). Returns 0, or 1 if a child died."""
+    def watch(self, duration_s: float | None = None, stop: Callable[[], bool] | None = None) -> int:
+        """Block until ``duration_s`` (wall) passed, a stop was requested, an ``ends_run``
+        child completed, or a child died (without restart). Returns 0, or 1 if a child died."""
         end = None if duration_s is None else time.monotonic() + duration_s
         while not self._stop.is_set():
             if end is not None and time.monotonic() >= end:
@@ -360,13 +415,13 @@ class Launcher:
             if stop is not None and stop():
                 break
             if not self.check():
-                return 1
+                return 1 if self.failed else 0
             self._stop.wait(0.1)
         return 0
 
     def stop(self, timeout: float = STOP_TIMEOUT_S) -> None:
-        """SIGINT every child — the ``stop_last`` ones (the recorder) once the others have
-        exited, or at 40 % of ``timeout`` — then SIGTERM at 60 % of ``timeout``, SIGKILL at
+        """SIGINT every child -- the ``stop_last`` ones (the recorder) once the others have
+        exited, or at 40 % of ``timeout`` -- then SIGTERM at 60 % of ``timeout``, SIGKILL at
         ``timeout``."""
         t0 = time.monotonic()
         alive = [c for c in self.children if c.poll() is None]

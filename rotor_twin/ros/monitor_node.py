@@ -57,6 +57,13 @@ GAP_WARN_S = 10.0
 STALE_S = 2.0
 
 
+def _steady_clock():  # noqa: ANN202 (rclpy is imported lazily)
+    """A steady clock for the graph watch (it must run with use_sim_time before /clock)."""
+    from rclpy.clock import Clock, ClockType
+
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
 def _fmt(v, nd=4):
     if v is None:
         return ""
@@ -119,24 +126,22 @@ class MonitorNode:
                 vals["update_s"],
                 f"allowed: a divisor of window_s = {vals['window_s']:g} s",
             )
-        self.params = vals
         self.node = node = Node(C.MONITOR_NODE, namespace=ns, context=context)
-        t_node = time.monotonic()
+        # the namespace after remapping (``--ros-args -r __ns:=/rig2``): names, frames, ids
+        self.ns = ns = C.normalize_namespace(node.get_namespace())
+        vals["namespace"] = ns
+        self.params = vals
         if check_conflict_s is None:
             from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
+        self._t_start = time.monotonic()
+        self._conflict_window_s = float(check_conflict_s)
+        #: set when another monitor publishes in this namespace and this one is the newcomer
+        #: (found within ``check_conflict_s`` of its start): the process stops with this reason
+        self.conflict: str | None = None
+        self._conflict_warned = False
         try:
             _warm_up()
-            if check_conflict_s > 0:
-                from rotor_twin.ros.runtime import check_no_other_publisher
-
-                check_no_other_publisher(
-                    node,
-                    C.spectrum_topic(ns, "bearing_left"),
-                    t_node,
-                    check_conflict_s,
-                    "another monitor",
-                )
-        except Exception:
+        except BaseException:
             node.destroy_node()
             raise
         for p in C.MONITOR_PARAMS:
@@ -216,9 +221,44 @@ class MonitorNode:
         self.events = []  # (wall time, Verdict) of every alarm change
         self.on_verdicts = None  # optional hook(list of Verdict)
         self._timer = node.create_timer(vals["diagnostics_period_s"], self.publish_diagnostics)
+        self._graph_timer = (
+            node.create_timer(0.25, self._watch_graph, clock=_steady_clock())
+            if check_conflict_s > 0
+            else None
+        )
         self._geo_timer = (
             node.create_timer(0.5, self._resolve_bearing) if self._param_client else None
         )
+
+    # ------------------------------------------------------------------ another monitor?
+    def _watch_graph(self) -> None:
+        """Look for another monitor in this namespace (another publisher of an envelope
+        spectrum topic), continuously: the monitor subscribes and publishes at once instead of
+        looking for a while first. Found within ``check_conflict_s`` of the start (discovery on
+        a busy machine takes up to ~3 s), this monitor is the newcomer: :attr:`conflict` says
+        why and the process stops. Found later (both were alone when they started, e.g. two
+        networks joined), it is logged once: the newcomer stops itself."""
+        topic = C.spectrum_topic(self.ns, "bearing_left")
+        if self.node.count_publishers(topic) <= 1:  # our own publisher
+            return
+        why = (
+            f"--namespace {self.ns}: another monitor is already publishing {topic} on this ROS "
+            "domain; stop it, or use another --namespace or ROS_DOMAIN_ID"
+        )
+        if time.monotonic() - self._t_start <= self._conflict_window_s:
+            self.conflict = why
+            if self._graph_timer is not None:
+                self._graph_timer.cancel()
+        elif not self._conflict_warned:
+            self._conflict_warned = True
+            self.node.get_logger().warning(
+                f"a second monitor appeared in {self.ns} (publishing {topic}); this one keeps "
+                "running, the newcomer stops"
+            )
+
+    def stream_seconds(self) -> float:
+        """Seconds of stream analysed so far (samples per sensor / fs)."""
+        return self.stats["samples"] / self.fs if self.fs else 0.0
 
     # ------------------------------------------------------------------ parameters
     def _on_set(self, params):
@@ -250,7 +290,7 @@ class MonitorNode:
                 )
         return SetParametersResult(successful=True)
 
-    # ------------------------------------------------------------------ bearing geometry from the twin
+    # ------------------------------------------------------------------ bearing geometry (twin)
     def _resolve_bearing(self):
         if self._geometry is not None:
             if self._geo_timer is not None:
@@ -292,7 +332,7 @@ class MonitorNode:
             self._geometry = BearingGeometry(n, d, D, 0.0, "twin")
             self._geometry_note = f"twin: {n} balls, d {d * 1e3:g} mm, D {D * 1e3:g} mm"
             self.node.get_logger().info(f"bearing geometry from the twin: {self._geometry_note}")
-        except Exception as err:  # malformed answer: retry
+        except Exception as err:  # noqa: BLE001 (no or malformed answer: logged, retried)
             self.node.get_logger().warning(
                 f"bearing geometry from the twin failed: {err!r}; retrying"
             )
@@ -314,7 +354,7 @@ class MonitorNode:
         self.stats["missing_samples"] += max(0, key[1] - key[0])
         t = key[0] / self.fs if self.fs else float("nan")
         self._last_gap = f"{sensor}: {what} (t = {t:.6f} s)"
-        self._last_gap_wall = time.monotonic()
+        self._last_gap_wall = self._now_s()
         self.node.get_logger().warning(f"gap in the {sensor} waveform: {what} at t = {t:.6f} s")
 
     def _restart_analysis(self):
@@ -327,14 +367,14 @@ class MonitorNode:
     def _on_waveform(self, sensor, msg):
         try:
             self._on_waveform_unsafe(sensor, msg)
-        except Exception as err:  # a malformed message must not stop the monitor
+        except Exception as err:  # noqa: BLE001 (a bad message must not stop the monitor; logged)
             self.stats["dropped"] += 1
             self.node.get_logger().error(
                 f"{sensor} waveform not usable: {err}", throttle_duration_sec=5.0
             )
 
     def _on_waveform_unsafe(self, sensor, msg):
-        self._last_rx_wall = time.monotonic()
+        self._last_rx_wall = self._now_s()
         cols = decode(msg)
         missing = {"t", "a" + self.params["axis"]} - set(cols) | (
             {"shaft_angle"} - set(cols) if sensor == "disk" else set()
@@ -479,7 +519,8 @@ class MonitorNode:
             for v in changed:
                 self.events.append((time.time(), v))
                 self.node.get_logger().info(
-                    f"alarm {v.sensor}/{v.fault}: {v.previous} -> {v.level} at t = {v.t:.2f} s (score {_fmt(v.score)})"
+                    f"alarm {v.sensor}/{v.fault}: {v.previous} -> {v.level} at t = {v.t:.2f} s "
+                    f"(score {_fmt(v.score)})"
                 )
             if self.on_verdicts is not None:
                 self.on_verdicts(verdicts)
@@ -512,6 +553,11 @@ class MonitorNode:
         self.monitor = Monitor(cfg)
         self._notes_seen = 0
         self._feed_next = None
+
+    def _now_s(self) -> float:
+        """Now on the node's clock (s): ROS time, or /clock with ``use_sim_time:=true``, so
+        that staleness and the gap warning follow a replayed bag at any rate."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
 
     # ------------------------------------------------------------------ output
     def _stamp_of(self, t):
@@ -551,7 +597,8 @@ class MonitorNode:
                 if fault == "ball" and not self.params["detect_ball"]:
                     continue
                 st = DiagnosticStatus(
-                    name=C.monitor_status_name(self.ns, sensor, fault), hardware_id=sensor
+                    name=C.monitor_status_name(self.ns, sensor, fault),
+                    hardware_id=C.monitor_hardware_id(self.ns, sensor),
                 )
                 a = states.get((sensor, fault))
                 vals = {"fault": fault, "sensor": sensor}
@@ -594,7 +641,8 @@ class MonitorNode:
                     else:
                         f = f" at {v.frequency_hz:.2f} Hz" if v.frequency_hz else ""
                         st.message = (
-                            f"{a.level}: line{f} {v.score:.1f} dB over the floor (expected {exp} Hz; "
+                            f"{a.level}: line{f} {v.score:.1f} dB over the floor "
+                            f"(expected {exp} Hz; "
                             f"warn >= {v.threshold_warn:g}, error >= {v.threshold_error:g} dB)"
                         )
                     vals.update(
@@ -620,14 +668,14 @@ class MonitorNode:
     def _stream_status(self):
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
-        now = time.monotonic()
+        now = self._now_s()
         st = DiagnosticStatus(name=C.stream_status_name(self.ns), hardware_id=self.ns)
         if self._last_rx_wall is None or now - self._last_rx_wall > STALE_S:
             state = "stale" if self._last_rx_wall is not None else "waiting"
             st.level = DiagnosticStatus.STALE
             st.message = (
                 ("no waveform for %.1f s" % (now - self._last_rx_wall))
-                if self._last_rx_wall
+                if self._last_rx_wall is not None
                 else f"waiting for {C.waveform_topic(self.ns, 'disk')}"
             )
         else:

@@ -27,7 +27,7 @@ import time
 
 from rotor_twin import contract as C
 
-__all__ = ["ViewerBridge", "up_view_command", "up_view_enabled", "add_up_view_arguments"]
+__all__ = ["ViewerBridge", "cpu_seconds"]
 
 _SPEED_KEYS = {"speed_hz", "speed.ramp_to_hz", "speed.ramp_start_s", "speed.ramp_duration_s"}
 
@@ -108,7 +108,7 @@ class ViewerBridge:
         self.params_wait_s = float(params_wait_s)
         self.queue = _ByteQueue(int(queue_mb * 1e6))
         self.blueprint_sender = blueprint_sender
-        self.log = log or (lambda msg: None)
+        self.log = log or (lambda _msg: None)
         self.node = None
         self.logger = None
         self.feeder = None
@@ -231,12 +231,12 @@ class ViewerBridge:
             self._params_pending = False
         try:
             res = fut.result()
-        except Exception as err:  # the twin went away: the timer retries
+        except Exception as err:  # noqa: BLE001 (the twin went away or refused: the timer retries; logged)
             self.errors["params"] += 1
             self.log(f"twin parameters: request failed ({err.__class__.__name__})")
             return
         names = list(SPECS)
-        values = {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
+        values = {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=False)}
         with self._params_lock:
             self._params_values = {k: v for k, v in values.items() if v is not None}
         self._params_event.set()
@@ -289,8 +289,8 @@ class ViewerBridge:
         if self.blueprint_sender is not None:
             self.blueprint_sender(cfg, first)
         what = (
-            f"stator clearance {cfg.clearance_m * 1e6:.3g} um at ({cfg.stator_center_m[0] * 1e6:.3g}, "
-            f"{cfg.stator_center_m[1] * 1e6:.3g}) um"
+            f"stator clearance {cfg.clearance_m * 1e6:.3g} um at "
+            f"({cfg.stator_center_m[0] * 1e6:.3g}, {cfg.stator_center_m[1] * 1e6:.3g}) um"
             if cfg.has_stator
             else "no rub (no stator circle)"
         )
@@ -309,8 +309,8 @@ class ViewerBridge:
                 self._apply_params(first=True)
             else:
                 self.log(
-                    f"no answer from {C.twin_node_name(self.ns)} within {self.params_wait_s:g} s: drawing "
-                    "without the stator geometry until its parameters arrive"
+                    f"no answer from {C.twin_node_name(self.ns)} within {self.params_wait_s:g} s: "
+                    "drawing without the stator geometry until its parameters arrive"
                 )
         if self.blueprint_sender is not None and self.geometry_source == "none":
             self.blueprint_sender(self.logger.cfg, True)
@@ -330,7 +330,7 @@ class ViewerBridge:
                 self.processed[topic] += 1
                 if self._steady0 is None and topic.endswith("/waveform") and len(self.queue) == 0:
                     self._steady0 = (cpu_seconds(), time.monotonic())  # start-up backlog done
-            except Exception as err:  # never let one bad message stop the viewer
+            except Exception as err:  # noqa: BLE001 (one bad message must not stop the viewer; logged)
                 self.errors[topic] += 1
                 if self.errors[topic] == 1:
                     self.log(f"{topic}: cannot use a message ({err.__class__.__name__}: {err})")
@@ -346,10 +346,7 @@ class ViewerBridge:
         if self._steady1 is None:
             self._steady1 = (cpu_seconds(), time.monotonic())
         for s in getattr(self, "_subs", []):
-            try:
-                self.node.destroy_subscription(s)
-            except Exception:
-                pass
+            self.node.destroy_subscription(s)
         self._subs = []
         if self._retry_timer is not None:
             self._retry_timer.cancel()
@@ -403,50 +400,6 @@ class ViewerBridge:
             "sim_t_last": None if lg is None or lg.t_last is None else float(lg.t_last),
             "counts": c,
         }
-
-
-# ---------------------------------------------------------------------------- rotor-twin up --view
-def add_up_view_arguments(p) -> None:
-    """Options ``rotor-twin up`` gets for the viewer child."""
-    p.add_argument(
-        "--view",
-        nargs="?",
-        const="auto",
-        choices=("auto", "spawn", "serve", "save"),
-        default=None,
-        metavar="MODE",
-        help="also start the rerun viewer bridge (`rotor-twin view`); MODE: spawn (a local viewer), serve "
-        "(the web viewer on 127.0.0.1, prints the URL), save (only --view-save, default "
-        "recordings/viewer.rrd), auto (default: spawn if there is a display, else serve)",
-    )
-    p.add_argument(
-        "--view-save",
-        metavar="FILE.rrd",
-        default=None,
-        help="with --view: also write the rerun recording to FILE.rrd",
-    )
-
-
-def up_view_enabled(a) -> bool:
-    return getattr(a, "view", None) is not None or getattr(a, "view_save", None) is not None
-
-
-def up_view_command(a) -> list[str]:
-    """The ``rotor-twin`` arguments of the viewer child of ``up``."""
-    from rotor_twin.viz.sinks import has_display
-
-    mode = getattr(a, "view", None) or "save"
-    if mode == "auto":
-        mode = "spawn" if has_display() else "serve"
-    cmd = ["view", "--namespace", a.namespace]
-    if mode in ("spawn", "serve"):
-        cmd.append(f"--{mode}")
-    save = getattr(a, "view_save", None)
-    if save:
-        cmd += ["--save", save]
-    elif mode == "save":
-        cmd += ["--save", "recordings/viewer.rrd"]
-    return cmd
 
 
 def cpu_seconds() -> float:
