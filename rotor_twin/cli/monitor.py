@@ -5,6 +5,14 @@ from __future__ import annotations
 import argparse
 
 HELP = "run the monitor node: bearing-fault, rub and severity alarms from the waveform topics"
+#: accepts ``--ros-args ...`` (remapping, -p, --params-file, --log-level, use_sim_time)
+ROS_ARGS = True
+EPILOG = (
+    "ROS arguments: append `--ros-args ...` as for any ROS 2 node, e.g. "
+    "`--ros-args -r __ns:=/rig2 -p window_s:=2.0 --params-file rig.yaml`; -p and params-file "
+    "values of the monitor's parameters are validated like the options; with "
+    "`-p use_sim_time:=true` the node follows /clock (e.g. `rotor-twin replay --clock`)."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -43,9 +51,32 @@ def node_params_from_args(args: argparse.Namespace) -> dict:
     return out
 
 
+def apply_overrides(node_params: dict, overrides: dict) -> dict:
+    """``node_params`` with the ``--ros-args`` values (``-p``, params files) of the monitor's
+    parameters, each validated (ParameterError naming it, the value and what is allowed)."""
+    from rotor_twin.errors import ParameterError
+    from rotor_twin.ros.monitor_node import MONITOR_PARAM
+
+    out = dict(node_params)
+    for key, value in overrides.items():
+        spec = MONITOR_PARAM.get(key)
+        if spec is None:
+            raise ParameterError(
+                key, value, "unknown monitor parameter; allowed: " + ", ".join(MONITOR_PARAM)
+            )
+        if key == "namespace":
+            raise ParameterError(
+                key, value, "read-only: set the namespace with --namespace or -r __ns:=NS"
+            )
+        if isinstance(value, bool) and spec.kind is not bool:
+            raise ParameterError(key, value, f"{spec.allowed()} (a ROS bool was given)")
+        out[key] = spec.coerce(value)
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     from rotor_twin.cli._common import positive_seconds
-    from rotor_twin.contract import normalize_namespace
+    from rotor_twin.contract import MONITOR_NODE, normalize_namespace
     from rotor_twin.errors import InputError
 
     ns = normalize_namespace(args.namespace)
@@ -53,26 +84,25 @@ def run(args: argparse.Namespace) -> int:
     node_params = node_params_from_args(args)
 
     from rotor_twin.ros.monitor_node import MonitorNode
-    from rotor_twin.ros.runtime import init_context, make_executor, shutdown, spin_until
+    from rotor_twin.ros.runtime import parameter_overrides, run_node
 
-    ctx = init_context(node_process=True)
-    mon = None
-    try:
-        mon = MonitorNode(ns, node_params, context=ctx)
-        ex = make_executor(ctx)
-        ex.add_node(mon.node)
-        mon.node.get_logger().info(f"monitor listening on {mon.ns}/<sensor>/waveform")
+    mon: MonitorNode | None = None
 
-        def done() -> bool:
-            return mon.conflict is not None or (
-                duration is not None and mon.stream_seconds() >= duration
-            )
+    def make(ctx: object) -> MonitorNode:
+        nonlocal mon
+        ov = parameter_overrides(ctx, MONITOR_NODE, ns)
+        mon = MonitorNode(ns, apply_overrides(node_params, ov.node_values()), context=ctx)
+        return mon
 
-        spin_until(ex, ctx, None, stop=done)
-        if mon.conflict is not None:
-            raise InputError(mon.conflict)
-    finally:
-        if mon is not None:
-            mon.destroy()
-        shutdown(ctx)
+    def started(m: MonitorNode) -> None:
+        m.node.get_logger().info(f"monitor listening on {m.ns}/<sensor>/waveform")
+
+    def done() -> bool:
+        return mon is not None and (
+            mon.conflict is not None or (duration is not None and mon.stream_seconds() >= duration)
+        )
+
+    run_node(make, ros_args=getattr(args, "ros_args", []), stop=done, on_start=started)
+    if mon is not None and mon.conflict is not None:
+        raise InputError(mon.conflict)
     return 0

@@ -8,6 +8,29 @@ import argparse
 HELP = (
     "start the twin and the monitor (separate processes), forward their logs, stop them on Ctrl-C"
 )
+#: ``--ros-args ...`` are passed on to the children (see :func:`route_ros_args`)
+ROS_ARGS = True
+EPILOG = (
+    "ROS arguments: `--ros-args ...` go to the children: -r __ns:=NS sets the namespace of all "
+    "(like --namespace); other remappings, --params-file (each node takes its section: twin:, "
+    "monitor:, /**:), --log-level go to every node child; -p NAME:=VALUE goes to the node that "
+    "has the parameter (speed_hz, block_s, model keys: the twin; window_s, ...: the monitor; "
+    "use_sim_time: all). Bad values stop `up` with the child's one-line reason (exit 2)."
+)
+
+#: ROS flags that take a value (the others, e.g. --enable-rosout-logs, stand alone)
+_ROS_VALUE_FLAGS = {
+    "-r": "-r",
+    "--remap": "-r",
+    "-p": "-p",
+    "--param": "-p",
+    "--params-file": "--params-file",
+    "--log-level": "--log-level",
+    "-e": "-e",
+    "--enclave": "-e",
+    "--log-config-file": "--log-config-file",
+    "--log-file-name": "--log-file-name",
+}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -112,14 +135,120 @@ def prepare(args: argparse.Namespace) -> None:
         positive_seconds("--duration", args.duration)
 
 
+def _ros_tokens(ros_args: list[str]) -> list[tuple[str, str | None]]:
+    """``[(flag, value)]`` of a ROS argument list (rclpy parses the values in the children)."""
+    from rotor_twin.errors import InputError
+
+    out: list[tuple[str, str | None]] = []
+    it = iter(ros_args)
+    for a in it:
+        flag = _ROS_VALUE_FLAGS.get(a)
+        if flag is None:
+            out.append((a, None))
+            continue
+        v = next(it, None)
+        if v is None:
+            raise InputError(f"--ros-args {' '.join(ros_args)}: {a} needs a value")
+        out.append((flag, v))
+    return out
+
+
+def route_ros_args(ros_args: list[str]) -> tuple[str | None, dict[str, list[str]]]:
+    """``(namespace or None, {child ros_node: [ROS arguments]})`` for ``up``'s children.
+
+    ``-r __ns:=NS`` is taken out and returned (``up`` gives every child ``--namespace NS``, the
+    recorder included); a bare ``-r __node:=`` is refused (it would give every child one name;
+    ``-r twin:__node:=twin_b`` is fine); ``-p NAME:=VALUE`` goes to the node(s) that have
+    ``NAME`` (rclpy's own parameters, use_sim_time, to all); everything else to all."""
+    from rotor_twin.contract import MONITOR_PARAMS, TWIN_PARAMS
+    from rotor_twin.errors import InputError
+    from rotor_twin.physics.params import SPECS
+    from rotor_twin.ros.runtime import ROS_OWN_PARAMETERS
+
+    twin_keys = set(SPECS) | {p.key for p in TWIN_PARAMS}
+    monitor_keys = {p.key for p in MONITOR_PARAMS}
+    nodes = ("twin", "monitor", "viewer", "recorder")
+    out: dict[str, list[str]] = {n: [] for n in nodes}
+    ns = None
+    for flag, v in _ros_tokens(list(ros_args)):
+        to = nodes
+        if flag == "-r" and v is not None and v.startswith("__ns:="):
+            ns = v.split(":=", 1)[1]
+            continue
+        if flag == "-r" and v is not None and v.startswith("__node:="):
+            raise InputError(
+                f"--ros-args -r {v}: would give every child of `up` the same name; "
+                "prefix it with the node, e.g. -r twin:__node:=twin_b"
+            )
+        if flag == "-p" and v is not None:
+            name = v.split(":=", 1)[0]
+            if name in ROS_OWN_PARAMETERS:
+                to = nodes
+            else:
+                to = tuple(
+                    n
+                    for n, keys in (("twin", twin_keys), ("monitor", monitor_keys))
+                    if name in keys
+                )
+                if not to:
+                    raise InputError(
+                        f"--ros-args -p {v}: {name!r} is a parameter of neither the twin nor "
+                        "the monitor (`rotor-twin params` lists the twin's; msgs_docs/"
+                        "parameters.md both)"
+                    )
+        for n in to:
+            out[n] += [flag] if v is None else [flag, v]
+    return ns, out
+
+
+def _ros_capable() -> dict[str, bool]:
+    """Which children's commands take ``--ros-args`` (their ``ROS_ARGS`` flag)."""
+    import importlib
+
+    mods = {"twin": "twin", "monitor": "monitor", "viewer": "view", "recorder": "record"}
+    return {
+        n: bool(getattr(importlib.import_module(f"rotor_twin.cli.{m}"), "ROS_ARGS", False))
+        for n, m in mods.items()
+    }
+
+
+def child_ros_args(args: argparse.Namespace):  # noqa: ANN201 (a callable for launch_entries)
+    """Route ``args.ros_args`` (sets ``args.namespace`` from ``-r __ns:=``); returns the
+    ``extra`` callable of :func:`rotor_twin.ros.launcher.launch_entries`, or None."""
+    from rotor_twin.contract import normalize_namespace
+    from rotor_twin.errors import InputError
+
+    ros_args = list(getattr(args, "ros_args", None) or [])
+    if not ros_args:
+        return None
+    ns, routed = route_ros_args(ros_args)
+    if ns is not None:
+        if getattr(args, "fleet", None):
+            raise InputError(
+                f"--ros-args -r __ns:={ns} with --fleet: give the prefix with --namespace"
+            )
+        args.namespace = normalize_namespace(ns)
+    capable = _ros_capable()
+    for n, extra in routed.items():
+        if extra and not capable[n]:
+            routed[n] = []  # e.g. a recorder without --ros-args: it gets --namespace only
+
+    def extra(spec, _a: argparse.Namespace) -> list[str]:  # noqa: ANN001
+        got = routed.get(spec.ros_node) or []
+        return ["--ros-args", *got] if got else []
+
+    return extra
+
+
 def run(args: argparse.Namespace) -> int:
     import signal
     import sys
 
     from rotor_twin.ros.launcher import Launcher, launch_entries
 
+    extra = child_ros_args(args)
     prepare(args)
-    la = Launcher(launch_entries(args), restart=args.restart, log_dir=args.log_dir)
+    la = Launcher(launch_entries(args, extra), restart=args.restart, log_dir=args.log_dir)
     old = {s: signal.signal(s, la.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         la.start()
@@ -130,6 +259,10 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(s, h)
     if la.failed:
         name, code = la.failed
+        reason = la.error_of(name)
+        if code == 2 and reason:  # a bad value or argument the child refused: say it, exit 2
+            print(f"rotor-twin: error: {name}: {reason}", file=sys.stderr)
+            return 2
         print(f"rotor-twin up: child {name!r} died (exit code {code})", file=sys.stderr)
         return 1
     return rc

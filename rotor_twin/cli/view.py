@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import sys
 
-HELP = "rerun viewer: bridge the live topics (or convert a bag / run file) to rerun: --spawn, --serve, --save FILE.rrd"
+HELP = (
+    "rerun viewer: bridge the live topics (or convert a bag / run file) to rerun: --spawn, "
+    "--serve, --save FILE.rrd"
+)
+#: live: accepts ``--ros-args ...`` (remapping, --log-level, -p use_sim_time:=true)
+ROS_ARGS = True
+EPILOG = (
+    "ROS arguments (live): append `--ros-args ...` as for any ROS 2 node, e.g. "
+    "`--ros-args -r __ns:=/rig2` (the twin's namespace) or `-p use_sim_time:=true` (follow "
+    "/clock of `rotor-twin replay --clock`)."
+)
 
 
 def add_arguments(p):
@@ -14,7 +24,8 @@ def add_arguments(p):
         "source",
         nargs="?",
         metavar="BAG",
-        help="offline: a recorded bag (directory or .mcap) or a `rotor-twin simulate` .npz run file; "
+        help="offline: a recorded bag (directory or .mcap) or a `rotor-twin simulate` .npz run "
+        "file; "
         "without it: live, from the topics of --namespace",
     )
     p.add_argument(
@@ -51,7 +62,8 @@ def add_arguments(p):
         "--memory-limit",
         default="25%",
         metavar="LIMIT",
-        help="memory cap of the spawned viewer / the web server's buffer, e.g. 2GB or 25%% (default "
+        help="memory cap of the spawned viewer / the web server's buffer, e.g. 2GB or 25%% "
+        "(default "
         "25%%); rerun drops the oldest data beyond it",
     )
     geo = p.add_argument_group(
@@ -78,7 +90,8 @@ def add_arguments(p):
         "--envelope",
         choices=("auto", "topic", "compute"),
         default="auto",
-        help="envelope spectra: the monitor's topic where it publishes one, else computed here (auto), "
+        help="envelope spectra: the monitor's topic where it publishes one, else computed here "
+        "(auto), "
         "only the topic, or always computed here",
     )
     disp.add_argument(
@@ -97,7 +110,8 @@ def add_arguments(p):
         type=float,
         default=5.0,
         metavar="S",
-        help="live: hold the data back up to S s at start until the twin's parameters arrive (default 5)",
+        help="live: hold the data back up to S s at start until the twin's parameters arrive "
+        "(default 5)",
     )
     run.add_argument(
         "--stats-json",
@@ -174,6 +188,11 @@ def run(args) -> int:
         raise InputError("--spawn and --serve: choose one viewer (both combine with --save)")
     ns = None if args.namespace is None else normalize_namespace(args.namespace)
     if args.source is not None:
+        if getattr(args, "ros_args", None):
+            raise InputError(
+                f"--ros-args {' '.join(args.ros_args)}: only for the live viewer (no BAG); "
+                "offline, use --namespace"
+            )
         return _offline(args, ns, params, sets, settings)
     return _live(args, ns or normalize_namespace(None), params, sets, settings)
 
@@ -236,8 +255,9 @@ def _offline(args, ns, params, sets, settings) -> int:
         n = sum(c.get(f"samples/{s}", 0) for s in ("disk", "bearing_left", "bearing_right"))
         _say(
             args,
-            f"converted {summary['sim_s']:.2f} s of simulation ({n} samples, {c.get('alarms', 0)} alarm lines) "
-            f"in {summary['wall_s']:.2f} s ({summary['speedup']:.1f}x real time); geometry: {summary['geometry']}",
+            f"converted {summary['sim_s']:.2f} s of simulation ({n} samples, "
+            f"{c.get('alarms', 0)} alarm lines) in {summary['wall_s']:.2f} s "
+            f"({summary['speedup']:.1f}x real time); geometry: {summary['geometry']}",
         )
         if args.save:
             _say(args, f"open it with: rerun {args.save}")
@@ -302,7 +322,7 @@ def _live(args, ns, params, sets, settings) -> int:
     rec = None
     try:
         _say(args, *sinks.describe())
-        ctx = init_context()
+        ctx = init_context(ros_args=getattr(args, "ros_args", []))
         cfg0 = fixed or VizConfig(**settings)
         rec = open_recording(
             sinks,
@@ -335,10 +355,7 @@ def _live(args, ns, params, sets, settings) -> int:
         cpu0, wall0 = cpu_seconds(), time.monotonic()
         spin_until(ex, ctx, duration)
         wall_spin = time.monotonic() - wall0
-        try:
-            ex.shutdown(timeout_sec=1.0)
-        except Exception:
-            pass
+        ex.shutdown(timeout_sec=1.0)
         bridge.stop()
         wall = time.monotonic() - wall0
         cpu = cpu_seconds() - cpu0
@@ -357,10 +374,12 @@ def _live(args, ns, params, sets, settings) -> int:
         blocks = st["counts"].get("msgs/waveform", 0)
         _say(
             args,
-            f"logged {blocks} waveform blocks ({n} samples), {st['alarms']} alarm lines in {wall:.1f} s; "
+            f"logged {blocks} waveform blocks ({n} samples), {st['alarms']} alarm lines in "
+            f"{wall:.1f} s; "
             f"CPU {100 * (st['steady_cpu_fraction'] or 0):.1f} % of one core while streaming "
-            f"({100 * st['cpu_fraction']:.1f} % with startup); lag mean {st['mean_lag_s'] * 1e3:.1f} ms, "
-            f"max {st['max_lag_s'] * 1e3:.0f} ms; dropped {st['dropped']}; geometry: {st['geometry']}",
+            f"({100 * st['cpu_fraction']:.1f} % with startup); lag mean "
+            f"{st['mean_lag_s'] * 1e3:.1f} ms, max {st['max_lag_s'] * 1e3:.0f} ms; "
+            f"dropped {st['dropped']}; geometry: {st['geometry']}",
         )
         if args.stats_json:
             _write_stats(args.stats_json, st)

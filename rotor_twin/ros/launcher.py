@@ -242,6 +242,8 @@ class Child:
         self.t_start: float | None = None  # monotonic time of the (last) start
         self._thread: threading.Thread | None = None
         self._log: TextIO | None = None
+        #: the last ``rotor-twin: error: ...`` line of its output (a refused value)
+        self.error_line: str | None = None
 
     def start(self) -> None:
         cmd = [sys.executable, "-m", "rotor_twin", *self.argv]
@@ -267,6 +269,8 @@ class Child:
         assert proc.stdout is not None
         for raw in iter(proc.stdout.readline, b""):
             line = raw.decode("utf-8", "replace").rstrip("\n")
+            if line.startswith("rotor-twin: error: "):
+                self.error_line = line[len("rotor-twin: error: ") :]
             if self.out is not None:
                 try:
                     self.out.write(prefix + line + "\n")
@@ -354,6 +358,14 @@ class Launcher:
             c.start()
             self.say(f"started {c.name} (pid {c.pid}): rotor-twin {' '.join(c.argv)}")
         return self
+
+    def error_of(self, name: str) -> str | None:
+        """The one-line error the child ``name`` printed (``rotor-twin: error: ...``), if any."""
+        for c in self.children:
+            if c.name == name:
+                c.join_output(1.0)
+                return c.error_line
+        return None
 
     def request_stop(self, *_: Any) -> None:
         self._stop.set()

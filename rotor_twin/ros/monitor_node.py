@@ -714,5 +714,5 @@ class MonitorNode:
         arr.status = self._statuses()
         self._diag_pub.publish(arr)
 
-    def destroy(self):
+    def destroy(self) -> None:
         self.node.destroy_node()

@@ -149,6 +149,9 @@ class ViewerBridge:
         self.node = Node(
             "viewer", namespace=self.ns, context=self.context, start_parameter_services=False
         )
+        # the namespace after remapping (``--ros-args -r __ns:=/rig2``): the topics below are
+        # absolute names built from it
+        self.ns = C.normalize_namespace(self.node.get_namespace())
         cfg = self.fixed_cfg or VizConfig(**self.settings)
         if self.fixed_cfg is not None:
             self.geometry_source = cfg.geometry_source
