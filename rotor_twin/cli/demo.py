@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
-HELP = "30 s scenario: healthy, inner-race defect injected at 10 s, rub at 20 s; prints the alarm timeline"
+HELP = (
+    "30 s scenario: healthy, inner-race defect injected at 10 s, rub at 20 s; prints the alarm "
+    "timeline"
+)
+#: ``--ros-args ...`` are passed on to the twin and the monitor as by ``up``
+ROS_ARGS = True
+
+#: a wall-clock gap between consecutive waveform blocks above this is a real-time miss (s)
+GAP_MISS_S = 0.25
 
 
-def add_arguments(p):
+def add_arguments(p):  # noqa: ANN001, ANN201
     p.add_argument(
         "--duration",
         default="30",
@@ -52,14 +60,15 @@ _SCENARIO = (
 
 
 def _print(*a):
-    """print that survives a closed stdout (``rotor-twin demo | head``): the outputs are still written."""
+    """print that survives a closed stdout (``rotor-twin demo | head``): the outputs are
+    still written."""
     try:
         print(*a, flush=True)
     except (BrokenPipeError, OSError):
         pass
 
 
-def run(args) -> int:
+def run(args) -> int:  # noqa: ANN001
     import json
     import math
     import sys
@@ -73,7 +82,10 @@ def run(args) -> int:
     from rotor_twin import contract as C
     from rotor_twin.ros.launcher import Launcher
 
-    ns = C.normalize_namespace(args.namespace)
+    from rotor_twin.cli.up import route_ros_args
+
+    ns_remap, routed = route_ros_args(list(getattr(args, "ros_args", None) or []))
+    ns = C.normalize_namespace(ns_remap if ns_remap is not None else args.namespace)
     duration = positive_seconds("--duration", args.duration)
     at = {"inner": float(args.inner_at), "rub": float(args.rub_at)}
     for k, v in at.items():
@@ -114,12 +126,17 @@ def run(args) -> int:
         )
 
     _print(
-        f"rotor-twin demo: {duration:g} s in {ns}: healthy, inner race defect at {at['inner']:g} s, "
+        f"rotor-twin demo: {duration:g} s in {ns}: healthy, inner race defect at "
+        f"{at['inner']:g} s, "
         f"rub at {at['rub']:g} s (outputs in {out}/)"
     )
+
+    def ros(node: str) -> list[str]:
+        return ["--ros-args", *routed[node]] if routed.get(node) else []
+
     kids = [
-        ("twin", ["twin", "--namespace", ns, "--preset", "healthy"]),
-        ("monitor", ["monitor", "--namespace", ns]),
+        ("twin", ["twin", "--namespace", ns, "--preset", "healthy", *ros("twin")]),
+        ("monitor", ["monitor", "--namespace", ns, *ros("monitor")]),
     ]
     if (
         not args.no_record
@@ -132,6 +149,9 @@ def run(args) -> int:
 
     old = {s: signal.signal(s, la.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     injected, first_alarm, spectra = {}, {}, {}
+    injected_wall, alarm_wall = {}, {}  # monotonic times: injection accepted, alarm received
+    arrivals = []  # (monotonic arrival, stream t) of the disk waveform blocks
+    misses = []  # (stream t, gap s) of the real-time misses
     diag_last = {}
     rc = 0
     try:
@@ -146,10 +166,22 @@ def run(args) -> int:
 
             def on_wave(msg):
                 d = decode(msg)
+                now = time.monotonic()
+                if arrivals:
+                    gap = now - arrivals[-1][0]
+                    if gap > GAP_MISS_S:
+                        misses.append((float(d["t"][0]), gap))
+                        say(
+                            f"real-time miss: no waveform block for {gap:.2f} s (> "
+                            f"{GAP_MISS_S:g} s) before t = {float(d['t'][0]):.2f} s",
+                            gap_s=round(gap, 3),
+                        )
+                arrivals.append((now, float(d["t"][0])))
                 if t_stream[0] is None:
                     t_stream[0] = float(d["t"][-1])
                     say(
-                        f"twin streaming: {msg.width} samples per block on {C.waveform_topic(ns, 'disk')}"
+                        f"twin streaming: {msg.width} samples per block on "
+                        f"{C.waveform_topic(ns, 'disk')}"
                     )
                 t_stream[0] = float(d["t"][-1])
 
@@ -180,6 +212,7 @@ def run(args) -> int:
                     pass
                 if d["level"] in ("WARN", "ERROR") and (key, d["level"]) not in first_alarm:
                     first_alarm[(key, d["level"])] = since
+                    alarm_wall[(key, d["level"])] = time.monotonic()
                 say(
                     f"ALARM {key}: {old_level} -> {d['level']}: {d['message']}",
                     sensor=sensor,
@@ -222,9 +255,11 @@ def run(args) -> int:
                         res = tc.set(changes)
                         ok = all(r[2] for r in res)
                         injected[key] = t if ok else None
+                        injected_wall[key] = time.monotonic() if ok else None
                         desc = " ".join(f"{k}={str(v).lower()}" for k, v in changes.items())
                         say(
-                            f"inject {what} ({desc}): {'accepted' if ok else 'refused: ' + res[0][3]}",
+                            f"inject {what} ({desc}): "
+                            f"{'accepted' if ok else 'refused: ' + res[0][3]}",
                             inject=key,
                             changes=changes,
                         )
@@ -248,7 +283,21 @@ def run(args) -> int:
         elif t_err is None:
             checks.append(f"{alarm}: no ERROR within the run")
         else:
-            checks.append(f"{alarm}: ERROR {t_err - t_inj:.2f} s after the injection")
+            w_inj, w_err = injected_wall.get(key), alarm_wall.get((alarm, "ERROR"))
+            wall = "" if w_inj is None or w_err is None else f", {w_err - w_inj:.2f} s wall time"
+            checks.append(
+                f"{alarm}: ERROR {t_err - t_inj:.2f} s after the injection (stream time{wall})"
+            )
+    gaps = [b[0] - a[0] for a, b in zip(arrivals, arrivals[1:], strict=False)]
+    worst = max(gaps, default=0.0)
+    checks.append(
+        f"waveform blocks: largest wall-clock gap {worst:.3f} s; "
+        + (
+            f"{len(misses)} real-time miss(es) (gap > {GAP_MISS_S:g} s)"
+            if misses
+            else f"no real-time miss (every gap <= {GAP_MISS_S:g} s)"
+        )
+    )
     _print("\n" + "\n".join("  " + c for c in checks))
     (out / "timeline.json").write_text(
         json.dumps(
@@ -257,6 +306,8 @@ def run(args) -> int:
                 "scenario": {k: at[k] for k in at},
                 "injected_at_s": injected,
                 "checks": checks,
+                "largest_block_gap_s": round(worst, 4),
+                "real_time_misses": [{"t_s": t, "gap_s": round(g, 4)} for t, g in misses],
                 "events": timeline,
             },
             indent=1,
@@ -283,10 +334,11 @@ def run(args) -> int:
             from rotor_twin.viz.convert import rrd_beside_bag
 
             rrd_beside_bag(bag, log=_print)
-        except Exception as err:  # the bag is the primary output; say why the .rrd is missing
+        except Exception as err:  # noqa: BLE001 (the bag is the output; say why no .rrd)
             _print(f"(no rerun recording: {err.__class__.__name__}: {err})")
         _print(
-            f"bag: {bag}/  (rotor-twin inspect {bag}; rotor-twin replay {bag}; rotor-twin diagnose {bag})"
+            f"bag: {bag}/  (rotor-twin inspect {bag}; rotor-twin replay {bag}; "
+            f"rotor-twin diagnose {bag})"
         )
     files = sorted(p.name for p in out.iterdir())
     _print(f"\noutputs in {out}/: " + ", ".join(files))
