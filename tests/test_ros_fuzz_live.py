@@ -29,6 +29,9 @@ from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient
 from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for
 from rotor_twin.ros.twin_node import TWIN_PARAM, is_live
 
+#: start DDS nodes / processes; each run takes more than 10 s
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 NS = "/fuzz_live"
 N_UPDATES = 1000
 BALL_D = SPECS[
@@ -104,7 +107,7 @@ def _valid_value(rng, key, current):
     return v if v > lo or not getattr(s, "lo_open", False) else (lo + hi) / 2
 
 
-def _invalid_value(rng, key, current):
+def _invalid_value(rng, key, _current):
     s = _spec(key)
     pool = [
         float("nan"),
@@ -288,7 +291,8 @@ def test_1000_fuzzed_live_updates(running_twin):
     )
     assert not bad, bad[:5]
     print(
-        f"fuzzed live updates: {N_UPDATES}: applied {tally['applied']}, refused {tally['refused']}, "
-        f"runaway resets {tally['resets']}; {counts['blocks']} waveform blocks, {counts['imu']} IMU and "
+        f"fuzzed live updates: {N_UPDATES}: applied {tally['applied']}, "
+        f"refused {tally['refused']}, runaway resets {tally['resets']}; "
+        f"{counts['blocks']} waveform blocks, {counts['imu']} IMU and "
         f"{counts['joint']} joint-state messages checked, 0 non-finite"
     )

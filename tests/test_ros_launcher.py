@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import signal
 import subprocess
 import sys
@@ -11,6 +13,9 @@ import time
 import psutil
 
 from rotor_twin.ros.testing import domain_id_for, ros_env, up_children, wait_for
+
+#: start DDS nodes / processes; each run takes more than 10 s
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def _start_up(request, *extra):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import signal
 import subprocess
 import sys
@@ -12,6 +14,9 @@ import numpy as np
 
 from rotor_twin import contract as C
 from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for
+
+#: start DDS nodes / processes; each run takes more than 10 s
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 NSS = ("/rig_a", "/rig_b")
 
@@ -42,7 +47,7 @@ def test_two_twins_in_two_namespaces(request):
             stderr=subprocess.STDOUT,
             env=env,
         )
-        for ns, hz in zip(NSS, (50, 40))
+        for ns, hz in zip(NSS, (50, 40), strict=True)
     ]
     probe = Probe(dom)
     rx = {ns: [] for ns in NSS}
@@ -61,7 +66,7 @@ def test_two_twins_in_two_namespaces(request):
             )
 
     try:
-        subs = [
+        subs = [  # noqa: F841 (kept alive while the test runs)
             probe.node.create_subscription(
                 PointCloud2,
                 C.waveform_topic(ns, "disk"),
@@ -74,7 +79,7 @@ def test_two_twins_in_two_namespaces(request):
         clients = {ns: TwinClient(probe.node, None, ns) for ns in NSS}
         assert wait_for(lambda: all(len(rx[ns]) > 5 for ns in NSS), 60.0), "twins did not start"
         with lock:
-            for ns, hz in zip(NSS, (50.0, 40.0)):
+            for ns, hz in zip(NSS, (50.0, 40.0), strict=True):
                 assert {r[0] for r in rx[ns]} == {C.frame_id(ns, "disk")}
                 assert all(abs(r[3] - hz) < 1e-6 for r in rx[ns]), f"{ns} got the other twin's data"
         # inject into a only
@@ -96,10 +101,11 @@ def test_two_twins_in_two_namespaces(request):
             after = [r for r in rx["/rig_b"] if r[1] > t_b - 1e-9]
             assert after and all(r[1] > 0.0 for r in after) and after[-1][2] > t_b
             assert all(abs(r[3] - 40.0) < 1e-6 for r in rx["/rig_b"])
+
         # each twin has its own diagnostics status
-        faults = lambda ns: (
-            (diag.latest.get(C.twin_status_name(ns)) or {}).get("values", {}).get("faults")
-        )  # noqa: E731
+        def faults(ns: str) -> str | None:
+            return (diag.latest.get(C.twin_status_name(ns)) or {}).get("values", {}).get("faults")
+
         assert wait_for(lambda: faults("/rig_a") == "inner_defect", 5.0), diag.latest
         assert diag.latest[C.twin_status_name("/rig_b")]["values"]["faults"] == "none"
     finally:

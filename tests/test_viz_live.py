@@ -21,6 +21,9 @@ import rerun  # noqa: F401  (a dependency: missing means a broken install)
 from rotor_twin.viz import paths as P  # noqa: E402
 from rotor_twin.viz.rrd import rrd_summary  # noqa: E402
 
+#: start DDS nodes / processes; each run takes more than 10 s
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 DOMAIN_ID = 221
 NS = "/rotor_twin"
 SENSORS = ("disk", "bearing_left", "bearing_right")

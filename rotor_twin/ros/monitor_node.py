@@ -133,7 +133,6 @@ class MonitorNode:
         self.params = vals
         if check_conflict_s is None:
             from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
-        self._t_start = time.monotonic()
         self._conflict_window_s = float(check_conflict_s)
         #: set when another monitor publishes in this namespace and this one is the newcomer
         #: (found within ``check_conflict_s`` of its start): the process stops with this reason
@@ -226,6 +225,8 @@ class MonitorNode:
             if check_conflict_s > 0
             else None
         )
+        # the newcomer window counts from here: subscribed and publishing (after the warm-up)
+        self._t_start = time.monotonic()
         self._geo_timer = (
             node.create_timer(0.5, self._resolve_bearing) if self._param_client else None
         )
