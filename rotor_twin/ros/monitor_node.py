@@ -57,13 +57,6 @@ GAP_WARN_S = 10.0
 STALE_S = 2.0
 
 
-def _steady_clock():  # noqa: ANN202 (rclpy is imported lazily)
-    """A steady clock for the graph watch (it must run with use_sim_time before /clock)."""
-    from rclpy.clock import Clock, ClockType
-
-    return Clock(clock_type=ClockType.STEADY_TIME)
-
-
 def _fmt(v, nd=4):
     if v is None:
         return ""
@@ -133,11 +126,6 @@ class MonitorNode:
         self.params = vals
         if check_conflict_s is None:
             from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
-        self._conflict_window_s = float(check_conflict_s)
-        #: set when another monitor publishes in this namespace and this one is the newcomer
-        #: (found within ``check_conflict_s`` of its start): the process stops with this reason
-        self.conflict: str | None = None
-        self._conflict_warned = False
         try:
             _warm_up()
         except BaseException:
@@ -220,42 +208,33 @@ class MonitorNode:
         self.events = []  # (wall time, Verdict) of every alarm change
         self.on_verdicts = None  # optional hook(list of Verdict)
         self._timer = node.create_timer(vals["diagnostics_period_s"], self.publish_diagnostics)
-        self._graph_timer = (
-            node.create_timer(0.25, self._watch_graph, clock=_steady_clock())
+        # another monitor in this namespace? Watched all the time (runtime.PublisherWatch);
+        # the newcomer window counts from here: subscribed and publishing (after the warm-up)
+        from rotor_twin.ros.runtime import PublisherWatch
+
+        self._watch = (
+            PublisherWatch(
+                node,
+                C.spectrum_topic(ns, "bearing_left"),
+                "another monitor",
+                on_conflict=lambda: None,  # the command reads .conflict and stops
+                since=time.monotonic(),
+                own=1,
+                newcomer_s=float(check_conflict_s),
+            )
             if check_conflict_s > 0
             else None
         )
-        # the newcomer window counts from here: subscribed and publishing (after the warm-up)
-        self._t_start = time.monotonic()
         self._geo_timer = (
             node.create_timer(0.5, self._resolve_bearing) if self._param_client else None
         )
 
-    # ------------------------------------------------------------------ another monitor?
-    def _watch_graph(self) -> None:
-        """Look for another monitor in this namespace (another publisher of an envelope
-        spectrum topic), continuously: the monitor subscribes and publishes at once instead of
-        looking for a while first. Found within ``check_conflict_s`` of the start (discovery on
-        a busy machine takes up to ~3 s), this monitor is the newcomer: :attr:`conflict` says
-        why and the process stops. Found later (both were alone when they started, e.g. two
-        networks joined), it is logged once: the newcomer stops itself."""
-        topic = C.spectrum_topic(self.ns, "bearing_left")
-        if self.node.count_publishers(topic) <= 1:  # our own publisher
-            return
-        why = (
-            f"--namespace {self.ns}: another monitor is already publishing {topic} on this ROS "
-            "domain; stop it, or use another --namespace or ROS_DOMAIN_ID"
-        )
-        if time.monotonic() - self._t_start <= self._conflict_window_s:
-            self.conflict = why
-            if self._graph_timer is not None:
-                self._graph_timer.cancel()
-        elif not self._conflict_warned:
-            self._conflict_warned = True
-            self.node.get_logger().warning(
-                f"a second monitor appeared in {self.ns} (publishing {topic}); this one keeps "
-                "running, the newcomer stops"
-            )
+    # ------------------------------------------------------------------ state for the command
+    @property
+    def conflict(self) -> str | None:
+        """Why this monitor must stop: another monitor already publishes in its namespace and
+        this one is the newcomer (see :class:`rotor_twin.ros.runtime.PublisherWatch`)."""
+        return None if self._watch is None else self._watch.conflict
 
     def stream_seconds(self) -> float:
         """Seconds of stream analysed so far (samples per sensor / fs)."""

@@ -7,7 +7,16 @@ import threading
 import time
 import zlib
 
-__all__ = ["domain_id_for", "ros_env", "wait_for", "up_children", "Probe", "Spinner"]
+__all__ = [
+    "domain_id_for",
+    "ros_env",
+    "wait_for",
+    "up_children",
+    "Probe",
+    "Spinner",
+    "first_waveform_s",
+    "up_startup_figures",
+]
 
 _USED: set[int] = set()
 _LOCK = threading.Lock()
@@ -103,7 +112,7 @@ class Probe:
         while not self._stop.is_set() and self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except Exception:
+            except Exception:  # noqa: BLE001 (raised again unless the probe is closing)
                 if self._stop.is_set():
                     break
                 raise
@@ -142,7 +151,7 @@ class Spinner:
         while not self._stop.is_set() and self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except Exception as err:  # a callback failed: keep spinning, report at close()
+            except Exception as err:  # noqa: BLE001 (a callback failed: reported at close())
                 if self._stop.is_set():
                     break
                 self.errors.append(err)
@@ -162,3 +171,66 @@ class Spinner:
             shutdown(self.context)
         if self.errors:
             raise self.errors[0]
+
+
+def first_waveform_s(
+    argv: list[str], ns: str = "/startup", timeout: float = 180.0, name: str = "startup"
+) -> float:
+    """Seconds from launching ``python -m rotor_twin ARGV`` (e.g. ``["up", "--namespace",
+    ns]``) to the first ``<ns>/disk/waveform`` block received by a subscriber that was
+    already running (so its discovery is not counted); the process is stopped afterwards.
+    Raises RuntimeError if nothing arrives within ``timeout``."""
+    import signal
+    import subprocess
+    import sys
+
+    from sensor_msgs.msg import PointCloud2
+
+    from rotor_twin import contract as C
+
+    dom = domain_id_for(f"{name}:{time.monotonic_ns()}")
+    probe = Probe(dom, "startup_probe")
+    first: list[float] = []
+    probe.node.create_subscription(
+        PointCloud2,
+        C.waveform_topic(ns, "disk"),
+        lambda _m: first.append(time.monotonic()) if not first else None,
+        C.WAVEFORM_QOS.profile(),
+    )
+    t0 = time.monotonic()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rotor_twin", *argv],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=ros_env(dom),
+    )
+    try:
+        if not wait_for(lambda: bool(first), timeout):
+            raise RuntimeError(f"no waveform on {ns} within {timeout:g} s: rotor-twin {argv}")
+        return first[0] - t0
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        probe.close()
+
+
+def up_startup_figures(runs: int = 3, preset: str = "healthy") -> dict:
+    """First waveform after ``rotor-twin up --preset PRESET`` (warm cache), ``runs`` times:
+    ``{"runs_s": [...], "median_s": ...}`` (for scripts/bench_startup.py; issue 13's target
+    is a median <= 3.0 s on a quiet 2-core machine)."""
+    import statistics
+
+    ns = "/startup_up"
+    got = [
+        first_waveform_s(["up", "--preset", preset, "--namespace", ns], ns, name="up")
+        for _ in range(runs)
+    ]
+    return {
+        "command": f"rotor-twin up --preset {preset}",
+        "runs_s": got,
+        "median_s": statistics.median(got),
+    }
