@@ -119,24 +119,16 @@ class MonitorNode:
                 vals["update_s"],
                 f"allowed: a divisor of window_s = {vals['window_s']:g} s",
             )
-        self.params = vals
         self.node = node = Node(C.MONITOR_NODE, namespace=ns, context=context)
-        t_node = time.monotonic()
+        # the namespace after remapping (``--ros-args -r __ns:=/rig2``): names, frames, ids
+        self.ns = ns = C.normalize_namespace(node.get_namespace())
+        vals["namespace"] = ns
+        self.params = vals
         if check_conflict_s is None:
             from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
         try:
             _warm_up()
-            if check_conflict_s > 0:
-                from rotor_twin.ros.runtime import check_no_other_publisher
-
-                check_no_other_publisher(
-                    node,
-                    C.spectrum_topic(ns, "bearing_left"),
-                    t_node,
-                    check_conflict_s,
-                    "another monitor",
-                )
-        except Exception:
+        except BaseException:
             node.destroy_node()
             raise
         for p in C.MONITOR_PARAMS:
@@ -216,9 +208,37 @@ class MonitorNode:
         self.events = []  # (wall time, Verdict) of every alarm change
         self.on_verdicts = None  # optional hook(list of Verdict)
         self._timer = node.create_timer(vals["diagnostics_period_s"], self.publish_diagnostics)
+        # another monitor in this namespace? Watched all the time (runtime.PublisherWatch);
+        # the newcomer window counts from here: subscribed and publishing (after the warm-up)
+        from rotor_twin.ros.runtime import PublisherWatch
+
+        self._watch = (
+            PublisherWatch(
+                node,
+                C.spectrum_topic(ns, "bearing_left"),
+                "another monitor",
+                on_conflict=lambda: None,  # the command reads .conflict and stops
+                since=time.monotonic(),
+                own=1,
+                newcomer_s=float(check_conflict_s),
+            )
+            if check_conflict_s > 0
+            else None
+        )
         self._geo_timer = (
             node.create_timer(0.5, self._resolve_bearing) if self._param_client else None
         )
+
+    # ------------------------------------------------------------------ state for the command
+    @property
+    def conflict(self) -> str | None:
+        """Why this monitor must stop: another monitor already publishes in its namespace and
+        this one is the newcomer (see :class:`rotor_twin.ros.runtime.PublisherWatch`)."""
+        return None if self._watch is None else self._watch.conflict
+
+    def stream_seconds(self) -> float:
+        """Seconds of stream analysed so far (samples per sensor / fs)."""
+        return self.stats["samples"] / self.fs if self.fs else 0.0
 
     # ------------------------------------------------------------------ parameters
     def _on_set(self, params):
@@ -250,7 +270,7 @@ class MonitorNode:
                 )
         return SetParametersResult(successful=True)
 
-    # ------------------------------------------------------------------ bearing geometry from the twin
+    # ------------------------------------------------------------------ bearing geometry (twin)
     def _resolve_bearing(self):
         if self._geometry is not None:
             if self._geo_timer is not None:
@@ -292,7 +312,7 @@ class MonitorNode:
             self._geometry = BearingGeometry(n, d, D, 0.0, "twin")
             self._geometry_note = f"twin: {n} balls, d {d * 1e3:g} mm, D {D * 1e3:g} mm"
             self.node.get_logger().info(f"bearing geometry from the twin: {self._geometry_note}")
-        except Exception as err:  # malformed answer: retry
+        except Exception as err:  # noqa: BLE001 (no or malformed answer: logged, retried)
             self.node.get_logger().warning(
                 f"bearing geometry from the twin failed: {err!r}; retrying"
             )
@@ -314,7 +334,7 @@ class MonitorNode:
         self.stats["missing_samples"] += max(0, key[1] - key[0])
         t = key[0] / self.fs if self.fs else float("nan")
         self._last_gap = f"{sensor}: {what} (t = {t:.6f} s)"
-        self._last_gap_wall = time.monotonic()
+        self._last_gap_wall = self._now_s()
         self.node.get_logger().warning(f"gap in the {sensor} waveform: {what} at t = {t:.6f} s")
 
     def _restart_analysis(self):
@@ -327,14 +347,14 @@ class MonitorNode:
     def _on_waveform(self, sensor, msg):
         try:
             self._on_waveform_unsafe(sensor, msg)
-        except Exception as err:  # a malformed message must not stop the monitor
+        except Exception as err:  # noqa: BLE001 (a bad message must not stop the monitor; logged)
             self.stats["dropped"] += 1
             self.node.get_logger().error(
                 f"{sensor} waveform not usable: {err}", throttle_duration_sec=5.0
             )
 
     def _on_waveform_unsafe(self, sensor, msg):
-        self._last_rx_wall = time.monotonic()
+        self._last_rx_wall = self._now_s()
         cols = decode(msg)
         missing = {"t", "a" + self.params["axis"]} - set(cols) | (
             {"shaft_angle"} - set(cols) if sensor == "disk" else set()
@@ -479,7 +499,8 @@ class MonitorNode:
             for v in changed:
                 self.events.append((time.time(), v))
                 self.node.get_logger().info(
-                    f"alarm {v.sensor}/{v.fault}: {v.previous} -> {v.level} at t = {v.t:.2f} s (score {_fmt(v.score)})"
+                    f"alarm {v.sensor}/{v.fault}: {v.previous} -> {v.level} at t = {v.t:.2f} s "
+                    f"(score {_fmt(v.score)})"
                 )
             if self.on_verdicts is not None:
                 self.on_verdicts(verdicts)
@@ -512,6 +533,11 @@ class MonitorNode:
         self.monitor = Monitor(cfg)
         self._notes_seen = 0
         self._feed_next = None
+
+    def _now_s(self) -> float:
+        """Now on the node's clock (s): ROS time, or /clock with ``use_sim_time:=true``, so
+        that staleness and the gap warning follow a replayed bag at any rate."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
 
     # ------------------------------------------------------------------ output
     def _stamp_of(self, t):
@@ -551,7 +577,8 @@ class MonitorNode:
                 if fault == "ball" and not self.params["detect_ball"]:
                     continue
                 st = DiagnosticStatus(
-                    name=C.monitor_status_name(self.ns, sensor, fault), hardware_id=sensor
+                    name=C.monitor_status_name(self.ns, sensor, fault),
+                    hardware_id=C.monitor_hardware_id(self.ns, sensor),
                 )
                 a = states.get((sensor, fault))
                 vals = {"fault": fault, "sensor": sensor}
@@ -594,7 +621,8 @@ class MonitorNode:
                     else:
                         f = f" at {v.frequency_hz:.2f} Hz" if v.frequency_hz else ""
                         st.message = (
-                            f"{a.level}: line{f} {v.score:.1f} dB over the floor (expected {exp} Hz; "
+                            f"{a.level}: line{f} {v.score:.1f} dB over the floor "
+                            f"(expected {exp} Hz; "
                             f"warn >= {v.threshold_warn:g}, error >= {v.threshold_error:g} dB)"
                         )
                     vals.update(
@@ -620,14 +648,14 @@ class MonitorNode:
     def _stream_status(self):
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
-        now = time.monotonic()
+        now = self._now_s()
         st = DiagnosticStatus(name=C.stream_status_name(self.ns), hardware_id=self.ns)
         if self._last_rx_wall is None or now - self._last_rx_wall > STALE_S:
             state = "stale" if self._last_rx_wall is not None else "waiting"
             st.level = DiagnosticStatus.STALE
             st.message = (
                 ("no waveform for %.1f s" % (now - self._last_rx_wall))
-                if self._last_rx_wall
+                if self._last_rx_wall is not None
                 else f"waiting for {C.waveform_topic(self.ns, 'disk')}"
             )
         else:
@@ -666,5 +694,5 @@ class MonitorNode:
         arr.status = self._statuses()
         self._diag_pub.publish(arr)
 
-    def destroy(self):
+    def destroy(self) -> None:
         self.node.destroy_node()
