@@ -8,10 +8,13 @@ rates -- three 25.6 kHz waveforms in 0.05 s blocks, three 250 Hz IMUs, 100 Hz jo
 its CPU time (psutil, user + system, including its threads) and the bytes it wrote are
 measured.  Results go to stdout and ``recordings/bench_record.json``: per setting, CPU
 (% of one core), MB written per second and per minute, input MB/s, compression ratio,
-received / written / dropped counts.
+received / written / dropped / lost-in-transport counts, and per topic the p50 / p99 / max
+of ``log_time - header.stamp`` (:mod:`rotor_twin.bag.timing`; targets: p99 <= 100 ms at low
+load, <= 250 ms with two CPU-bound processes running, which ``--cpu-hogs 2`` starts).
 
     python scripts/bench_record.py --seconds 60          # the full benchmark
     python scripts/bench_record.py --seconds 10 --compression zstd
+    python scripts/bench_record.py --seconds 30 --compression zstd --cpu-hogs 2
 """
 
 from __future__ import annotations
@@ -270,6 +273,7 @@ def bench_one(compression, seconds, domain_id, workdir):
     from rclpy.context import Context
 
     from rotor_twin.bag import BagReader
+    from rotor_twin.bag.timing import lateness
 
     out = Path(workdir) / f"bench_{compression}"
     env = ros_env(domain_id)
@@ -324,6 +328,7 @@ def bench_one(compression, seconds, domain_id, workdir):
     cpu = (c1.user + c1.system) - (c0.user + c0.system)
     with BagReader(out) as b:
         info = b.info()
+    late = {k: v.as_dict() for k, v in lateness(out, skip_s=1.0).items()}
     size = info["size_bytes"]
     md = info["custom_data"]
     res = {
@@ -338,10 +343,29 @@ def bench_one(compression, seconds, domain_id, workdir):
         "received": int(md.get("rotor_twin.received", -1)),
         "written": int(md.get("rotor_twin.written", -1)),
         "dropped": int(md.get("rotor_twin.dropped", -1)),
+        "transport_gaps": int(md.get("rotor_twin.transport_gaps", -1)),
         "messages_in_bag": info["message_count"],
         "publisher_late_p99_ms": round(1e3 * float(np.percentile(twin.lateness, 99)), 2),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "log_minus_stamp_ms": late,
+        "log_minus_stamp_p99_ms_worst": max((v["p99_ms"] for v in late.values()), default=None),
     }
     return res
+
+
+def start_cpu_hogs(n: int) -> list:
+    """``n`` CPU-bound processes (``while True: pass``), to measure under load."""
+    return [
+        subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL)
+        for _ in range(n)
+    ]
+
+
+def stop_cpu_hogs(procs: list) -> None:
+    for p in procs:
+        p.kill()
+    for p in procs:
+        p.wait(10)
 
 
 def main(argv=None):
@@ -354,22 +378,45 @@ def main(argv=None):
     )
     ap.add_argument("--domain", type=int, default=197, help="ROS_DOMAIN_ID to use (default 197)")
     ap.add_argument("--out", default=str(REPO / "recordings" / "bench_record.json"))
+    ap.add_argument(
+        "--cpu-hogs",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run N CPU-bound processes during the benchmark (default 0)",
+    )
     args = ap.parse_args(argv)
     results = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for comp in args.compression:
-            r = bench_one(comp, args.seconds, args.domain, tmp)
-            results.append(r)
-            print(
-                f"{comp:5s}: recorder CPU {r['recorder_cpu_percent_of_one_core']:5.1f} % of a core, input "
-                f"{r['input_mb_per_s']:.2f} MB/s, written {r['written_mb_per_s']:.2f} MB/s "
-                f"({r['written_mb_per_min']:.0f} MB/min, ratio {r['ratio']:.2f}); published {r['published']}, "
-                f"received {r['received']}, written {r['written']}, dropped {r['dropped']}",
-                flush=True,
-            )
+    load0 = round(os.getloadavg()[0], 2)
+    hogs = start_cpu_hogs(args.cpu_hogs)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for comp in args.compression:
+                r = bench_one(comp, args.seconds, args.domain, tmp)
+                results.append(r)
+                print(
+                    f"{comp:5s}: recorder CPU {r['recorder_cpu_percent_of_one_core']:5.1f} % of a "
+                    f"core, input {r['input_mb_per_s']:.2f} MB/s, written "
+                    f"{r['written_mb_per_s']:.2f} MB/s "
+                    f"({r['written_mb_per_min']:.0f} MB/min, ratio {r['ratio']:.2f}); published "
+                    f"{r['published']}, received {r['received']}, written {r['written']}, dropped "
+                    f"{r['dropped']}, lost in transport {r['transport_gaps']} "
+                    f"(load {r['load_avg_1min']})",
+                    flush=True,
+                )
+                for topic, v in r["log_minus_stamp_ms"].items():
+                    print(
+                        f"       log_time - stamp {topic}: p50 {v['p50_ms']:.1f} ms, p99 "
+                        f"{v['p99_ms']:.1f} ms, max {v['max_ms']:.1f} ms ({v['count']} messages)",
+                        flush=True,
+                    )
+    finally:
+        stop_cpu_hogs(hogs)
     doc = {
         "benchmark": "rotor-twin record at the twin's full rate (synthetic twin, contract layout)",
         "cpu_count": os.cpu_count(),
+        "cpu_hogs": args.cpu_hogs,
+        "load_avg_1min_at_start": load0,
         "load_avg_1min": round(os.getloadavg()[0], 2),
         "results": results,
     }

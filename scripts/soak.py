@@ -18,6 +18,9 @@ Checks (exit code 1 if any fails, 0 if all pass, 2 on bad arguments):
   within ``--max-rate-error`` of fs (the twin's overruns and worst lateness are reported);
 * the monitor saw no gap, no missing sample, no restart and dropped nothing;
 * the recorder dropped nothing, lost nothing in transport and wrote what it received;
+* the recorder logged every message with a header in time: the 99th percentile of
+  ``log_time - header.stamp`` per topic over the measured period is at most
+  ``--max-log-delay-ms`` (default 250; p50 / p99 / max per topic are reported);
 * no child died; each child's RSS grew by at most ``--max-rss-growth-mb`` between the start
   of the measured period (after ``--warmup`` s of monitoring) and its end, and, for periods of
   at least 5 min, its least-squares slope is at most ``--max-rss-slope`` MB/min.
@@ -26,7 +29,7 @@ The figures and the checks are printed and written as JSON (``--json-out``, defa
 ``recordings/soak.json``).  The bag is deleted after a passing run unless ``--keep-bag``.
 
     python scripts/soak.py --minutes 10
-    python scripts/soak.py --minutes 0.5 --out /tmp/soak --json-out /tmp/soak.json   # the CI version
+    python scripts/soak.py --minutes 0.5 --out /tmp/soak --json-out /tmp/soak.json  # as in CI
 """
 
 from __future__ import annotations
@@ -94,7 +97,7 @@ class Watch:
         self.latest = {}
         self._w = DiagnosticsWatcher(node, None, self._on)
 
-    def _on(self, d, prev):
+    def _on(self, d, _prev):
         if d["name"] not in (self.twin_name, self.stream_name, self.recorder_name):
             return
         now = time.monotonic()
@@ -130,12 +133,14 @@ class Sampler(threading.Thread):
         self._halt = threading.Event()
 
     def sample(self):
+        import psutil
+
         row = {}
         for n, p in self.procs.items():
             try:
                 ct = p.cpu_times()
                 row[n] = (p.memory_info().rss, ct.user + ct.system)
-            except Exception:  # the process is gone
+            except psutil.Error:  # the process is gone
                 row[n] = None
         self.samples.append((time.monotonic(), row, os.getloadavg()[0]))
 
@@ -377,7 +382,8 @@ def run_soak(
             lambda: (watch.twin() or {}).get("values", {}).get("state") == "stopped", 5.0
         )
         event(
-            f"twin exited with code {twin.poll()}; final status {'received' if got_final else 'MISSING'}"
+            f"twin exited with code {twin.poll()}; final status "
+            f"{'received' if got_final else 'MISSING'}"
         )
         final = watch.twin() if got_final else None
 
@@ -390,7 +396,8 @@ def run_soak(
 
         got_mon = _wait(monitor_done, 5.0)
         event(
-            f"monitor's last stream status {'covers the last block' if got_mon else 'does NOT cover the last block'}"
+            "monitor's last stream status "
+            f"{'covers the last block' if got_mon else 'does NOT cover the last block'}"
         )
         fig["twin_final"] = final
         fig["twin_history"] = [(round(t - t_start, 3), v) for t, v in watch.twin_history]
@@ -432,14 +439,28 @@ def run_soak(
     # receive rate over the measured period (log times are wall-clock ns)
     t0 = t_start - t_launch
     t1 = t_end - t_launch
-    for s, w in fig["bag_waveforms"].items():
+    for w in fig["bag_waveforms"].values():
         w["receive_rate_hz"] = receive_rate(w.pop("_blocks"), t0, t1, wall0_ns)
+    from rotor_twin.bag.timing import lateness
+
+    fig["log_minus_stamp_ms"] = {
+        k: v.as_dict()
+        for k, v in lateness(
+            bag,
+            since_ns=wall0_ns + int(t0 * 1e9),
+            until_ns=wall0_ns + int(t1 * 1e9),
+        ).items()
+    }
     fig["bag_read_s"] = round(time.monotonic() - t_read, 1)
     return fig
 
 
 def evaluate(
-    fig: dict, max_rss_growth_mb: float, max_rss_slope: float, max_rate_error: float
+    fig: dict,
+    max_rss_growth_mb: float,
+    max_rss_slope: float,
+    max_rate_error: float,
+    max_log_delay_ms: float = 250.0,
 ) -> list:
     """``[(check, ok, detail)]``."""
     checks = []
@@ -464,7 +485,8 @@ def evaluate(
         add(
             f"{s}: bag holds every published sample",
             pub == w["samples"] and w["first_k"] == 0,
-            f"published {pub}, in the bag {w['samples']} ({w['blocks']} blocks), first k {w['first_k']}",
+            f"published {pub}, in the bag {w['samples']} ({w['blocks']} blocks), first k "
+            f"{w['first_k']}",
         )
         add(
             f"{s}: t contiguous",
@@ -472,7 +494,8 @@ def evaluate(
             and w["duplicate_blocks"] == 0
             and w["bad_steps_in_blocks"] == 0
             and w["off_grid_samples"] == 0,
-            f"gaps {w['gaps']} ({w['missing_samples']} samples), duplicated blocks {w['duplicate_blocks']}, "
+            f"gaps {w['gaps']} ({w['missing_samples']} samples), duplicated blocks "
+            f"{w['duplicate_blocks']}, "
             f"bad steps {w['bad_steps_in_blocks']}, off-grid {w['off_grid_samples']}",
         )
         rate = w.get("receive_rate_hz")
@@ -487,8 +510,10 @@ def evaluate(
         st
         and fig.get("monitor_covers_last_block")
         and all(st.get(k) == "0" for k in ("gaps", "missing_samples", "restarts", "dropped")),
-        f"gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts {st.get('restarts')}, "
-        f"dropped {st.get('dropped')}, samples {st.get('samples')}, last status covers the last block: "
+        f"gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts "
+        f"{st.get('restarts')}, "
+        f"dropped {st.get('dropped')}, samples {st.get('samples')}, last status covers the last "
+        "block: "
         f"{fig.get('monitor_covers_last_block')}",
     )
     rep = fig.get("recorder_report") or {}
@@ -499,8 +524,18 @@ def evaluate(
         and rep.get("transport_gaps") == 0
         and rep.get("received") == rep.get("written")
         and not rep.get("failed"),
-        f"received {rep.get('received')}, written {rep.get('written')}, dropped {rep.get('dropped')}, "
+        f"received {rep.get('received')}, written {rep.get('written')}, dropped "
+        f"{rep.get('dropped')}, "
         f"transport gaps {rep.get('transport_gaps')}, failed {rep.get('failed')}",
+    )
+    late = fig.get("log_minus_stamp_ms") or {}
+    worst = max(late.items(), key=lambda kv: kv[1]["p99_ms"], default=None)
+    add(
+        "recorder: log time - header stamp in time",
+        worst is not None and worst[1]["p99_ms"] <= max_log_delay_ms,
+        "no message with a header in the measured period"
+        if worst is None
+        else f"worst p99 {worst[1]['p99_ms']:.1f} ms ({worst[0]}); limit {max_log_delay_ms:g} ms",
     )
     long_run = fig["minutes"] >= 5
     for name in PROCS:
@@ -528,31 +563,43 @@ def summary(fig: dict, checks) -> str:
     hist = [v for _, v in fig.get("twin_history", []) if v.get("state") == "running"]
     rtf = [float(v["real_time_factor"]) for v in hist[1:]] or [float("nan")]
     lines = [
-        f"soak: {fig['minutes']:g} min measured after a {fig['warmup_s']:g} s warm-up; load average "
-        f"{fig.get('load_start', [float('nan')])[0]:.2f} at start, {fig.get('load_end', [float('nan')])[0]:.2f} at end"
+        f"soak: {fig['minutes']:g} min measured after a {fig['warmup_s']:g} s warm-up; load "
+        "average "
+        f"{fig.get('load_start', [float('nan')])[0]:.2f} at start, "
+        f"{fig.get('load_end', [float('nan')])[0]:.2f} at end"
         f" (mean {np.mean(fig['load_samples']) if fig['load_samples'] else float('nan'):.2f}); "
         f"{os.cpu_count()} CPUs",
-        f"twin: {fv.get('blocks')} blocks, overruns {fv.get('overruns')}, max lateness {fv.get('max_lateness_s')} s,"
+        f"twin: {fv.get('blocks')} blocks, overruns {fv.get('overruns')}, max lateness "
+        f"{fv.get('max_lateness_s')} s,"
         f" real-time factor per period min {min(rtf):.4f} max {max(rtf):.4f}",
         "sensor          published   in bag      blocks  gaps  dup  receive rate (Hz)",
     ]
     for s, w in fig["bag_waveforms"].items():
         rate = w.get("receive_rate_hz")
         lines.append(
-            f"{s:15s} {fv.get(f'samples_{s}', '?'):>10}  {w['samples']:>10}  {w['blocks']:>6}  {w['gaps']:>4}  "
+            f"{s:15s} {fv.get(f'samples_{s}', '?'):>10}  {w['samples']:>10}  {w['blocks']:>6}  "
+            f"{w['gaps']:>4}  "
             f"{w['duplicate_blocks']:>3}  {rate if rate is None else round(rate, 2)}"
         )
     st = (fig.get("stream_final") or {}).get("values", {})
     rep = fig.get("recorder_report") or {}
     lines.append(
-        f"monitor: gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts {st.get('restarts')}, "
+        f"monitor: gaps {st.get('gaps')}, missing {st.get('missing_samples')}, restarts "
+        f"{st.get('restarts')}, "
         f"dropped {st.get('dropped')}"
     )
     lines.append(
-        f"recorder: received {rep.get('received')}, written {rep.get('written')}, dropped {rep.get('dropped')}, "
-        f"transport gaps {rep.get('transport_gaps')}; bag {fig['bag_info']['size_bytes'] / MB:.1f} MB, "
+        f"recorder: received {rep.get('received')}, written {rep.get('written')}, dropped "
+        f"{rep.get('dropped')}, "
+        f"transport gaps {rep.get('transport_gaps')}; bag "
+        f"{fig['bag_info']['size_bytes'] / MB:.1f} MB, "
         f"{fig['bag_info']['message_count']} messages"
     )
+    lines.append("log_time - header.stamp (ms)                      n     p50     p99     max")
+    for topic, v in (fig.get("log_minus_stamp_ms") or {}).items():
+        lines.append(
+            f"{topic:44s} {v['count']:7d} {v['p50_ms']:7.1f} {v['p99_ms']:7.1f} {v['max_ms']:7.1f}"
+        )
     lines.append("process   RSS start   end (MB)  growth  slope (MB/min)  CPU (% of a core)")
     for name in PROCS:
         r = fig["rss"].get(name)
@@ -607,6 +654,12 @@ def main(argv=None) -> int:
         default=1e-3,
         help="relative error of the received sample rate",
     )
+    ap.add_argument(
+        "--max-log-delay-ms",
+        type=float,
+        default=250.0,
+        help="limit of the p99 of log_time - header.stamp per topic (default 250 ms)",
+    )
     ap.add_argument("--keep-bag", action="store_true", help="keep the bag after a passing run")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
@@ -622,7 +675,9 @@ def main(argv=None) -> int:
         jp.write_text(json.dumps({"passed": False, "error": str(err), "out": str(out)}, indent=1))
         print(f"soak: FAILED: {err}; logs in {out / 'logs'}", flush=True)
         return 1
-    checks = evaluate(fig, a.max_rss_growth_mb, a.max_rss_slope, a.max_rate_error)
+    checks = evaluate(
+        fig, a.max_rss_growth_mb, a.max_rss_slope, a.max_rate_error, a.max_log_delay_ms
+    )
     passed = all(ok for _, ok, _ in checks)
     fig["checks"] = [{"check": n, "ok": ok, "detail": d} for n, ok, d in checks]
     fig["passed"] = passed
@@ -631,6 +686,7 @@ def main(argv=None) -> int:
         "max_rss_slope_mb_per_min": a.max_rss_slope,
         "slope_checked": a.minutes >= 5,
         "max_rate_error": a.max_rate_error,
+        "max_log_delay_ms": a.max_log_delay_ms,
     }
     fig["machine"] = {
         "node": platform.node(),

@@ -33,7 +33,7 @@ WAVES = [f"{NS}/{s}/waveform" for s in ("disk", "bearing_left", "bearing_right")
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-# ------------------------------------------------------------------ helpers (also used by test_replay)
+# ------------------------------------------------------------ helpers (also used by test_replay)
 class Ros:
     """An rclpy context on its own domain, with a node for test subscriptions."""
 
@@ -198,9 +198,11 @@ def test_record_live_twin_10s(tmp_path):
             sb = [hashlib.sha1(d).digest() for _, d in seen if stamp_of(d) >= common]
             assert rb == sb and len(rb) > 100, f"{t}: {len(rb)} recorded, {len(sb)} seen"
             times = [lt for lt, _ in recorded]
-            assert all(a <= b for a, b in zip(times, times[1:])), f"{t}: log times decrease"
+            assert all(a <= b for a, b in zip(times, times[1:], strict=False)), (
+                f"{t}: log times decrease"
+            )
             stamps = [stamp_of(d) for _, d in recorded]
-            assert all(b - a == 50_000_000 for a, b in zip(stamps, stamps[1:])), (
+            assert all(b - a == 50_000_000 for a, b in zip(stamps, stamps[1:], strict=False)), (
                 f"{t}: a block is missing"
             )
             # decoded with rosbags: the contract's fields, contiguous sample times
@@ -307,8 +309,9 @@ def test_sigterm_closes_split_bag_with_every_message(tmp_path):
 
 def test_disk_error_stops_cleanly_and_the_publisher_goes_on(tmp_path):
     """A write refused at runtime (file size limit -> EFBIG): one-line error, exit 1,
-    the bag stays readable, the publishing process is unaffected."""
-    limit = 3_000_000
+    the bag stays readable and holds a contiguous run of the published blocks, byte for
+    byte, the publishing process is unaffected."""
+    limit = 6_000_000
 
     def small_files():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
@@ -328,7 +331,13 @@ def test_disk_error_stops_cleanly_and_the_publisher_goes_on(tmp_path):
         assert len(last) == 1 and "recording stopped" in last[0] and "File too large" in last[0]
         assert "FAILED" in err
         bag = bag_messages(out)
-        assert len(bag[WAVES[0]]) > 5
+        # how much was committed before the limit depends on the machine's pace (chunks are
+        # committed every 0.5 s): at least one chunk, and what is there is right
+        for t in WAVES:
+            stamps = [stamp_of(d) for _, d in bag[t]]
+            assert stamps and stamps[0] == min(twin.digests[t]), t
+            assert np.all(np.diff(stamps) == 50_000_000), f"{t}: a block is missing"
+            assert all(same_payload(twin.digests[t][stamp_of(d)], d) for _, d in bag[t]), t
         assert (out / "bag_0.mcap").stat().st_size <= limit
     finally:
         ros.close()
@@ -392,6 +401,8 @@ def test_all_topics_exclude_and_best_effort_qos(tmp_path):
             ]
         rs = [st for st in statuses if st["name"] == f"{NS}/recorder: bag"]
         assert rs, [st["name"] for st in statuses]
+        # a stable id under the namespace, not the bag's path
+        assert {st["hardware_id"] for st in rs} == {f"{NS}/recorder"}
         vals = {kv["key"]: kv["value"] for kv in rs[-1]["values"]}
         assert int(vals["received"]) > 0 and vals["dropped"] == "0"
         with RosbagsReader(out) as r:

@@ -22,7 +22,8 @@ _spec.loader.exec_module(soak)
 
 
 def run_soak(tmp_path, request, *extra, minutes=0.5, warmup=5.0, timeout=240):
-    """``scripts/soak.py`` in a subprocess on the test's own domain; returns (rc, report, output)."""
+    """``scripts/soak.py`` in a subprocess on the test's own domain; returns (rc, report,
+    output)."""
     env = ros_env(domain_id_for(request.node.name))
     out, js = tmp_path / "soak", tmp_path / "soak.json"
     r = subprocess.run(
@@ -37,6 +38,10 @@ def run_soak(tmp_path, request, *extra, minutes=0.5, warmup=5.0, timeout=240):
             str(out),
             "--json-out",
             str(js),
+            # generous: the bound a loaded CI machine meets (the target, 250 ms with two CPU
+            # hogs, is measured by the soak and scripts/bench_record.py)
+            "--max-log-delay-ms",
+            "1000",
             *extra,
         ],
         capture_output=True,
@@ -59,6 +64,7 @@ def test_short_soak_every_published_sample_is_in_the_bag_and_memory_is_flat(tmp_
         assert w["samples"] == int(fv[f"samples_{s}"]) >= 25600 * 30, (s, w, fv)
     assert {c["check"] for c in rep["checks"]} >= {
         "recorder: nothing dropped or lost",
+        "recorder: log time - header stamp in time",
         "twin: RSS flat",
         "monitor: RSS flat",
         "recorder: RSS flat",

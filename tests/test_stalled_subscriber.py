@@ -3,10 +3,12 @@
 Three extra nodes (this process, one executor thread each) subscribe to the three
 waveforms -- reliable keep-last 100 like the contract's, best effort, and reliable keep-all
 (which never lets a sample go, so it could only hold the twin up if anything could) -- and
-sleep 2 s in every callback, while ``scripts/soak.py`` runs twin + monitor + recorder (``rotor-twin up
---record``'s processes) and checks afterwards that the bag holds every sample the twin
-published with a contiguous ``t``, that the twin kept real time, and that the monitor and
-the recorder report no gap (and would report one: see tests/test_soak.py).  The stalled
+sleep 2 s in every callback, while ``scripts/soak.py`` runs twin + monitor + recorder
+(``rotor-twin up --record``'s processes) and checks afterwards that the bag holds every
+sample the twin published with a contiguous ``t``, that the twin kept real time, that the
+monitor and the recorder report no gap (and would report one: see tests/test_soak.py), and
+that the recorder logged every message within 1 s of its header stamp (it once fell
+seconds behind on the 250 Hz IMU bursts here and lost thousands of them).  The stalled
 keep-last readers themselves lose blocks, and ``t`` shows where (as msgs_docs/topics.md
 says); the keep-all one keeps them all, in its own memory.
 """
@@ -72,7 +74,8 @@ class Stalled:
         """Per sensor: how many times consecutive received blocks are not contiguous."""
         with self.lock:
             return {
-                s: sum(a + n != b for (a, n), (b, _) in zip(v, v[1:])) for s, v in self.rx.items()
+                s: sum(a + n != b for (a, n), (b, _) in zip(v, v[1:], strict=False))
+                for s, v in self.rx.items()
             }
 
     def close(self):
@@ -98,6 +101,8 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
             str(tmp_path / "soak"),
             "--json-out",
             str(js),
+            "--max-log-delay-ms",
+            "1000",
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -119,7 +124,8 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
     rep = json.loads(js.read_text())
     failed = [c for c in rep["checks"] if not c["ok"]]
     # the bag holds every published sample, t contiguous, the received rate is fs (within 0.1 %),
-    # the monitor saw no gap and dropped nothing, the recorder dropped / lost nothing
+    # the monitor saw no gap and dropped nothing, the recorder dropped / lost nothing and
+    # logged every message within 1 s of its header stamp (p99, per topic)
     assert proc.returncode == 0 and not failed, f"{failed}\n{out}"
     fv = rep["twin_final"]["values"]
     hist = [v for _, v in rep["twin_history"] if v.get("state") == "running"]

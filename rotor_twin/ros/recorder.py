@@ -37,6 +37,8 @@ import threading
 import time
 from dataclasses import dataclass
 
+from rclpy.exceptions import InvalidHandle
+
 from rotor_twin.bag import qos as bag_qos
 from rotor_twin.bag.writer import BagWriter
 from rotor_twin import contract as C
@@ -50,6 +52,8 @@ ALWAYS_TYPES = {
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
 }
 SUB_DEPTH = 1000
+#: messages taken from one subscription per executor callback (the rest wait for the next)
+DRAIN_MAX = 2000
 #: messages are written in receive-time order once they are this old (ns)
 REORDER_WINDOW_NS = 50_000_000
 _STOP = object()
@@ -152,6 +156,9 @@ class Recorder:
         self._unknown_types: set = set()
         self._last_report = None
         self.status_name = f"{self.ns}/{node_name}: bag"
+        #: the status's hardware_id: the node's full name (``<ns>/recorder``), stable across
+        #: runs (the bag's path is a value of the status, never its id)
+        self.hardware_id = self.node.get_fully_qualified_name()
         self._status_pub = None
         if publish_status:
             from diagnostic_msgs.msg import DiagnosticArray
@@ -245,7 +252,8 @@ class Recorder:
     def _discover_once(self):
         try:
             names_types = self.node.get_topic_names_and_types()
-        except Exception:  # context shutting down
+        except (InvalidHandle, RuntimeError) as err:  # the context is shutting down
+            self._log.debug(f"no topic list: {err!r}")
             return
         for name, types in names_types:
             if not types or not self._wanted(name):
@@ -284,7 +292,8 @@ class Recorder:
                 def listed(f, who=who, c=c):
                     try:
                         names = list(f.result().result.names)
-                    except Exception:
+                    except Exception as err:  # noqa: BLE001 - any failure of the call: retry later
+                        self._log.debug(f"{who}: list_parameters failed ({err!r}); will retry")
                         c["state"] = "waiting"
                         return
                     c["names"] = names
@@ -299,8 +308,11 @@ class Recorder:
 
         try:
             values = fut.result().values
-            params = {n: parameter_value_to_python(v) for n, v in zip(c["names"], values)}
-        except Exception:
+            params = {
+                n: parameter_value_to_python(v) for n, v in zip(c["names"], values, strict=True)
+            }
+        except Exception as err:  # noqa: BLE001 - any failure of the call: retry later
+            self._log.debug(f"{who}: get_parameters failed ({err!r}); will retry")
             c["state"] = "waiting"
             return
         c["state"] = "done"
@@ -320,7 +332,41 @@ class Recorder:
                 break
 
     # ------------------------------------------------------------------ receiving (executor thread)
-    def _on_message(self, st: _TopicState, data, info):
+    def _on_message(self, st: _TopicState, data: bytes, info: dict) -> None:
+        """The executor hands over one message; take every other one already waiting.
+
+        rclpy's executors take at most one message per subscription per wait-set pass
+        (round robin), and a pass costs far more in Python than a take. The twin publishes
+        each block's 12-13 messages per IMU in one burst: served one per pass, a 250 Hz
+        topic fell behind whenever the passes slowed (load, the writer thread holding the
+        GIL), its reader queue (SUB_DEPTH = 4 s at 250 Hz) filled, and the oldest samples
+        were dropped by the middleware (counted as lost in transport); the late takes also
+        came after the writer's reorder window, so their log times were raised by seconds.
+        Draining the subscription here (up to DRAIN_MAX takes, then the executor serves the
+        others) keeps every queue near empty.
+        """
+        sub = st.sub
+        self._accept(st, data, info, self._publisher_count(st))
+        if sub is None:
+            return
+        npub = st.npub
+        for _ in range(DRAIN_MAX):
+            try:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+            except InvalidHandle:  # destroyed meanwhile (stop, or a resubscription)
+                return
+            if got is None:
+                return
+            self._accept(st, got[0], got[1], npub)
+
+    def _publisher_count(self, st: _TopicState) -> int:
+        try:
+            return st.sub.get_publisher_count() if st.sub is not None else 0
+        except InvalidHandle:
+            return 0
+
+    def _accept(self, st: _TopicState, data: bytes, info: dict, npub: int) -> None:
         st.received += 1
         if not self._accepting:
             st.dropped += 1
@@ -331,10 +377,6 @@ class Recorder:
         if seq is not None:
             # sequence numbers are per publisher (rclpy gives no publisher id): count gaps only
             # while the topic has exactly one matched publisher
-            try:
-                npub = st.sub.get_publisher_count()
-            except Exception:
-                npub = 0
             if npub != st.npub:
                 st.npub = npub
                 st.last_seq = None
@@ -345,7 +387,8 @@ class Recorder:
         if st.offered is None:
             try:
                 infos = self.node.get_publishers_info_by_topic(st.name)
-            except Exception:
+            except (InvalidHandle, RuntimeError) as err:  # context shutting down
+                self._log.debug(f"{st.name}: no publisher info ({err!r})")
                 infos = []
             self._set_offered(st, infos)
         n = len(data)
@@ -464,7 +507,7 @@ class Recorder:
         c = self.counts()
         el = max(1e-9, time.monotonic() - (self._t_start or time.monotonic()))
         size = self.bag.bytes_written
-        st = DiagnosticStatus(name=self.status_name, hardware_id=str(self.bag.path))
+        st = DiagnosticStatus(name=self.status_name, hardware_id=self.hardware_id)
         if self.failed is not None:
             st.level, st.message = DiagnosticStatus.ERROR, f"stopped: {self.failed}"
         elif c["dropped"] or c["transport_gaps"]:
@@ -490,8 +533,8 @@ class Recorder:
         arr.header.stamp = self.node.get_clock().now().to_msg()
         try:
             self._status_pub.publish(arr)
-        except Exception:
-            pass
+        except (InvalidHandle, RuntimeError) as err:  # the context is shutting down
+            self._log.debug(f"status not published: {err!r}")
 
     def report(self) -> dict:
         c = self.counts()
@@ -529,8 +572,8 @@ class Recorder:
             if st.sub is not None:
                 try:
                     self.node.destroy_subscription(st.sub)
-                except Exception:
-                    pass
+                except (InvalidHandle, RuntimeError) as err:  # already gone with the context
+                    self._log.debug(f"{st.name}: subscription not destroyed: {err!r}")
                 st.sub = None
         self._queue.put(_STOP)
         if self._writer.is_alive():
@@ -548,11 +591,11 @@ class Recorder:
             self.bag.abort()
         return self.report()
 
-    def destroy(self):
+    def destroy(self) -> None:
         try:
             self.node.destroy_node()
-        except Exception:
-            pass
+        except (InvalidHandle, RuntimeError) as err:  # already gone with the context
+            self._log.debug(f"node not destroyed: {err!r}")
 
 
 # ---------------------------------------------------------------------- `rotor-twin up --record`
