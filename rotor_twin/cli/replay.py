@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-HELP = "replay a bag: republish the recorded messages (raw bytes) with the recorded timing scaled by --rate"
+HELP = (
+    "replay a bag: republish the recorded messages (raw bytes) with the recorded timing "
+    "scaled by --rate"
+)
 
 
 def add_arguments(p):
@@ -45,19 +48,30 @@ def add_arguments(p):
         "--wait-for",
         nargs="+",
         metavar="TOPIC",
-        help="topics (recorded names) that must have a subscriber before starting (default: all replayed)",
+        help="topics (recorded names) that must have a subscriber before starting "
+        "(default: all replayed)",
     )
     p.add_argument(
         "--depth",
         default="1000",
         metavar="N",
-        help="publisher keep-last depth: how many messages per topic a slow reliable subscriber may lag "
+        help="publisher keep-last depth: how many messages per topic a slow reliable subscriber "
+        "may lag "
         "before losing the oldest (default 1000)",
     )
     p.add_argument(
         "--no-realtime",
         action="store_true",
         help="do not publish from a real-time priority thread (SCHED_RR 1, used where permitted)",
+    )
+    p.add_argument(
+        "--clock",
+        nargs="?",
+        const="100",
+        default=None,
+        metavar="HZ",
+        help="also publish rosgraph_msgs/Clock on /clock at HZ (default 100 Hz): the bag's time, "
+        "scaled by --rate, for nodes run with --ros-args -p use_sim_time:=true",
     )
     p.add_argument(
         "--json", action="store_true", help="print the report as one JSON object on stdout"
@@ -84,6 +98,7 @@ def run(args) -> int:
     wait = _number("--wait", args.wait)
     delay = _number("--delay", args.delay)
     depth = int(_number("--depth", args.depth, 1.0))
+    clock_hz = None if args.clock is None else _number("--clock", args.clock, 0.0, lo_open=True)
     remap = parse_remap(args.remap)
     reader = BagReader(args.bag)  # InputError before any ROS set-up
     wait_for = None
@@ -113,6 +128,7 @@ def run(args) -> int:
             loop=args.loop,
             depth=depth,
             realtime=not args.no_realtime,
+            clock_hz=clock_hz,
         )
         from rotor_twin.cli.record import _on_sigterm
 
@@ -142,17 +158,20 @@ def run(args) -> int:
             player.wait_acked(2.0)
     finally:
         if node is not None:
+            from rclpy.exceptions import InvalidHandle
+
             try:
                 node.destroy_node()
-            except Exception:
-                pass
+            except (InvalidHandle, RuntimeError) as err:  # already gone with the context
+                print(f"rotor-twin replay: node not destroyed: {err!r}", file=sys.stderr)
         reader.close()
         shutdown(ctx)
     if args.json:
         print(json.dumps(rep))
     lt = rep["lateness"]
     print(
-        f"rotor-twin replay: published {rep['messages']} messages on {len(rep['published'])} topics in "
+        f"rotor-twin replay: published {rep['messages']} messages on {len(rep['published'])} "
+        "topics in "
         f"{rep['elapsed_s']:.2f} s"
         + (
             f"; lateness p50 {lt['p50_ms']:.2f} ms, p99 {lt['p99_ms']:.2f} ms, "

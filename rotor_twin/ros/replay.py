@@ -15,6 +15,11 @@
   hundreds of ms, measured with two CPU hogs).  While playing, the interpreter's GIL switch
   interval is 0.5 ms (default 5 ms), so a woken publisher waits at most that for the GIL.
   The lateness of every publish is measured (``lateness`` in the report: p50 / p99 / max).
+* ``clock_hz``: also publish ``rosgraph_msgs/Clock`` on ``/clock`` at that rate (wall
+  clock; best effort, keep-last 1, as ``ros2 bag play --clock``): the bag time of the
+  moment, ``log_time_0 + (now - t0) * rate``, the first one at the first message's log
+  time before that message.  Nodes with ``use_sim_time:=true`` then run on the bag's time
+  (scaled by ``rate``).  A recorded ``/clock`` is not replayed while the replay makes one.
 * ``/rosout`` and ``/parameter_events`` are not replayed unless named in ``topics``.
 """
 
@@ -27,14 +32,17 @@ import threading
 import time
 
 import numpy as np
+from rclpy.exceptions import InvalidHandle
 
 from rotor_twin.bag.reader import BagReader
 from rotor_twin.errors import InputError
 from rotor_twin.ros.recorder import msg_class
 
-__all__ = ["Replayer", "parse_remap", "NOT_REPLAYED"]
+__all__ = ["Replayer", "parse_remap", "NOT_REPLAYED", "CLOCK_TOPIC", "DEFAULT_CLOCK_HZ"]
 
 NOT_REPLAYED = ("/rosout", "/parameter_events")
+CLOCK_TOPIC = "/clock"
+DEFAULT_CLOCK_HZ = 100.0
 PREFETCH_CHUNKS = 2  # chunks decompressed ahead of the publishing thread
 
 
@@ -134,9 +142,12 @@ class Replayer:
         loop: bool = False,
         depth: int = 1000,
         realtime: bool = True,
+        clock_hz: float | None = None,
     ):
         if not rate > 0:
             raise InputError(f"--rate = {rate!r}: allowed: a number > 0")
+        if clock_hz is not None and not clock_hz > 0:
+            raise InputError(f"--clock = {clock_hz!r}: allowed: a rate in Hz > 0")
         self.node = node
         self.reader = bag if isinstance(bag, BagReader) else BagReader(bag)
         self.rate = float(rate)
@@ -156,6 +167,8 @@ class Replayer:
             names = want
         else:
             names = [n for n in names if n not in NOT_REPLAYED]
+        if clock_hz is not None:
+            names = [n for n in names if self.remap.get(n, n) != CLOCK_TOPIC]
         bad = [o for o in self.remap if o not in self.reader.topics]
         if bad:
             raise InputError(f"--remap {bad[0]!r}: not a topic of the bag")
@@ -164,7 +177,8 @@ class Replayer:
             raise InputError(f"bag {str(self.reader.path)!r}: holds no messages")
         if start_s < 0 or start_s * 1e9 > end - start:
             raise InputError(
-                f"--start = {start_s!r}: allowed: 0 to {(end - start) / 1e9:.3f} s (the bag's duration)"
+                f"--start = {start_s!r}: allowed: 0 to {(end - start) / 1e9:.3f} s "
+                "(the bag's duration)"
             )
         self.start_ns = start + int(round(start_s * 1e9))
         self.publishers = {}
@@ -185,6 +199,23 @@ class Replayer:
                 + (f" ({next(iter(self.skipped.values()))})" if self.skipped else "")
             )
         self.published = {n: 0 for n in self.publishers}
+        self.clock_hz = clock_hz
+        self.clock_published = 0
+        self._clock_pub = None
+        if clock_hz is not None:
+            from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+            from rosgraph_msgs.msg import Clock
+
+            self._clock_msg = Clock()
+            self._clock_pub = node.create_publisher(
+                Clock,
+                CLOCK_TOPIC,
+                QoSProfile(
+                    history=HistoryPolicy.KEEP_LAST,
+                    depth=1,
+                    reliability=ReliabilityPolicy.BEST_EFFORT,
+                ),
+            )
         self.lateness_ns: list = []
         self.loops = 0
         self._stop = threading.Event()
@@ -228,8 +259,15 @@ class Replayer:
             if not self.loop:
                 return
 
+    def _publish_clock(self, bag_ns: int) -> None:
+        c = self._clock_msg.clock
+        c.sec, c.nanosec = divmod(int(bag_ns), 1_000_000_000)
+        self._clock_pub.publish(self._clock_msg)
+        self.clock_published += 1
+
     def play(self, ok=lambda: True) -> dict:
-        """Publish until the end of the bag (or :meth:`stop` / ``ok()`` False); returns the report."""
+        """Publish until the end of the bag (or :meth:`stop` / ``ok()`` False); returns the
+        report."""
         self._rt = self.realtime and realtime_allowed()
         it = self._passes()
         m = next(it, None)  # the first chunk is decoded before the clock starts
@@ -242,6 +280,8 @@ class Replayer:
         rate = self.rate
         t_bag0 = None
         t_wall0 = None
+        clock_period = None if self._clock_pub is None else int(1e9 / self.clock_hz)
+        next_tick = 0
         pubs = self.publishers
         late = self.lateness_ns
         t_begin = time.monotonic()
@@ -259,7 +299,17 @@ class Replayer:
                 if t_bag0 is None:
                     t_bag0 = m.log_time
                     t_wall0 = clock() + 5_000_000  # 5 ms lead: the first sleeps are on time
+                    next_tick = t_wall0
                 due = t_wall0 + int((m.log_time - t_bag0) / rate)
+                while clock_period is not None and next_tick <= due and not self._stop.is_set():
+                    # the clock ticks due before this message, each at its time
+                    wait = next_tick - clock()
+                    if wait > 0:
+                        time.sleep(wait / 1e9)
+                    self._publish_clock(t_bag0 + int((next_tick - t_wall0) * rate))
+                    behind = clock() - next_tick
+                    # late (a stall): skip the ticks missed, the clock never goes back
+                    next_tick += clock_period * (1 + max(0, behind // clock_period))
                 while True:
                     wait = due - clock()
                     if wait <= 0 or self._stop.is_set():
@@ -291,8 +341,8 @@ class Replayer:
         for p in self.publishers.values():
             try:
                 p.wait_for_all_acked(Duration(seconds=timeout_s))
-            except Exception:
-                pass
+            except (InvalidHandle, RuntimeError) as err:  # rcl refused (context shutting down)
+                self.node.get_logger().debug(f"{p.topic_name}: not waiting for acks: {err!r}")
 
     def report(self) -> dict:
         lat = np.asarray(self.lateness_ns, dtype=np.float64) / 1e6
@@ -314,6 +364,8 @@ class Replayer:
             "skipped": dict(self.skipped),
             "remap": dict(self.remap),
             "lateness": timing,
+            "clock_hz": self.clock_hz,
+            "clock_messages": self.clock_published,
             "elapsed_s": round(getattr(self, "elapsed_s", 0.0), 3),
             "realtime": self.realtime_applied,
         }
