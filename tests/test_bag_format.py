@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from rotor_twin.bag import BagReader, BagWriter, Decoder, format_info, repair
-from rotor_twin.bag import mcapfile, msgdefs
+from rotor_twin.bag import mcap_reader, mcap_writer, msgdefs
 from rotor_twin.bag import qos as bag_qos
 from rotor_twin.errors import InputError
 
@@ -282,7 +282,7 @@ def test_killed_writer_leaves_a_readable_bag(tmp_path):
 
 def test_every_commit_is_a_valid_mcap(tmp_path):
     p = tmp_path / "x.mcap"
-    w = mcapfile.McapWriter(p, "zstd")
+    w = mcap_writer.McapWriter(p, "zstd")
     sid = w.add_schema("std_msgs/msg/String", "ros2msg", b"string data")
     cid = w.add_channel("/a", sid, "cdr", {})
     for i in range(5):
@@ -293,7 +293,7 @@ def test_every_commit_is_a_valid_mcap(tmp_path):
         assert rr.metadata.message_count == i + 1
         rr.close()
     w.close()
-    assert mcapfile.McapFile(p).complete
+    assert mcap_reader.McapFile(p).complete
 
 
 def test_disk_full_keeps_what_was_committed(tmp_path, monkeypatch):

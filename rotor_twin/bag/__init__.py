@@ -3,7 +3,11 @@
 No ROS import in this package (the recorder and replay nodes in :mod:`rotor_twin.ros` use it).
 
 - :class:`BagWriter` - a bag directory (``metadata.yaml`` + ``NAME_<i>.mcap``), chunked,
-  crash-safe (:mod:`rotor_twin.bag.mcapfile`), split by size / duration.
+  crash-safe (:mod:`rotor_twin.bag.mcap_writer`), split by size / duration.
+- MCAP itself, as the mcap library lays it out: :mod:`~rotor_twin.bag.records` (the opcodes
+  and one type per record, each with one encoder and one decoder),
+  :mod:`~rotor_twin.bag.summary`, :mod:`~rotor_twin.bag.mcap_writer`,
+  :mod:`~rotor_twin.bag.mcap_reader`, :mod:`~rotor_twin.bag.repair`.
 - :class:`BagReader` - a bag directory or ``.mcap`` file, also a killed recorder's; messages in
   log-time order; :meth:`BagReader.decode` turns CDR into dicts from the stored schema.
 - :func:`repair` - give killed files their summary and rewrite ``metadata.yaml``.

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import re
 import struct
+from typing import Any
 
 import numpy as np
 
@@ -125,24 +126,24 @@ def parse_schema(type_name: str, text: str) -> dict:
 class _Reader:
     __slots__ = ("b", "i", "e")
 
-    def __init__(self, b, little):
+    def __init__(self, b: bytes | bytearray | memoryview, little: bool) -> None:
         self.b = b
         self.i = 4
         self.e = "<" if little else ">"
 
-    def align(self, n):
+    def align(self, n: int) -> None:
         r = (self.i - 4) % n
         if r:
             self.i += n - r
 
-    def prim(self, t):
+    def prim(self, t: str) -> Any:
         size = _SIZES[t]
         self.align(size)
         v = struct.unpack_from(self.e + _STRUCT[t], self.b, self.i)[0]
         self.i += size
         return v
 
-    def string(self):
+    def string(self) -> str:
         n = self.prim("uint32")
         if self.i + n > len(self.b):
             raise CdrError("string runs past the end of the message")
@@ -150,13 +151,14 @@ class _Reader:
         self.i += n
         return s
 
-    def prim_array(self, t, n):
+    def prim_array(self, t: str, n: int) -> bytes | np.ndarray:
         size = _SIZES[t]
         if n and size > 1:
             self.align(size)
         end = self.i + n * size
         if end > len(self.b):
             raise CdrError("array runs past the end of the message")
+        v: bytes | np.ndarray
         if t in ("uint8", "byte", "char"):
             v = bytes(self.b[self.i : end])
         else:
@@ -178,7 +180,7 @@ class Decoder:
     def from_schema(cls, type_name: str, text: str) -> Decoder:
         return cls(type_name, parse_schema(type_name, text))
 
-    def decode(self, data) -> dict:
+    def decode(self, data: bytes | bytearray | memoryview) -> dict:
         if len(data) < 4:
             raise CdrError("message shorter than its CDR header")
         kind = data[1]
@@ -192,7 +194,7 @@ class Decoder:
         except struct.error as err:
             raise CdrError(f"message truncated ({err})") from None
 
-    def _msg(self, r, full):
+    def _msg(self, r: _Reader, full: str) -> dict:
         try:
             fields = self.definitions[full]
         except KeyError:
@@ -212,7 +214,7 @@ class Decoder:
                     out[name] = [self._one(r, base) for _ in range(n)]
         return out
 
-    def _one(self, r, base):
+    def _one(self, r: _Reader, base: str) -> Any:
         if base in _SIZES:
             return r.prim(base)
         if base == "string":

@@ -29,6 +29,7 @@ Written atomically (temporary file + rename), so a reader never sees half a file
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import yaml
@@ -42,14 +43,19 @@ VERSION = 9
 FILENAME = "metadata.yaml"
 
 
-def _span(start, end):
-    if start is None:
+def _span(start: int | None, end: int | None) -> tuple[int, int]:
+    if start is None or end is None:
         return 0, 0
     return int(start), int(end - start)
 
 
 def build(
-    topics, files, custom_data=None, ros_distro="jazzy", compression_format="", compression_mode=""
+    topics: Iterable[dict],
+    files: Iterable[dict],
+    custom_data: dict | None = None,
+    ros_distro: str = "jazzy",
+    compression_format: str = "",
+    compression_mode: str = "",
 ) -> dict:
     """The metadata document.
 
@@ -60,7 +66,7 @@ def build(
     starts = [f["start"] for f in files if f.get("start") is not None]
     ends = [f["end"] for f in files if f.get("end") is not None]
     start, duration = _span(min(starts) if starts else None, max(ends) if ends else None)
-    info = {
+    info: dict = {
         "version": VERSION,
         "storage_identifier": "mcap",
         "duration": {"nanoseconds": duration},
@@ -105,7 +111,7 @@ def dumps(doc: dict) -> str:
     )
 
 
-def write(directory, doc: dict) -> None:
+def write(directory: str | Path, doc: dict) -> None:
     """Write ``directory/metadata.yaml`` atomically (OSError propagates)."""
     d = Path(directory)
     tmp = d / f".{FILENAME}.tmp"
@@ -116,7 +122,7 @@ def write(directory, doc: dict) -> None:
     os.replace(tmp, d / FILENAME)
 
 
-def read(directory) -> dict:
+def read(directory: str | Path) -> dict:
     """The ``rosbag2_bagfile_information`` mapping of ``directory/metadata.yaml``."""
     p = Path(directory) / FILENAME
     try:

@@ -114,7 +114,7 @@ def dependencies(text: str, package: str) -> list:
     return deps
 
 
-def message_definition(type_name: str):
+def message_definition(type_name: str) -> tuple[str, str]:
     """``(encoding, text)`` of the schema rosbag2 writes for ``type_name``.
 
     ``("ros2msg", text)`` when the ``.msg`` files of the type and all its dependencies are
@@ -130,7 +130,7 @@ def message_definition(type_name: str):
     parts = [text]
     seen = {root}
 
-    def visit(full, body):
+    def visit(full: str, body: str) -> None:
         for dep in dependencies(body, full.split("/")[0]):
             if dep in seen:
                 continue
@@ -149,7 +149,7 @@ def message_definition(type_name: str):
     return "ros2msg", _join(parts)
 
 
-def _join(parts):
+def _join(parts: list[str]) -> str:
     """Concatenate definitions, each dependency block starting on a new line."""
     out = parts[0]
     for p in parts[1:]:

@@ -14,6 +14,9 @@ dumped to a YAML string).  No rclpy import here: :func:`from_rclpy` duck-types t
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import Any
+
 import yaml
 
 __all__ = [
@@ -56,7 +59,7 @@ LIVELINESS = {
 }
 
 
-def _time(ns):
+def _time(ns: int) -> dict:
     ns = int(ns)
     if ns >= 2**63 - 1 or ns < 0:
         return dict(INFINITE)
@@ -64,15 +67,15 @@ def _time(ns):
 
 
 def profile_dict(
-    history="unknown",
-    depth=0,
-    reliability="reliable",
-    durability="volatile",
-    deadline_ns=2**63 - 1,
-    lifespan_ns=2**63 - 1,
-    liveliness="automatic",
-    liveliness_lease_ns=2**63 - 1,
-    avoid_ros_namespace_conventions=False,
+    history: str = "unknown",
+    depth: int = 0,
+    reliability: str = "reliable",
+    durability: str = "volatile",
+    deadline_ns: int = 2**63 - 1,
+    lifespan_ns: int = 2**63 - 1,
+    liveliness: str = "automatic",
+    liveliness_lease_ns: int = 2**63 - 1,
+    avoid_ros_namespace_conventions: bool = False,
 ) -> dict:
     """A profile dict in rosbag2's key order."""
     return {
@@ -88,12 +91,12 @@ def profile_dict(
     }
 
 
-def _name(table, value):
+def _name(table: dict[int, str], value: object) -> str:
     v = getattr(value, "value", value)
     return table.get(int(v), "unknown") if isinstance(v, int) else str(v).lower()
 
 
-def from_rclpy(qos) -> dict:
+def from_rclpy(qos: Any) -> dict:
     """Profile dict of an ``rclpy.qos.QoSProfile`` (e.g. ``TopicEndpointInfo.qos_profile``)."""
     return profile_dict(
         history=_name(HISTORY, qos.history),
@@ -111,11 +114,11 @@ def from_rclpy(qos) -> dict:
 class YamlDumper(yaml.SafeDumper):
     """SafeDumper without anchors/aliases (rosbag2's files have none)."""
 
-    def ignore_aliases(self, data):
+    def ignore_aliases(self, _data: object) -> bool:
         return True
 
 
-def dumps(profiles) -> str:
+def dumps(profiles: Iterable[dict] | None) -> str:
     """The YAML string stored as ``offered_qos_profiles`` in MCAP channel metadata."""
     if not profiles:
         return ""
@@ -132,7 +135,7 @@ _INT_TABLES = {
 }
 
 
-def loads(value) -> list:
+def loads(value: str | list | None) -> list:
     """Profiles from a YAML string or list, normalised to v9 names (v8 integer enums accepted)."""
     if not value:
         return []

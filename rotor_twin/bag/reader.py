@@ -15,13 +15,15 @@ a stale or missing ``metadata.yaml``) opens with what is on disk; what was toler
 from __future__ import annotations
 
 import heapq
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from rotor_twin.bag import metadata as _md
 from rotor_twin.bag import qos as _qos
 from rotor_twin.bag.cdr import CdrError, Decoder
-from rotor_twin.bag.mcapfile import McapError, McapFile
+from rotor_twin.bag.mcap_reader import McapError, McapFile
 from rotor_twin.errors import InputError
 
 __all__ = ["BagReader", "BagMessage", "TopicSummary", "open_bag", "format_info"]
@@ -52,7 +54,7 @@ class TopicSummary:
 class BagReader:
     """Open a bag directory or an ``.mcap`` file (InputError if it is neither)."""
 
-    def __init__(self, path):
+    def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.problems: list[str] = []
         self.meta: dict | None = None
@@ -84,7 +86,7 @@ class BagReader:
         self._index_topics()
         self._decoders: dict = {}
 
-    def _directory_files(self):
+    def _directory_files(self) -> list[Path]:
         d = self.path
         listed = []
         if (d / _md.FILENAME).is_file():
@@ -113,7 +115,7 @@ class BagReader:
             raise InputError(f"bag {str(d)!r}: no .mcap file in the directory")
         return listed + others
 
-    def _index_topics(self):
+    def _index_topics(self) -> None:
         self.topics: dict[str, TopicSummary] = {}
         self._chan: list[dict] = []  # per file: channel id -> (topic, type)
         md_topics = {}
@@ -150,15 +152,15 @@ class BagReader:
             self._chan.append(cmap)
 
     # -- context
-    def close(self):
+    def close(self) -> None:
         for mf in self._files:
             mf.close()
         self._files = []
 
-    def __enter__(self):
+    def __enter__(self) -> BagReader:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # -- summary
@@ -171,7 +173,7 @@ class BagReader:
         """Every file was closed properly (has its summary)."""
         return all(mf.complete for mf in self._files)
 
-    def time_range(self):
+    def time_range(self) -> tuple[int | None, int | None]:
         lo = [a for a, _ in (mf.time_range() for mf in self._files) if a is not None]
         hi = [b for _, b in (mf.time_range() for mf in self._files) if b is not None]
         return (min(lo), max(hi)) if lo else (None, None)
@@ -179,6 +181,22 @@ class BagReader:
     @property
     def message_count(self) -> int:
         return sum(t.message_count for t in self.topics.values())
+
+    def file_stats(self) -> list[dict]:
+        """Per MCAP file, as ``metadata.yaml`` lists them: ``path`` (the name), ``start``,
+        ``end`` (log times, ns) and ``message_count``."""
+        out = []
+        for mf in self._files:
+            start, end = mf.time_range()
+            out.append(
+                {
+                    "path": Path(mf.path).name,
+                    "start": start,
+                    "end": end,
+                    "message_count": sum(mf.message_counts().values()),
+                }
+            )
+        return out
 
     def info(self) -> dict:
         """What ``rotor-twin inspect`` prints, as a dict."""
@@ -209,7 +227,7 @@ class BagReader:
             ),
             "start_ns": start,
             "end_ns": end,
-            "duration_ns": (end - start) if start is not None else 0,
+            "duration_ns": (end - start) if start is not None and end is not None else 0,
             "message_count": self.message_count,
             "chunk_compression": comps,
             "compression_format": meta.get("compression_format", "") or "",
@@ -233,12 +251,12 @@ class BagReader:
     # -- messages
     def messages(
         self,
-        topics=None,
+        topics: Iterable[str] | None = None,
         start: int | None = None,
         end: int | None = None,
         prefetch: int = 0,
-        worker_init=None,
-    ):
+        worker_init: Callable[[], None] | None = None,
+    ) -> Iterator[BagMessage]:
         """Yield :class:`BagMessage` in log-time order over all files.
 
         ``topics``: names to keep (None: all); ``start``/``end``: absolute log times in ns;
@@ -262,7 +280,16 @@ class BagReader:
         for _key, m in heapq.merge(*gens, key=None):
             yield m
 
-    def _file_messages(self, mf, cmap, ids, start, end, fi, prefetch=0):
+    def _file_messages(
+        self,
+        mf: McapFile,
+        cmap: dict,
+        ids: list[int],
+        start: int | None,
+        end: int | None,
+        fi: int,
+        prefetch: int = 0,
+    ) -> Iterator[Any]:
         single = len(self._files) == 1
         for k, (cid, lt, pt, seq, data) in enumerate(mf.messages(ids, start, end, prefetch)):
             topic, tname = cmap[cid]
@@ -292,13 +319,13 @@ class BagReader:
         return self.decoder(msg.topic).decode(msg.data)
 
 
-def _file_order(p: Path):
+def _file_order(p: Path) -> tuple[int, str]:
     stem = p.stem
     tail = stem.rsplit("_", 1)[-1]
     return (int(tail) if tail.isdigit() else 1 << 30, p.name)
 
 
-def open_bag(path) -> BagReader:
+def open_bag(path: str | Path) -> BagReader:
     return BagReader(path)
 
 
@@ -306,11 +333,12 @@ def format_info(info: dict) -> str:
     """``ros2 bag info``-like text."""
     import datetime as _dt
 
-    def stamp(ns):
+    def stamp(ns: int | None) -> str:
         if ns is None:
             return "-"
         t = _dt.datetime.fromtimestamp(ns / 1e9)
-        return f"{t:%b %d %Y %H:%M:%S}.{ns % 1_000_000_000:09d} ({ns // 1_000_000_000}.{ns % 1_000_000_000:09d})"
+        sec, frac = divmod(ns, 1_000_000_000)
+        return f"{t:%b %d %Y %H:%M:%S}.{frac:09d} ({sec}.{frac:09d})"
 
     size = info["size_bytes"]
     hsize = (

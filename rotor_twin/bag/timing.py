@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -55,7 +56,7 @@ def header_stamp_ns(data: bytes) -> int:
 
 
 def lateness(
-    path: object, skip_s: float = 0.0, since_ns: int | None = None, until_ns: int | None = None
+    path: str | Path, skip_s: float = 0.0, since_ns: int | None = None, until_ns: int | None = None
 ) -> dict[str, Lateness]:
     """Per topic with a header: the percentiles of ``log_time - header.stamp``.
 

@@ -16,8 +16,8 @@ so a killed bag always has a metadata file naming its files and topics.
 
 from __future__ import annotations
 
-import errno
 import os
+from collections.abc import Iterable
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +26,7 @@ from rotor_twin import __version__
 from rotor_twin.bag import metadata as _md
 from rotor_twin.bag import msgdefs
 from rotor_twin.bag import qos as _qos
-from rotor_twin.bag.mcapfile import COMPRESSIONS, McapWriter
+from rotor_twin.bag.mcap_writer import COMPRESSIONS, McapWriter
 from rotor_twin.errors import InputError
 
 __all__ = ["BagWriter", "Topic", "prepare_directory", "MIN_FREE_BYTES"]
@@ -56,13 +56,13 @@ class _File:
     end: int | None = None
     first_log_time: int | None = None  # of the first message written (pending included)
 
-    def committed(self):
+    def committed(self) -> tuple[dict, int | None, int | None]:
         if self.writer is not None:
             return dict(self.writer.counts), self.writer.start_time, self.writer.end_time
         return self.counts, self.start, self.end
 
 
-def prepare_directory(path, min_free_bytes: int = MIN_FREE_BYTES) -> Path:
+def prepare_directory(path: str | Path, min_free_bytes: int = MIN_FREE_BYTES) -> Path:
     """Create the (new or empty) bag directory; InputError with one line if it cannot be used."""
     p = Path(path)
     if p.exists():
@@ -119,16 +119,16 @@ class BagWriter:
 
     def __init__(
         self,
-        path,
+        path: str | Path,
         compression: str = "zstd",
         split_size: int | None = None,
         split_duration_ns: int | None = None,
         chunk_bytes: int = 4 << 20,
-        custom_data=None,
+        custom_data: dict | None = None,
         ros_distro: str | None = None,
         min_free_bytes: int = MIN_FREE_BYTES,
         compression_level: int | None = None,
-    ):
+    ) -> None:
         if compression not in COMPRESSIONS:
             raise InputError(f"compression = {compression!r}: one of {', '.join(COMPRESSIONS)}")
         self.path = prepare_directory(path, min_free_bytes)
@@ -165,7 +165,7 @@ class BagWriter:
         self,
         name: str,
         type_name: str,
-        offered_qos_profiles=(),
+        offered_qos_profiles: Iterable[dict] = (),
         type_description_hash: str | None = None,
         definition: tuple | None = None,
     ) -> Topic:
@@ -192,8 +192,9 @@ class BagWriter:
     def topic(self, name: str) -> Topic | None:
         return self._by_name.get(name)
 
-    def _add_channel(self, fi: int, t: Topic):
+    def _add_channel(self, fi: int, t: Topic) -> None:
         f = self._files[fi]
+        assert f.writer is not None, "channels are added to the open file only"
         key = (fi, t.type)
         if key not in self._schema_ids:
             self._schema_ids[key] = f.writer.add_schema(
@@ -208,7 +209,7 @@ class BagWriter:
             t.channel_ids.append(None)
         t.channel_ids[fi] = cid
 
-    def _open_file(self):
+    def _open_file(self) -> None:
         fi = len(self._files)
         rel = f"{self.name}_{fi}.mcap"
         w = McapWriter(
@@ -222,7 +223,7 @@ class BagWriter:
         for t in self.topics:
             self._add_channel(fi, t)
 
-    def _close_file(self, f: _File):
+    def _close_file(self, f: _File) -> None:
         if f.writer is None:
             return
         w = f.writer
@@ -239,14 +240,14 @@ class BagWriter:
             f.counts, f.start, f.end = dict(w.counts), w.start_time, w.end_time
             f.writer = None
 
-    def _roll(self):
+    def _roll(self) -> None:
         self._close_file(self._files[-1])
         self._open_file()
         self.write_metadata()
 
     # -- writing
     def write(
-        self, topic: Topic, log_time: int, publish_time: int, data, sequence: int = 0
+        self, topic: Topic, log_time: int, publish_time: int, data: bytes, sequence: int = 0
     ) -> None:
         """Queue one serialized message in the open chunk (OSError on a write failure)."""
         if self.closed:
@@ -257,6 +258,7 @@ class BagWriter:
         self._last_log_time = log_time
         f = self._files[-1]
         w = f.writer
+        assert w is not None, "the last file is open until close()"
         if f.first_log_time is None:
             f.first_log_time = log_time
         elif (self.split_size and w.size + w.pending_bytes >= self.split_size) or (
@@ -265,6 +267,7 @@ class BagWriter:
             self._roll()
             f = self._files[-1]
             w = f.writer
+            assert w is not None
             f.first_log_time = log_time
         w.write_message(
             topic.channel_ids[len(self._files) - 1], log_time, publish_time, data, sequence
@@ -327,7 +330,7 @@ class BagWriter:
         ]
         return _md.build(topics, files, self.custom_data, self.ros_distro)
 
-    def set_custom(self, **values) -> None:
+    def set_custom(self, **values: object) -> None:
         """Update ``custom_data`` entries (strings) for the next metadata write (thread-safe:
         the mapping is replaced, never mutated)."""
         self.custom_data = {**self.custom_data, **{str(k): str(v) for k, v in values.items()}}
@@ -373,7 +376,3 @@ class BagWriter:
             self.write_metadata()
         except OSError:
             pass
-
-
-def is_disk_full(err: BaseException) -> bool:
-    return isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT)
