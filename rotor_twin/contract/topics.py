@@ -67,6 +67,7 @@ __all__ = [
     "twin_status_name",
     "monitor_status_name",
     "stream_status_name",
+    "monitor_hardware_id",
     "waveform_fields",
     "spectrum_fields",
     "topic_names",
@@ -295,12 +296,19 @@ def monitor_status_name(ns: str, sensor: str, fault: str) -> str:
     return f"{normalize_namespace(ns)}/{MONITOR_NODE}: {sensor}/{fault}"
 
 
+def monitor_hardware_id(ns: str, sensor: str) -> str:
+    """hardware_id of the monitor's statuses about ``sensor``: ``"/rig2/bearing_left"``
+    (unique per rig, so that two rigs on one /diagnostics do not collide in an aggregator)."""
+    return f"{normalize_namespace(ns)}/{sensor}"
+
+
 def stream_status_name(ns: str = DEFAULT_NAMESPACE) -> str:
     return f"{normalize_namespace(ns)}/{MONITOR_NODE}: stream"
 
 
 def parse_monitor_status_name(name: str):
-    """``"/ns/monitor: bearing_left/inner_race"`` -> ``("/ns", "bearing_left", "inner_race")`` or None."""
+    """``"/ns/monitor: bearing_left/inner_race"`` -> ``("/ns", "bearing_left", "inner_race")``,
+    or None."""
     m = re.match(
         r"^(?P<ns>/\S*)/" + MONITOR_NODE + r": (?P<sensor>\w+)/(?P<fault>\w+)$", name or ""
     )
@@ -323,13 +331,15 @@ _A = (
         "ax",
         "float64",
         "m/s^2",
-        "acceleration, horizontal (kinematic, gravity not included; sensor noise if enabled)",
+        "acceleration, horizontal (dynamic vibration, AC-coupled: gravity not included; sensor "
+        "noise if enabled)",
     ),
     Field(
         "ay",
         "float64",
         "m/s^2",
-        "acceleration, vertical (kinematic, gravity not included; sensor noise if enabled)",
+        "acceleration, vertical (dynamic vibration, AC-coupled: gravity not included; sensor "
+        "noise if enabled)",
     ),
 )
 _PHI = Field("shaft_angle", "float64", "rad", "unwrapped shaft angle phi (phi' = shaft speed)")
@@ -416,12 +426,15 @@ TOPICS: tuple[Topic, ...] = (
         "sensor_msgs/msg/Imu",
         TWIN_NODE,
         SENSORS,
-        rate="imu_rate_hz (default 250 Hz), published in bursts once per block",
+        rate="imu_rate_hz (default 250 Hz), paced: one message per sample time, one block "
+        "(block_s) after it",
         qos=IMU_QOS,
         frame="<ns>/<sensor>",
-        doc="linear_acceleration = (ax, ay, 0) m/s^2 after an elliptic anti-aliasing low-pass (0.1 dB ripple up "
-        "to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x imu_rate_hz), sampled at t = m / imu_rate_hz; kinematic "
-        "acceleration, gravity not included (a vibration accelerometer). orientation_covariance[0] = -1 and "
+        doc="linear_acceleration = (ax, ay + g, 0) m/s^2 in the sensor frame after an elliptic "
+        "anti-aliasing low-pass (0.1 dB ripple up to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x "
+        "imu_rate_hz), sampled at t = m / imu_rate_hz: what an accelerometer measures, gravity "
+        "included as REP 145 asks (+g = gravity_m_per_s2 on y, upward, at rest; the waveform topics' "
+        "ax / ay are the dynamic vibration without gravity). orientation_covariance[0] = -1 and "
         "angular_velocity_covariance[0] = -1 (not provided); linear_acceleration_covariance all 0 (unknown). "
         "header.stamp = ROS time of the sample.",
     ),
@@ -431,7 +444,8 @@ TOPICS: tuple[Topic, ...] = (
         "sensor_msgs/msg/JointState",
         TWIN_NODE,
         (),
-        rate="joint_rate_hz (default 100 Hz), published in bursts once per block",
+        rate="joint_rate_hz (default 100 Hz), paced: one message per sample time, one block "
+        "(block_s) after it",
         qos=JOINT_STATES_QOS,
         frame="(none: header.frame_id empty)",
         doc="name = ['shaft']; position = [unwrapped shaft angle, rad]; velocity = [shaft speed, rad/s]; "
@@ -446,9 +460,9 @@ TOPICS: tuple[Topic, ...] = (
         rate="at each monitor update (default every 0.5 s, after the first 4 s window)",
         qos=SPECTRUM_QOS,
         frame="<ns>/<sensor>",
-        doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest window, from the "
-        "demodulation band with the strongest evidence: height 1, width = bins, fields FLOAT32 as listed. "
-        "header.stamp = ROS time of the window's last sample.",
+        doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest window, "
+        "from the demodulation band with the strongest evidence: height 1, width = bins, fields "
+        "FLOAT32 as listed. header.stamp = ROS time of the window's last sample.",
     ),
     Topic(
         "diagnostics",
@@ -459,9 +473,10 @@ TOPICS: tuple[Topic, ...] = (
         rate="about 1 Hz per node; the monitor also publishes at once when an alarm changes",
         qos=DIAGNOSTICS_QOS,
         frame="",
-        doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, fault) "
-        "'<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = sensor) and one "
-        "'<ns>/monitor: stream' (input rate, gaps; STALE without input).",
+        doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, "
+        "fault) '<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = "
+        "'<ns>/<sensor>', unique per rig) and one '<ns>/monitor: stream' (input rate, gaps; STALE "
+        "without input).",
     ),
 )
 TOPIC = {t.key: t for t in TOPICS}
@@ -659,12 +674,13 @@ TWIN_DIAG_VALUES = (
 )
 MONITOR_DIAG_VALUES = (
     ("fault", "the fault of this status"),
-    ("sensor", "the sensor (also hardware_id)"),
+    ("sensor", "the sensor (hardware_id is '<ns>/<sensor>', e.g. /rig2/bearing_left)"),
     ("level", "ok | warn | error (after persistence and hysteresis)"),
     ("raw_level", "what the latest window alone supports"),
     (
         "score",
-        "bearing: series score (dB over the noise floor); rub: indicator points; severity: RMS velocity (mm/s)",
+        "bearing: series score (dB over the noise floor); rub: indicator points; "
+        "severity: RMS velocity (mm/s)",
     ),
     ("score_unit", "dB | points | mm/s"),
     ("threshold_warn", "score threshold for WARN"),
