@@ -414,3 +414,36 @@ def test_all_topics_exclude_and_best_effort_qos(tmp_path):
             ][0].startswith("hello")
     finally:
         ros.close()
+
+
+def test_ros_args_namespace_records_that_rig(tmp_path):
+    """``record --ros-args -r __ns:=/rig2`` records the /rig2 topics (as --namespace /rig2
+    would), its status is ``/rig2/recorder: bag`` with hardware_id ``/rig2/recorder``."""
+    ros = Ros(165)
+    try:
+        out = tmp_path / "bag"
+        twin = SyntheticTwin(ros.ctx, "/rig2", imu=False)
+        rec = ros.popen(
+            "record", "--out", out, "--ros-args", "-r", "__ns:=/rig2", log=tmp_path / "rec.err"
+        )
+        assert twin.wait_matched(1, 60, list(twin.wave_pub.values())), (
+            tmp_path / "rec.err"
+        ).read_text()
+        twin.run(2.0)
+        ros.spin(2.5)  # at least one recorder status
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(60) == 0, (tmp_path / "rec.err").read_text()
+        from rotor_twin.bag import BagReader
+
+        waves = [f"/rig2/{s}/waveform" for s in ("disk", "bearing_left", "bearing_right")]
+        with BagReader(out) as b:
+            assert not [t for t in b.topics if t.startswith(NS + "/")], list(b.topics)
+            for w in waves:
+                assert b.topics[w].message_count == twin.published[w] == 40, w
+            statuses = [
+                st for m in b.messages(topics=["/diagnostics"]) for st in b.decode(m)["status"]
+            ]
+        rs = [st for st in statuses if st["name"] == "/rig2/recorder: bag"]
+        assert rs and {st["hardware_id"] for st in rs} == {"/rig2/recorder"}
+    finally:
+        ros.close()

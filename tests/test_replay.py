@@ -261,6 +261,36 @@ def test_replay_clock_drives_a_sim_time_node(tmp_path):
         ros.close()
 
 
+def test_replay_ros_args_remap(tmp_path):
+    """``--ros-args -r FROM:=TO`` remaps a replayed topic as --remap does."""
+    bag = _synthetic_bag(tmp_path / "syn", seconds=1.0)
+    ros = Ros(177)
+    try:
+        new = "/remapped_by_ros_args/disk/waveform"
+        probe = RawProbe(ros, [new])
+        p = ros.popen(
+            "replay",
+            bag,
+            "--topics",
+            WAVES[0],
+            "--wait",
+            "30",
+            "--json",
+            "--ros-args",
+            "-r",
+            f"{WAVES[0]}:={new}",
+            log=tmp_path / "replay.err",
+        )
+        ros.spin_until(lambda: p.poll() is not None, 60, "the replay to finish")
+        ros.spin(0.3)
+        out, _ = p.communicate()
+        assert p.returncode == 0, (tmp_path / "replay.err").read_text()
+        assert json.loads(out)["published"] == {WAVES[0]: 20}
+        assert len(probe.got[new]) == 20
+    finally:
+        ros.close()
+
+
 # ------------------------------------------------------------------ replay into a monitor
 def _alarms_from_probe(arrays_raw, ns=NS):
     from rotor_twin.bag.cdr import Decoder

@@ -5,6 +5,13 @@ from __future__ import annotations
 HELP = (
     "record the twin's and monitor's topics (and /diagnostics) into a rosbag2 bag directory (MCAP)"
 )
+#: accepts ``--ros-args ...`` (remapping: -r __ns:=, -r __node:=, topic remaps)
+ROS_ARGS = True
+EPILOG = (
+    "ROS arguments: append `--ros-args ...` as for any ROS 2 node: `-r __ns:=/rig2` records "
+    "the /rig2 topics (it replaces --namespace), `-r __node:=NAME` renames the recorder node "
+    "(and its status), `-r FROM:=TO` records topic TO under its own name."
+)
 
 
 def add_arguments(p):
@@ -58,18 +65,10 @@ def add_arguments(p):
     )
 
 
-def _positive(name, value, integer=False):
-    import math
+def _positive(name: str, value: str) -> float:
+    from rotor_twin.cli._common import number
 
-    from rotor_twin.errors import InputError
-
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} = {value!r}: allowed: a number > 0") from None
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(f"{name} = {value!r}: allowed: a number > 0")
-    return v
+    return number(name, value, 0.0, lo_open=True)
 
 
 def default_out() -> str:
@@ -88,9 +87,11 @@ def options(args) -> dict:
     topics = None
     if args.topics:
         try:
-            topics = [resolve_topic(t, ns) for t in args.topics]
+            for t in args.topics:
+                resolve_topic(t, ns)
         except ValueError as err:
             raise InputError(str(err)) from None
+        topics = list(args.topics)  # relative names: in the namespace after -r __ns:=
     if args.exclude:
         import re
 
@@ -123,7 +124,8 @@ def summary_line(rep: dict) -> str:
     mb = rep["bytes"] / 1e6
     s = (
         f"rotor-twin record: {rep['bag']}: {rep['written']} messages on "
-        f"{sum(1 for t in rep['topics'].values() if t['recorded'])} topics, {mb:.1f} MB in {rep['duration_s']:.1f} s; "
+        f"{sum(1 for t in rep['topics'].values() if t['recorded'])} topics, {mb:.1f} MB in "
+        f"{rep['duration_s']:.1f} s; "
         f"received {rep['received']}, written {rep['written']}, dropped {rep['dropped']}, "
         f"lost in transport {rep['transport_gaps']}"
     )
@@ -142,7 +144,7 @@ def _on_sigterm(callback):
 
     try:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda signum, frame: callback())
+            signal.signal(sig, lambda _signum, _frame: callback())
     except ValueError:  # not in the main thread
         pass
     try:  # `kill -USR1 PID` prints every thread's stack (a stuck process)
@@ -159,21 +161,24 @@ def run(args) -> int:
 
     opts = options(args)
 
-    from rotor_twin.bag.writer import BagWriter
-
-    bag = BagWriter(
-        opts["out"],
-        compression=opts["compression"],
-        split_size=opts["split_size"],
-        split_duration_ns=opts["split_duration_ns"],
-    )  # InputError: exit 2
-
     from rclpy.executors import SingleThreadedExecutor
 
+    from rotor_twin.bag.writer import BagWriter
     from rotor_twin.ros.recorder import Recorder
     from rotor_twin.ros.runtime import init_context, shutdown, spin_until
 
-    ctx = init_context()
+    # bad --ros-args are refused (exit 2) before the bag directory is created
+    ctx = init_context(ros_args=getattr(args, "ros_args", None) or [])
+    try:
+        bag = BagWriter(
+            opts["out"],
+            compression=opts["compression"],
+            split_size=opts["split_size"],
+            split_duration_ns=opts["split_duration_ns"],
+        )  # InputError: exit 2
+    except BaseException:
+        shutdown(ctx)
+        raise
     rec = None
     try:
         rec = Recorder(
@@ -191,7 +196,8 @@ def run(args) -> int:
         rec.start()
         _on_sigterm(lambda: setattr(rec, "stop_requested", True))
         print(
-            f"rotor-twin record: recording to {bag.path} (compression {opts['compression']}); Ctrl-C to stop",
+            f"rotor-twin record: recording to {bag.path} (compression {opts['compression']}); "
+            "Ctrl-C to stop",
             file=sys.stderr,
             flush=True,
         )
@@ -209,7 +215,8 @@ def run(args) -> int:
     for name, t in rep["topics"].items():
         if t["dropped"] or t["transport_gaps"]:
             print(
-                f"rotor-twin record:   {name}: dropped {t['dropped']}, lost in transport {t['transport_gaps']}",
+                f"rotor-twin record:   {name}: dropped {t['dropped']}, lost in transport "
+                f"{t['transport_gaps']}",
                 file=sys.stderr,
             )
     if rep.get("never_received"):

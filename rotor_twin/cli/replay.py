@@ -6,6 +6,13 @@ HELP = (
     "replay a bag: republish the recorded messages (raw bytes) with the recorded timing "
     "scaled by --rate"
 )
+#: accepts ``--ros-args ...`` (topic remaps -r FROM:=TO, -r __node:=, --log-level)
+ROS_ARGS = True
+EPILOG = (
+    "ROS arguments: append `--ros-args ...` as for any ROS 2 node, e.g. "
+    "`--ros-args -r /rotor_twin/disk/waveform:=/replayed/disk/waveform` (the same as --remap); "
+    "recorded names are absolute, so -r __ns:= does not move them (use --remap or topic remaps)."
+)
 
 
 def add_arguments(p):
@@ -111,7 +118,7 @@ def run(args) -> int:
     from rotor_twin.ros.replay import Replayer
     from rotor_twin.ros.runtime import init_context, shutdown
 
-    ctx = init_context()
+    ctx = init_context(ros_args=getattr(args, "ros_args", None) or [])
     from rclpy.node import Node
 
     node = None

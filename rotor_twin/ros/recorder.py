@@ -130,19 +130,22 @@ class Recorder:
         from rclpy.node import Node
 
         self.bag = bag
-        self.ns = C.normalize_namespace(namespace)
-        self.all_topics = bool(all_topics)
-        self.explicit = None if topics is None else [resolve_topic(t, self.ns) for t in topics]
-        self.exclude = re.compile(exclude) if exclude else None
         self.flush_period_s = float(flush_period_s)
         self.max_queue_bytes = int(max_queue_bytes)
         self.node = Node(
             node_name,
-            namespace=self.ns,
+            namespace=C.normalize_namespace(namespace),
             context=context,
             start_parameter_services=False,
             enable_rosout=False,
         )
+        # the namespace and name after the context's remapping (-r __ns:= / __node:=)
+        self.ns = C.normalize_namespace(self.node.get_namespace())
+        self.all_topics = bool(all_topics)
+        self.explicit = (
+            None if topics is None else [self._resolve(resolve_topic(t, self.ns)) for t in topics]
+        )
+        self.exclude = re.compile(exclude) if exclude else None
         self._log = self.node.get_logger()
         self.topics: dict[str, _TopicState] = {}
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
@@ -155,7 +158,7 @@ class Recorder:
         self._t_start = None
         self._unknown_types: set = set()
         self._last_report = None
-        self.status_name = f"{self.ns}/{node_name}: bag"
+        self.status_name = f"{self.ns}/{self.node.get_name()}: bag"
         #: the status's hardware_id: the node's full name (``<ns>/recorder``), stable across
         #: runs (the bag's path is a value of the status, never its id)
         self.hardware_id = self.node.get_fully_qualified_name()
@@ -186,6 +189,11 @@ class Recorder:
         )
 
     # ------------------------------------------------------------------ selection
+    def _resolve(self, name: str) -> str:
+        """``name`` after the context's remapping rules (``--ros-args -r FROM:=TO``): the
+        topic subscribed, and the name it is recorded under."""
+        return self.node.resolve_topic_name(name)
+
     def _wanted(self, name: str) -> bool:
         if self.exclude is not None and self.exclude.search(name):
             return False
@@ -202,6 +210,7 @@ class Recorder:
         self._writer.start()
         known = default_topics(self.ns)
         for name, tname in known.items():
+            name = self._resolve(name)
             if self._wanted(name):
                 self._subscribe(name, tname, None)
         self._discover()
@@ -596,57 +605,3 @@ class Recorder:
             self.node.destroy_node()
         except (InvalidHandle, RuntimeError) as err:  # already gone with the context
             self._log.debug(f"node not destroyed: {err!r}")
-
-
-# ---------------------------------------------------------------------- `rotor-twin up --record`
-# (picked up by rotor_twin.ros.launcher's plugin registry: up_<short>_command / _enabled /
-# add_up_<short>_arguments)
-def add_up_record_arguments(p) -> None:
-    p.add_argument(
-        "--record",
-        nargs="?",
-        const="",
-        default=None,
-        metavar="DIR",
-        help="also record the topics (rotor-twin record) into DIR "
-        "(default recordings/rotor_twin_YYYY_MM_DD-HH_MM_SS)",
-    )
-    p.add_argument(
-        "--record-compression",
-        choices=("zstd", "lz4", "none"),
-        default="zstd",
-        help="chunk compression of --record (default zstd)",
-    )
-
-
-def up_record_enabled(args) -> bool:
-    return getattr(args, "record", None) is not None
-
-
-#: ``up`` stops the recorder after the twin and the monitor, so it records their last messages
-up_record_stop_last = True
-
-
-def up_record_restart(argv: list, n: int) -> list:
-    """The recorder restarted by ``up --restart`` (after a crash) writes a new bag directory
-    beside the first, ``<DIR>.restart-<n>``: a bag directory is never reopened, so the bag the
-    dead recorder left stays as it was (readable up to its last committed chunk)."""
-    out = list(argv)
-    i = out.index("--out") + 1
-    out[i] = f"{out[i]}.restart-{n}"
-    return out
-
-
-def up_record_command(args) -> list:
-    """``rotor-twin record`` arguments for the recorder child of ``up``."""
-    out = getattr(args, "record", None) or time.strftime("recordings/rotor_twin_%Y_%m_%d-%H_%M_%S")
-    ns = C.normalize_namespace(getattr(args, "namespace", None))
-    return [
-        "record",
-        "--namespace",
-        ns,
-        "--out",
-        out,
-        "--compression",
-        getattr(args, "record_compression", "zstd") or "zstd",
-    ]
