@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 import json
 import signal
+import threading
 import time
 
 import numpy as np
@@ -439,6 +440,131 @@ def test_replay_into_monitor_gives_the_live_alarms(tmp_path, live_bag, rate, dom
         print(f"replay x{rate:g}:", _key(replayed))
         assert _key(replayed) == _key(live), (tmp_path / "mon.err").read_text()[-3000:]
     finally:
+        ros.close()
+
+
+def _transitions_with_stamps(arrays, ns=NS):
+    """The alarm transitions of decoded DiagnosticArrays (in order), each with the header
+    stamp (ns) of the array that first carried it."""
+    from rotor_twin.io.bag import alarm_changes
+
+    out = []
+    for i in range(len(arrays)):
+        changes = alarm_changes(arrays[: i + 1], ns)[0]
+        stamp = int(arrays[i]["header"]["stamp"]["sec"]) * 1_000_000_000 + int(
+            arrays[i]["header"]["stamp"]["nanosec"]
+        )
+        out += [dict(a, stamp=stamp) for a in changes[len(out) :]]
+    return out
+
+
+class _TestClock:
+    """Publishes /clock from the test (before the replay's own clock takes over)."""
+
+    def __init__(self, ros, start_ns):
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        self.msg = Clock()
+        self.pub = ros.node.create_publisher(
+            Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        )
+        self.start_ns, self.t0 = start_ns, time.monotonic_ns()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while not self.stop.wait(0.01):
+            ns = self.start_ns + time.monotonic_ns() - self.t0
+            self.msg.clock.sec, self.msg.clock.nanosec = divmod(ns, 1_000_000_000)
+            self.pub.publish(self.msg)
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(5)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_replay_clock_into_a_sim_time_monitor_gives_the_live_alarms_at_bag_time(tmp_path, live_bag):
+    """``replay --rate 4 --clock`` into ``monitor --ros-args -p use_sim_time:=true``: the same
+    alarm transitions as the live run, each stamped (the monitor's clock = /clock = bag time)
+    within one monitor hop (update_s, 0.5 s) of the live one's stamp in the bag."""
+    from rotor_twin.bag.cdr import Decoder
+    from rotor_twin.bag.msgdefs import message_definition
+
+    bag, _live, live_start = live_bag
+    start = _replay_start(bag, live_start)
+    with BagReader(bag) as b:
+        live_arrays = [b.decode(m) for m in b.messages(topics=["/diagnostics"])]
+        bag_first = b.time_range()[0]
+    live = _transitions_with_stamps(live_arrays)
+    ros = Ros(178)
+    clock = None
+    try:
+        diag = RawProbe(
+            ros,
+            ["/diagnostics"],
+            "diagnostic_msgs/msg/DiagnosticArray",
+            C.DIAGNOSTICS_QOS.profile(),
+        )
+        # the monitor's clock runs from a minute before the bag while it warms up
+        clock = _TestClock(ros, bag_first - 60_000_000_000)
+        mon = ros.popen(
+            "monitor",
+            "--bearing",
+            "paper",
+            "--ros-args",
+            "-p",
+            "use_sim_time:=true",
+            log=tmp_path / "mon.err",
+        )
+        ros.spin_until(
+            lambda: all(ros.subscribed(t, "monitor") for t in WAVES),
+            60,
+            "the monitor's subscriptions",
+        )
+        _warm_up(ros, diag, live_start)
+        clock.close()
+        p = ros.popen(
+            "replay",
+            bag,
+            "--rate",
+            "4",
+            "--clock",
+            "--start",
+            f"{start:.6f}",
+            "--topics",
+            *MONITOR_INPUTS,
+            "--wait",
+            "30",
+            "--json",
+            log=tmp_path / "replay.err",
+        )
+        ros.spin_until(lambda: p.poll() is not None, 120, "the replay to finish")
+        out_json, _ = p.communicate()
+        assert p.returncode == 0, (tmp_path / "replay.err").read_text()
+        assert json.loads(out_json)["clock_messages"] > 0
+        ros.spin(3.0)
+        mon.send_signal(signal.SIGINT)
+        mon.wait(30)
+        ros.spin(0.2)
+        dec = Decoder.from_schema(
+            "diagnostic_msgs/msg/DiagnosticArray",
+            message_definition("diagnostic_msgs/msg/DiagnosticArray")[1],
+        )
+        replayed = _transitions_with_stamps([dec.decode(d) for _, d in diag.got["/diagnostics"]])
+        print("live:", [(_key([a])[0], a["stamp"]) for a in live])
+        print("replay x4 on /clock:", [(_key([a])[0], a["stamp"]) for a in replayed])
+        assert _key(replayed) == _key(live), (tmp_path / "mon.err").read_text()[-3000:]
+        hop_ns = 500_000_000  # the monitor's update_s
+        dt = [(r["stamp"] - a["stamp"]) / 1e9 for r, a in zip(replayed, live, strict=True)]
+        print(f"replayed - live stamps (s of bag time): {[round(x, 3) for x in dt]}")
+        assert all(abs(x) * 1e9 <= hop_ns for x in dt), dt
+    finally:
+        if clock is not None:
+            clock.close()
         ros.close()
 
 
