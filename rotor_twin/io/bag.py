@@ -85,11 +85,13 @@ def live_alarms(bag, ns: str):
     """
     if "/diagnostics" not in bag.topics:
         return [], None
+    from rotor_twin.bag.cdr import CdrError
+
     arrays = []
     for m in bag.messages(topics=["/diagnostics"]):
         try:
             arrays.append(bag.decode(m))
-        except Exception:  # noqa: BLE001 - a corrupt status is skipped
+        except (CdrError, InputError):  # a corrupt status (or no schema) is skipped
             continue
     return alarm_changes(arrays, ns)
 
@@ -138,6 +140,7 @@ def alarm_changes(arrays, ns: str):
 
 
 def read_bag(path: Path, fs=None) -> Recording:
+    from rotor_twin.bag.cdr import CdrError
     from rotor_twin.bag.reader import BagReader
 
     notes = []
@@ -172,7 +175,7 @@ def read_bag(path: Path, fs=None) -> Recording:
             s = by_topic[m.topic]
             try:
                 cols = _columns(bag.decode(m))
-            except Exception as err:  # noqa: BLE001
+            except (CdrError, KeyError, ValueError, TypeError) as err:  # a malformed message
                 raise InputError(f"{path}: cannot decode {m.topic} ({err})") from None
             if "t" not in cols or cols["t"].size == 0:
                 continue
@@ -204,8 +207,8 @@ def read_bag(path: Path, fs=None) -> Recording:
             )
         else:
             notes.append(
-                f"the live monitor started at t = {live_start:.4f} s, before the bag's common start "
-                f"t = {k_start / rate:.4f} s: alarm times may differ"
+                f"the live monitor started at t = {live_start:.4f} s, before the bag's common "
+                f"start t = {k_start / rate:.4f} s: alarm times may differ"
             )
     k_end = min(int(v["k"][-1]) for v in series.values())
     if k_end < k_start:
