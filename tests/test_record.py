@@ -33,7 +33,7 @@ WAVES = [f"{NS}/{s}/waveform" for s in ("disk", "bearing_left", "bearing_right")
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-# ------------------------------------------------------------------ helpers (also used by test_replay)
+# ------------------------------------------------------------ helpers (also used by test_replay)
 class Ros:
     """An rclpy context on its own domain, with a node for test subscriptions."""
 
@@ -198,9 +198,11 @@ def test_record_live_twin_10s(tmp_path):
             sb = [hashlib.sha1(d).digest() for _, d in seen if stamp_of(d) >= common]
             assert rb == sb and len(rb) > 100, f"{t}: {len(rb)} recorded, {len(sb)} seen"
             times = [lt for lt, _ in recorded]
-            assert all(a <= b for a, b in zip(times, times[1:])), f"{t}: log times decrease"
+            assert all(a <= b for a, b in zip(times, times[1:], strict=False)), (
+                f"{t}: log times decrease"
+            )
             stamps = [stamp_of(d) for _, d in recorded]
-            assert all(b - a == 50_000_000 for a, b in zip(stamps, stamps[1:])), (
+            assert all(b - a == 50_000_000 for a, b in zip(stamps, stamps[1:], strict=False)), (
                 f"{t}: a block is missing"
             )
             # decoded with rosbags: the contract's fields, contiguous sample times
@@ -307,8 +309,9 @@ def test_sigterm_closes_split_bag_with_every_message(tmp_path):
 
 def test_disk_error_stops_cleanly_and_the_publisher_goes_on(tmp_path):
     """A write refused at runtime (file size limit -> EFBIG): one-line error, exit 1,
-    the bag stays readable, the publishing process is unaffected."""
-    limit = 3_000_000
+    the bag stays readable and holds a contiguous run of the published blocks, byte for
+    byte, the publishing process is unaffected."""
+    limit = 6_000_000
 
     def small_files():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
@@ -328,7 +331,13 @@ def test_disk_error_stops_cleanly_and_the_publisher_goes_on(tmp_path):
         assert len(last) == 1 and "recording stopped" in last[0] and "File too large" in last[0]
         assert "FAILED" in err
         bag = bag_messages(out)
-        assert len(bag[WAVES[0]]) > 5
+        # how much was committed before the limit depends on the machine's pace (chunks are
+        # committed every 0.5 s): at least one chunk, and what is there is right
+        for t in WAVES:
+            stamps = [stamp_of(d) for _, d in bag[t]]
+            assert stamps and stamps[0] == min(twin.digests[t]), t
+            assert np.all(np.diff(stamps) == 50_000_000), f"{t}: a block is missing"
+            assert all(same_payload(twin.digests[t][stamp_of(d)], d) for _, d in bag[t]), t
         assert (out / "bag_0.mcap").stat().st_size <= limit
     finally:
         ros.close()
@@ -392,6 +401,8 @@ def test_all_topics_exclude_and_best_effort_qos(tmp_path):
             ]
         rs = [st for st in statuses if st["name"] == f"{NS}/recorder: bag"]
         assert rs, [st["name"] for st in statuses]
+        # a stable id under the namespace, not the bag's path
+        assert {st["hardware_id"] for st in rs} == {f"{NS}/recorder"}
         vals = {kv["key"]: kv["value"] for kv in rs[-1]["values"]}
         assert int(vals["received"]) > 0 and vals["dropped"] == "0"
         with RosbagsReader(out) as r:
@@ -401,5 +412,38 @@ def test_all_topics_exclude_and_best_effort_qos(tmp_path):
                 TYPESTORE.deserialize_cdr(raw, conn.msgtype).data
                 for _, _, raw in r.messages([conn])
             ][0].startswith("hello")
+    finally:
+        ros.close()
+
+
+def test_ros_args_namespace_records_that_rig(tmp_path):
+    """``record --ros-args -r __ns:=/rig2`` records the /rig2 topics (as --namespace /rig2
+    would), its status is ``/rig2/recorder: bag`` with hardware_id ``/rig2/recorder``."""
+    ros = Ros(165)
+    try:
+        out = tmp_path / "bag"
+        twin = SyntheticTwin(ros.ctx, "/rig2", imu=False)
+        rec = ros.popen(
+            "record", "--out", out, "--ros-args", "-r", "__ns:=/rig2", log=tmp_path / "rec.err"
+        )
+        assert twin.wait_matched(1, 60, list(twin.wave_pub.values())), (
+            tmp_path / "rec.err"
+        ).read_text()
+        twin.run(2.0)
+        ros.spin(2.5)  # at least one recorder status
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(60) == 0, (tmp_path / "rec.err").read_text()
+        from rotor_twin.bag import BagReader
+
+        waves = [f"/rig2/{s}/waveform" for s in ("disk", "bearing_left", "bearing_right")]
+        with BagReader(out) as b:
+            assert not [t for t in b.topics if t.startswith(NS + "/")], list(b.topics)
+            for w in waves:
+                assert b.topics[w].message_count == twin.published[w] == 40, w
+            statuses = [
+                st for m in b.messages(topics=["/diagnostics"]) for st in b.decode(m)["status"]
+            ]
+        rs = [st for st in statuses if st["name"] == "/rig2/recorder: bag"]
+        assert rs and {st["hardware_id"] for st in rs} == {"/rig2/recorder"}
     finally:
         ros.close()
