@@ -6,8 +6,15 @@ acceleration in g) and ``X<nnn>RPM`` (the measured speed). Channels are named ``
 and the others are ``X<nnn>_DE`` etc. The sample rate is not stored: it is taken from a
 ``12k`` / ``48k`` token in the file name (the data set's naming), else from ``--fs``.
 
+Structs (the MFPT bearing data layout: a struct with the signal ``gs``, the sample rate ``sr``
+and the shaft rate ``rate`` in Hz): the signal is the field with a recognised name (``gs``,
+``signal``, ``data``, ``x``, ``acc``, ``vibration``) or the one chosen with ``variable`` (a path
+such as ``bearing.gs``); ``fs`` and the speed come from sibling fields (``sr``/``fs``/
+``sample_rate``; ``rate`` or ``shaft_hz`` in Hz, ``rpm``). The channel is named after the path.
+
 Other .mat files: every numeric vector of the most common length is a channel (unit
 unknown); scalars named ``fs``/``Fs``/``sample_rate`` and ``rpm``/``RPM`` are used.
+``variable`` names one of them (or a CWRU variable) as the only channel.
 """
 
 from __future__ import annotations
@@ -47,8 +54,118 @@ def _scalar(v):
     return None
 
 
-def read_mat(path: Path, fs=None) -> Recording:
+_SIGNAL_FIELDS = ("gs", "signal", "data", "x", "acc", "vibration", "y")
+_FS_FIELDS = ("sr", "fs", "Fs", "FS", "sample_rate", "sampling_rate", "samplerate")
+_HZ_FIELDS = ("rate", "shaft_hz", "speed_hz", "shaft_rate")
+_RPM_FIELDS = ("rpm", "RPM", "speed_rpm")
+
+
+def _is_struct(v: object) -> bool:
+    a = np.asarray(v)
+    return a.dtype.names is not None and a.size >= 1
+
+
+def _fields(v: object) -> dict:
+    """The fields of a MATLAB struct (first element of a struct array), unwrapped."""
+    a = np.asarray(v).reshape(-1)[0]
+    out = {}
+    for name in a.dtype.names:
+        x = a[name]
+        # loadmat wraps each field in an object array
+        while isinstance(x, np.ndarray) and x.dtype == object and x.size == 1:
+            x = x.reshape(-1)[0]
+        out[name] = x
+    return out
+
+
+def _vector(v: object) -> np.ndarray | None:
+    a = np.asarray(v)
+    if a.dtype.kind in "biuf" and a.ndim <= 2 and a.size > 1 and min(a.shape) == 1:
+        return a.astype(np.float64).reshape(-1)
+    return None
+
+
+def _walk(d: dict, prefix: str = ""):
+    """(path, value, parent fields) of every leaf under ``d`` (structs descended)."""
+    for k, v in d.items():
+        path = f"{prefix}{k}"
+        if _is_struct(v):
+            f = _fields(v)
+            yield from _walk(f, path + ".")
+        else:
+            yield path, v, d
+
+
+def _from_struct(path: Path, d: dict, variable: str | None) -> Recording | None:
+    leaves = list(_walk(d))
+    chosen = None
+    if variable is not None:
+        for p, v, parent in leaves:
+            if p == variable:
+                chosen = (p, v, parent)
+                break
+        if chosen is None:
+            names = [p for p, v, _ in leaves if _vector(v) is not None]
+            raise InputError(
+                f"{path}: variable = {variable!r}: not in the file (numeric vectors: {names})"
+            )
+    else:
+        structs = [(p, v, parent) for p, v, parent in leaves if "." in p]
+        for p, v, parent in structs:
+            if p.rsplit(".", 1)[1] in _SIGNAL_FIELDS and _vector(v) is not None:
+                chosen = (p, v, parent)
+                break
+        if chosen is None:
+            return None
+    p, v, parent = chosen
+    x = _vector(v)
+    if x is None:
+        raise InputError(f"{path}: variable = {p!r}: not a numeric vector")
+    file_fs, fs_source = None, None
+    for key in _FS_FIELDS:
+        if key in parent and _scalar(parent[key]):
+            file_fs, fs_source = _scalar(parent[key]), f"{p.rsplit('.', 1)[0]}.{key}"
+            break
+    rpm = None
+    speed_source = None
+    for key in _HZ_FIELDS:
+        if key in parent and _scalar(parent[key]):
+            rpm, speed_source = 60.0 * _scalar(parent[key]), f"{key} (Hz)"
+            break
+    if rpm is None:
+        for key in _RPM_FIELDS:
+            if key in parent and _scalar(parent[key]):
+                rpm, speed_source = _scalar(parent[key]), key
+                break
+    name = p
+    return Recording(
+        path=str(path),
+        format="mat",
+        fs=file_fs,
+        channels={name: x},
+        rpm=rpm,
+        roles={name: "bearing"},
+        default_channels=[name],
+        meta={
+            "layout": "struct" if "." in p else "variable",
+            "variable": p,
+            "fs_source": fs_source,
+            "speed_source": speed_source,
+        },
+    )
+
+
+def read_mat(path: Path, fs=None, variable: str | None = None) -> Recording:  # noqa: ARG001
+    # ``fs`` (the user's) is applied by read_recording after the reader
     d = {k: v for k, v in _loadmat(path).items() if not k.startswith("__")}
+    if variable is not None or any(_is_struct(v) for v in d.values()):
+        rec = _from_struct(path, d, variable)
+        if rec is not None:
+            if rec.fs is None and variable is not None and _CWRU.match(variable):
+                m = _FS_TOKEN.search(path.name)
+                if m:
+                    rec.fs = 1000.0 * float(m.group(1))
+            return rec
     records: dict[str, dict] = {}
     rpms: dict[str, float] = {}
     for k, v in d.items():
@@ -107,7 +224,10 @@ def read_mat(path: Path, fs=None) -> Recording:
         if a.dtype.kind in "biuf" and a.ndim <= 2 and a.size > 1 and min(a.shape) == 1:
             vecs[k] = a.astype(np.float64).reshape(-1)
     if not vecs:
-        raise InputError(f"{path}: no CWRU variables (X<nnn>_DE_time ...) and no numeric vectors")
+        raise InputError(
+            f"{path}: no CWRU variables (X<nnn>_DE_time ...), no struct with a signal field "
+            f"({'/'.join(_SIGNAL_FIELDS)}) and no numeric vectors; name one with --variable"
+        )
     lengths = [len(v) for v in vecs.values()]
     n = max(set(lengths), key=lengths.count)
     rpm = None

@@ -60,7 +60,7 @@ def _supported():
     )
 
 
-def read_recording(path, fs=None, format: str | None = None):
+def read_recording(path, fs=None, format: str | None = None, variable: str | None = None):
     """Read a recording with the reader registered for its suffix (or ``format``).
 
     Parameters
@@ -70,6 +70,9 @@ def read_recording(path, fs=None, format: str | None = None):
         Sample rate (Hz); overrides / supplies the file's.
     format : str, optional
         Reader name, to bypass suffix detection.
+    variable : str, optional
+        The signal inside the file (``.mat``: a variable or struct field path such as
+        ``bearing.gs``); only readers that take a ``variable`` keyword accept it.
 
     Raises
     ------
@@ -111,7 +114,16 @@ def read_recording(path, fs=None, format: str | None = None):
             )
     if p.is_dir() and reader.accepts is None:
         raise InputError(f"path = {str(path)!r}: is a directory, expected a file")
-    rec = reader.func(p, fs)
+    if variable is None:
+        rec = reader.func(p, fs)
+    else:
+        import inspect
+
+        if "variable" not in inspect.signature(reader.func).parameters:
+            raise ParameterError(
+                "variable", variable, f"only for .mat files (this is a {reader.name} file)"
+            )
+        rec = reader.func(p, fs, variable=variable)
     if fs is not None:
         rec.fs = fs
     return rec

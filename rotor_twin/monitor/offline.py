@@ -1,0 +1,642 @@
+"""Offline diagnosis of a whole recording with the streaming monitor (``rotor-twin diagnose``).
+
+>>> from rotor_twin.monitor.offline import DiagnoseConfig, diagnose
+>>> d = diagnose(recording, DiagnoseConfig(bearing="skf6205"))  # doctest: +SKIP
+>>> d.levels()["inner_race"], d.speed.estimated                  # doctest: +SKIP
+('error', False)
+
+The recording is any object with the attributes of :class:`RecordingLike` (the readers of
+``rotor_twin.io`` return one; this module imports no reader). It is streamed through
+:class:`~rotor_twin.monitor.Monitor` in blocks of one update period, exactly as the live monitor
+sees it; the result is the final alarm state, the alarm timeline and the evidence.
+
+* **Window**: the default 4 s window (1 s Welch segments, 1 Hz resolution) when the record holds
+  at least 5 s; a shorter record gets the longest window that still allows 3 evaluations (the
+  alarm persistence), down to a 1/3 s segment (3 Hz resolution); the resolution used is reported.
+* **Speed**: ``rpm`` (given) > the file's shaft angle / speed / rpm > an estimate from the signal
+  (:func:`rotor_twin.analysis.speed.estimate_shaft_speed`, near ``rpm_nominal``). A stored rpm
+  is checked against the signal: when the signal's shaft comb is clear and disagrees by more
+  than 1 %, the estimate is used and the report says so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from rotor_twin.analysis.bearing_frequencies import CATALOG, BearingGeometry, get_bearing
+from rotor_twin.analysis.speed import SpeedEstimate, estimate_shaft_speed
+from rotor_twin.errors import InputError, ParameterError
+from rotor_twin.monitor.config import ChannelConfig, MonitorConfig, unit_scale
+from rotor_twin.monitor.monitor import AlarmState, Monitor, Verdict
+
+__all__ = [
+    "RecordingLike",
+    "DiagnoseConfig",
+    "SpeedInfo",
+    "WindowPlan",
+    "Diagnosis",
+    "diagnose",
+    "plan_window",
+    "format_summary",
+    "FAULT_ORDER",
+]
+
+FAULT_ORDER = ("outer_race", "inner_race", "ball", "cage", "rub")
+#: coarsest envelope resolution a short record may be analysed with (Hz)
+MAX_RESOLUTION_HZ = 3.0
+#: a stored speed that the signal contradicts by more than this is replaced by the estimate
+SPEED_CHECK_TOL = 0.01
+
+
+class RecordingLike(Protocol):
+    """What :func:`diagnose` reads from a recording (``rotor_twin.io.Recording`` has it)."""
+
+    path: str
+    format: str
+    fs: float | None
+    channels: dict
+    units: dict
+    rpm: float | None
+    shaft_angle: np.ndarray | None
+    speed_hz: np.ndarray | None
+    extra: dict
+    roles: dict
+    displacement: dict
+    bearing: object
+    default_channels: list
+    meta: dict
+
+    @property
+    def n_samples(self) -> int: ...
+
+
+@dataclass
+class DiagnoseConfig:
+    """Options of :func:`diagnose` (every field optional).
+
+    Attributes
+    ----------
+    channels : list of str, optional
+        Channels to analyse (default: the recording's default channels).
+    bearing : str or BearingGeometry, optional
+        Bearing (default: the one the recording names).
+    rpm : float, optional
+        Shaft speed (rev/min); overrides the file's.
+    rpm_nominal : float, optional
+        Nominal speed (rev/min) near which the speed is estimated from the signal when neither
+        ``rpm`` nor the file gives one (search +-10 %).
+    unit : str, optional
+        Unit of the channels (default: the file's).
+    window_s, update_s : float, optional
+        Analysis window and update period (default: adapted to the record, see the module doc).
+    detect_cage : bool
+        Also detect cage (FTF) faults.
+    """
+
+    channels: list[str] | None = None
+    bearing: str | BearingGeometry | None = None
+    rpm: float | None = None
+    rpm_nominal: float | None = None
+    unit: str | None = None
+    window_s: float | None = None
+    update_s: float | None = None
+    detect_cage: bool = False
+
+
+@dataclass
+class SpeedInfo:
+    """The shaft speed the diagnosis used and where it came from."""
+
+    source: str
+    estimated: bool
+    speed_hz: float | np.ndarray | None = None
+    shaft_angle: np.ndarray | None = None
+    estimate: SpeedEstimate | None = None
+    stored_rpm: float | None = None
+
+    def as_dict(self) -> dict:
+        e = self.estimate
+        return {
+            "source": self.source,
+            "estimated": self.estimated,
+            "stored_rpm": self.stored_rpm,
+            "estimate_rpm": None if e is None else round(e.rpm, 2),
+            "estimate_snr_db": None if e is None else round(e.snr_db, 1),
+            "estimate_lines": None if e is None else e.n_lines,
+        }
+
+
+@dataclass(frozen=True)
+class WindowPlan:
+    """Analysis window, update period and Welch segment (s) chosen for a record."""
+
+    window_s: float
+    update_s: float
+    segment_s: float
+    adapted: bool
+
+    @property
+    def resolution_hz(self) -> float:
+        return 1.0 / self.segment_s
+
+
+@dataclass
+class Diagnosis:
+    """Result of :func:`diagnose`.
+
+    Attributes
+    ----------
+    report : dict
+        The JSON-ready report (``rotor-twin diagnose --json``).
+    faults : dict
+        ``{fault: entry}`` -- the worst sensor per fault (``report["faults"]``).
+    speed : SpeedInfo
+    window : WindowPlan
+    monitor : Monitor
+        The monitor after the whole record (spectra, states, events).
+    history : list of Verdict
+        Every verdict of every window.
+    """
+
+    report: dict
+    faults: dict
+    speed: SpeedInfo
+    window: WindowPlan
+    monitor: Monitor
+    history: list[Verdict] = field(default_factory=list)
+
+    def levels(self) -> dict[str, str]:
+        """``{fault: level}`` of the bearing families and rub."""
+        return {f: str(e["level"]) for f, e in self.faults.items()}
+
+    def as_dict(self) -> dict:
+        return self.report
+
+
+# ------------------------------------------------------------------ configuration
+def plan_window(duration_s: float, window_s: float | None, update_s: float | None) -> WindowPlan:
+    """Window / update / segment for a record of ``duration_s`` (see the module doc).
+
+    >>> plan_window(10.0, None, None)
+    WindowPlan(window_s=4.0, update_s=0.5, segment_s=1.0, adapted=False)
+    >>> p = plan_window(1.3, None, None); (p.window_s, p.update_s, round(p.resolution_hz, 2))
+    (1.1, 0.1, 1.82)
+    """
+    if window_s is not None:
+        up = 0.5 if update_s is None else update_s
+        if duration_s < window_s:
+            raise InputError(
+                f"{duration_s:.3g} s of signal is shorter than the analysis window "
+                f"({window_s:g} s); leave --window out to adapt it to the record"
+            )
+        return WindowPlan(window_s, up, min(1.0, window_s), False)
+    up = 0.5 if update_s is None else update_s
+    if duration_s >= 4.0 + 2 * up:
+        return WindowPlan(4.0, up, 1.0, False)
+    # short record: 3 evaluations (persistence) at a finer update period
+    up = 0.1 if update_s is None else update_s
+    k = int(math.floor((duration_s - 2 * up) / up + 1e-9))
+    window = round(k * up, 9)
+    seg = min(1.0, window / 2.0) if window / 2.0 >= 1.0 / MAX_RESOLUTION_HZ else window
+    if window <= 0 or seg < 1.0 / MAX_RESOLUTION_HZ - 1e-9:
+        need = 1.0 / MAX_RESOLUTION_HZ + 2 * up
+        raise InputError(
+            f"{duration_s:.3g} s of signal is shorter than the analysis window needs "
+            f"(>= {need:.3g} s for {MAX_RESOLUTION_HZ:g} Hz resolution and 3 evaluations)"
+        )
+    return WindowPlan(window, up, seg, True)
+
+
+def _bearing(cfg: DiagnoseConfig, rec: RecordingLike) -> BearingGeometry:
+    if cfg.bearing is not None:
+        if isinstance(cfg.bearing, BearingGeometry):
+            return cfg.bearing
+        try:
+            return get_bearing(cfg.bearing)
+        except ParameterError:
+            raise ParameterError(
+                "bearing",
+                cfg.bearing,
+                f"one of {sorted(CATALOG)} (or --balls/--ball-diameter/--pitch-diameter)",
+            ) from None
+    b = rec.bearing
+    if isinstance(b, dict):
+        return BearingGeometry(
+            b["n_balls"],
+            b["ball_diameter_m"],
+            b["pitch_diameter_m"],
+            b.get("contact_angle_rad", 0.0),
+            name="from the run file",
+        )
+    if b is not None:
+        return get_bearing(b)
+    raise ParameterError(
+        "bearing",
+        None,
+        f"a catalog bearing {sorted(CATALOG)} or --balls N --ball-diameter MM "
+        "--pitch-diameter MM (the file names no bearing)",
+    )
+
+
+def _estimate(rec: RecordingLike, names: list[str], nominal_hz: float) -> SpeedEstimate | None:
+    """Speed estimate from the analysed channels (the most confident one)."""
+    best = None
+    for nm in names:
+        try:
+            e = estimate_shaft_speed(rec.channels[nm], float(rec.fs or 0.0), nominal_hz=nominal_hz)
+        except InputError:
+            continue  # too short for this channel: try the next, else report no estimate
+        if best is None or e.snr_db > best.snr_db:
+            best = e
+    return best
+
+
+def _speed(cfg: DiagnoseConfig, rec: RecordingLike, names: list[str]) -> SpeedInfo:
+    n = rec.n_samples
+    if cfg.rpm is not None:
+        if not (math.isfinite(cfg.rpm) and cfg.rpm > 0):
+            raise ParameterError("rpm", cfg.rpm, "the shaft speed in rev/min, > 0")
+        return SpeedInfo(f"{cfg.rpm:g} rpm (--rpm)", False, speed_hz=cfg.rpm / 60.0)
+    if rec.shaft_angle is not None and len(rec.shaft_angle) == n:
+        return SpeedInfo(
+            "shaft angle in the file", False, shaft_angle=np.asarray(rec.shaft_angle, dtype=float)
+        )
+    if rec.speed_hz is not None and len(rec.speed_hz) == n:
+        return SpeedInfo("speed in the file", False, speed_hz=np.asarray(rec.speed_hz, dtype=float))
+    if cfg.rpm_nominal is not None and not (math.isfinite(cfg.rpm_nominal) and cfg.rpm_nominal > 0):
+        raise ParameterError("rpm_nominal", cfg.rpm_nominal, "a nominal speed in rev/min, > 0")
+    if rec.rpm is not None and rec.rpm > 0:
+        stored = float(rec.rpm)
+        est = _estimate(rec, names, stored / 60.0)
+        if (
+            est is not None
+            and est.n_lines >= 3
+            and est.snr_db >= 10.0
+            and abs(est.rpm / stored - 1.0) > SPEED_CHECK_TOL
+        ):
+            return SpeedInfo(
+                f"{est.rpm:.1f} rpm estimated from the signal (the file's {stored:g} rpm "
+                f"disagrees by {100 * (stored / est.rpm - 1):+.1f} %)",
+                True,
+                speed_hz=est.speed_hz,
+                estimate=est,
+                stored_rpm=stored,
+            )
+        return SpeedInfo(
+            f"{stored:g} rpm (from the file)",
+            False,
+            speed_hz=stored / 60.0,
+            estimate=est,
+            stored_rpm=stored,
+        )
+    if cfg.rpm_nominal is None:
+        raise ParameterError(
+            "rpm",
+            None,
+            "the shaft speed in rev/min, > 0, or --rpm-nominal RPM to estimate it from the "
+            "signal (the file stores none)",
+        )
+    est = _estimate(rec, names, cfg.rpm_nominal / 60.0)
+    if est is None:
+        raise ParameterError(
+            "rpm", None, "the shaft speed in rev/min (the record is too short to estimate it)"
+        )
+    return SpeedInfo(
+        f"{est.rpm:.1f} rpm estimated from the signal (near --rpm-nominal {cfg.rpm_nominal:g})",
+        True,
+        speed_hz=est.speed_hz,
+        estimate=est,
+    )
+
+
+def _configure(
+    rec: RecordingLike, cfg: DiagnoseConfig
+) -> tuple[MonitorConfig, list[str], dict, SpeedInfo, WindowPlan]:
+    if rec.fs is None:
+        raise ParameterError(
+            "fs",
+            None,
+            f"the sample rate in Hz, > 0 (not stored in this {rec.format} file"
+            + (
+                "; the CWRU data set uses 12000 or 48000"
+                if rec.meta.get("layout") == "cwru"
+                else ""
+            )
+            + ")",
+        )
+    names = list(cfg.channels or rec.default_channels)
+    for nm in names:
+        if nm not in rec.channels:
+            raise ParameterError("channels", nm, f"one of {list(rec.channels)}")
+    if len(set(names)) != len(names):
+        raise ParameterError("channels", names, "each channel once")
+    if cfg.unit is not None:
+        try:
+            unit_scale(cfg.unit)
+        except ParameterError:
+            raise ParameterError("unit", cfg.unit, "g, m/s^2 or mm/s^2") from None
+    for key in ("window_s", "update_s"):
+        v = getattr(cfg, key)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ParameterError(key, v, "a duration in s > 0")
+    geometry = _bearing(cfg, rec)
+    duration = rec.n_samples / rec.fs
+    speed = _speed(cfg, rec, names)
+    plan = plan_window(duration, cfg.window_s, cfg.update_s)
+    chans, extra = [], {}
+    for nm in names:
+        role = rec.roles.get(nm, "bearing")
+        disp = rec.displacement.get(nm) if role == "disk" else None
+        chans.append(
+            ChannelConfig(nm, role=role, unit=cfg.unit or rec.units.get(nm), displacement=disp)
+        )
+        if disp:
+            for d in disp:
+                extra[d] = rec.extra[d]
+    try:
+        mcfg = MonitorConfig(
+            fs=rec.fs,
+            channels=chans,
+            bearing=geometry,
+            window_s=plan.window_s,
+            update_s=plan.update_s,
+            segment_s=plan.segment_s,
+            detect_cage=bool(cfg.detect_cage),
+            clearance_m=rec.meta.get("clearance_m"),
+            stator_center_m=rec.meta.get("stator_center_m", (0.0, 0.0)),
+        )
+    except ParameterError as err:
+        key = {"monitor.window_s": "window_s", "monitor.update_s": "update_s"}.get(err.key)
+        if key:
+            raise ParameterError(key, err.value, err.allowed) from None
+        raise
+    return mcfg, names, extra, speed, plan
+
+
+# ------------------------------------------------------------------ run
+def diagnose(recording: RecordingLike, config: DiagnoseConfig | None = None) -> Diagnosis:
+    """Diagnose a whole recording (see the module doc). Raises ParameterError / InputError
+    (one line naming the option: ``rpm``, ``bearing``, ``window_s``...) on unusable input."""
+    cfg = DiagnoseConfig() if config is None else config
+    rec = recording
+    mcfg, names, extra, speed, plan = _configure(rec, cfg)
+    mon = Monitor(mcfg)
+    n = rec.n_samples
+    step = mcfg.n_update
+    history: list[Verdict] = []
+    sp_arr = speed.speed_hz if isinstance(speed.speed_hz, np.ndarray) else None
+    for i in range(0, n, step):
+        sl = slice(i, min(n, i + step))
+        blocks = {nm: rec.channels[nm][sl] for nm in names}
+        blocks.update({k: v[sl] for k, v in extra.items()})
+        history.extend(
+            mon.feed(
+                blocks,
+                shaft_angle=None if speed.shaft_angle is None else speed.shaft_angle[sl],
+                speed_hz=sp_arr[sl] if sp_arr is not None else speed.speed_hz,
+                t0=rec.meta.get("t0_s"),
+            )
+        )
+    rep = _report(rec, mcfg, mon, names, speed, plan)
+    return Diagnosis(rep, rep["faults"], speed, plan, mon, history)
+
+
+def _r(v: Any, nd: int) -> float | None:
+    if v is None:
+        return None
+    v = float(v)
+    return round(v, nd) if math.isfinite(v) else None
+
+
+def _fault_entry(st: AlarmState) -> dict:
+    v = st.verdict
+    if v is None:
+        return {
+            "level": st.level,
+            "frequency_hz": None,
+            "score": None,
+            "sensor": st.sensor,
+            "evaluated": False,
+        }
+    e = v.evidence
+    out = {
+        "level": st.level,
+        "frequency_hz": _r(v.frequency_hz, 3),
+        "score": _r(v.score, 2),
+        "sensor": st.sensor,
+        "threshold_warn": v.threshold_warn,
+        "threshold_error": v.threshold_error,
+        "since_s": _r(st.since_t, 3),
+    }
+    if st.fault == "rub":
+        keep = ("kurtosis", "crest", "sync", "fraction", "re_1x_db", "db", "points", "evaluated")
+        out["points"] = e.get("points")
+        out["indicators"] = {
+            k: {kk: vv for kk, vv in d.items() if kk in keep}
+            for k, d in e.get("indicators", {}).items()
+        }
+    else:
+        out.update(
+            {
+                k: e.get(k)
+                for k in (
+                    "modulation",
+                    "confirmed",
+                    "nominal_hz",
+                    "band_hz",
+                    "sideband_db",
+                    "harmonics",
+                    "note",
+                )
+            }
+        )
+    return out
+
+
+def _report(
+    rec: RecordingLike,
+    cfg: MonitorConfig,
+    mon: Monitor,
+    names: list[str],
+    speed: SpeedInfo,
+    plan: WindowPlan,
+) -> dict:
+    summ = mon.summary()
+    faults: dict[str, dict] = {}
+    for f in FAULT_ORDER:
+        if f in summ:
+            faults[f] = _fault_entry(summ[f])
+        elif f == "rub":
+            faults[f] = {
+                "level": "ok",
+                "frequency_hz": None,
+                "score": None,
+                "evaluated": False,
+                "note": "no disk channel: rub is detected on the rotor (disk) sensor",
+            }
+        elif f == "ball":
+            faults[f] = {"level": "ok", "frequency_hz": None, "score": None, "evaluated": False}
+    sev = summ.get("severity")
+    if sev is not None and sev.verdict is not None:
+        e = sev.verdict.evidence
+        severity = {
+            "level": sev.level,
+            "v_rms_mm_s": e.get("v_rms_mm_s"),
+            "zone": e.get("zone"),
+            "sensor": sev.sensor,
+            "band_hz": e.get("band_hz"),
+            "zones_mm_s": e.get("zones_mm_s"),
+            "unit": e.get("unit"),
+        }
+        if e.get("zone") is None:
+            severity["note"] = e.get("note")
+            severity["v_rms_channel_unit_s"] = e.get("v_rms_channel_unit_s")
+    else:
+        severity = {"level": "ok", "v_rms_mm_s": None, "zone": None, "note": "no bearing channel"}
+    shaft = None
+    for st in mon.state().values():
+        if st.verdict is not None and st.verdict.evidence.get("shaft_hz") is not None:
+            shaft = st.verdict.evidence["shaft_hz"]
+            break
+    geo = {c.name: (c.bearing or cfg.bearing) for c in cfg.channels}
+    first = geo[names[0]]
+    ff = {}
+    if shaft:
+        ff = {k: round(v, 3) for k, v in mon.fault_frequencies(names[0], shaft).items()}
+    sensors: dict[str, dict] = {}
+    for (s, f), st in mon.state().items():
+        sensors.setdefault(s, {})[f] = (
+            _fault_entry(st)
+            if f != "severity"
+            else {
+                "level": st.level,
+                "v_rms_mm_s": None if st.verdict is None else st.verdict.evidence.get("v_rms_mm_s"),
+                "zone": None if st.verdict is None else st.verdict.evidence.get("zone"),
+            }
+        )
+    timeline = [
+        {
+            "t": round(v.t, 3),
+            "sensor": v.sensor,
+            "fault": v.fault,
+            "from": v.previous,
+            "to": v.level,
+            "score": _r(v.score, 2),
+            "frequency_hz": _r(v.frequency_hz, 3),
+        }
+        for v in mon.events
+    ]
+    out = {
+        "path": rec.path,
+        "format": rec.format,
+        "fs": rec.fs,
+        "duration_s": round(rec.n_samples / float(rec.fs or 1.0), 4),
+        "channels": {c.name: {"role": c.role, "unit": c.unit} for c in cfg.channels},
+        "shaft_hz": shaft,
+        "speed_source": speed.source,
+        "speed_estimated": speed.estimated,
+        "speed": speed.as_dict(),
+        "bearing": {
+            "name": getattr(first, "name", "") or "custom",
+            "n_balls": first.n_balls,
+            "ball_diameter_mm": round(first.ball_diameter_m * 1e3, 4),
+            "pitch_diameter_mm": round(first.pitch_diameter_m * 1e3, 4),
+            "contact_angle_deg": round(math.degrees(first.contact_angle_rad), 4),
+            "fault_frequencies_hz": ff,
+        },
+        "faults": faults,
+        "severity": severity,
+        "sensors": sensors,
+        "timeline": timeline,
+        "n_windows": mon.n_evaluations,
+        "window_s": cfg.window_s,
+        "update_s": cfg.update_s,
+        "segment_s": cfg.segment_s,
+        "resolution_hz": round(1.0 / cfg.segment_s, 4),
+        "window_adapted": plan.adapted,
+        "notes": mon.notes,
+    }
+    if rec.meta.get("variable") is not None:
+        out["variable"] = rec.meta["variable"]
+    if rec.meta.get("live_alarms") is not None:
+        out["live_alarms"] = rec.meta["live_alarms"]
+    return out
+
+
+# ------------------------------------------------------------------ text summary
+def _fmt(v: Any, f: str = "{:.1f}") -> str:
+    return "-" if v is None else f.format(v)
+
+
+def format_summary(d: Diagnosis | dict) -> str:
+    """The human-readable summary printed by ``rotor-twin diagnose``."""
+    rep = d.report if isinstance(d, Diagnosis) else d
+    lines = []
+    chans = ", ".join(f"{k} [{v['unit'] or 'unit?'}]" for k, v in rep["channels"].items())
+    lines.append(f"rotor-twin diagnose: {rep['path']}")
+    src = f", {rep['variable']}" if rep.get("variable") else ""
+    lines.append(
+        f"  {rep['format']}{src}, {rep['fs']:g} Hz, {rep['duration_s']:.2f} s; channels {chans}"
+    )
+    b = rep["bearing"]
+    ff = b["fault_frequencies_hz"]
+    lines.append(
+        f"  shaft {_fmt(rep['shaft_hz'], '{:.3f}')} Hz ({rep['speed_source']}); bearing "
+        f"{b['name']} ({b['n_balls']} balls, {b['ball_diameter_mm']:g}/"
+        f"{b['pitch_diameter_mm']:g} mm)"
+    )
+    if ff:
+        lines.append(
+            f"  BPFO {ff['bpfo']:.2f} Hz, BPFI {ff['bpfi']:.2f} Hz, 2xBSF {2 * ff['bsf']:.2f} Hz, "
+            f"FTF {ff['ftf']:.2f} Hz"
+        )
+    adapted = " (adapted to the short record)" if rep.get("window_adapted") else ""
+    lines.append(
+        f"  {rep['n_windows']} windows of {rep['window_s']:g} s every {rep['update_s']:g} s, "
+        f"resolution {rep['resolution_hz']:.3g} Hz{adapted}; final state:"
+    )
+    for f, e in rep["faults"].items():
+        lv = e["level"].upper() if e["level"] != "ok" else "ok"
+        if not e.get("evaluated", True) and e.get("score") is None:
+            note = f" ({e['note']})" if e.get("note") else ""
+            lines.append(f"    {f:11s} {lv:5s}  not evaluated{note}")
+            continue
+        if f == "rub":
+            ind = e.get("indicators", {})
+            imp, orb = ind.get("impacts", {}), ind.get("orbit", {})
+            frac = None if orb.get("fraction") is None else 100 * orb["fraction"]
+            lines.append(
+                f"    {f:11s} {lv:5s}  {_fmt(e['score'], '{:.0f}')} point(s) [{e['sensor']}]: "
+                f"kurtosis {_fmt(imp.get('kurtosis'))}, impact sync "
+                f"{_fmt(imp.get('sync'), '{:.2f}')}, orbit at clearance {_fmt(frac)} %"
+            )
+            continue
+        lines.append(
+            f"    {f:11s} {lv:5s}  score {_fmt(e['score']):>5s} dB at "
+            f"{_fmt(e['frequency_hz'], '{:.2f}')} Hz "
+            f"(nominal {_fmt(e.get('nominal_hz'), '{:.2f}')}), "
+            f"modulation {_fmt(e.get('modulation'), '{:.2f}')}, sidebands "
+            f"{_fmt(e.get('sideband_db'))} dB [{e['sensor']}, band {e.get('band_hz')} Hz]"
+        )
+    s = rep["severity"]
+    if s.get("zone"):
+        lv = s["level"].upper() if s["level"] != "ok" else "ok"
+        zones = "/".join(f"{z:g}" for z in s["zones_mm_s"])
+        lines.append(
+            f"    {'severity':11s} {lv:5s}  {s['v_rms_mm_s']:.3f} mm/s RMS "
+            f"{s['band_hz'][0]:g}-{s['band_hz'][1]:g} Hz, zone {s['zone']} "
+            f"(A/B/C/D at {zones} mm/s) [{s['sensor']}]"
+        )
+    else:
+        lines.append(f"    {'severity':11s} -      {s.get('note', '')}")
+    lines.append("  alarm timeline:" + ("" if rep["timeline"] else " no change (all ok)"))
+    for ev in rep["timeline"]:
+        lines.append(
+            f"    t = {ev['t']:8.2f} s  {ev['sensor']:16s} {ev['fault']:11s} {ev['from']:>5s} -> "
+            f"{ev['to']:5s}  score {_fmt(ev['score'])} at {_fmt(ev['frequency_hz'], '{:.2f}')} Hz"
+        )
+    return "\n".join(lines)
