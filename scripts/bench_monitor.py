@@ -129,12 +129,44 @@ def jit_time(empty_cache=False):
         return None
 
 
+def kernel_cost(preset: str, seconds: float) -> dict:
+    """CPU fraction of one core that ``Rotor(load_preset(preset)).stepper().advance`` costs at
+    real time (= 1 / its real-time factor), measured with the process CPU clock in 0.5 s blocks
+    after a warm-up block (issue 18: the monitor's budget is this kernel cost)."""
+    from rotor_twin import Rotor, load_preset
+
+    rotor = Rotor(load_preset(preset))
+    st = rotor.stepper()
+    fs = rotor.params["sim.fs_hz"]
+    st.advance(int(fs // 10))  # kernels compiled / loaded
+    block = int(fs // 2)
+    nblk = max(1, int(round(seconds * 2)))
+    c0, w0 = time.process_time(), time.perf_counter()
+    for _ in range(nblk):
+        st.advance(block)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    sim_s = nblk * block / fs
+    return {
+        "preset": preset,
+        "seconds": sim_s,
+        "cpu_fraction": cpu / sim_s,
+        "real_time_factor_cpu": sim_s / cpu,
+        "real_time_factor_wall": sim_s / wall,
+    }
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="signal per run (default 60 s)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per configuration (default 3)")
     ap.add_argument(
         "--budget", type=float, default=0.05, help="allowed CPU fraction of one core (default 0.05)"
+    )
+    ap.add_argument(
+        "--kernel-preset", default="healthy", help="preset of the kernel-cost run (default healthy)"
+    )
+    ap.add_argument(
+        "--kernel-seconds", type=float, default=10.0, help="simulated s per kernel run (default 10)"
     )
     ap.add_argument("--out", default=str(ROOT / "recordings" / "bench_monitor.json"))
     args = ap.parse_args(argv)
@@ -146,11 +178,13 @@ def main(argv=None):
     _kernels.warm_up()
     results = []
     print(
-        f"monitor cost, 6 channels at {FS:g} Hz, {args.seconds:g} s of signal, min (median) of {args.repeat} runs"
+        f"monitor cost, 6 channels at {FS:g} Hz, {args.seconds:g} s of signal, "
+        f"min (median) of {args.repeat} runs"
     )
     print(
-        f"  start-up in a fresh process (import + kernels): {load_s if load_s is None else round(load_s, 2)} s "
-        f"from the numba cache, {compile_s if compile_s is None else round(compile_s, 2)} s compiling"
+        f"  start-up in a fresh process (import + kernels): "
+        f"{load_s if load_s is None else round(load_s, 2)} s from the numba cache, "
+        f"{compile_s if compile_s is None else round(compile_s, 2)} s compiling"
     )
     for layout in ("sim layout", "6 bearing"):
         names = (
@@ -193,8 +227,32 @@ def main(argv=None):
                 f"(median {100 * cpu[len(cpu) // 2]:5.2f} %), wall {100 * wall[0]:5.2f} %, "
                 f"{rec['evaluations']} evaluations  {'ok' if rec['pass'] else 'OVER BUDGET'}"
             )
+    # the simulator kernel's cost in the same run (issue 18): the monitor's budget
+    kern = [kernel_cost(args.kernel_preset, args.kernel_seconds) for _ in range(args.repeat)]
+    k_cpu = sorted(k["cpu_fraction"] for k in kern)
+    kernel = {
+        **kern[0],
+        "cpu_fraction_min": k_cpu[0],
+        "cpu_fraction_median": k_cpu[len(k_cpu) // 2],
+    }
+    sim = [r for r in results if r["layout"] == "sim layout"]
+    mon_cpu = min(r["cpu_fraction_min"] for r in sim)
+    ratio = mon_cpu / k_cpu[0]
+    la = os.getloadavg()
+    print(
+        f"  kernel Rotor(load_preset({args.kernel_preset!r})).stepper().advance: "
+        f"{100 * k_cpu[0]:.2f} % of one core at real time (real-time factor "
+        f"{1 / k_cpu[0]:.1f}x, median {100 * k_cpu[len(k_cpu) // 2]:.2f} %)"
+    )
+    print(
+        f"  monitor (sim layout, 3 sensors x 2 axes) / kernel: {100 * mon_cpu:.2f} % / "
+        f"{100 * k_cpu[0]:.2f} % = {ratio:.2f}  (budget 1.0: {'ok' if ratio <= 1 else 'OVER'}); "
+        f"load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}"
+    )
     ok = all(r["pass"] for r in results)
     out = {
+        "kernel": kernel,
+        "monitor_over_kernel": ratio,
         "fs_hz": FS,
         "channels": 6,
         "budget_cpu_fraction": args.budget,

@@ -7,20 +7,21 @@ For each file ``<rate>_<end>_<fault><size>[@<clock>]_<load>_<record>.mat`` (``no
 healthy) the fault class, size, load, end and clock position are read from the name; the
 channel of the faulty end (``DE`` / ``FE``) is analysed with that end's bearing given as
 ``--balls/--ball-diameter/--pitch-diameter`` (SKF 6205 at the drive end, SKF 6203 at the fan
-end, as in the data set's README), exactly as a user runs ``rotor-twin diagnose``; the speed is
-the file's (or estimated when the file stores none).
+end, as in the data set's README), and ``--rpm-nominal`` = the nominal speed of the load (1797 /
+1772 / 1750 / 1730 rpm at 0-3 hp), exactly as a user runs ``rotor-twin diagnose``; the speed is the
+file's, or estimated from the signal near the nominal when the file stores none.
 
 Beside it, a **plain reference** method (the baseline of issue 17): 2-5.5 kHz Butterworth band
-(order 4, zero phase), Hilbert envelope, squared-envelope spectrum (Welch, 1 s Hann segments,
-50 % overlap), the largest line within +-2 % of BPFO / BPFI over the median of 5-500 Hz; the
-reference "sees" a race when that ratio is >= 10 (power). It is given the stored RPM (or the
+(order 4, zero phase), Hilbert envelope, squared-envelope spectrum (amplitude of one FFT of the
+whole record, no window), the largest line within +-2 % of BPFO / BPFI over the median of
+5-500 Hz; the reference "sees" a race when that ratio is >= 10. It is given the stored RPM (or the
 nominal speed of the load when none is stored).
 
 Table per class and end: records, flagged right (the faulty race at warn or error; for ball
 faults: ``ball``), wrong-type (an alarm on another bearing family), missed although the reference
-sees the line, no verdict (error exit), reference sees, and the time per record (wall, in this
-process). Writes the per-record results and the table as JSON (``--out``); ``--json`` prints the
-JSON instead of the table.
+sees the line, no verdict (error exit), reference sees, and the time per record (wall, one
+process, after a first untimed record that loads the imports and compiled kernels). Writes the
+per-record results and the table as JSON (``--out``); ``--json`` prints the JSON instead.
 """
 
 from __future__ import annotations
@@ -96,8 +97,8 @@ def reference(x: np.ndarray, fs: float, shaft_hz: float, end: str) -> dict:
     sos = sig.butter(4, (2000.0, 5500.0), "bandpass", fs=fs, output="sos")
     y = sig.sosfiltfilt(sos, x - x.mean())
     e2 = np.abs(sig.hilbert(y)) ** 2
-    nper = int(round(fs))
-    f, P = sig.welch(e2 - e2.mean(), fs=fs, nperseg=min(nper, len(e2)), window="hann")
+    P = np.abs(np.fft.rfft(e2 - e2.mean()))
+    f = np.fft.rfftfreq(e2.shape[0], 1.0 / fs)
     med = float(np.median(P[(f >= 5.0) & (f <= 500.0)]))
     o = fault_orders(end)
     out = {}
@@ -108,7 +109,7 @@ def reference(x: np.ndarray, fs: float, shaft_hz: float, end: str) -> dict:
     return out
 
 
-def diagnose(path: Path, meta: dict) -> tuple[dict | None, str, float]:
+def diagnose(path: Path, meta: dict, rpm_stored: bool = True) -> tuple[dict | None, str, float]:
     """``rotor-twin diagnose PATH --channel END --balls ... --json`` in this process:
     (report or None, error text, wall seconds)."""
     from rotor_twin.cli import main
@@ -117,10 +118,17 @@ def diagnose(path: Path, meta: dict) -> tuple[dict | None, str, float]:
     args = ["diagnose", str(path), "--channel", meta["end"], "--json"]
     args += ["--balls", str(n), "--ball-diameter", f"{d * 25.4:.4f}"]
     args += ["--pitch-diameter", f"{D * 25.4:.4f}"]
+    if not rpm_stored:  # the nominal speed of the load (README): the speed is estimated near it
+        args += ["--rpm-nominal", f"{NOMINAL_RPM[meta['load_hp']]:g}"]
+    if not re.search(r"(12|48)k", path.name):
+        args += ["--fs", str(1000 * meta["rate_khz"])]  # normal_*.mat: 12 kHz (README)
     out, err = io.StringIO(), io.StringIO()
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(args)
+        try:
+            rc = main(args)
+        except SystemExit as ex:  # a usage error (e.g. an option this version lacks)
+            rc = ex.code if isinstance(ex.code, int) else 2
     dt = time.perf_counter() - t0
     if rc != 0:
         return None, err.getvalue().strip().splitlines()[-1:][0] if err.getvalue() else "", dt
@@ -130,9 +138,9 @@ def diagnose(path: Path, meta: dict) -> tuple[dict | None, str, float]:
 def evaluate(path: Path, meta: dict, threshold: float = 10.0) -> dict:
     import scipy.io
 
-    rep, err, dt = diagnose(path, meta)
     d = scipy.io.loadmat(str(path))
     rpm_keys = [k for k in d if re.match(r"^X\d+RPM$", k)]
+    rep, err, dt = diagnose(path, meta, rpm_stored=bool(rpm_keys))
     rpm = float(np.ravel(d[rpm_keys[0]])[0]) if rpm_keys else NOMINAL_RPM[meta["load_hp"]]
     chans = sorted(k for k in d if k.endswith(f"_{meta['end']}_time"))
     x = np.asarray(d[chans[0]], dtype=float).ravel()
@@ -213,9 +221,11 @@ def print_table(tab: list, rows: list) -> None:
     print()
     for r in rows:
         lv = r["levels"]
-        lv_s = "no verdict: " + (r["error"] or "") if lv is None else " ".join(
-            f"{k}={v}" for k, v in lv.items() if v != "ok"
-        ) or "all ok"
+        lv_s = (
+            "no verdict: " + (r["error"] or "")
+            if lv is None
+            else " ".join(f"{k}={v}" for k, v in lv.items() if v != "ok") or "all ok"
+        )
         ref = " ".join(f"{k.split('_')[0]} {v:g}x" for k, v in r["reference"].items())
         sp = "" if lv is None else f"shaft {r['shaft_hz']} Hz ({r['speed_source']}), "
         print(f"  {r['file']:36s} {r['seconds']:5.2f} s  {sp}{lv_s}; reference {ref}")
@@ -231,9 +241,13 @@ def main() -> int:
     if not files:
         print(f"benchmark_cwru: no CWRU-named .mat files in {a.dir}", file=sys.stderr)
         return 2
+    t0 = time.perf_counter()
+    diagnose(files[0], parse_name(files[0].name))  # imports + compiled kernels: not per record
+    startup = time.perf_counter() - t0
     rows = [evaluate(f, parse_name(f.name)) for f in files]
     tab = table(rows)
     res = {
+        "startup_s": round(startup, 2),
         "dir": str(a.dir),
         "n_files": len(rows),
         "table": tab,
@@ -248,7 +262,10 @@ def main() -> int:
     else:
         print_table(tab, rows)
         la = ", ".join(f"{v:.2f}" for v in res["loadavg"])
-        print(f"\n{len(rows)} records, {res['total_s']:.1f} s in all; load average {la}")
+        print(
+            f"\n{len(rows)} records, {res['total_s']:.1f} s in all (+ {startup:.1f} s start-up: "
+            f"imports and compiled kernels, first record); load average {la}"
+        )
         print(f"wrote {a.out}")
     return 0
 

@@ -11,7 +11,7 @@ Method (harmonic comb, then refinement):
    ``k f`` (``k = 1 .. n_harmonics``) in the better of the two spectra; the candidate with the
    largest mean wins (a sub-multiple ``f / 2`` scores lower: half its teeth fall on noise).
 3. Refinement: each harmonic's peak (parabolic interpolation, within +-0.6 % of ``k f``) with
-   SNR >= 6 dB; the speed is the weighted least-squares fit ``f_k ~ k f`` (weights SNR). A
+   SNR >= 12 dB; the speed is the weighted least-squares fit ``f_k ~ k f`` (weights SNR). A
    high harmonic fixes ``f`` to ``df / k``.
 
 With a nominal speed (e.g. ``--rpm-nominal``) the search range is +-10 % around it; without,
@@ -31,6 +31,10 @@ from rotor_twin.analysis._util import as_signal, check_fs
 from rotor_twin.errors import InputError, ParameterError
 
 __all__ = ["SpeedEstimate", "estimate_shaft_speed"]
+
+#: a harmonic enters the refinement when it stands this far over the floor (dB): noise bins of a
+#: median-normalised periodogram exceed 12 dB with probability ~2e-5
+MIN_LINE_DB = 12.0
 
 
 @dataclass(frozen=True)
@@ -94,7 +98,7 @@ def _refine(snr: np.ndarray, df: float, f0: float, K: int) -> tuple[float, int]:
         if i1 >= snr.shape[0] - 1 or i0 < 1:
             break
         i = i0 + int(np.argmax(snr[i0 : i1 + 1]))
-        if snr[i] < 6.0 or i in (i0, i1):
+        if snr[i] < MIN_LINE_DB or i in (i0, i1):
             continue
         lm, l0, lp = snr[i - 1], snr[i], snr[i + 1]
         den_p = lm - 2 * l0 + lp

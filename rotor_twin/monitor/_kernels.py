@@ -10,11 +10,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+Arr = np.ndarray
+
 __all__ = ["envelope_bank", "sos_sumsq", "disk_block"]
 
 
 @njit(cache=True, fastmath=False)
-def _bank_generic(x, bp, zbp, lp, zlp, D, offset, out):
+def _bank_generic(
+    x: Arr, bp: Arr, zbp: Arr, lp: Arr, zlp: Arr, D: int, offset: int, out: Arr
+) -> int:
     n = x.shape[0]
     nb, ns = bp.shape[0], bp.shape[1]
     nl = lp.shape[0]
@@ -43,7 +47,7 @@ def _bank_generic(x, bp, zbp, lp, zlp, D, offset, out):
 
 
 @njit(cache=True, fastmath=False)
-def _bank_2x2(x, bp, zbp, lp, zlp, D, offset, out):
+def _bank_2x2(x: Arr, bp: Arr, zbp: Arr, lp: Arr, zlp: Arr, D: int, offset: int, out: Arr) -> int:
     # two band-pass and two low-pass sections, states in locals (registers)
     n = x.shape[0]
     nb = bp.shape[0]
@@ -83,7 +87,9 @@ def _bank_2x2(x, bp, zbp, lp, zlp, D, offset, out):
     return k
 
 
-def envelope_bank(x, bp, zbp, lp, zlp, D, offset, out):
+def envelope_bank(
+    x: Arr, bp: Arr, zbp: Arr, lp: Arr, zlp: Arr, D: int, offset: int, out: Arr
+) -> int:
     """Band-pass -> square -> low-pass -> keep every ``D``-th sample, for every band.
 
     x : (n,) input block; bp : (nb, ns, 6) band-pass sos per band; zbp : (nb, ns, 2) states;
@@ -97,7 +103,7 @@ def envelope_bank(x, bp, zbp, lp, zlp, D, offset, out):
 
 
 @njit(cache=True, fastmath=False)
-def sos_sumsq(sos, zi, x):
+def sos_sumsq(sos: Arr, zi: Arr, x: Arr) -> float:
     """Filter ``x`` with ``sos`` (states ``zi`` updated in place); return sum of squares."""
     n = x.shape[0]
     ns = sos.shape[0]
@@ -114,7 +120,21 @@ def sos_sumsq(sos, zi, x):
 
 
 @njit(cache=True, fastmath=False)
-def disk_block(x, phi, hp, zhp, lp, zlp, D, offset, thr2, hist, ydec, phidec, scratch):
+def disk_block(
+    x: Arr,
+    phi: Arr,
+    hp: Arr,
+    zhp: Arr,
+    lp: Arr,
+    zlp: Arr,
+    D: int,
+    offset: int,
+    thr2: float,
+    hist: Arr,
+    ydec: Arr,
+    phidec: Arr,
+    scratch: Arr,
+) -> tuple[float, float, float, int]:
     """Disk-channel front end for one block.
 
     High-pass ``hp`` (states ``zhp``) -> per-block sums of y^2, y^4 and max |y|; samples with
@@ -172,7 +192,7 @@ def disk_block(x, phi, hp, zhp, lp, zlp, D, offset, thr2, hist, ydec, phidec, sc
     return s2, s4, peak, k
 
 
-def warm_up():
+def warm_up() -> None:
     """Compile (or load from cache) both kernels on tiny inputs."""
     x = np.zeros(4)
     sos = np.array([[1.0, 0, 0, 1.0, 0, 0]])

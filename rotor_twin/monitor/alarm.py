@@ -62,7 +62,7 @@ class AlarmTracker:
         self.persistence = persistence
         self.clear_persistence = persistence if clear_persistence is None else clear_persistence
         self.level = OK
-        self.since_t = None
+        self.since_t: float | None = None
         self._up = self._down = 0
         self._up_target = ERROR
         self._down_target = OK
@@ -102,7 +102,7 @@ class AlarmTracker:
             self._up_target, self._down_target = ERROR, OK
         return False
 
-    def _set(self, level: int, t) -> bool:
+    def _set(self, level: int, t: float | None) -> bool:
         changed = level != self.level
         self.level = level
         self.since_t = t

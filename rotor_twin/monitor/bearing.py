@@ -34,7 +34,9 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_left, bisect_right
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.ndimage import median_filter
@@ -55,7 +57,7 @@ class Line:
     modulation: float
     bin: int
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         return {
             "frequency_hz": round(self.freq_hz, 3),
             "score_db": round(self.score_db, 2),
@@ -83,22 +85,22 @@ class FamilyResult:
     hold_level: int = OK
 
     @property
-    def frequency_hz(self):
+    def frequency_hz(self) -> float | None:
         return None if self.fundamental is None else self.fundamental.freq_hz
 
-    def rank(self):
+    def rank(self) -> tuple[float, float]:
         """Strength of the evidence: which family explains shared lines better."""
         return (-math.inf if self.score_db is None else self.score_db, self.modulation)
 
-    def level_rank(self):
+    def level_rank(self) -> tuple:
         """Ordering used to pick the most alarming band."""
         return (self.raise_level, self.hold_level) + self.rank()
 
-    def lines(self):
+    def lines(self) -> list[Line]:
         out = [self.fundamental] + list(self.harmonics) + [sb for _, sb in self.sidebands]
         return [ln for ln in out if ln is not None]
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         return {
             "fault": self.fault,
             "nominal_hz": round(self.nominal_hz, 3),
@@ -126,26 +128,21 @@ def noise_floor(P: np.ndarray, width: int) -> np.ndarray:
     return np.maximum(fl, tiny)
 
 
-def _tol(f, df):
-    """Two lines closer than this are the same line."""
-    return max(1.5 * df, 0.003 * abs(f))
-
-
 class _Claims:
     """Sorted frequencies already explained by stronger families; fast proximity test."""
 
     __slots__ = ("_f",)
 
-    def __init__(self, freqs=()):
+    def __init__(self, freqs: Iterable[float] = ()) -> None:
         self._f = sorted(float(g) for g in freqs)
 
-    def __bool__(self):
+    def __bool__(self) -> bool:
         return bool(self._f)
 
-    def extend(self, freqs):
+    def extend(self, freqs: Iterable[float]) -> None:
         self._f = sorted(self._f + [float(g) for g in freqs])
 
-    def near(self, f, df):
+    def near(self, f: float, df: float) -> bool:
         """True if a claimed frequency is within the line tolerance of ``f``."""
         fl = self._f
         i = bisect_left(fl, f)
@@ -162,7 +159,7 @@ class _Spec:
 
     __slots__ = ("P", "floor", "mean_e", "df", "n", "fr", "_P", "_lg", "_fl", "_max")
 
-    def __init__(self, P, mean_e, df, fr, floor_bins):
+    def __init__(self, P: np.ndarray, mean_e: float, df: float, fr: float, floor_bins: int) -> None:
         self.P = P
         self.floor = noise_floor(P, floor_bins)
         self.mean_e = float(mean_e)
@@ -177,7 +174,7 @@ class _Spec:
         self._lg = np.log(np.maximum(P, 1e-300)).tolist()
         self._fl = self.floor.tolist()
 
-    def find(self, lo_hz, hi_hz, exclude=None):
+    def find(self, lo_hz: float, hi_hz: float, exclude: _Claims | None = None) -> Line | None:
         """Strongest local maximum in ``[lo_hz, hi_hz]`` that is not a shaft harmonic nor within
         tolerance of a frequency in ``exclude`` (a :class:`_Claims`); a :class:`Line` or None."""
         df = self.df
@@ -214,7 +211,16 @@ class _Spec:
         return None
 
 
-def find_line(P, floor, mean_e, df, lo_hz, hi_hz, exclude=(), fr=0.0):
+def find_line(
+    P: np.ndarray,
+    floor: np.ndarray | None,
+    mean_e: float,
+    df: float,
+    lo_hz: float,
+    hi_hz: float,
+    exclude: Iterable[float] = (),
+    fr: float = 0.0,
+) -> Line | None:
     """Strongest local maximum of ``P`` in ``[lo_hz, hi_hz]`` (see :class:`_Spec`); for tests
     and tools. ``floor`` is ignored if None (the moving median of 31 bins is used)."""
     sp = _Spec(np.asarray(P, dtype=float), mean_e, df, fr, 31)
@@ -224,7 +230,9 @@ def find_line(P, floor, mean_e, df, lo_hz, hi_hz, exclude=(), fr=0.0):
     return sp.find(lo_hz, hi_hz, _Claims(exclude))
 
 
-def _series(fault, F, sp, th, band, claimed):
+def _series(
+    fault: str, F: float, sp: _Spec, th: Any, band: tuple, claimed: _Claims
+) -> FamilyResult:
     """Fundamental + coherent harmonics of one family (no sidebands, no levels yet)."""
     tol = th.harmonic_tol
     df = sp.df
@@ -254,7 +262,7 @@ def _series(fault, F, sp, th, band, claimed):
     return res
 
 
-def _sidebands(res, sp, spacing, claimed):
+def _sidebands(res: FamilyResult, sp: _Spec, spacing: float, claimed: _Claims) -> None:
     """Lines at +-``spacing`` around every series line found."""
     df = sp.df
     sbs = []
@@ -271,18 +279,20 @@ def _sidebands(res, sp, spacing, claimed):
     res.sideband_db = max((s.score_db for _, s in sbs), default=None)
 
 
-def _levels(res: FamilyResult, th, needs):
+def _levels(res: FamilyResult, th: Any, needs: str | None) -> tuple[int, int]:
     """Raise/hold levels of a family result. ``needs``: 'sidebands', 'clean' or None."""
     s, m = res.score_db, res.modulation
     if s is None:
         return OK, OK
 
-    def level(d_db, k_mod):
-        if needs == "sidebands":
+    def level(d_db: float, k_mod: float) -> tuple[int, bool]:
+        if needs in ("sidebands", "own_sidebands"):
             conf = res.sideband_db is not None and res.sideband_db >= th.sideband_db - d_db
         else:  # outer race / cage: confirmed unless lines were lost to a stronger family
             conf = not res.lost_lines
         lv = OK
+        if needs == "own_sidebands" and not conf:
+            return lv, conf  # ball: no alarm at all without its cage-rate sidebands
         if s >= th.line_warn_db - d_db and m >= th.modulation_warn * k_mod:
             lv = WARN
             if conf and s >= th.line_error_db - d_db and m >= th.modulation_error * k_mod:
@@ -295,10 +305,13 @@ def _levels(res: FamilyResult, th, needs):
     return raise_lv, max(hold_lv, raise_lv)
 
 
-_NEEDS = {"outer_race": None, "inner_race": "sidebands", "ball": "sidebands", "cage": None}
+_NEEDS = {"outer_race": None, "inner_race": "sidebands", "ball": "own_sidebands", "cage": None}
+_RACES = ("outer_race", "inner_race")
 
 
-def _evaluate(f, F, sb, sp, th, band, claimed):
+def _evaluate(
+    f: str, F: float, sb: float | None, sp: _Spec, th: Any, band: tuple, claimed: _Claims
+) -> FamilyResult:
     r = _series(f, F, sp, th, band, claimed)
     # sidebands only matter (and are only searched) once the series itself would alarm
     if (
@@ -312,7 +325,15 @@ def _evaluate(f, F, sb, sp, th, band, claimed):
     return r
 
 
-def analyze_spectrum(P, mean_e, df, fr, families: dict, th, band=(0.0, 0.0)) -> dict:
+def analyze_spectrum(
+    P: np.ndarray,
+    mean_e: float,
+    df: float,
+    fr: float,
+    families: dict,
+    th: Any,
+    band: tuple = (0.0, 0.0),
+) -> dict:
     """Score every family in one squared-envelope spectrum.
 
     Parameters
@@ -339,6 +360,21 @@ def analyze_spectrum(P, mean_e, df, fr, families: dict, th, band=(0.0, 0.0)) -> 
     sp = _Spec(P, mean_e, df, fr, th.floor_bins)
     none = _Claims()
     first = {f: _evaluate(f, F, sb, sp, th, band, none) for f, (F, sb) in families.items()}
+    if "ball" in first:
+        # a ball alarm needs its own evidence: lines on the 1x comb of a race line that stands
+        # out (e.g. BPFI - 1x, 1 % from 2 x BSF for the SKF 6203) are race evidence, not ball
+        race = _Claims()
+        for f in _RACES:
+            r = first.get(f)
+            if (
+                r is not None
+                and r.fundamental is not None
+                and (r.fundamental.score_db >= th.line_warn_db - th.hysteresis_db)
+            ):
+                race.extend(_comb(r, fr, sp.n * df))
+        if race:
+            F, sb = families["ball"]
+            first["ball"] = _evaluate("ball", F, sb, sp, th, band, race)
     # exclusivity: stronger detected families claim their lines
     order = sorted(first, key=lambda f: first[f].rank(), reverse=True)
     final, claimed = {}, _Claims()
@@ -366,7 +402,7 @@ def analyze_spectrum(P, mean_e, df, fr, families: dict, th, band=(0.0, 0.0)) -> 
     return {f: final[f] for f in families}
 
 
-def _comb(r, fr, f_top):
+def _comb(r: FamilyResult, fr: float, f_top: float) -> list[float]:
     """The 1x comb of a race family: ``|m f1 + k fr|`` for its harmonics ``m`` and every ``k``.
 
     A race defect modulated at 1x has sidebands of many orders; since BPFO + BPFI = N fr, the

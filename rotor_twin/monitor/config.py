@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 from rotor_twin.errors import ParameterError
 
@@ -26,7 +27,7 @@ ROLES = ("bearing", "disk")
 UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "g": 9.80665, "mm/s^2": 1e-3, "mm/s2": 1e-3}
 
 
-def unit_scale(unit) -> float | None:
+def unit_scale(unit: object) -> float | None:
     """Factor that converts a channel in ``unit`` to m/s^2 (None for an unknown unit)."""
     if unit is None:
         return None
@@ -38,7 +39,14 @@ def unit_scale(unit) -> float | None:
         ) from None
 
 
-def _num(key, v, lo=None, hi=None, lo_open=False, allow_none=False):
+def _num(
+    key: str,
+    v: Any,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    allow_none: bool = False,
+) -> Any:
     if v is None and allow_none:
         return None
     if isinstance(v, bool):
@@ -58,7 +66,7 @@ def _num(key, v, lo=None, hi=None, lo_open=False, allow_none=False):
     return f
 
 
-def _int(key, v, lo):
+def _int(key: str, v: Any, lo: int) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or v < lo:
         raise ParameterError(key, v, f"an integer >= {lo}")
     return v
@@ -92,7 +100,7 @@ class ChannelConfig:
     bearing: object = None
     displacement: tuple | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError("channel.name", self.name, "a non-empty string")
         if self.role not in ROLES:
@@ -142,7 +150,7 @@ class BearingThresholds:
     n_harmonics: int = 3
     floor_bins: int = 31
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         p = "bearing_thresholds."
         self.line_warn_db = _num(p + "line_warn_db", self.line_warn_db, 0.0, 100.0, lo_open=True)
         self.line_error_db = _num(p + "line_error_db", self.line_error_db, self.line_warn_db, 100.0)
@@ -178,7 +186,7 @@ class RubThresholds:
     growth_db: float = 6.0
     hysteresis: float = 0.8
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         p = "rub_thresholds."
         self.kurtosis_warn = _num(p + "kurtosis_warn", self.kurtosis_warn, 3.0, 1e6, lo_open=True)
         self.kurtosis_error = _num(
@@ -216,7 +224,7 @@ class SeverityThresholds:
     band_hz: tuple = (10.0, 1000.0)
     hysteresis: float = 0.9
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         p = "severity_thresholds."
         z = self.zones_mm_s
         try:
@@ -303,7 +311,7 @@ class MonitorConfig:
     rub_thresholds: RubThresholds = field(default_factory=RubThresholds)
     severity_thresholds: SeverityThresholds = field(default_factory=SeverityThresholds)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.fs = _num("monitor.fs", self.fs, 0.0, 1e8, lo_open=True)
         chans = self.channels
         if isinstance(chans, (str, ChannelConfig, dict)) or not hasattr(chans, "__iter__"):

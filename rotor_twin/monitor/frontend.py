@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import Any
 
 import numpy as np
 import scipy.signal as sig
@@ -77,7 +78,14 @@ class EnvelopeBank:
         Default :func:`band_plan`.
     """
 
-    def __init__(self, fs, f_env_max, segment_s, window_s, bands=None):
+    def __init__(
+        self,
+        fs: float,
+        f_env_max: float,
+        segment_s: float,
+        window_s: float,
+        bands: list | None = None,
+    ) -> None:
         self.fs = float(fs)
         self.f_env_max = float(f_env_max)
         self.bands = (
@@ -120,7 +128,9 @@ class EnvelopeBank:
         self._scale = (2.0 / self._win.sum()) ** 2
         self._rings = [RingBuffer(self.n_env_window + self.nseg) for _ in self._bp]
         max_segs = (self.n_env_window - self.nseg) // self.hop + 3
-        self._segs = [deque(maxlen=max_segs) for _ in self._bp]
+        self._segs: list[deque[tuple[int, np.ndarray, float]]] = [
+            deque(maxlen=max_segs) for _ in self._bp
+        ]
         self.n_in = 0  # input samples seen
         self.n_env = 0  # envelope samples produced
 
@@ -171,7 +181,7 @@ class EnvelopeBank:
                 self._segs[b].append((end, P, m))
 
     # -- per update
-    def spectra(self):
+    def spectra(self) -> list[tuple[np.ndarray, float, int] | None]:
         """Welch spectra over the latest window.
 
         Returns a list (one per band) of ``(P, mean_e, n_segments)``: ``P`` the averaged
@@ -180,7 +190,7 @@ class EnvelopeBank:
         """
         now = self.n_env
         lo = now - self.n_env_window
-        out = []
+        out: list[tuple[np.ndarray, float, int] | None] = []
         for segs in self._segs:
             sel = [(P, m) for end, P, m in segs if end <= now and end - self.nseg >= lo]
             if not sel:
@@ -191,7 +201,7 @@ class EnvelopeBank:
         return out
 
 
-def velocity_sos(fs: float, band=(10.0, 1000.0), order: int = 4) -> np.ndarray:
+def velocity_sos(fs: float, band: tuple = (10.0, 1000.0), order: int = 4) -> np.ndarray:
     """IIR (sos) that turns acceleration into velocity band-limited to ``band``.
 
     Analog prototype: Butterworth band-pass of ``order`` (``s^order`` zeros) times ``1/s``
@@ -212,7 +222,7 @@ def velocity_sos(fs: float, band=(10.0, 1000.0), order: int = 4) -> np.ndarray:
 class VelocityRMS:
     """Streaming velocity (from acceleration) with per-period sums of squares."""
 
-    def __init__(self, fs, band=(10.0, 1000.0)):
+    def __init__(self, fs: float, band: tuple = (10.0, 1000.0)) -> None:
         self.sos = np.ascontiguousarray(velocity_sos(fs, band))
         self._zi = np.zeros((self.sos.shape[0], 2))
         self.acc = 0.0
@@ -224,14 +234,14 @@ class VelocityRMS:
         self.acc += sos_sumsq(self.sos, self._zi, np.ascontiguousarray(x, dtype=np.float64))
         self.n += x.shape[0]
 
-    def take(self):
+    def take(self) -> tuple[float, int]:
         """(sum of squares, samples) since the last call."""
         out = (self.acc, self.n)
         self.acc, self.n = 0.0, 0
         return out
 
 
-def _power(powers: dict, k: int):
+def _power(powers: dict, k: int) -> np.ndarray:
     """``powers[1] ** k`` by halving, memoised in ``powers``.  A module-level function, not a
     recursive closure: a closure that refers to itself is a reference cycle, and the cycle kept
     every memoised array (megabytes per evaluation) alive until the garbage collector's next
@@ -251,10 +261,17 @@ class DiskStats:
     decimated copy of the signal and of the shaft angle feeds the order amplitudes.
     """
 
-    def __init__(self, fs, n_window, f_orders_max, impact_sigma=4.0, hp_hz=2.0):
+    def __init__(
+        self,
+        fs: float,
+        n_window: int,
+        f_orders_max: float,
+        impact_sigma: float = 4.0,
+        hp_hz: float = 2.0,
+    ) -> None:
         self.fs = float(fs)
         self.hp = np.ascontiguousarray(sig.butter(2, hp_hz, "highpass", fs=self.fs, output="sos"))
-        self._zhp = None
+        self._zhp: np.ndarray | None = None
         lp_cut = min(f_orders_max, 0.4 * self.fs)
         self.D = max(1, int(self.fs // (4 * lp_cut)))
         self._lp = (
@@ -262,7 +279,7 @@ class DiskStats:
             if self.D > 1
             else np.zeros((0, 6))
         )
-        self._zlp = None
+        self._zlp: np.ndarray | None = None
         self._scratch = np.empty(0)
         self._ydec = np.empty(0)
         self._pdec = np.empty(0)
@@ -271,12 +288,12 @@ class DiskStats:
         self.phi_dec = RingBuffer(n_dec)
         self.n_in = 0
         self.impact_sigma = float(impact_sigma)
-        self.ref_rms = None
+        self.ref_rms: float | None = None
         self._reset_period()
 
     N_PHASE_BINS = 36
 
-    def _reset_period(self):
+    def _reset_period(self) -> None:
         self.s2 = 0.0
         self.s4 = 0.0
         self.peak = 0.0
@@ -292,6 +309,7 @@ class DiskStats:
         if self._zhp is None:  # start in steady state (no step from an offset)
             self._zhp = np.ascontiguousarray(sig.sosfilt_zi(self.hp) * x[0])
             self._zlp = np.zeros((self._lp.shape[0], 2))
+        assert self._zlp is not None
         if self._scratch.shape[0] < n:
             self._scratch = np.empty(n)
             self._ydec = np.empty(n // self.D + 2)
@@ -326,7 +344,7 @@ class DiskStats:
         self._reset_period()
         return out
 
-    def order_amplitudes(self, orders, n_dec: int) -> dict:
+    def order_amplitudes(self, orders: Any, n_dec: int) -> dict:
         """Hann-windowed synchronous amplitudes ``{order: amplitude}`` over the last ``n_dec``
         decimated samples (channel units; a component ``A cos(o phi)`` reads ``A``).
 

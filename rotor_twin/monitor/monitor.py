@@ -15,15 +15,22 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from rotor_twin.analysis.bearing_frequencies import fault_orders
+from rotor_twin.analysis.bearing_frequencies import BearingGeometry, fault_orders
 from rotor_twin.errors import InputError, ParameterError
 from rotor_twin.monitor.alarm import OK, AlarmTracker, level_name
-from rotor_twin.monitor.bearing import FAMILY_ORDER, analyze_spectrum, noise_floor
-from rotor_twin.monitor.config import MonitorConfig
+from rotor_twin.monitor.bearing import (
+    FAMILY_ORDER,
+    FamilyResult,
+    analyze_spectrum,
+    noise_floor,
+)
+from rotor_twin.monitor.config import ChannelConfig, MonitorConfig
 from rotor_twin.monitor.frontend import DiskStats, EnvelopeBank, VelocityRMS
 from rotor_twin.monitor.ringbuffer import RingBuffer
 from rotor_twin.monitor.rub import OFF_ORDERS, ORDERS, order_key, phase_concentration, rub_evaluate
@@ -121,7 +128,7 @@ class EnvelopeSpectrum:
     fault_frequencies_hz: dict
 
 
-def _r(v, nd=4):
+def _r(v: Any, nd: int = 4) -> float | None:
     if v is None:
         return None
     v = float(v)
@@ -131,25 +138,28 @@ def _r(v, nd=4):
 class _Channel:
     """Per-channel state of the monitor."""
 
-    def __init__(self, cfg, mon_cfg):
+    def __init__(self, cfg: ChannelConfig, mon_cfg: MonitorConfig) -> None:
         self.cfg = cfg
         self.name = cfg.name
         self.role = cfg.role
-        self.geometry = cfg.bearing if cfg.bearing is not None else mon_cfg.bearing
+        self.geometry: BearingGeometry = (
+            cfg.bearing if cfg.bearing is not None else mon_cfg.bearing  # type: ignore[assignment]
+        )
         self.orders = fault_orders(self.geometry)
         self.scale = cfg.scale_to_si
         self.raw = RingBuffer(mon_cfg.n_window)
-        self.bank = None
-        self.disk = None
+        self.bank: EnvelopeBank | None = None
+        self.disk: DiskStats | None = None
         self.vel = VelocityRMS(mon_cfg.fs, mon_cfg.severity_thresholds.band_hz)
         n = mon_cfg.n_periods
-        self.vel_periods = deque(maxlen=n)
-        self.disk_periods = deque(maxlen=n)
-        self.orbit_periods = deque(maxlen=n)
+        self.vel_periods: deque[tuple[float, int]] = deque(maxlen=n)
+        self.disk_periods: deque[dict] = deque(maxlen=n)
+        self.orbit_periods: deque[tuple[int, int]] = deque(maxlen=n)
         self.orbit_acc = [0, 0]
-        self.spectrum = None
-        self.baseline = None
-        self.baseline_acc = []
+        self.spectrum: EnvelopeSpectrum | None = None
+        self.segment_s = mon_cfg.segment_s
+        self.baseline: dict | None = None
+        self.baseline_acc: list[tuple[float, dict]] = []
 
 
 class Monitor:
@@ -160,12 +170,12 @@ class Monitor:
     config : MonitorConfig
     """
 
-    def __init__(self, config: MonitorConfig):
+    def __init__(self, config: MonitorConfig) -> None:
         if not isinstance(config, MonitorConfig):
             raise ParameterError("config", type(config).__name__, "a MonitorConfig")
         self.config = config
         self._channels = {c.name: _Channel(c, config) for c in config.channels}
-        self._disp = {}
+        self._disp: dict[str, None] = {}
         for c in config.channels:
             if c.displacement:
                 for d in c.displacement:
@@ -176,26 +186,25 @@ class Monitor:
     def reset(self) -> None:
         """Forget all data and alarms (keeps the configuration)."""
         cfg = self.config
-        for ch in self._channels.values():
-            ch.__init__(ch.cfg, cfg)
-        self._trackers = {}
-        self._states = {}
+        self._channels = {n: _Channel(ch.cfg, cfg) for n, ch in self._channels.items()}
+        self._trackers: dict[tuple[str, str], AlarmTracker] = {}
+        self._states: dict[tuple[str, str], AlarmState] = {}
         for ch in self._channels.values():
             faults = self._faults_of(ch)
             for f in faults:
                 self._trackers[(ch.name, f)] = AlarmTracker(cfg.persistence, cfg.clear_persistence)
                 self._states[(ch.name, f)] = AlarmState(ch.name, f, "ok", None, None)
-        self.events = []  # verdicts that changed a state (the alarm timeline)
+        self.events: list[Verdict] = []  # verdicts that changed a state (the alarm timeline)
         self.n_samples = 0  # samples fed per channel
         self.n_evaluations = 0
-        self._t_start = None
+        self._t_start: float | None = None
         self._fill = 0  # samples in the current period
-        self._phi_last = None  # shaft angle of the last sample fed
-        self._phi_period_end = deque(maxlen=cfg.n_periods + 1)
-        self._period_speed = deque(maxlen=cfg.n_periods)
-        self._fr_design = None
-        self._built_at = None  # n_samples when the front ends were (re)built
-        self._notes = deque(maxlen=50)
+        self._phi_last: float | None = None  # shaft angle of the last sample fed
+        self._phi_period_end: deque[float] = deque(maxlen=cfg.n_periods + 1)
+        self._period_speed: deque[float] = deque(maxlen=cfg.n_periods)
+        self._fr_design: float | None = None
+        self._built_at: int | None = None  # n_samples when the front ends were (re)built
+        self._notes: deque[str] = deque(maxlen=50)
 
     @property
     def t(self) -> float | None:
@@ -204,7 +213,13 @@ class Monitor:
             return None
         return self._t_start + (self.n_samples - 1) / self.config.fs
 
-    def feed(self, blocks, shaft_angle=None, speed_hz=None, t0=None) -> list:
+    def feed(
+        self,
+        blocks: Mapping[str, Any],
+        shaft_angle: np.ndarray | None = None,
+        speed_hz: float | np.ndarray | None = None,
+        t0: float | None = None,
+    ) -> list:
         """Feed one block per configured channel; returns the verdicts of the windows that
         completed during the block (possibly none).
 
@@ -232,8 +247,8 @@ class Monitor:
             raise InputError(
                 f"feed: missing block for channel {missing[0]!r} (need all of {sorted(need)})"
             )
-        arrs = {}
-        n = None
+        arrs: dict[str, np.ndarray] = {}
+        n: int | None = None
         for k in sorted(need):
             a = np.asarray(blocks[k], dtype=np.float64)
             if a.ndim != 1:
@@ -245,7 +260,7 @@ class Monitor:
             if not np.all(np.isfinite(a)):
                 raise InputError(f"feed: block {k!r} contains NaN or infinite samples")
             arrs[k] = a
-        if n == 0:
+        if not n:
             return []
         phi = self._angles(n, shaft_angle, speed_hz)
         if self._t_start is None:
@@ -279,6 +294,14 @@ class Monitor:
             raise ParameterError("channel", channel, f"one of {sorted(self._channels)}")
         return {k: v * shaft_hz for k, v in ch.orders.items()}
 
+    def resolution_hz(self, channel: str) -> float | None:
+        """Envelope-spectrum resolution (Hz) of a bearing channel (None before the first
+        speed is known or for a disk channel); see :func:`segment_for`."""
+        ch = self._channels.get(channel)
+        if ch is None:
+            raise ParameterError("channel", channel, f"one of {sorted(self._channels)}")
+        return None if ch.bank is None else float(ch.bank.df)
+
     @property
     def notes(self) -> list:
         """Operational notes (front-end rebuilds, skipped evaluations...)."""
@@ -289,7 +312,7 @@ class Monitor:
         out = {}
         for f in FAULTS:
             best = None
-            for (s, ff), st in self._states.items():
+            for (_s, ff), st in self._states.items():
                 if ff != f:
                     continue
                 key = (
@@ -305,7 +328,7 @@ class Monitor:
         return out
 
     # ------------------------------------------------------------------ internals
-    def _faults_of(self, ch):
+    def _faults_of(self, ch: _Channel) -> list[str]:
         cfg = self.config
         if ch.role == "bearing":
             f = ["outer_race", "inner_race"]
@@ -316,7 +339,7 @@ class Monitor:
             return f + ["severity"]
         return ["rub"]
 
-    def _angles(self, n, shaft_angle, speed_hz):
+    def _angles(self, n: int, shaft_angle: Any, speed_hz: Any) -> np.ndarray:
         fs = self.config.fs
         if shaft_angle is not None:
             phi = np.asarray(shaft_angle, dtype=np.float64)
@@ -358,7 +381,7 @@ class Monitor:
                 phi -= phi[0] - start
         return phi
 
-    def _build(self, fr_hint):
+    def _build(self, fr_hint: float) -> None:
         """(Re)build the speed-dependent front ends for shaft speeds up to ``fr_design``."""
         cfg = self.config
         fr_design = cfg.max_speed_hz or 1.25 * fr_hint
@@ -370,7 +393,8 @@ class Monitor:
                 top = max(o["bpfo"], o["bpfi"], 2 * o["bsf"] if cfg.detect_ball else 0.0)
                 sb = max(1.0, o["ftf"])
                 f_env_max = 1.2 * (K * top + 2 * sb) * fr_design
-                ch.bank = EnvelopeBank(cfg.fs, f_env_max, cfg.segment_s, cfg.window_s)
+                ch.segment_s = segment_for(o, fr_hint, cfg)
+                ch.bank = EnvelopeBank(cfg.fs, f_env_max, ch.segment_s, cfg.window_s)
                 ch.spectrum = None
             else:
                 ch.disk = DiskStats(
@@ -380,7 +404,7 @@ class Monitor:
         self._built_at = self.n_samples
         self._notes.append(f"front ends built for shaft speeds up to {fr_design:.3g} Hz")
 
-    def _ingest(self, blocks, phi):
+    def _ingest(self, blocks: dict[str, np.ndarray], phi: np.ndarray) -> None:
         cfg = self.config
         m = phi.shape[0]
         if self._phi_last is None:
@@ -411,21 +435,23 @@ class Monitor:
                 ch.orbit_acc[1] += m
         self.n_samples += m
 
-    def _end_period(self):
+    def _end_period(self) -> list[Verdict]:
         cfg = self.config
         n_up = cfg.n_update
         # shaft speed over this period
         prev = self._phi_period_end[-1]
+        phi_last = self._phi_last
+        assert phi_last is not None  # a period ends after samples were fed
         intervals = n_up if len(self._phi_period_end) > 1 or self.n_samples > n_up else n_up - 1
-        self._phi_period_end.append(self._phi_last)
-        sp = (self._phi_last - prev) / (2 * math.pi * max(intervals, 1) / cfg.fs)
+        self._phi_period_end.append(phi_last)
+        sp = (phi_last - prev) / (2 * math.pi * max(intervals, 1) / cfg.fs)
         self._period_speed.append(sp)
         for ch in self._channels.values():
             ch.vel_periods.append(ch.vel.take())
             if ch.disk is not None:
                 ch.disk_periods.append(ch.disk.take())
             if ch.cfg.displacement and cfg.clearance_m:
-                ch.orbit_periods.append(tuple(ch.orbit_acc))
+                ch.orbit_periods.append((ch.orbit_acc[0], ch.orbit_acc[1]))
                 ch.orbit_acc = [0, 0]
         if self.n_samples < cfg.n_window or self._built_at is None:
             return []
@@ -434,12 +460,14 @@ class Monitor:
         speeds = list(self._period_speed)
         fr = float(np.mean(speeds))
         t = self.t
+        fr_design = self._fr_design
+        assert t is not None and fr_design is not None  # samples fed, front ends built
         if fr < cfg.min_speed_hz:
             self._notes.append(
                 f"t={t:.2f} s: shaft speed {fr:.3g} Hz below min_speed_hz; not evaluated"
             )
             return []
-        if fr > 1.02 * self._fr_design:
+        if fr > 1.02 * fr_design:
             self._notes.append(
                 f"t={t:.2f} s: shaft speed {fr:.3g} Hz above the design speed; rebuilding"
             )
@@ -457,7 +485,19 @@ class Monitor:
         return out
 
     # -- verdict plumbing
-    def _verdict(self, ch, fault, t, raise_lv, hold_lv, score, thr_w, thr_e, freq, evidence):
+    def _verdict(
+        self,
+        ch: _Channel,
+        fault: str,
+        t: float,
+        raise_lv: int,
+        hold_lv: int,
+        score: float | None,
+        thr_w: float | None,
+        thr_e: float | None,
+        freq: float | None,
+        evidence: dict,
+    ) -> Verdict:
         tr = self._trackers[(ch.name, fault)]
         prev = tr.level
         changed = tr.update(raise_lv, hold_lv, t)
@@ -482,7 +522,7 @@ class Monitor:
         st.verdict = v
         return v
 
-    def _eval_bearing(self, ch, fr, spread, t):
+    def _eval_bearing(self, ch: _Channel, fr: float, spread: float, t: float) -> list[Verdict]:
         cfg = self.config
         th = cfg.bearing_thresholds
         o = ch.orders
@@ -490,10 +530,11 @@ class Monitor:
         if cfg.detect_ball:
             fams["ball"] = (2 * o["bsf"] * fr, o["ftf"] * fr)
         if cfg.detect_cage:
-            fams["cage"] = (o["ftf"] * fr, None)
+            fams["cage"] = (o["ftf"] * fr, None)  # type: ignore[assignment]
         bank = ch.bank
-        best = {f: None for f in fams}
-        best_band = None
+        assert bank is not None  # built before the first evaluation
+        best: dict[str, tuple[FamilyResult, int, int] | None] = {f: None for f in fams}
+        best_band: tuple[tuple, int] | None = None
         specs = bank.spectra()
         if spread > th.harmonic_tol:
             # the lines would smear over more than the search window: hold the states
@@ -533,16 +574,18 @@ class Monitor:
             P, mean_e, nseg = sp
             res = analyze_spectrum(P[:n_use], mean_e, bank.df, fr, fams, th, band=bank.bands[b])
             for f, r in res.items():
-                if best[f] is None or r.level_rank() > best[f][0].level_rank():
+                cur = best[f]
+                if cur is None or r.level_rank() > cur[0].level_rank():
                     best[f] = (r, b, nseg)
             rk = max(r.level_rank() for r in res.values())
             if best_band is None or rk > best_band[0]:
                 best_band = (rk, b)
         out = []
         for f in fams:
-            if best[f] is None:
+            bf = best[f]
+            if bf is None:
                 continue
-            r, b, nseg = best[f]
+            r, b, nseg = bf
             ev = r.as_dict()
             ev.update(
                 {
@@ -581,6 +624,7 @@ class Monitor:
                 else len(bank.bands) - 1
             )
             sp = specs[b] if specs[b] is not None else specs[best_band[1]]
+            assert sp is not None
             P, mean_e, nseg = sp
             ch.spectrum = EnvelopeSpectrum(
                 channel=ch.name,
@@ -596,7 +640,7 @@ class Monitor:
             )
         return out
 
-    def _eval_severity(self, ch, t):
+    def _eval_severity(self, ch: _Channel, t: float) -> Verdict:
         cfg = self.config
         th = cfg.severity_thresholds
         ss = sum(a for a, _ in ch.vel_periods)
@@ -625,10 +669,11 @@ class Monitor:
             ch, "severity", t, r, h, v_mm, th.zones_mm_s[1], th.zones_mm_s[2], None, ev
         )
 
-    def _eval_rub(self, ch, fr, t):
+    def _eval_rub(self, ch: _Channel, fr: float, t: float) -> list[Verdict]:
         cfg = self.config
         th = cfg.rub_thresholds
         d = ch.disk
+        assert d is not None  # built before the first evaluation
         per = list(ch.disk_periods)
         n = sum(p["n"] for p in per)
         s2 = sum(p["s2"] for p in per)
@@ -695,7 +740,7 @@ class Monitor:
             )
         ]
 
-    def _baseline_for(self, ch, fr):
+    def _baseline_for(self, ch: _Channel, fr: float) -> dict | None:
         cfg = self.config
         base = None
         if cfg.rub_baseline and ch.name in cfg.rub_baseline:
@@ -710,7 +755,36 @@ class Monitor:
         return base
 
 
-def _round_tree(d):
+#: the fundamental must lie >= this many bins from the nearest shaft harmonic (line searches skip
+#: +-1.5 bins around shaft harmonics; a Hann line is ~2 bins wide)
+SEPARATION_BINS = 3.0
+#: fault orders closer than this (relative) to a shaft harmonic are not resolvable in a window
+UNRESOLVABLE_REL = 0.005
+
+
+def segment_for(orders: dict, fr_hz: float, cfg: MonitorConfig) -> float:
+    """Welch segment (s) that resolves every fault fundamental from its nearest shaft harmonic.
+
+    ``cfg.segment_s`` (1 s, 1 Hz) unless a fault order lies within ``SEPARATION_BINS`` bins of
+    an integer order: e.g. the SKF 6203's BPFO / BPFI (3.053x / 4.947x) sit 0.053x = 1.6 Hz from
+    3x / 5x at 30 Hz, so 1 Hz bins put them inside the shaft-harmonic guard of the line search.
+    Longer segments, capped at half the window (>= 3 averages); orders within 0.5 % of a
+    harmonic are ignored (not separable in any window: documented limitation).
+    """
+    seg = cfg.segment_s
+    if fr_hz <= 0:
+        return seg
+    keys = ["bpfo", "bpfi"] + (["2bsf"] if cfg.detect_ball else [])
+    for k in keys:
+        f = 2 * orders["bsf"] if k == "2bsf" else orders[k]
+        d = abs(f - round(f))
+        if round(f) < 1 or d / f < UNRESOLVABLE_REL:
+            continue
+        seg = max(seg, SEPARATION_BINS / (d * fr_hz))
+    return float(min(seg, cfg.window_s / 2.0)) if seg > cfg.segment_s else float(seg)
+
+
+def _round_tree(d: Any) -> Any:
     if isinstance(d, dict):
         return {k: _round_tree(v) for k, v in d.items()}
     if isinstance(d, float):

@@ -184,7 +184,7 @@ def plan_window(duration_s: float, window_s: float | None, update_s: float | Non
     >>> plan_window(10.0, None, None)
     WindowPlan(window_s=4.0, update_s=0.5, segment_s=1.0, adapted=False)
     >>> p = plan_window(1.3, None, None); (p.window_s, p.update_s, round(p.resolution_hz, 2))
-    (1.1, 0.1, 1.82)
+    (1.0, 0.1, 2.0)
     """
     if window_s is not None:
         up = 0.5 if update_s is None else update_s
@@ -199,7 +199,8 @@ def plan_window(duration_s: float, window_s: float | None, update_s: float | Non
         return WindowPlan(4.0, up, 1.0, False)
     # short record: 3 evaluations (persistence) at a finer update period
     up = 0.1 if update_s is None else update_s
-    k = int(math.floor((duration_s - 2 * up) / up + 1e-9))
+    # 3 evaluations at period ends k, k+1, k+2 even when update_s * fs is rounded
+    k = int(math.floor(duration_s / up + 1e-9)) - 3
     window = round(k * up, 9)
     seg = min(1.0, window / 2.0) if window / 2.0 >= 1.0 / MAX_RESOLUTION_HZ else window
     if window <= 0 or seg < 1.0 / MAX_RESOLUTION_HZ - 1e-9:
@@ -370,9 +371,9 @@ def _configure(
             stator_center_m=rec.meta.get("stator_center_m", (0.0, 0.0)),
         )
     except ParameterError as err:
-        key = {"monitor.window_s": "window_s", "monitor.update_s": "update_s"}.get(err.key)
-        if key:
-            raise ParameterError(key, err.value, err.allowed) from None
+        opt = {"monitor.window_s": "window_s", "monitor.update_s": "update_s"}.get(str(err.key))
+        if opt:
+            raise ParameterError(opt, err.value, err.allowed) from None
         raise
     return mcfg, names, extra, speed, plan
 
@@ -423,7 +424,7 @@ def _fault_entry(st: AlarmState) -> dict:
             "evaluated": False,
         }
     e = v.evidence
-    out = {
+    out: dict[str, Any] = {
         "level": st.level,
         "frequency_hz": _r(v.frequency_hz, 3),
         "score": _r(v.score, 2),
@@ -503,7 +504,7 @@ def _report(
             shaft = st.verdict.evidence["shaft_hz"]
             break
     geo = {c.name: (c.bearing or cfg.bearing) for c in cfg.channels}
-    first = geo[names[0]]
+    first: Any = geo[names[0]]
     ff = {}
     if shaft:
         ff = {k: round(v, 3) for k, v in mon.fault_frequencies(names[0], shaft).items()}
@@ -518,6 +519,10 @@ def _report(
                 "zone": None if st.verdict is None else st.verdict.evidence.get("zone"),
             }
         )
+    res = next(
+        (r for r in (mon.resolution_hz(c.name) for c in cfg.channels if c.role == "bearing") if r),
+        1.0 / cfg.segment_s,
+    )
     timeline = [
         {
             "t": round(v.t, 3),
@@ -556,7 +561,7 @@ def _report(
         "window_s": cfg.window_s,
         "update_s": cfg.update_s,
         "segment_s": cfg.segment_s,
-        "resolution_hz": round(1.0 / cfg.segment_s, 4),
+        "resolution_hz": round(res, 4),
         "window_adapted": plan.adapted,
         "notes": mon.notes,
     }

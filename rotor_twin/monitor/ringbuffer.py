@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from rotor_twin.errors import ParameterError
@@ -28,7 +30,7 @@ class RingBuffer:
 
     __slots__ = ("_buf", "_pos", "_len", "total")
 
-    def __init__(self, capacity: int, dtype=np.float64):
+    def __init__(self, capacity: int, dtype: Any = np.float64) -> None:
         try:
             cap = int(capacity)
         except (TypeError, ValueError):
@@ -56,7 +58,7 @@ class RingBuffer:
         self._len = 0
         self.total = 0
 
-    def extend(self, x) -> None:
+    def extend(self, x: np.ndarray) -> None:
         """Append samples (1-D array-like); the oldest fall out when full."""
         x = np.asarray(x, dtype=self._buf.dtype).reshape(-1)
         n = x.shape[0]

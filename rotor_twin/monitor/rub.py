@@ -26,6 +26,9 @@ more. The verdict's score is the number of points.
 from __future__ import annotations
 
 import math
+from typing import Any
+
+import numpy as np
 
 from rotor_twin.monitor.alarm import ERROR, OK, WARN
 
@@ -40,7 +43,7 @@ OFF_ORDERS = tuple(
 SUB_ABOVE_FLOOR_DB = 10.0
 
 
-def phase_concentration(hist) -> float:
+def phase_concentration(hist: np.ndarray) -> float:
     """How concentrated impacts are in shaft angle: 0 uniform, 1 all in a quarter turn.
 
     ``(fraction of impacts in the fullest quarter of the bins - 0.25) / 0.75``.
@@ -59,13 +62,13 @@ def order_key(o: float) -> str:
     return {1.0 / 3.0: "0.333x", 0.5: "0.5x", 1.0: "1x", 2.0: "2x", 3.0: "3x"}.get(o, f"{o:g}x")
 
 
-def _db(a, b):
+def _db(a: float, b: float) -> float:
     if a <= 0 or b <= 0:
         return -math.inf
     return 20.0 * math.log10(a / b)
 
 
-def _grade(value, warn, error):
+def _grade(value: float | None, warn: float, error: float) -> int:
     if value is None:
         return 0
     return 2 if value >= error else 1 if value >= warn else 0
@@ -74,10 +77,10 @@ def _grade(value, warn, error):
 def rub_evaluate(
     stats: dict,
     orders: dict,
-    th,
+    th: Any,
     baseline: dict | None = None,
-    orbit_fraction=None,
-    hysteresis=False,
+    orbit_fraction: float | None = None,
+    hysteresis: bool = False,
 ) -> dict:
     """Evaluate the rub indicators of one window.
 

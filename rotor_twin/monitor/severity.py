@@ -21,6 +21,8 @@ channel with a known unit.
 
 from __future__ import annotations
 
+from typing import Any
+
 from rotor_twin.monitor.alarm import ERROR, OK, WARN
 
 __all__ = ["ZONES", "zone", "severity_levels"]
@@ -28,7 +30,7 @@ __all__ = ["ZONES", "zone", "severity_levels"]
 ZONES = ("A", "B", "C", "D")
 
 
-def zone(v_mm_s: float, zones_mm_s=(1.4, 2.8, 4.5)) -> str:
+def zone(v_mm_s: float, zones_mm_s: tuple = (1.4, 2.8, 4.5)) -> str:
     """ISO zone letter of an RMS velocity in mm/s."""
     ab, bc, cd = zones_mm_s
     if v_mm_s < ab:
@@ -40,12 +42,12 @@ def zone(v_mm_s: float, zones_mm_s=(1.4, 2.8, 4.5)) -> str:
     return "D"
 
 
-def _level(v, zones):
+def _level(v: float, zones: tuple) -> int:
     z = zone(v, zones)
     return ERROR if z == "D" else WARN if z == "C" else OK
 
 
-def severity_levels(v_mm_s: float, th) -> tuple:
+def severity_levels(v_mm_s: float, th: Any) -> tuple:
     """(raise_level, hold_level) for an RMS velocity; hold uses boundaries x ``th.hysteresis``."""
     r = _level(v_mm_s, th.zones_mm_s)
     h = _level(v_mm_s, tuple(z * th.hysteresis for z in th.zones_mm_s))
