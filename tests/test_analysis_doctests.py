@@ -3,7 +3,16 @@ import importlib
 
 import pytest
 
-MODULES = ["bearing_frequencies", "spectrum", "envelope", "orders", "poincare", "orbit", "features"]
+MODULES = [
+    "bearing_frequencies",
+    "spectrum",
+    "envelope",
+    "orders",
+    "poincare",
+    "orbit",
+    "features",
+    "speed",
+]
 
 
 @pytest.mark.parametrize("name", MODULES)

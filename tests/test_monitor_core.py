@@ -143,7 +143,8 @@ def test_band_plan_covers_the_envelope_bandwidth():
         assert all(hi > lo for lo, hi in bands)
         if len(bands) > 1:
             assert all(hi - lo >= fe - 1e-9 for lo, hi in bands)
-            assert all(a[1] == b[0] for a, b in zip(bands, bands[1:]))  # contiguous octaves
+            # contiguous octaves
+            assert all(a[1] == b[0] for a, b in zip(bands, bands[1:], strict=False))
             assert bands[-1][1] == pytest.approx(0.45 * fs)
 
 
@@ -184,7 +185,7 @@ def test_envelope_bank_is_block_size_invariant():
         m = int(rng.integers(1, 3000))
         b.process(x[i : i + m])
         i += m
-    for sa, sb in zip(a.spectra(), b.spectra()):
+    for sa, sb in zip(a.spectra(), b.spectra(), strict=True):
         assert sa[2] == sb[2]
         np.testing.assert_allclose(sa[0], sb[0], rtol=1e-9, atol=1e-12 * sa[0].max())
 
@@ -273,7 +274,7 @@ def test_disk_order_amplitudes_agree_with_the_batch_order_analysis():
     d.process(x, phi)
     mine = d.order_amplitudes(ORDERS, n // d.D)
     ref = order_amplitudes(x, phi, fs=fs, orders=ORDERS)
-    for o, a in zip(ORDERS, (0.1, 0.4, 2.0, 0.3, 0.2)):
+    for o, a in zip(ORDERS, (0.1, 0.4, 2.0, 0.3, 0.2), strict=True):
         assert mine[o] == pytest.approx(a, rel=0.02), o
         assert mine[o] == pytest.approx(ref[o], rel=0.03), o
 
@@ -301,3 +302,18 @@ def test_disk_order_amplitudes_leave_no_reference_cycle():
     finally:
         if was:
             gc.enable()
+
+
+def test_lazy_noise_floor_equals_the_moving_median():
+    """The line search evaluates the floor only at the lines' bins (issue 18); it must be the
+    same number the full moving median gives, for odd and even widths and at the edges."""
+    from rotor_twin.monitor.bearing import _Spec, noise_floor
+
+    rng = np.random.default_rng(1)
+    for w in (31, 30, 5, 8):
+        for n in (40, 200, 601):
+            P = rng.exponential(size=n) ** 3
+            P[rng.integers(0, n, 5)] = 0.0
+            sp = _Spec(P, 1.0, 1.0, 0.0, w)
+            got = np.array([sp.floor_at(i) for i in range(n)])
+            assert np.array_equal(got, noise_floor(P, w)), (w, n)

@@ -28,6 +28,7 @@ from rotor_twin.analysis.orders import (
     order_amplitudes,
 )
 from rotor_twin.analysis.poincare import PoincareSection, poincare_section
+from rotor_twin.analysis.speed import SpeedEstimate, estimate_shaft_speed
 from rotor_twin.analysis.spectrum import amplitude_spectrum, peak_near, welch_amplitude, welch_psd
 
 __all__ = [
@@ -59,4 +60,6 @@ __all__ = [
     "run_features",
     "FEATURE_KEYS",
     "signal_stats",
+    "estimate_shaft_speed",
+    "SpeedEstimate",
 ]

@@ -24,6 +24,7 @@ Pure numpy: CDR is decoded with the message definitions stored in the bag.
 from __future__ import annotations
 
 import json
+import logging
 import re
 from pathlib import Path
 
@@ -31,6 +32,8 @@ import numpy as np
 
 from rotor_twin.errors import InputError
 from rotor_twin.io.recording import Recording
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["read_bag", "is_bag", "live_alarms", "alarm_changes", "SENSORS"]
 
@@ -89,7 +92,8 @@ def live_alarms(bag, ns: str):
     for m in bag.messages(topics=["/diagnostics"]):
         try:
             arrays.append(bag.decode(m))
-        except Exception:  # noqa: BLE001 - a corrupt status is skipped
+        except Exception as err:  # noqa: BLE001 - any decoder error: the status is skipped
+            _log.warning("a /diagnostics message was skipped: cannot decode it (%s)", err)
             continue
     return alarm_changes(arrays, ns)
 
@@ -204,8 +208,8 @@ def read_bag(path: Path, fs=None) -> Recording:
             )
         else:
             notes.append(
-                f"the live monitor started at t = {live_start:.4f} s, before the bag's common start "
-                f"t = {k_start / rate:.4f} s: alarm times may differ"
+                f"the live monitor started at t = {live_start:.4f} s, before the bag's common "
+                f"start t = {k_start / rate:.4f} s: alarm times may differ"
             )
     k_end = min(int(v["k"][-1]) for v in series.values())
     if k_end < k_start:

@@ -155,13 +155,18 @@ class _Claims:
 
 
 class _Spec:
-    """One spectrum prepared for line searches (floor, local maxima, log power)."""
+    """One spectrum prepared for line searches (local maxima; floor and log power on demand).
 
-    __slots__ = ("P", "floor", "mean_e", "df", "n", "fr", "_P", "_lg", "_fl", "_max")
+    The noise floor is needed only at the bins of the lines found (a handful per family), so it
+    is computed there, lazily, exactly as :func:`noise_floor` would (the same window and rank as
+    ``median_filter(mode="nearest")``) instead of a moving median over every bin per band and
+    evaluation (issue 18: that was the largest single cost of an evaluation).
+    """
+
+    __slots__ = ("P", "mean_e", "df", "n", "fr", "_P", "_max", "_w", "_tiny", "_fl", "_given")
 
     def __init__(self, P: np.ndarray, mean_e: float, df: float, fr: float, floor_bins: int) -> None:
         self.P = P
-        self.floor = noise_floor(P, floor_bins)
         self.mean_e = float(mean_e)
         self.df = float(df)
         self.fr = float(fr)
@@ -171,8 +176,43 @@ class _Spec:
         # plain Python lists: the searches below touch a handful of bins each
         self._max = np.flatnonzero(m).tolist()
         self._P = P.tolist()
-        self._lg = np.log(np.maximum(P, 1e-300)).tolist()
-        self._fl = self.floor.tolist()
+        self._w = int(floor_bins)
+        self._tiny: float | None = None
+        self._fl: dict[int, float] = {}
+        self._given: np.ndarray | None = None
+
+    @property
+    def floor(self) -> np.ndarray:
+        """The whole noise floor (:func:`noise_floor`), for tools and plots."""
+        if self._given is not None:
+            return self._given
+        return noise_floor(self.P, self._w)
+
+    @floor.setter
+    def floor(self, fl: np.ndarray) -> None:
+        self._given = np.asarray(fl, dtype=float)
+
+    def floor_at(self, i: int) -> float:
+        """``noise_floor(P, floor_bins)[i]`` without filtering the whole spectrum."""
+        if self._given is not None:
+            return float(self._given[i])
+        v = self._fl.get(i)
+        if v is None:
+            w, n = self._w, self.n
+            lo = i - w // 2
+            hi = lo + w  # exclusive; same window as median_filter(size=w, origin 0)
+            if lo >= 0 and hi <= n:
+                win = self.P[lo:hi]
+            else:
+                win = self.P[np.clip(np.arange(lo, hi), 0, n - 1)]
+            r = w // 2  # median_filter's rank (the upper median for an even width)
+            v = float(np.partition(win, r)[r])
+            if self._tiny is None:
+                pos = self.P[self.P > 0]
+                self._tiny = float(pos.min() if pos.size else 1.0) * 1e-12
+            v = max(v, self._tiny)
+            self._fl[i] = v
+        return v
 
     def find(self, lo_hz: float, hi_hz: float, exclude: _Claims | None = None) -> Line | None:
         """Strongest local maximum in ``[lo_hz, hi_hz]`` that is not a shaft harmonic nor within
@@ -186,12 +226,15 @@ class _Spec:
         cand = mx[bisect_left(mx, i0) : bisect_right(mx, i1)]
         if not cand:
             return None
-        P, lg = self._P, self._lg
+        P = self._P
         if len(cand) > 1:
             cand.sort(key=P.__getitem__, reverse=True)
         fr = self.fr
+        log = math.log
         for i in cand:
-            lm, l0, lp = lg[i - 1], lg[i], lg[i + 1]
+            lm = log(max(P[i - 1], 1e-300))
+            l0 = log(max(P[i], 1e-300))
+            lp = log(max(P[i + 1], 1e-300))
             den = lm - 2.0 * l0 + lp
             delta = 0.0 if den >= 0 else max(-0.5, min(0.5, 0.5 * (lm - lp) / den))
             f = (i + delta) * df
@@ -205,7 +248,7 @@ class _Spec:
             if exclude and exclude.near(f, df):
                 continue
             p = P[i]
-            score = 10.0 * math.log10(p / self._fl[i])
+            score = 10.0 * math.log10(p / self.floor_at(i))
             mod = math.sqrt(p) / self.mean_e if self.mean_e > 0 else 0.0
             return Line(f, score, mod, i)
         return None
@@ -226,7 +269,6 @@ def find_line(
     sp = _Spec(np.asarray(P, dtype=float), mean_e, df, fr, 31)
     if floor is not None:
         sp.floor = np.asarray(floor, dtype=float)
-        sp._fl = sp.floor.tolist()
     return sp.find(lo_hz, hi_hz, _Claims(exclude))
 
 
