@@ -24,6 +24,7 @@ Pure numpy: CDR is decoded with the message definitions stored in the bag.
 from __future__ import annotations
 
 import json
+import logging
 import re
 from pathlib import Path
 
@@ -31,6 +32,8 @@ import numpy as np
 
 from rotor_twin.errors import InputError
 from rotor_twin.io.recording import Recording
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["read_bag", "is_bag", "live_alarms", "alarm_changes", "SENSORS"]
 
@@ -91,7 +94,8 @@ def live_alarms(bag, ns: str):
     for m in bag.messages(topics=["/diagnostics"]):
         try:
             arrays.append(bag.decode(m))
-        except (CdrError, InputError):  # a corrupt status (or no schema) is skipped
+        except (CdrError, InputError) as err:  # a corrupt status (or no schema) is skipped
+            _log.warning("a /diagnostics message was skipped: cannot decode it (%s)", err)
             continue
     return alarm_changes(arrays, ns)
 
