@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
-HELP = "bifurcation diagram: disk Poincaré points (once per revolution) against one swept parameter (.png + .npz)"
+HELP = (
+    "bifurcation diagram: disk Poincaré points (once per revolution) against one swept "
+    "parameter (.png + .npz)"
+)
 
 
 def add_arguments(p):
-    from rotor_twin.sweep.cli_args import add_common
+    from rotor_twin.cli._sweep_args import add_common
 
     add_common(
         p,
-        vary_help="the swept parameter, exactly one: KEY=START:STOP:COUNT (e.g. speed_hz=20:200:400)",
+        vary_help="the swept parameter, exactly one: KEY=START:STOP:COUNT "
+        "(e.g. speed_hz=20:200:400)",
         default_preset="rub",
         default_duration="1.0",
     )
@@ -37,7 +41,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from rotor_twin.errors import InputError
-    from rotor_twin.sweep.cli_args import resolve
+    from rotor_twin.cli._sweep_args import resolve
     from rotor_twin.sweep.sweep import run_bifurcation, save_bifurcation
 
     if Path(args.out).suffix.lower() != ".png":
@@ -47,7 +51,8 @@ def run(args) -> int:
     base, varies, duration, revs, settle, jobs = resolve(args)
     if len(varies) != 1:
         raise InputError(
-            f"--vary: a bifurcation diagram sweeps exactly one parameter (got {len(varies)}), e.g. --vary speed_hz=20:200:400"
+            f"--vary: a bifurcation diagram sweeps exactly one parameter (got {len(varies)}), "
+            "e.g. --vary speed_hz=20:200:400"
         )
     try:
         angle = float(args.angle)

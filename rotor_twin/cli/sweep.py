@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
-HELP = "run a parameter grid (cartesian product of --vary) in parallel; one feature row per run to .parquet/.npz"
+HELP = (
+    "run a parameter grid (cartesian product of --vary) in parallel; one feature row per run "
+    "to .parquet/.npz"
+)
 
 
 def add_arguments(p):
-    from rotor_twin.sweep.cli_args import add_common
+    from rotor_twin.cli._sweep_args import add_common
 
     add_common(
         p,
-        vary_help="swept parameter (repeatable; the grid is the cartesian product): KEY=START:STOP:COUNT "
-        "(evenly spaced, ends included), KEY=START:STOP:COUNT:log or KEY=V1,V2,...; numeric keys only",
+        vary_help="swept parameter (repeatable; the grid is the cartesian product): "
+        "KEY=START:STOP:COUNT (evenly spaced, ends included), KEY=START:STOP:COUNT:log or "
+        "KEY=V1,V2,...; numeric keys only",
     )
     p.add_argument(
         "--out",
@@ -26,14 +30,15 @@ def run(args) -> int:
     import time
 
     from rotor_twin.errors import InputError
-    from rotor_twin.sweep.cli_args import resolve
+    from rotor_twin.cli._sweep_args import resolve
     from rotor_twin.sweep.sweep import run_sweep
     from rotor_twin.sweep.table import check_out_path, write_table
 
     base, varies, duration, revs, settle, jobs = resolve(args)
     if not varies:
         raise InputError(
-            "--vary: give at least one swept parameter, e.g. --vary rub.stiffness_n_per_m=1e10:3e10:3"
+            "--vary: give at least one swept parameter, "
+            "e.g. --vary rub.stiffness_n_per_m=1e10:3e10:3"
         )
     out = check_out_path(args.out)
     t0 = time.perf_counter()

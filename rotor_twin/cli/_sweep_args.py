@@ -1,10 +1,19 @@
-"""Command-line arguments shared by ``rotor-twin sweep`` and ``rotor-twin bifurcation``."""
+"""Command-line arguments shared by ``rotor-twin sweep`` and ``rotor-twin bifurcation``.
+
+The argparse side of :mod:`rotor_twin.sweep` (which itself imports neither argparse nor cli).
+"""
 
 from __future__ import annotations
 
+import argparse
+from typing import Any
+
 
 def add_common(
-    p, vary_help: str, default_preset: str = "healthy", default_duration: str = "1.0"
+    p: argparse.ArgumentParser,
+    vary_help: str,
+    default_preset: str = "healthy",
+    default_duration: str = "1.0",
 ) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument(
@@ -50,7 +59,8 @@ def add_common(
         "--scheduler",
         default=None,
         metavar="ADDRESS",
-        help="run on a Dask distributed cluster instead (e.g. tcp://10.0.0.5:8786); --jobs is then ignored",
+        help="run on a Dask distributed cluster instead (e.g. tcp://10.0.0.5:8786); "
+        "--jobs is then ignored",
     )
     p.add_argument(
         "--connect-timeout",
@@ -62,14 +72,14 @@ def add_common(
     p.set_defaults(_default_preset=default_preset, _default_duration=default_duration)
 
 
-def number(name, value, lo=0.0, lo_open=True):
+def number(name: str, value: Any, lo: float = 0.0, lo_open: bool = True) -> float | None:
     """``None`` passes through (an option not given); otherwise cli._common.number."""
     from rotor_twin.cli._common import number as _number
 
     return None if value is None else _number(name, value, lo, lo_open)
 
 
-def jobs(value):
+def jobs(value: Any) -> int | None:
     from rotor_twin.errors import InputError
 
     if value is None:
@@ -83,8 +93,11 @@ def jobs(value):
     return v
 
 
-def resolve(args):
-    """-> (base Params, varies, duration_s, revs, settle_s, jobs); sets ``args.connect_timeout_s``."""
+def resolve(args: argparse.Namespace) -> tuple:
+    """-> (base Params, varies, duration_s, revs, settle_s, jobs).
+
+    Also sets ``args.connect_timeout_s``.
+    """
     from rotor_twin.physics.params import parse_set
     from rotor_twin.sweep.grid import parse_varies
     from rotor_twin.sweep.sweep import base_params
