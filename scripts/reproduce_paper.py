@@ -1,13 +1,16 @@
 #!/usr/bin/env python3
 """Reproduce the parameter studies of Liu et al. (2026) and write recordings/paper/REPORT.md.
 
-    python scripts/reproduce_paper.py            # full: 20 s records, ~ a few minutes on 2 cores
+    python scripts/reproduce_paper.py            # full: 20 s records + the regime study
     python scripts/reproduce_paper.py --quick    # CI smoke run: 1 s records, well under 2 minutes
 
 The report has one row per quantitative claim of the paper (paper value, ours, reproduced or
-not, why not), the details behind each (Table 3 at our resolution, 1x amplitude versus k_c and
-e, BPFI transmission bearing -> disk in the raw and the envelope spectrum, a chaos check), and
-per study the figures of the disk and the left bearing side by side. See docs/studies.md.
+not, why not, where in the explored parameter space it holds, what the paper's printed
+equations give), the details behind each (Table 3 at our resolution, 1x amplitude versus k_c
+and e, BPFI transmission bearing -> disk in the raw and the envelope spectrum, a chaos check),
+the section "Where the paper's claims hold" (regime maps over speed, k_c, e and the clearance,
+and the printed nondimensional equations integrated with scipy), and per study the figures of
+the disk and the left bearing side by side. See docs/studies.md.
 """
 
 from __future__ import annotations
@@ -79,6 +82,17 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--no-figures", action="store_true", help="skip the figures (report tables only)"
     )
+    ap.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the regime study on a Dask cluster (tcp://HOST:PORT) instead of local processes",
+    )
+    ap.add_argument(
+        "--no-regime",
+        action="store_true",
+        help="skip the regime study and the printed-equations reference",
+    )
     args = ap.parse_args(argv)
     if args.jobs is not None and args.jobs < 1:
         ap.error(f"--jobs = {args.jobs}: allowed: an integer >= 1")
@@ -92,11 +106,19 @@ def main(argv=None) -> int:
         st.duration_s = args.duration
     if args.settle:
         st.settle_s = args.settle
+    if args.no_regime:
+        st.regime = False
     dpi = args.dpi or (50 if args.quick else 80)
     t0 = time.perf_counter()
     try:
         path = reproduce(
-            args.out, st, jobs=args.jobs, figures=not args.no_figures, dpi=dpi, repo_root=ROOT
+            args.out,
+            st,
+            jobs=args.jobs,
+            figures=not args.no_figures,
+            dpi=dpi,
+            repo_root=ROOT,
+            scheduler=args.scheduler,
         )
     except RotorTwinError as err:
         print(f"reproduce_paper: error: {err}", file=sys.stderr)

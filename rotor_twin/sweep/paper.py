@@ -67,8 +67,10 @@ def studies() -> list[Study]:
                 Case("k2: k_c = 2e10 N/m", "rub", k(2e10)),
                 Case("k3: k_c = 3e10 N/m", "rub", k(3e10)),
             ),
-            "time history, Poincaré section, orbit (ellipse -> flower), disk spectrum (sidebands, sub-harmonics, 1x falls with k_c)",
-            note="k0 has rub enabled with k_c = 0: no contact force, identical to the healthy run; its contact fraction "
+            "time history, Poincaré section, orbit (ellipse -> flower), disk spectrum "
+            "(sidebands, sub-harmonics, 1x falls with k_c)",
+            note="k0 has rub enabled with k_c = 0: no contact force, identical to the healthy "
+            "run; its contact fraction "
             "counts the time the free orbit spends outside the 9.5 um clearance circle",
         ),
         Study(
@@ -100,7 +102,8 @@ def studies() -> list[Study]:
                 Case("k_c2 = 2e10 N/m", "rub_inner", k(2e10)),
                 Case("k_c3 = 3e10 N/m", "rub_inner", k(3e10)),
             ),
-            "disk: more impacts; bearing: more complex but lower amplitude; envelope f_r, f_i, sidebands",
+            "disk: more impacts; bearing: more complex but lower amplitude; envelope f_r, f_i, "
+            "sidebands",
         ),
         Study(
             "rub_inner_width",
@@ -164,6 +167,9 @@ class Settings:
     runup_speeds_hz: tuple = tuple(range(40, 321, 10))
     runup_duration_s: float = 1.0
     runup_settle_s: float = 0.5
+    regime: bool = True  # run the regime study (FULL_GRID, or QUICK_GRID when quick)
+    printed_revs: float = 40.0  # the printed-equations reference: revolutions integrated
+    printed_keep_revs: float = 10.0  # ... and kept for the summary
 
 
 FULL = Settings(duration_s=20.0, settle_s=1.0, divergence_s=1.5)
@@ -177,6 +183,8 @@ QUICK = Settings(
     runup_speeds_hz=tuple(range(40, 321, 20)),
     runup_duration_s=0.3,
     runup_settle_s=0.3,
+    printed_revs=6.0,
+    printed_keep_revs=2.0,
 )
 
 
@@ -206,7 +214,8 @@ def _windowed_1x(x, phi, fs, n_windows):
 
 
 def _nonsync_fraction(x, fs, f_r, kmax=20):
-    """Share of the displacement power (0.2 f_r .. kmax f_r) not within +-2 bins of a harmonic of f_r."""
+    """Share of the displacement power (0.2 f_r .. kmax f_r) not within +-2 bins of a
+    harmonic of f_r."""
     from rotor_twin.analysis import amplitude_spectrum
 
     f, a = amplitude_spectrum(x - np.mean(x), fs)
@@ -285,7 +294,8 @@ def measure(run, st: Settings) -> dict[str, Any]:
         name: [_line(fe, se, k * f0, dfe) for k in (1, 2, 3, 4)]
         for name, f0 in (("bpfo", bpfo), ("bpfi", bpfi))
     }
-    # transmission bearing -> disk: raw acceleration spectrum and (non-squared) envelope, same band for both
+    # transmission bearing -> disk: raw acceleration spectrum and (non-squared) envelope,
+    # the same band for both
     f, sb = amplitude_spectrum(ab - ab.mean(), fs)
     _, sd = amplitude_spectrum(ad - ad.mean(), fs)
     df = f[1] - f[0]

@@ -180,6 +180,14 @@ def _dispatch(task):
         return digest_task(task)
     if fn == "divergence":
         return divergence_task(task)
+    if fn == "regime":
+        from rotor_twin.sweep.regime import regime_task
+
+        return regime_task(task)
+    if fn == "printed":
+        from rotor_twin.sweep.printed import run_case
+
+        return run_case(task)
     return simulate_features(task)
 
 
@@ -831,6 +839,8 @@ def write_report(
     repo_root: Path,
     sag_m: float = math.nan,
     runup=(),
+    regime=None,
+    printed=None,
 ) -> Path:
     from rotor_twin import __version__
 
@@ -865,7 +875,8 @@ def write_report(
         "(model.md), not at the origin as in the paper. "
         f"{len(digests)} distinct runs, 2 for the chaos check and {len(st.runup_speeds_hz)} for the healthy run-up on "
         f"{jobs} processes: simulation and analysis "
-        f"{timing['runs_s']:.0f} s, figures {timing['figures_s']:.0f} s, total {timing['total_s']:.0f} s.",
+        f"{timing['runs_s']:.0f} s, regime study and printed equations {timing.get('regime_s', 0):.0f} s, "
+        f"figures {timing['figures_s']:.0f} s, total {timing['total_s']:.0f} s.",
         "",
     ]
     if st.quick:
@@ -877,11 +888,18 @@ def write_report(
     L += [
         "## The paper's quantitative claims",
         "",
-        "| # | claim | paper | ours | reproduced | why not / note |",
-        "|---|---|---|---|---|---|",
+        "| # | claim | paper | ours | reproduced | why not / note | where it holds (regime maps) | "
+        "printed equations |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    extra = {}
+    if regime is not None and printed is not None:
+        from rotor_twin.sweep.regime_report import printed_text, where
+
+        extra = {r[0]: (where(regime, r[0]).region, printed_text(printed, r[0])) for r in rows}
     for r in rows:
-        L.append("| " + " | ".join(str(x).replace("|", "\\|").replace("\n", " ") for x in r) + " |")
+        cells = list(r) + list(extra.get(r[0], ("not run", "not run")))
+        L.append("| " + " | ".join(str(x).replace("|", "\\|").replace("\n", " ") for x in cells) + " |")
     L += [
         "",
         "Verdicts are computed from the measured values with the criteria stated in the notes; “partly” means the "
@@ -891,6 +909,10 @@ def write_report(
         "",
     ]
     L += details
+    if regime is not None and printed is not None:
+        from rotor_twin.sweep.regime_report import render_section
+
+        L += render_section(regime, printed, rows, figures.get("regime", {}))
     L += [
         "## Studies",
         "",
@@ -934,18 +956,55 @@ def write_report(
     tmp = path.with_name(path.name + ".part")
     tmp.write_text("\n".join(L) + "\n")
     tmp.replace(path)
-    (out_dir / "claims.json").write_text(
-        json.dumps(
-            [dict(zip(("id", "claim", "paper", "ours", "reproduced", "note"), r)) for r in rows],
-            indent=1,
-            ensure_ascii=False,
-        )
-    )
+    cj = []
+    for r in rows:
+        d = dict(zip(("id", "claim", "paper", "ours", "reproduced", "note"), r, strict=True))
+        if r[0] in extra:
+            d["where_it_holds"], d["printed_equations"] = extra[r[0]]
+            d["at_paper_point_regime_grid"] = where(regime, r[0]).at_paper
+        cj.append(d)
+    (out_dir / "claims.json").write_text(json.dumps(cj, indent=1, ensure_ascii=False))
     return path
 
 
+def run_regime_and_printed(st: Settings, jobs, progress, pool, scheduler=None):
+    """The regime study and the printed-equations reference, in one pass over the pool."""
+    import time as _time
+
+    from rotor_twin.sweep.printed import case_tasks
+    from rotor_twin.sweep.regime import FULL_GRID, QUICK_GRID, finish, ordered_tasks, plan
+    from rotor_twin.sweep.regime_report import printed_summary
+
+    if not st.regime:
+        return None, None
+    grid = QUICK_GRID if st.quick else FULL_GRID
+    tasks, slices, hroles = plan(grid)
+    ptasks = [{"fn": "printed", **t} for t in case_tasks(st.printed_revs, st.printed_keep_revs)]
+    rtasks = [{"fn": "regime", **t} for t in ordered_tasks(tasks)]
+    t0 = _time.perf_counter()
+    res = run_tasks(
+        _dispatch,
+        ptasks + rtasks,  # the long scipy integrations first
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=progress,
+        desc="regime map",
+        executor=None if scheduler else pool,
+    )
+    wall = _time.perf_counter() - t0
+    regime = finish(grid, slices, hroles, res[len(ptasks) :], wall)
+    return regime, printed_summary(res[: len(ptasks)])
+
+
 def reproduce(
-    out_dir, st: Settings, jobs=None, figures=True, dpi=80, progress=None, repo_root=None
+    out_dir,
+    st: Settings,
+    jobs=None,
+    figures=True,
+    dpi=80,
+    progress=None,
+    repo_root=None,
+    scheduler=None,
 ) -> Path:
     """Run everything and write ``out_dir/REPORT.md`` (+ figures, claims.json). Returns the report path."""
     out = Path(out_dir)
@@ -958,14 +1017,25 @@ def reproduce(
             st, jobs=jobs, progress=progress, executor=pool
         )
         t1 = time.perf_counter()
+        regime, printed = run_regime_and_printed(st, jobs, progress, pool, scheduler)
+        t1b = time.perf_counter()
         figs = (
             _figures(out, all_studies, digests, keys, dpi, jobs, progress, pool) if figures else {}
         )
+        if figures and regime is not None:
+            from rotor_twin.sweep.regime_report import regime_figures
+
+            figs["regime"] = regime_figures(regime, out, dpi=dpi)
     finally:
         if pool is not None:
             pool.shutdown(wait=True)
     t2 = time.perf_counter()
-    timing = {"runs_s": t1 - t0, "figures_s": t2 - t1, "total_s": t2 - t0}
+    timing = {
+        "runs_s": t1 - t0,
+        "regime_s": t1b - t1,
+        "figures_s": t2 - t1b,
+        "total_s": t2 - t0,
+    }
     root = Path(repo_root) if repo_root else Path(__file__).resolve().parents[2]
     sag = next(
         (r["bodies"]["disk"].orbit_center[1] for r in digests.values() if r.get("status") == "ok"),
@@ -985,6 +1055,8 @@ def reproduce(
         root,
         sag_m=sag,
         runup=runup,
+        regime=regime,
+        printed=printed,
     )
 
 
