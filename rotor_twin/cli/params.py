@@ -34,6 +34,12 @@ def run(args) -> int:
     if args.json:
         print(json.dumps({"params": params.to_dict(), "derived": info}, indent=2))
         return 0
+    if args.preset and not args.config:
+        why = _preset_comment(args.preset)
+        if why:
+            print(f"preset {args.preset}:")
+            print("\n".join(f"  {line}" for line in why))
+            print()
     for key, value, unit, doc in describe(params):
         shown = (
             f"{value:.6g}"
@@ -47,7 +53,8 @@ def run(args) -> int:
     print()
     print("derived:")
     print(
-        f"  {'Hertz constant k_b':34s} {info['hertz_stiffness_n_per_m1_5']:.6g} N/m^1.5 (computed {info['hertz_stiffness_computed_n_per_m1_5']:.6g})"
+        f"  {'Hertz constant k_b':34s} {info['hertz_stiffness_n_per_m1_5']:.6g} N/m^1.5 "
+        f"(computed {info['hertz_stiffness_computed_n_per_m1_5']:.6g})"
     )
     print(f"  {'RK4 step':34s} {step_text(info)}")
     sc = info["stator_center_m"]
@@ -56,6 +63,19 @@ def run(args) -> int:
         print(f"  {'static equilibrium ' + body:34s} {x * 1e6:.4g}, {y * 1e6:.4g} um")
     for k, v in info["fault_frequencies_hz"].items():
         print(
-            f"  {k.replace('_hz', '').upper() + ' at speed_hz':34s} {v:.4f} Hz ({info['fault_orders'][k]:.4f} x)"
+            f"  {k.replace('_hz', '').upper() + ' at speed_hz':34s} {v:.4f} Hz "
+            f"({info['fault_orders'][k]:.4f} x)"
         )
     return 0
+
+
+def _preset_comment(name: str) -> list[str]:
+    """The leading ``#`` comment of a preset's TOML file: what it is and why these values."""
+    from rotor_twin.physics.params import preset_path
+
+    out = []
+    for line in preset_path(name).read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        out.append(line[1:].strip())
+    return out
