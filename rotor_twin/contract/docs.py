@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import re
 import sys
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 from rotor_twin.contract import topics as C
@@ -25,17 +26,17 @@ _BEGIN = "<!-- BEGIN GENERATED: {} -->"
 _END = "<!-- END GENERATED: {} -->"
 
 
-def _row(*cells) -> str:
+def _row(*cells: object) -> str:
     return "| " + " | ".join(str(c).replace("|", "\\|").replace("\n", " ") for c in cells) + " |"
 
 
-def _table(header, rows) -> str:
+def _table(header: Sequence[object], rows: Iterable[Sequence[object]]) -> str:
     out = [_row(*header), _row(*["---"] * len(header))]
     out += [_row(*r) for r in rows]
     return "\n".join(out)
 
 
-def _fmt_default(v) -> str:
+def _fmt_default(v: object) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
@@ -46,6 +47,12 @@ def _fmt_default(v) -> str:
 
 
 _KIND = {float: "double", int: "integer", bool: "bool", str: "string"}
+
+
+def _qos(t: C.Topic) -> C.Qos:
+    if t.qos is None:
+        raise ValueError(f"topic {t.key}: no QoS in the contract")
+    return t.qos
 
 
 def _topics() -> str:
@@ -60,7 +67,7 @@ def _topics() -> str:
                 t.publisher,
                 sensors,
                 t.rate,
-                t.qos.describe(),
+                _qos(t).describe(),
                 t.frame or "-",
             )
         )
@@ -69,8 +76,9 @@ def _topics() -> str:
     )
 
 
-def _fields_table(fields) -> str:
-    rows, off = [], 0
+def _fields_table(fields: Sequence[C.Field]) -> str:
+    rows: list[tuple[object, ...]] = []
+    off = 0
     for f in fields:
         rows.append(
             (f"`{f.name}`", f"{f.datatype.upper()} ({f.pointfield_datatype})", off, f.unit, f.doc)
@@ -103,7 +111,8 @@ def _topic_docs() -> str:
     out = []
     for t in C.TOPICS:
         name = t.pattern.replace("{ns}", "<ns>").replace("{sensor}", "<sensor>")
-        out.append(f"- `{name}` (`{t.msg_type}`): {t.doc} QoS: {t.qos.describe()} ({t.qos.note}).")
+        q = _qos(t)
+        out.append(f"- `{name}` (`{t.msg_type}`): {t.doc} QoS: {q.describe()} ({q.note}).")
     return "\n".join(out)
 
 
@@ -114,7 +123,8 @@ def _diagnostics() -> str:
             (
                 f"`<ns>/{C.TWIN_NODE}: simulator`",
                 "`<ns>`",
-                "OK running (or stopped: the final status) / WARN overruns in the last period / ERROR runaway",
+                "OK running (or stopped: the final status) / WARN overruns in the last period "
+                "/ ERROR runaway",
             ),
             *[
                 (f"`<ns>/{C.MONITOR_NODE}: {s}/{f}`", f"`{s}`", "OK / WARN / ERROR")
@@ -153,7 +163,7 @@ def _services() -> str:
     )
 
 
-def _node_params(params) -> str:
+def _node_params(params: Iterable[C.NodeParam]) -> str:
     return _table(
         ("parameter", "type", "default", "unit", "live", "allowed", "meaning"),
         [
@@ -197,11 +207,14 @@ def _model_params() -> str:
 
 
 def _version() -> str:
-    return f"Contract version {C.CONTRACT_VERSION} (`rotor_twin/contract/topics.py`), default namespace `{C.DEFAULT_NAMESPACE}`."
+    return (
+        f"Contract version {C.CONTRACT_VERSION} (`rotor_twin/contract/topics.py`), "
+        f"default namespace `{C.DEFAULT_NAMESPACE}`."
+    )
 
 
 #: generated block name -> (file, renderer)
-BLOCKS = {
+BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "version": ("topics.md", _version),
     "topics": ("topics.md", _topics),
     "topic_docs": ("topics.md", _topic_docs),
@@ -219,19 +232,23 @@ def render(name: str) -> str:
     return BLOCKS[name][1]()
 
 
-def update_text(text: str, names) -> str:
+def _constant(s: str) -> Callable[[re.Match[str]], str]:
+    """A ``re.sub`` replacement that inserts ``s`` as is (no group references)."""
+    return lambda _m: s
+
+
+def update_text(text: str, names: Iterable[str]) -> str:
     """``text`` with every generated block in ``names`` replaced by its rendering."""
     for name in names:
         b, e = _BEGIN.format(name), _END.format(name)
         pat = re.compile(re.escape(b) + r".*?" + re.escape(e), re.S)
         if not pat.search(text):
             raise KeyError(f"marker {b} ... {e} not found")
-        body = render(name)
-        text = pat.sub(lambda _m: f"{b}\n{body}\n{e}", text)
+        text = pat.sub(_constant(f"{b}\n{render(name)}\n{e}"), text)
     return text
 
 
-def _by_file():
+def _by_file() -> dict[str, list[str]]:
     files: dict[str, list[str]] = {}
     for name, (fname, _) in BLOCKS.items():
         files.setdefault(fname, []).append(name)
@@ -264,13 +281,14 @@ def write(docs_dir: Path = DOCS_DIR) -> list[str]:
     return changed
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if "--check" in argv:
         bad = check()
         for f in bad:
             print(
-                f"msgs_docs/{f}: generated tables out of date; run `python -m rotor_twin.contract.docs`",
+                f"msgs_docs/{f}: generated tables out of date; "
+                "run `python -m rotor_twin.contract.docs`",
                 file=sys.stderr,
             )
         return 1 if bad else 0

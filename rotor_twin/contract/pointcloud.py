@@ -16,6 +16,8 @@ the layout is assumed, so a consumer needs only the message.
 from __future__ import annotations
 
 import sys
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -28,12 +30,12 @@ _NP = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 _LITTLE = sys.byteorder == "little"
 
 
-def record_dtype(fields: tuple[Field, ...]) -> np.dtype:
+def record_dtype(fields: tuple[Field, ...]) -> np.dtype[np.void]:
     """Packed structured dtype (native byte order) of ``fields`` in order."""
     return np.dtype([(f.name, "=" + _NP[POINTFIELD_DATATYPES[f.datatype]]) for f in fields])
 
 
-def pack(fields: tuple[Field, ...], columns) -> np.ndarray:
+def pack(fields: tuple[Field, ...], columns: Mapping[str, Any]) -> np.ndarray[Any, Any]:
     """Interleave ``columns[name]`` (equal-length 1-D arrays) into one record array."""
     dt = record_dtype(fields)
     n = len(columns[fields[0].name])
@@ -43,11 +45,12 @@ def pack(fields: tuple[Field, ...], columns) -> np.ndarray:
     return rec
 
 
-def pointfields(fields: tuple[Field, ...]):
+def pointfields(fields: tuple[Field, ...]) -> list[Any]:
     """The ``sensor_msgs/PointField`` list of ``fields`` (packed, count 1)."""
     from sensor_msgs.msg import PointField
 
-    out, off = [], 0
+    out: list[Any] = []
+    off = 0
     for f in fields:
         out.append(
             PointField(name=f.name, offset=off, datatype=POINTFIELD_DATATYPES[f.datatype], count=1)
@@ -56,7 +59,12 @@ def pointfields(fields: tuple[Field, ...]):
     return out
 
 
-def to_pointcloud(msg, fields: tuple[Field, ...], rec: np.ndarray, pfields=None):
+def to_pointcloud(
+    msg: Any,
+    fields: tuple[Field, ...],
+    rec: np.ndarray[Any, Any],
+    pfields: list[Any] | None = None,
+) -> Any:
     """Fill PointCloud2 ``msg`` (height 1, width = len(rec), dense) from record array ``rec``.
 
     ``pfields``: a prebuilt :func:`pointfields` list (saves building it per message).
@@ -73,7 +81,7 @@ def to_pointcloud(msg, fields: tuple[Field, ...], rec: np.ndarray, pfields=None)
     return msg
 
 
-def decode(msg, copy: bool = False) -> dict:
+def decode(msg: Any, copy: bool = False) -> dict[str, np.ndarray[Any, Any]]:
     """``{field name: 1-D numpy array}`` of a PointCloud2 (views into ``msg.data`` unless ``copy``).
 
     Raises InputError if the layout is inconsistent (fields past point_step, short data).
@@ -81,17 +89,16 @@ def decode(msg, copy: bool = False) -> dict:
     step = int(msg.point_step)
     n = int(msg.width) * int(msg.height)
     order = ">" if msg.is_bigendian else "<"
-    names, formats, offsets = [], [], []
+    names: list[str] = []
+    formats: list[str | tuple[str, tuple[int]]] = []
+    offsets: list[int] = []
     for f in msg.fields:
         code = _NP.get(int(f.datatype))
         if code is None:
             raise InputError(f"PointCloud2 field {f.name!r}: unknown datatype {f.datatype}")
-        fmt = order + code
         count = int(f.count) if f.count else 1
-        if count != 1:
-            fmt = (fmt, (count,))
         names.append(f.name)
-        formats.append(fmt)
+        formats.append(order + code if count == 1 else (order + code, (count,)))
         offsets.append(int(f.offset))
     dt = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": step})
     if step < 1 or any(
@@ -99,7 +106,7 @@ def decode(msg, copy: bool = False) -> dict:
         + np.dtype(fm if isinstance(fm, str) else fm[0]).itemsize
         * (1 if isinstance(fm, str) else fm[1][0])
         > step
-        for o, fm in zip(offsets, formats)
+        for o, fm in zip(offsets, formats, strict=True)
     ):
         raise InputError("PointCloud2: a field lies outside point_step")
     data = msg.data
@@ -109,7 +116,7 @@ def decode(msg, copy: bool = False) -> dict:
             f"PointCloud2: data has {len(buf)} bytes, width x height x point_step needs {n * step}"
         )
     rec = np.frombuffer(buf, dtype=dt, count=n)
-    out = {}
+    out: dict[str, np.ndarray[Any, Any]] = {}
     for name in names:
         col = rec[name]
         out[name] = col.copy() if copy else col

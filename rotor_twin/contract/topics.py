@@ -23,7 +23,12 @@ from __future__ import annotations
 import importlib
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # for annotations only: no rclpy, no physics at import time
+    from rclpy.qos import QoSProfile
+
+    from rotor_twin.physics.params import Spec
 
 __all__ = [
     "CONTRACT_VERSION",
@@ -145,7 +150,7 @@ class Qos:
     def history(self) -> str:
         return "keep_last"
 
-    def profile(self, reliability: str | None = None):
+    def profile(self, reliability: str | None = None) -> QoSProfile:
         """The rclpy ``QoSProfile``; ``reliability`` overrides (e.g. a best-effort viewer)."""
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -175,7 +180,7 @@ class Topic:
     pattern: str  # with {ns} and, per sensor, {sensor}
     msg_type: str  # "pkg/msg/Name"
     publisher: str  # node that publishes it
-    sensors: tuple = ()  # the {sensor} values; () = one topic
+    sensors: tuple[str, ...] = ()  # the {sensor} values; () = one topic
     rate: str = ""
     qos: Qos | None = None
     frame: str = ""
@@ -194,7 +199,8 @@ class Topic:
     def names(self, ns: str = DEFAULT_NAMESPACE) -> list[str]:
         return [self.name(ns, s) for s in self.sensors] if self.sensors else [self.name(ns)]
 
-    def msg_class(self):
+    def msg_class(self) -> Any:
+        """The message class (imports the message package)."""
         pkg, _, name = self.msg_type.split("/")
         return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
@@ -209,10 +215,6 @@ class Service:
     def name(self, ns: str = DEFAULT_NAMESPACE) -> str:
         return self.pattern.format(ns=normalize_namespace(ns))
 
-    def srv_class(self):
-        pkg, _, name = self.srv_type.split("/")
-        return getattr(importlib.import_module(f"{pkg}.srv"), name)
-
 
 @dataclass(frozen=True)
 class NodeParam:
@@ -225,10 +227,10 @@ class NodeParam:
     doc: str
     lo: float | None = None
     hi: float | None = None
-    choices: tuple = ()
+    choices: tuple[str, ...] = ()
     live: bool = False  # may change while the node runs
 
-    def _spec(self):
+    def _spec(self) -> Spec:
         from rotor_twin.physics.params import Spec  # one coercion for model and node parameters
 
         return Spec(
@@ -256,7 +258,7 @@ _NS_RE = re.compile(r"^(/[A-Za-z][A-Za-z0-9_]*)+$")
 
 
 def normalize_namespace(ns: str | None) -> str:
-    """``"rotor_twin"`` / ``"/rotor_twin/"`` -> ``"/rotor_twin"``; raises ParameterError if invalid."""
+    """``"rotor_twin"`` / ``"/rotor_twin/"`` -> ``"/rotor_twin"``; ParameterError if invalid."""
     from rotor_twin.errors import ParameterError
 
     if ns is None:
@@ -299,8 +301,9 @@ def stream_status_name(ns: str = DEFAULT_NAMESPACE) -> str:
     return f"{normalize_namespace(ns)}/{MONITOR_NODE}: stream"
 
 
-def parse_monitor_status_name(name: str):
-    """``"/ns/monitor: bearing_left/inner_race"`` -> ``("/ns", "bearing_left", "inner_race")`` or None."""
+def parse_monitor_status_name(name: str) -> tuple[str, str, str] | None:
+    """``"/ns/monitor: bearing_left/inner_race"`` -> ``("/ns", "bearing_left", "inner_race")``;
+    None if ``name`` is not a monitor status name."""
     m = re.match(
         r"^(?P<ns>/\S*)/" + MONITOR_NODE + r": (?P<sensor>\w+)/(?P<fault>\w+)$", name or ""
     )
@@ -380,8 +383,8 @@ IMU_QOS = Qos(
     "reliable",
     "volatile",
     1250,
-    "5 s at the default 250 Hz, so that the reliable protocol can still resend a sample the transport "
-    "dropped; sensor-data (best-effort) subscribers are compatible",
+    "5 s at the default 250 Hz, so that the reliable protocol can still resend a sample the "
+    "transport dropped; sensor-data (best-effort) subscribers are compatible",
 )
 JOINT_STATES_QOS = Qos("reliable", "volatile", 500, "5 s at the default 100 Hz (see imu)")
 SPECTRUM_QOS = Qos("reliable", "volatile", 10, "5 s of updates at the default update_s = 0.5 s")
@@ -389,8 +392,8 @@ DIAGNOSTICS_QOS = Qos(
     "reliable",
     "transient_local",
     1,
-    "publishers keep their latest array, so a transient-local subscriber (rotor-twin status) gets it "
-    "at once; volatile subscribers (rqt_robot_monitor, aggregator) are compatible",
+    "publishers keep their latest array, so a transient-local subscriber (rotor-twin status) gets "
+    "it at once; volatile subscribers (rqt_robot_monitor, aggregator) are compatible",
 )
 
 
@@ -405,10 +408,11 @@ TOPICS: tuple[Topic, ...] = (
         rate="one block per block_s (default 0.05 s = 1280 samples at 25.6 kHz)",
         qos=WAVEFORM_QOS,
         frame="<ns>/<sensor>",
-        doc="a block of full-rate samples: height 1, width = samples, is_dense, little-endian fields as listed "
-        "(all FLOAT64, count 1, packed: point_step 40 for the bearings, 48 for the disk); header.stamp = ROS "
-        "time of the first sample on the twin's real-time schedule; the block is published at its deadline "
-        "(stamp + width / fs). Read the fields by name from msg.fields.",
+        doc="a block of full-rate samples: height 1, width = samples, is_dense, little-endian "
+        "fields as listed (all FLOAT64, count 1, packed: point_step 40 for the bearings, 48 for "
+        "the disk); header.stamp = ROS time of the first sample on the twin's real-time schedule; "
+        "the block is published at its deadline (stamp + width / fs). Read the fields by name "
+        "from msg.fields.",
     ),
     Topic(
         "imu",
@@ -419,11 +423,12 @@ TOPICS: tuple[Topic, ...] = (
         rate="imu_rate_hz (default 250 Hz), published in bursts once per block",
         qos=IMU_QOS,
         frame="<ns>/<sensor>",
-        doc="linear_acceleration = (ax, ay, 0) m/s^2 after an elliptic anti-aliasing low-pass (0.1 dB ripple up "
-        "to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x imu_rate_hz), sampled at t = m / imu_rate_hz; kinematic "
-        "acceleration, gravity not included (a vibration accelerometer). orientation_covariance[0] = -1 and "
-        "angular_velocity_covariance[0] = -1 (not provided); linear_acceleration_covariance all 0 (unknown). "
-        "header.stamp = ROS time of the sample.",
+        doc="linear_acceleration = (ax, ay, 0) m/s^2 after an elliptic anti-aliasing low-pass "
+        "(0.1 dB ripple up to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x imu_rate_hz), sampled at t "
+        "= m / imu_rate_hz; kinematic acceleration, gravity not included (a vibration "
+        "accelerometer). orientation_covariance[0] = -1 and angular_velocity_covariance[0] = -1 "
+        "(not provided); linear_acceleration_covariance all 0 (unknown). header.stamp = ROS time "
+        "of the sample.",
     ),
     Topic(
         "joint_states",
@@ -434,8 +439,8 @@ TOPICS: tuple[Topic, ...] = (
         rate="joint_rate_hz (default 100 Hz), published in bursts once per block",
         qos=JOINT_STATES_QOS,
         frame="(none: header.frame_id empty)",
-        doc="name = ['shaft']; position = [unwrapped shaft angle, rad]; velocity = [shaft speed, rad/s]; "
-        "effort empty. header.stamp = ROS time of the sample.",
+        doc="name = ['shaft']; position = [unwrapped shaft angle, rad]; velocity = [shaft speed, "
+        "rad/s]; effort empty. header.stamp = ROS time of the sample.",
     ),
     Topic(
         "envelope_spectrum",
@@ -446,9 +451,9 @@ TOPICS: tuple[Topic, ...] = (
         rate="at each monitor update (default every 0.5 s, after the first 4 s window)",
         qos=SPECTRUM_QOS,
         frame="<ns>/<sensor>",
-        doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest window, from the "
-        "demodulation band with the strongest evidence: height 1, width = bins, fields FLOAT32 as listed. "
-        "header.stamp = ROS time of the window's last sample.",
+        doc="squared-envelope spectrum of the sensor's vertical acceleration over the latest "
+        "window, from the demodulation band with the strongest evidence: height 1, width = bins, "
+        "fields FLOAT32 as listed. header.stamp = ROS time of the window's last sample.",
     ),
     Topic(
         "diagnostics",
@@ -459,9 +464,9 @@ TOPICS: tuple[Topic, ...] = (
         rate="about 1 Hz per node; the monitor also publishes at once when an alarm changes",
         qos=DIAGNOSTICS_QOS,
         frame="",
-        doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, fault) "
-        "'<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = sensor) and one "
-        "'<ns>/monitor: stream' (input rate, gaps; STALE without input).",
+        doc="the twin: one status '<ns>/twin: simulator'; the monitor: one status per (sensor, "
+        "fault) '<ns>/monitor: <sensor>/<fault>' (level OK / WARN / ERROR, hardware_id = sensor) "
+        "and one '<ns>/monitor: stream' (input rate, gaps; STALE without input).",
     ),
 )
 TOPIC = {t.key: t for t in TOPICS}
@@ -501,8 +506,8 @@ SERVICES: tuple[Service, ...] = (
         "set_parameters",
         "{ns}/twin/set_parameters",
         "rcl_interfaces/srv/SetParameters",
-        "standard parameter service (also set_parameters_atomically, get_parameters, list_parameters, "
-        "describe_parameters); refusals carry the reason",
+        "standard parameter service (also set_parameters_atomically, get_parameters, "
+        "list_parameters, describe_parameters); refusals carry the reason",
     ),
 )
 SERVICE = {s.key: s for s in SERVICES}
