@@ -1,4 +1,5 @@
-"""The ROS contract without running nodes: docs vs contract, codecs, validation, resampling."""
+"""The ROS contract: docs vs contract, codecs, validation, resampling (without running nodes);
+and the running nodes against it (the session's shared ``rotor-twin up``)."""
 
 from __future__ import annotations
 
@@ -321,3 +322,35 @@ def test_stream_publishers_keep_5_s_at_the_default_rates_and_none_is_keep_all():
 
     for q in (C.WAVEFORM_QOS, C.IMU_QOS, C.JOINT_STATES_QOS, C.SPECTRUM_QOS, C.DIAGNOSTICS_QOS):
         assert q.profile().history == HistoryPolicy.KEEP_LAST
+
+
+# ------------------------------------------------------------------ the running nodes
+def test_running_nodes_offer_exactly_the_contract_topics_and_services(shared_up):
+    """Every topic and service of the contract, in the namespace, with the contract's type;
+    nothing else under the namespace."""
+    node, ns = shared_up.probe.node, shared_up.ns
+    want_topics = C.topic_names(ns)
+    want_services = {s.name(ns): s.srv_type for s in C.SERVICES}
+
+    def mine(pairs):
+        return {n: list(t) for n, t in pairs if n.startswith(ns + "/") or n == C.DIAGNOSTICS_TOPIC}
+
+    def topics():
+        return mine(node.get_topic_names_and_types())
+
+    def services():
+        return mine(node.get_service_names_and_types())
+
+    def complete():
+        return all(node.count_publishers(n) > 0 for n in want_topics) and set(want_services) <= set(
+            services()
+        )
+
+    assert shared_up.wait_for(complete, 30.0), (topics(), services())
+    got = topics()
+    assert set(got) == set(want_topics), set(got) ^ set(want_topics)
+    for name, msg_type in want_topics.items():
+        assert got[name] == [msg_type], (name, got[name])
+    srv = services()
+    for name, srv_type in want_services.items():
+        assert srv[name] == [srv_type], (name, srv[name])
