@@ -30,6 +30,8 @@ import pytest
 
 from tests.helpers.up import shared_up  # noqa: F401  (a fixture: registered by the import)
 
+pytest_plugins = ["tests.helpers.timing"]  # ROTOR_TWIN_TEST_TIMES=FILE.json: per-test CPU time
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 CWRU = SHARED / "data" / "cwru"
