@@ -201,12 +201,12 @@ class _Spec:
             w, n = self._w, self.n
             lo = i - w // 2
             hi = lo + w  # exclusive; same window as median_filter(size=w, origin 0)
+            P = self._P
             if lo >= 0 and hi <= n:
-                win = self.P[lo:hi]
+                win = sorted(P[lo:hi])
             else:
-                win = self.P[np.clip(np.arange(lo, hi), 0, n - 1)]
-            r = w // 2  # median_filter's rank (the upper median for an even width)
-            v = float(np.partition(win, r)[r])
+                win = sorted(P[min(max(j, 0), n - 1)] for j in range(lo, hi))
+            v = win[w // 2]  # median_filter's rank (the upper median for an even width)
             if self._tiny is None:
                 pos = self.P[self.P > 0]
                 self._tiny = float(pos.min() if pos.size else 1.0) * 1e-12
@@ -289,6 +289,15 @@ def _series(
     if f1 is None:
         res.harmonics = [None] * (K - 1)
         res.note = "no line near the fundamental"
+        return res
+    if f1.score_db < th.line_warn_db - th.hysteresis_db:
+        # the series score is min(s1, best harmonic) <= s1: below the hold threshold no level
+        # is possible, so the harmonics are not searched (issue 18: most families of a healthy
+        # machine stop here). Score and modulation are the fundamental's (upper bounds).
+        res.harmonics = [None] * (K - 1)
+        res.score_db = f1.score_db
+        res.modulation = f1.modulation
+        res.note = "harmonics not searched: the fundamental is below the hold threshold"
         return res
     harm = []
     for k in range(2, K + 1):

@@ -289,6 +289,7 @@ class DiskStats:
         self.n_in = 0
         self.impact_sigma = float(impact_sigma)
         self.ref_rms: float | None = None
+        self._hann = np.empty(0)
         self._reset_period()
 
     N_PHASE_BINS = 36
@@ -354,7 +355,9 @@ class DiskStats:
         n = min(n_dec, len(self.x_dec))
         x = self.x_dec.latest(n)
         phi = self.phi_dec.latest(n)
-        w = sig.get_window("hann", n, fftbins=False)
+        if self._hann.shape[0] != n:  # the same n every evaluation once the window is full
+            self._hann = sig.get_window("hann", n, fftbins=False)
+        w = self._hann
         xw = (x - x.mean()) * w
         g = w.sum()
         ks = {o: int(round(o * 24)) for o in orders}

@@ -32,7 +32,6 @@ from rotor_twin.monitor.bearing import (
 )
 from rotor_twin.monitor.config import ChannelConfig, MonitorConfig
 from rotor_twin.monitor.frontend import DiskStats, EnvelopeBank, VelocityRMS
-from rotor_twin.monitor.ringbuffer import RingBuffer
 from rotor_twin.monitor.rub import OFF_ORDERS, ORDERS, order_key, phase_concentration, rub_evaluate
 from rotor_twin.monitor.severity import severity_levels, zone
 
@@ -147,7 +146,6 @@ class _Channel:
         )
         self.orders = fault_orders(self.geometry)
         self.scale = cfg.scale_to_si
-        self.raw = RingBuffer(mon_cfg.n_window)
         self.bank: EnvelopeBank | None = None
         self.disk: DiskStats | None = None
         self.vel = VelocityRMS(mon_cfg.fs, mon_cfg.severity_thresholds.band_hz)
@@ -421,7 +419,6 @@ class Monitor:
         self._phi_last = float(phi[-1])
         for name, ch in self._channels.items():
             x = blocks[name]
-            ch.raw.extend(x)
             if ch.bank is not None:
                 ch.bank.process(x)
             if ch.disk is not None:
