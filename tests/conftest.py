@@ -21,6 +21,7 @@ import ast
 import os
 import subprocess
 import sys
+import warnings
 from collections.abc import Callable, Iterator
 from functools import cache
 from pathlib import Path
@@ -80,12 +81,45 @@ STARTS = frozenset(
         "run_node",
         "cli",  # the fixture above
         "shared_up",  # tests/helpers/up.py
+        "LocalCluster",  # dask.distributed: scheduler and worker processes
+        "Sinks.open",  # rotor_twin.viz.sinks: serve=True starts the rerun server process
     }
 )
 
-#: Tests over 10 s (measured; ``file::name`` covers all parametrizations, ``file::name[id]``
-#: one). Measured 2026-12-17 with ``--durations=0`` (load average in the commit message).
-SLOW: frozenset[str] = frozenset()
+#: Tests over 10 s on a 2-core machine (``file::name`` covers all parametrizations,
+#: ``file::name[id]`` one). Measured 2026-12-17 (load average 1.5 -> 22, so: CPU time of the
+#: non-ROS tests with ROTOR_TWIN_TEST_TIMES, see tests/helpers/timing.py; for the ROS ones
+#: their real-time length (streams of 10 s and more) or >= 20 s wall at load 10-17).
+SLOW = frozenset(
+    {
+        # not ros: CPU time >= 10 s
+        "tests/test_params_fuzz.py::test_one_thousand_fuzzed_configs",  # 14 s CPU
+        "tests/test_sweep.py::test_sweep_on_a_dask_cluster_gives_the_local_results",  # + cluster
+        # ros: real-time runs of 10 s or more, or >= 20 s wall at load 10-17
+        "tests/test_reproduce.py::test_every_claim_has_a_row_with_numbers_and_a_verdict",
+        "tests/test_reproduce.py::test_report_details_table3_resolution_and_figures",
+        "tests/test_reproduce.py::test_table3_lines_are_on_the_kinematic_frequencies",
+        "tests/test_ros_kill.py::test_kill_each_child_in_turn_with_restart",
+        "tests/test_ros_kill.py::test_kill_without_restart_names_the_child_stops_the_others_and_keeps_the_bag",
+        "tests/test_ros_kill.py::test_a_clean_stop_records_the_twins_last_block_and_final_status",
+        "tests/test_soak.py::test_short_soak_every_published_sample_is_in_the_bag_and_memory_is_flat",
+        "tests/test_stalled_subscriber.py::test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder",
+        "tests/test_ros_fuzz_live.py::test_1000_fuzzed_live_updates",
+        "tests/test_record.py::test_record_live_twin_10s",
+        "tests/test_ros_launcher.py::test_demo_smoke",
+        "tests/test_ros_launcher.py::test_sigterm_stops_all_within_5_s_and_restart_revives_a_dead_child",
+        "tests/test_ros_launcher.py::test_a_dying_child_makes_up_fail_and_name_it",
+        "tests/test_ros_launcher.py::test_node_processes_exit_cleanly_on_sigterm_and_sigint",
+        "tests/test_ros_namespaces.py::test_two_twins_in_two_namespaces",
+        "tests/test_ros_up.py::test_waveforms_full_rate_no_gap_fields_by_name",  # 11.5 s of stream
+        "tests/test_ros_up.py::test_a_second_up_in_the_same_namespace_is_refused",
+        "tests/test_replay.py::test_replay_timing_and_bytes",
+        "tests/test_replay.py::test_replay_into_monitor_gives_the_live_alarms",  # 12 s live bag
+        "tests/test_replay.py::test_diagnose_bag_matches_the_live_alarms",
+        "tests/test_viz_live.py::test_live_bridge_rrd",  # the module's live session
+        "tests/test_viz_live.py::test_offline_bag_gives_the_same_entities",
+    }
+)
 
 
 def _dotted(node: ast.AST) -> str | None:
@@ -151,14 +185,15 @@ def starts_processes(path: Path, names: set[str]) -> str | None:
     return None
 
 
-def _slow(item: pytest.Item) -> bool:
+def _slow_keys(item: pytest.Item) -> tuple[str, str]:
     rel = Path(str(item.path)).resolve().relative_to(REPO).as_posix()
-    name = getattr(item, "originalname", item.name)
-    return f"{rel}::{item.name}" in SLOW or f"{rel}::{name}" in SLOW
+    return f"{rel}::{item.name}", f"{rel}::{getattr(item, 'originalname', item.name)}"
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    seen: set[str] = set()
+    files: set[str] = set()
     for item in items:
         if not isinstance(item, pytest.Function):
             continue
@@ -167,8 +202,17 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             fn = getattr(item, "originalname", item.name)
             if starts_processes(path, {fn, *item.fixturenames}):
                 item.add_marker(pytest.mark.ros)
-        if item.get_closest_marker("slow") is None and _slow(item):
+        keys = _slow_keys(item)
+        seen.update(keys)
+        files.add(keys[0].split("::")[0])
+        if item.get_closest_marker("slow") is None and SLOW.intersection(keys):
             item.add_marker(pytest.mark.slow)
+    stale = sorted(k for k in SLOW - seen if k.split("::")[0] in files)
+    if stale and len(files) > 1:  # (a run of one file may select single tests by node id)
+        warnings.warn(
+            pytest.PytestWarning(f"tests/conftest.py SLOW names tests that do not exist: {stale}"),
+            stacklevel=1,
+        )
 
 
 # ----------------------------------------------------------------------------- the guard

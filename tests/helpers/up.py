@@ -126,8 +126,9 @@ class SharedUp:
 
         name = C.stream_status_name(self.ns)
         return self.wait_for(
-            lambda: (self.diag.latest.get(name) or {}).get("values", {}).get("state")
-            == "monitoring",
+            lambda: (
+                (self.diag.latest.get(name) or {}).get("values", {}).get("state") == "monitoring"
+            ),
             timeout,
         )
 
