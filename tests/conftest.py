@@ -31,7 +31,8 @@ import pytest
 
 from tests.helpers.up import shared_up  # noqa: F401  (a fixture: registered by the import)
 
-pytest_plugins = ["tests.helpers.timing"]  # ROTOR_TWIN_TEST_TIMES=FILE.json: per-test CPU time
+# timing: ROTOR_TWIN_TEST_TIMES=FILE.json gives per-test CPU time; pytester: tests/test_markers.py
+pytest_plugins = ["tests.helpers.timing", "pytester"]
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -186,7 +187,8 @@ def starts_processes(path: Path, names: set[str]) -> str | None:
 
 
 def _slow_keys(item: pytest.Item) -> tuple[str, str]:
-    rel = Path(str(item.path)).resolve().relative_to(REPO).as_posix()
+    path = Path(str(item.path)).resolve()
+    rel = path.relative_to(REPO).as_posix() if path.is_relative_to(REPO) else path.as_posix()
     return f"{rel}::{item.name}", f"{rel}::{getattr(item, 'originalname', item.name)}"
 
 
@@ -217,10 +219,11 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 # ----------------------------------------------------------------------------- the guard
 _started: list[str] | None = None
+_paused = False
 
 
 def _audit(event: str, args: tuple[Any, ...]) -> None:
-    if _started is not None and event == "subprocess.Popen":
+    if _started is not None and not _paused and event == "subprocess.Popen":
         _started.append(" ".join(map(str, args[1] if len(args) > 1 else args))[:200])
 
 
@@ -268,3 +271,15 @@ def pytest_runtest_call(item: pytest.Item) -> Iterator[None]:
         started = _unwatch()
     _check(item, started)
     return res
+
+
+@pytest.fixture
+def guard_paused() -> Iterator[None]:
+    """The guard looks away while the test runs: for tests/test_markers.py, whose inner pytest
+    session (in this process) has its own guard, the one under test."""
+    global _paused
+    _paused = True
+    try:
+        yield
+    finally:
+        _paused = False
