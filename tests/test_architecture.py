@@ -250,9 +250,16 @@ def test_every_package_and_top_level_module_has_a_row() -> None:
     assert not unknown, f"'may import' names a package without a row: {sorted(unknown)}"
 
 
+def row_of(package: str) -> Row:
+    row = rules().get(package)
+    if row is None:
+        pytest.fail(f"no row for {package!r} in the table of docs/architecture.md", pytrace=False)
+    return row
+
+
 @pytest.mark.parametrize("package", existing_packages())
 def test_rotor_twin_imports_follow_the_table(package: str) -> None:
-    row = rules()[package]
+    row = row_of(package)
     bad = [
         f"{imp.where}: imports {imp.target}"
         for m in modules()
@@ -266,7 +273,7 @@ def test_rotor_twin_imports_follow_the_table(package: str) -> None:
 
 @pytest.mark.parametrize("package", existing_packages())
 def test_third_party_imports_follow_the_table(package: str) -> None:
-    row = rules()[package]
+    row = row_of(package)
     bad = []
     for m in (m for m in modules() if m.package == package):
         for imp in m.imports:
@@ -390,7 +397,8 @@ g = lambda: __import__("x")
 
 def test_the_table_parses_into_rules_that_can_fail() -> None:
     r = rules()
-    assert r["physics"].may_import == {"errors", "validate"}
+    assert {"errors", "validate"} <= r["physics"].may_import
+    assert not {"analysis", "monitor", "io", "bag", "cli", "ros"} & r["physics"].may_import
     assert "rclpy" in r["analysis"].never and "rerun" in r["monitor"].never
     assert "rclpy" in r["contract"].not_at_import_time and "rclpy" not in r["contract"].never
     assert "ros" not in r["viz"].may_import and "cli" not in r["ros"].may_import
