@@ -25,10 +25,11 @@ import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-if TYPE_CHECKING:  # for annotations only: no rclpy, no physics at import time
+from rotor_twin.validate import Rule
+
+if TYPE_CHECKING:  # for annotations only: no rclpy at import time
     from rclpy.qos import QoSProfile
 
-    from rotor_twin.physics.params import Spec
 
 __all__ = [
     "CONTRACT_VERSION",
@@ -231,27 +232,18 @@ class NodeParam:
     choices: tuple[str, ...] = ()
     live: bool = False  # may change while the node runs
 
-    def _spec(self) -> Spec:
-        from rotor_twin.physics.params import Spec  # one coercion for model and node parameters
-
-        return Spec(
-            self.key,
-            self.kind,
-            self.default,
-            self.unit,
-            self.doc,
-            lo=self.lo,
-            hi=self.hi,
-            choices=tuple(self.choices) or None,
-            live=self.live,
-        )
+    @property
+    def rule(self) -> Rule:
+        """The :class:`rotor_twin.validate.Rule` of this parameter (one validator for model and
+        node parameters)."""
+        return Rule(self.kind, self.lo, self.hi, unit=self.unit, choices=tuple(self.choices) or None)
 
     def allowed(self) -> str:
-        return self._spec().allowed()
+        return self.rule.allowed()
 
     def coerce(self, value: Any) -> Any:
         """``value`` converted to this parameter's type, or ParameterError."""
-        return self._spec().coerce(value)
+        return self.rule.check(self.key, value)
 
 
 # ----------------------------------------------------------------------------- names
