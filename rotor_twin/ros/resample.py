@@ -21,14 +21,89 @@ import math
 
 import numpy as np
 
+from numba import njit
+
 from rotor_twin.errors import ParameterError
 
-__all__ = ["Resampler", "antialias_sos"]
+__all__ = ["Resampler", "antialias_sos", "sosfilt"]
+
+#: :func:`antialias_sos` of the twin's default IMU configuration (fs 25.6 kHz, 250 Hz), as
+#: scipy.signal designs it (tests/test_resample.py checks that it still does): the twin then
+#: starts without importing scipy.signal (seconds on a busy machine)
+_KNOWN_SOS = {
+    (25600.0, 250.0): [
+        [
+            9.967708906870718e-05,
+            -0.0001975202073035478,
+            9.967708906870716e-05,
+            1.0,
+            -1.982980784518089,
+            0.9830854839928925,
+        ],
+        [
+            1.0,
+            -1.9975096333498752,
+            1.0000000000000004,
+            1.0,
+            -1.9874878332045534,
+            0.9877548885491338,
+        ],
+        [1.0, -1.9987611224088495, 1.0, 1.0, -1.9925846593937946, 0.9930316421436317],
+        [
+            1.0,
+            -1.9990758564985922,
+            1.0000000000000002,
+            1.0,
+            -1.9961672028546185,
+            0.9967306365968964,
+        ],
+        [
+            1.0,
+            -1.9991715452772818,
+            0.9999999999999998,
+            1.0,
+            -1.9984513806733053,
+            0.9990665758388221,
+        ],
+    ],
+}
+
+
+@njit(cache=True, nogil=True)
+def _sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:  # pragma: no cover
+    n_sec, n_ch, n = sos.shape[0], x.shape[0], x.shape[1]
+    for c in range(n_ch):
+        for k in range(n):
+            v = x[c, k]
+            for s in range(n_sec):
+                b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+                y = b0 * v + zi[s, c, 0]
+                zi[s, c, 0] = b1 * v - a1 * y + zi[s, c, 1]
+                zi[s, c, 1] = b2 * v - a2 * y
+                v = y
+            x[c, k] = v
+
+
+def sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> np.ndarray:
+    """``scipy.signal.sosfilt(sos, x, axis=1, zi=zi)`` for ``x`` (channels, samples) with
+    ``zi`` (sections, channels, 2) updated in place (direct form II transposed, as scipy);
+    compiled with numba, so the twin does not import scipy.signal. Returns the output."""
+    y = np.array(x, dtype=np.float64, order="C", copy=True)
+    _sosfilt(np.ascontiguousarray(sos, dtype=np.float64), y, zi)
+    return y
 
 
 def antialias_sos(fs: float, rate: float) -> np.ndarray:
     """Elliptic low-pass for resampling ``fs`` -> ``rate``: passband 0.4 rate (0 .. +0.1 dB),
     stopband 0.5 rate (>= 80 dB). DC gain normalised to 1."""
+    known = _KNOWN_SOS.get((float(fs), float(rate)))
+    if known is not None:
+        return np.array(known, dtype=np.float64)
+    return design_antialias_sos(fs, rate)
+
+
+def design_antialias_sos(fs: float, rate: float) -> np.ndarray:
+    """:func:`antialias_sos` designed by scipy.signal (ellipord, ellip, sosfreqz)."""
     import scipy.signal as sig
 
     order, _ = sig.ellipord(0.4 * rate, 0.5 * rate, 0.1, 80.0, fs=fs)
@@ -66,14 +141,12 @@ class Resampler:
     def process(self, k0: int, x: np.ndarray):
         """Feed samples ``k0 .. k0 + n - 1`` (``x``: (n_channels, n)); returns
         ``(t, values)``: output times (s) and (n_channels, len(t)) values."""
-        import scipy.signal as sig
-
         x = np.asarray(x, dtype=np.float64)
         n = x.shape[1]
         if n == 0:
             return np.empty(0), np.empty((self.n, 0))
         if self.sos is not None:
-            y, self._zi = sig.sosfilt(self.sos, x, axis=1, zi=self._zi)
+            y = sosfilt(self.sos, x, self._zi)
         else:
             y = x
         if self._prev is not None and self._prev[0] == k0 - 1:
