@@ -34,8 +34,8 @@ def add_arguments(p):
 
 TWIN_DURATION_HELP = (
     "stop after S seconds of stream: the twin publishes S s of simulated time (at real time: "
-    "S * fs samples per sensor, contiguous), then stops with its final status (default: run "
-    "until Ctrl-C / SIGTERM)"
+    "S * fs samples per sensor, contiguous), then stops with its final status; a stream stopped "
+    "by a runaway ends after S s of wall time (default: run until Ctrl-C / SIGTERM)"
 )
 
 
@@ -93,6 +93,8 @@ def apply_overrides(params, node_params: dict, overrides: dict):
 
 
 def run(args) -> int:
+    import time
+
     from rotor_twin.cli._common import params_from_args
     from rotor_twin.contract import TWIN_NODE, normalize_namespace
     from rotor_twin.errors import InputError
@@ -114,7 +116,10 @@ def run(args) -> int:
         box.append(TwinNode(params, ns, node_params, context=ctx, duration_s=duration))
         return box[0]
 
+    t_start: list[float] = []
+
     def started(twin) -> None:
+        t_start.append(time.monotonic())
         twin.get_logger().info(
             f"twin running in {twin.ns}: fs {params['sim.fs_hz']:g} Hz, "
             f"block {twin.block_s:g} s, {twin.engine.substeps} RK4 steps per sample"
@@ -122,7 +127,17 @@ def run(args) -> int:
         )
 
     def done() -> bool:
-        return bool(box) and (box[0].finished or box[0].conflict is not None)
+        if not box:
+            return False
+        twin = box[0]
+        if twin.finished or twin.conflict is not None:
+            return True
+        # a stream stopped by a runaway (waiting for a reset) ends after S s of wall time
+        return (
+            duration is not None
+            and twin.state == "runaway"
+            and time.monotonic() - t_start[0] >= duration
+        )
 
     run_node(make, ros_args=args.ros_args, stop=done, on_start=started)
     if box and box[0].conflict is not None:

@@ -36,6 +36,9 @@ __all__ = ["WaveformBuilder", "PacedSamples", "TwinOutput", "diagnostic_status",
 
 #: longest the stepper waits for the publisher to send a block's waveforms (s)
 HANDOFF_S = 0.005
+#: instants due this soon are released together (one wake-up: a 100 Hz JointState instant
+#: joins the nearest 250 Hz IMU one); they are still ~one block after their stamps (s)
+RELEASE_AHEAD_S = 0.002
 
 
 def set_stamp(header: Any, ns_total: int) -> None:
@@ -318,7 +321,7 @@ class TwinOutput:
                     if self._stop.is_set():
                         break
                     self._log.error(f"publishing failed: {err!r}")
-            paced.release(clock() + 0.0005, self._publish_imu, pub_js)
+            paced.release(clock() + RELEASE_AHEAD_S, self._publish_imu, pub_js)
             self._busy = False
         try:  # the last block's IMU / joint states
             paced.flush(self._publish_imu, pub_js)
