@@ -49,3 +49,13 @@ def test_misaligned_stator_equilibrium_includes_the_contact_force():
     res = residual(st._P, st.modes, st._S, st._W, r.equilibrium)
     assert np.max(np.abs(res)) / ((2 * 4.0 + 32.1) * 9.81) < 1e-9
     assert r.equilibrium[3] > r.healthy_equilibrium[3]
+
+
+def test_stiffness_table_is_what_scipy_computes():
+    from rotor_twin.physics.bearing import _KNOWN_STIFFNESS
+    from rotor_twin.physics.params import PRESETS, load_preset
+
+    for name in PRESETS:
+        g = BearingGeometry.from_params(load_preset(name))
+        assert hertz_stiffness(g) == hertz_stiffness(g, known=False)  # bit for bit
+    assert len(_KNOWN_STIFFNESS) >= 1

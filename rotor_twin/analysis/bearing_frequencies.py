@@ -28,114 +28,14 @@ better than 0.05 %.
 from __future__ import annotations
 
 import math
-import operator
-from dataclasses import dataclass
 
+# the one bearing geometry (shared with the simulator) and the order formulas above
+from rotor_twin.bearing_geometry import BearingGeometry, fault_orders
 from rotor_twin.errors import ParameterError
 
 __all__ = ["BearingGeometry", "fault_frequencies", "fault_orders", "CATALOG", "get_bearing"]
 
 _INCH = 0.0254
-
-
-@dataclass(frozen=True)
-class BearingGeometry:
-    """Geometry of a deep-groove / angular-contact ball bearing.
-
-    Parameters
-    ----------
-    n_balls : int
-        Number of rolling elements (>= 3).
-    ball_diameter_m : float
-        Ball diameter ``d`` in m (> 0, < ``pitch_diameter_m``).
-    pitch_diameter_m : float
-        Pitch (cage) diameter ``D`` in m.
-    contact_angle_rad : float, optional
-        Contact angle ``a`` in rad, ``0 <= a < pi/2``. Default 0 (radial).
-    name : str, optional
-        Label, e.g. ``"skf6205"``.
-
-    Raises
-    ------
-    rotor_twin.errors.ParameterError
-        If a field is out of range.
-
-    Examples
-    --------
-    >>> g = BearingGeometry(9, 0.3126 * 0.0254, 1.537 * 0.0254, name="skf6205")
-    >>> round(fault_orders(g)["bpfo"], 4)
-    3.5848
-    """
-
-    n_balls: int
-    ball_diameter_m: float
-    pitch_diameter_m: float
-    contact_angle_rad: float = 0.0
-    name: str = ""
-
-    def __post_init__(self):
-        n = self.n_balls
-        try:
-            if isinstance(n, bool):
-                raise TypeError
-            n_int = operator.index(n)
-        except TypeError:
-            raise ParameterError("bearing.n_balls", n, "an integer >= 3") from None
-        if n_int < 3:
-            raise ParameterError("bearing.n_balls", n, "an integer >= 3")
-        d, D, a = self.ball_diameter_m, self.pitch_diameter_m, self.contact_angle_rad
-        for key, v in (
-            ("bearing.ball_diameter_m", d),
-            ("bearing.pitch_diameter_m", D),
-            ("bearing.contact_angle_rad", a),
-        ):
-            try:
-                fv = float(v)
-            except (TypeError, ValueError):
-                raise ParameterError(key, v, "a finite real number") from None
-            if not math.isfinite(fv):
-                raise ParameterError(key, v, "a finite real number")
-        if not d > 0:
-            raise ParameterError("bearing.ball_diameter_m", d, "a positive length in m")
-        if not D > 0:
-            raise ParameterError("bearing.pitch_diameter_m", D, "a positive length in m")
-        if not d < D:
-            raise ParameterError(
-                "bearing.ball_diameter_m", d, f"smaller than pitch_diameter_m = {D!r}"
-            )
-        if not 0.0 <= a < math.pi / 2:
-            raise ParameterError("bearing.contact_angle_rad", a, "0 <= angle < pi/2 (rad)")
-        if not isinstance(self.name, str):
-            raise ParameterError("bearing.name", self.name, "a string")
-
-
-def fault_orders(geometry: BearingGeometry) -> dict:
-    """Defect frequencies per unit shaft speed (orders, dimensionless).
-
-    Parameters
-    ----------
-    geometry : BearingGeometry
-
-    Returns
-    -------
-    dict
-        ``{"ftf", "bpfo", "bpfi", "bsf"}`` -> float, in multiples of the shaft
-        frequency. ``bsf`` is the ball spin frequency (see module docstring).
-
-    Examples
-    --------
-    >>> o = fault_orders(get_bearing("paper"))
-    >>> round(o["bpfo"], 4), round(o["bpfi"], 4)
-    (3.0846, 4.9154)
-    """
-    n = int(geometry.n_balls)
-    r = geometry.ball_diameter_m / geometry.pitch_diameter_m * math.cos(geometry.contact_angle_rad)
-    return {
-        "ftf": 0.5 * (1.0 - r),
-        "bpfo": 0.5 * n * (1.0 - r),
-        "bpfi": 0.5 * n * (1.0 + r),
-        "bsf": geometry.pitch_diameter_m / (2.0 * geometry.ball_diameter_m) * (1.0 - r * r),
-    }
 
 
 def fault_frequencies(geometry: BearingGeometry, shaft_hz) -> dict:

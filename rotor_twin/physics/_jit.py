@@ -12,5 +12,7 @@ much as a small body. ``inline="always"`` splices the function into its caller a
 level instead, so LLVM optimises across it.
 """
 
-JIT = {"cache": True, "_nrt": False}
-INLINE = {**JIT, "inline": "always"}
+from typing import Any
+
+JIT: dict[str, Any] = {"cache": True, "_nrt": False}
+INLINE: dict[str, Any] = {**JIT, "inline": "always"}
