@@ -4,6 +4,10 @@ Every user-facing error is one line naming the field, the value and what is allo
 The CLI turns these into ``rotor-twin: error: <message>`` and exit code 2.
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 
 class RotorTwinError(Exception):
     """Base class of rotor_twin's user-facing errors."""
@@ -15,7 +19,7 @@ class ParameterError(RotorTwinError, ValueError):
     ``str(err)`` is a single line: ``<key> = <value!r>: <what is allowed>``.
     """
 
-    def __init__(self, key, value, allowed):
+    def __init__(self, key: str, value: Any, allowed: str) -> None:
         self.key, self.value, self.allowed = key, value, allowed
         super().__init__(f"{key} = {value!r}: {allowed}")
 
@@ -25,8 +29,13 @@ class InputError(RotorTwinError, ValueError):
 
 
 class RunawayError(RotorTwinError, RuntimeError):
-    """The simulation left the physically meaningful range (non-finite or huge state)."""
+    """The simulation left the physically meaningful range (non-finite or huge state).
 
-    def __init__(self, message, t=None):
+    ``t``: simulation time of the failure; ``block``: the valid samples of the block that
+    failed (set by ``Stepper.advance``).
+    """
+
+    def __init__(self, message: str, t: float | None = None) -> None:
         self.t = t
+        self.block: Any = None
         super().__init__(message)

@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -37,23 +38,31 @@ HORIZON_S = 0.05
 
 
 def jit_times():
+    """Cold compile and cache load of everything a twin may need (rotor_twin.physics.warmup():
+    healthy, rub, defects, their combinations, the contact-refined step), each in a fresh
+    process with its imports, in a fresh empty numba cache: wall and CPU seconds."""
     code = (
-        "import time; t=time.perf_counter(); from rotor_twin import Rotor, load_preset; "
-        "r=Rotor(load_preset('rub_inner')); r.stepper().advance(10); print(time.perf_counter()-t)"
+        "import time; t=time.perf_counter(); import rotor_twin.physics as ph; ph.warmup(); "
+        "print(time.perf_counter()-t)"
     )
+    out = {}
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=d, PYTHONPATH=str(ROOT))
-        cold = float(
-            subprocess.run(
-                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
-            ).stdout
-        )
-        warm = float(
-            subprocess.run(
-                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
-            ).stdout
-        )
-    return cold, warm
+        for what in ("cold", "warm"):
+            cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            wall = float(
+                subprocess.run(
+                    [sys.executable, "-c", code],
+                    env=env,
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                ).stdout
+            )
+            cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+            out[what] = (wall, cpu)
+    return out["cold"], out["warm"]
 
 
 def ours_rate(preset, seconds, updates=None):
@@ -126,8 +135,12 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "recordings" / "bench_sim.json"))
     args = ap.parse_args(argv)
     load0 = list(os.getloadavg())
-    cold, warm = jit_times()
-    print(f"JIT compile (empty cache, rub_inner): {cold:.1f} s; load from cache: {warm:.1f} s")
+    (cold, cold_cpu), (warm, warm_cpu) = jit_times()
+    print(
+        f"JIT compile of every kernel (empty cache, warmup()): {cold:.1f} s "
+        f"({cold_cpu:.1f} s CPU); "
+        f"load from cache: {warm:.1f} s ({warm_cpu:.1f} s CPU); imports included"
+    )
     res = {
         "machine": {
             "cpu": platform.processor() or platform.machine(),
@@ -136,17 +149,23 @@ def main(argv=None):
         },
         "jit_compile_s": cold,
         "jit_cached_load_s": warm,
+        "jit_compile_cpu_s": cold_cpu,
+        "jit_cached_load_cpu_s": warm_cpu,
+        "jit_measures": "rotor_twin.physics.warmup() in a fresh process, imports included",
         "fs_hz": 25600,
         "cases": {},
     }
     print(
-        "steps: RK4 steps per sample at contact / in free flight (contact-refined step, docs/convergence.md);"
+        "steps: RK4 steps per sample at contact / in free flight (contact-refined step, "
+        "docs/convergence.md);"
     )
     print(
-        "refined: samples run at the contact step; uniform: the contact step everywhere (sim.substeps fixed)"
+        "refined: samples run at the contact step; uniform: the contact step everywhere "
+        "(sim.substeps fixed)"
     )
     print(
-        f"{'case':10s} {'steps':>5s} {'refined':>8s} {'ours x RT':>10s} {'uniform':>8s} {'scipy x RT':>11s} {'speed-up':>9s}  accuracy (ours / scipy, rtol)"
+        f"{'case':10s} {'steps':>5s} {'refined':>8s} {'ours x RT':>10s} {'uniform':>8s} "
+        f"{'scipy x RT':>11s} {'speed-up':>9s}  accuracy (ours / scipy, rtol)"
     )
     for c in CASES:
         rate, ns, nf, frac = ours_rate(c, args.seconds)
@@ -165,7 +184,8 @@ def main(argv=None):
         sc = row.get("scipy_rk45")
         if sc and sc["rate"]:
             print(
-                f"{c:10s} {f'{ns}/{nf}':>5s} {frac:8.1%} {rate:10.1f} {uni:8.1f} {sc['rate']:11.3f} {rate / sc['rate']:8.0f}x  "
+                f"{c:10s} {f'{ns}/{nf}':>5s} {frac:8.1%} {rate:10.1f} {uni:8.1f} "
+                f"{sc['rate']:11.3f} {rate / sc['rate']:8.0f}x  "
                 f"{sc['our_error']:.1e} / {sc['error']:.1e}, {sc['rtol']:g}"
             )
         else:

@@ -29,7 +29,6 @@ def _closed_form_unbalance_response(rotor):
             Kmat[j, i] -= k
     modes0 = np.zeros_like(st.modes)
     P_h = st._P.copy()
-    P_h[[st._P.size - 1]] = P_h[[st._P.size - 1]]
     for side, off in ((0, 0), (1, 4)):
         _, Kb = bearing_jacobian(P_h, modes0, st._S, st._W, rotor.healthy_equilibrium, side)
         Kmat[off : off + 2, off : off + 2] += Kb

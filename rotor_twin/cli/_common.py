@@ -85,3 +85,14 @@ def number(name: str, value: Any, lo: float = 0.0, lo_open: bool = True, unit: s
 def positive_seconds(name: str, value: Any) -> float:
     """``number(name, value)`` in seconds, > 0."""
     return number(name, value, 0.0, True, "s")
+
+
+def warmup_simulator() -> float:
+    """Compile or load the simulator's kernels before the first block (rotor_twin.physics.
+    warmup): on a first run (empty or stale numba cache) one line on stderr says so and how
+    long it usually takes. Returns the seconds it took."""
+    import sys
+
+    from rotor_twin.physics import warmup
+
+    return warmup(lambda line: print(line, file=sys.stderr, flush=True))

@@ -35,11 +35,12 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from rotor_twin.cli._common import params_from_args
+    from rotor_twin.cli._common import params_from_args, warmup_simulator
     from rotor_twin.physics.rotor import Rotor
 
     params = params_from_args(args)
     duration, settle = args.duration, args.settle
+    warmup_simulator()
     rotor = Rotor(params)
     show = not args.quiet and sys.stderr.isatty() and duration > 3
     run_ = rotor.simulate(duration, settle_s=settle, progress=show)

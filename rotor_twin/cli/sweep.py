@@ -36,6 +36,9 @@ def run(args) -> int:
             "--vary: give at least one swept parameter, e.g. --vary rub.stiffness_n_per_m=1e10:3e10:3"
         )
     out = check_out_path(args.out)
+    from rotor_twin.cli._common import warmup_simulator
+
+    warmup_simulator()  # once here, not in every worker: they load the cache
     t0 = time.perf_counter()
     rows, meta = run_sweep(
         base,

@@ -28,7 +28,7 @@ def extra_clearance(width_m: float, depth_m: float, ball_radius_m: float) -> flo
 
 
 @njit(**JIT)
-def wrap_angle(a):
+def wrap_angle(a: float) -> float:
     """Wrap an angle to (-pi, pi]."""
     two_pi = 2.0 * math.pi
     w = a - two_pi * math.floor(a / two_pi)  # [0, 2pi)
@@ -38,6 +38,6 @@ def wrap_angle(a):
 
 
 @njit(**JIT)
-def defect_gap(ball_angle, defect_angle, theta_e):
+def defect_gap(ball_angle: float, defect_angle: float, theta_e: float) -> float:
     """theta_e - |wrap(theta_i - theta_d)|: positive while the ball is in the defect."""
     return theta_e - abs(wrap_angle(ball_angle - defect_angle))

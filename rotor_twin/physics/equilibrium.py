@@ -14,7 +14,12 @@ from rotor_twin.physics import kernel as K
 
 
 def static_equilibrium(
-    P: np.ndarray, modes: np.ndarray, S, W, guess: np.ndarray, weight_n: float
+    P: np.ndarray,
+    modes: np.ndarray,
+    S: np.ndarray,
+    W: np.ndarray,
+    guess: np.ndarray,
+    weight_n: float,
 ) -> np.ndarray:
     """Positions (6,) where the static forces balance, for the given parameter vector and modes.
 
@@ -57,7 +62,9 @@ def static_equilibrium(
     )
 
 
-def residual(P: np.ndarray, modes, S, W, pos: np.ndarray) -> np.ndarray:
+def residual(
+    P: np.ndarray, modes: np.ndarray, S: np.ndarray, W: np.ndarray, pos: np.ndarray
+) -> np.ndarray:
     """Static force residual (N) at positions ``pos`` (for tests and reports)."""
     Ps = P.copy()
     Ps[K.I_OMA] = 0.0
@@ -71,7 +78,12 @@ def residual(P: np.ndarray, modes, S, W, pos: np.ndarray) -> np.ndarray:
 
 
 def bearing_jacobian(
-    P: np.ndarray, modes, S, W, pos: np.ndarray, side: int
+    P: np.ndarray,
+    modes: np.ndarray,
+    S: np.ndarray,
+    W: np.ndarray,
+    pos: np.ndarray,
+    side: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(F0 (2,), K (2, 2)): static Hertz force of bearing ``side`` (0 left, 1 right) at ``pos``
     and its stiffness matrix K = -dF/dq (central differences)."""
@@ -89,7 +101,7 @@ def bearing_jacobian(
     K.invalidate(S)
     K.set_clearances(Ps, modes, S)
 
-    def force(yy):
+    def force(yy: np.ndarray) -> np.ndarray:
         K.rhs(0.0, yy, Ps, modes, S, W, dy)
         return mb * np.array([dy[6 + i0], dy[7 + i0] + Ps[K.I_G]])
 

@@ -1,3 +1,6 @@
+# mypy: disallow-untyped-defs=False
+# (numba kernels: every argument is a float64 / int8 array or a scalar, as each docstring says;
+# numba ignores annotations and mypy cannot check compiled code)
 """Compiled equations of motion and integrator (numba).
 
 State ``y`` (13): positions x_b1, y_b1, x_r, y_r, x_b2, y_b2; their velocities; shaft angle phi.
@@ -34,7 +37,7 @@ from rotor_twin.physics.defects import defect_gap, wrap_angle
 from rotor_twin.physics.randomness import std_normal
 from rotor_twin.physics.rub import rub_force, rub_gap
 
-# ------------------------------------------------------------------ layout of the parameter vector P
+# ------------------------------------------------------------- layout of the parameter vector P
 (
     I_MB,
     I_MR,
@@ -132,6 +135,15 @@ def scratch_arrays(n_balls: int):
     return S, W, B, E
 
 
+# numba compiles a separate specialisation of a function for every distinct literal int or
+# bool argument it is called with from compiled code (``f(x, True)``, ``f(x, 0)`` and
+# ``f(x, flag)`` are three compilations). Constants passed to compiled functions are therefore
+# numpy scalars, which numba types as plain int64 / bool: one compilation of each function
+# (the cold compile time, issue 13). tests/test_physics_warmup.py checks it.
+_TRUE, _FALSE = np.True_, np.False_
+_ZERO, _MINUS_ONE = np.int64(0), np.int64(-1)
+_R_ROT, _R_ROT_F = np.int64(R_ROT), np.int64(R_ROT_F)
+
 _KNOT_OFFSET = 1 << 40  # keeps knot indices of a shaft turning backwards non-negative
 
 
@@ -147,8 +159,8 @@ def slip_reset(P, W):
     for b in range(2):
         W[4 * b] = 0.0
         W[4 * b + 1] = 0.0
-        W[4 * b + 2] = _slip_increment(0, P, b)
-        W[4 * b + 3] = -_slip_increment(-1, P, b)
+        W[4 * b + 2] = _slip_increment(_ZERO, P, b)
+        W[4 * b + 3] = -_slip_increment(_MINUS_ONE, P, b)
 
 
 @njit(**JIT)
@@ -369,9 +381,9 @@ def rhs(t, y, P, modes, S, W, dy):
     dy[12] = om
 
 
-# the same right-hand side, spliced into the RK4 stage loop (the called version above serves
-# the output samples and the static equilibrium; one inlined copy keeps the compile time down)
-_rhs_inline = njit(**INLINE)(rhs.py_func)
+# _rk4 calls rhs like any compiled function: LLVM inlines it into the stage loop all the same
+# (the machine code is that of numba's inline="always" copy, bench_sim's speed too), while
+# numba's own IR-level inlining of it cost a fifth of the cold compile (issue 13).
 
 
 @njit(**JIT)
@@ -389,7 +401,7 @@ def _rk4(t, h, t_end, y, P, modes, S, W, B, yout, have_k1):
         ts = t if st == 0 else (t_end if st == 3 else tm)
         kk = B[st]
         if st > 0 or not have_k1:
-            _rhs_inline(ts, yt, P, modes, S, W, kk)
+            rhs(ts, yt, P, modes, S, W, kk)
         if st < 3:
             c = h if st == 2 else 0.5 * h
             for j in range(12):
@@ -430,7 +442,7 @@ def _rel_from_phi(phi, P, W, n, d):
     return rel
 
 
-EV_DEFECT_GAP, EV_DEFECT_CENTRE, EV_RUB = 0, 1, 2
+EV_DEFECT_GAP, EV_DEFECT_CENTRE, EV_RUB = np.int64(0), np.int64(1), np.int64(2)
 
 
 @njit(**JIT)
@@ -489,12 +501,14 @@ def _rub_gap_hermite(s, H, y0, y1, P):
 @njit(**JIT)
 def _rub_root(H, y0, y1, P, W, g0, g1):
     """Rub contact change within the step, on the Hermite interpolant of the disk position."""
-    return _illinois(EV_RUB, 0.0, 1.0, g0, g1, 1e-12, 0.0, H, 0.0, P, W, 0, 0, 0, y0, y1)
+    return _illinois(
+        EV_RUB, 0.0, 1.0, g0, g1, 1e-12, 0.0, H, 0.0, P, W, _ZERO, _ZERO, _ZERO, y0, y1
+    )
 
 
 @njit(**JIT)
-def init_modes(t, y, P, modes, W):
-    """Set the modes from the state at time t (used at start and after a reset)."""
+def init_modes(y, P, modes, W):
+    """Set the modes from the state y (used at the start, after a reset and a live change)."""
     n = int(P[I_NB])
     thc = P[I_RHO] * y[12]
     for i in range(2 * n + 1):
@@ -557,14 +571,14 @@ def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
                             have_start = True
                         g0 = te - abs(wrap_angle(rel_start + i * spacing))
                         s = _defect_root(
-                            0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i, y
+                            0.0, 1.0, g0, g1, _FALSE, te, remaining, tt, P, W, n, d, i, y
                         )
                 elif g1 >= 0.0:
                     if not have_start:
                         rel_start = _rel_from_phi(y[12], P, W, n, d)
                         have_start = True
                     g0 = te - abs(wrap_angle(rel_start + i * spacing))
-                    s = _defect_root(0.0, 1.0, g0, g1, False, te, remaining, tt, P, W, n, d, i, y)
+                    s = _defect_root(0.0, 1.0, g0, g1, _FALSE, te, remaining, tt, P, W, n, d, i, y)
                 elif abs(w1) < 0.5 * math.pi:
                     if not have_start:
                         rel_start = _rel_from_phi(y[12], P, W, n, d)
@@ -574,11 +588,11 @@ def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
                         # jumped over the whole defect within the step: find its centre,
                         # then the entry edge before it
                         sc = _defect_root(
-                            0.0, 1.0, w0, w1, True, te, remaining, tt, P, W, n, d, i, y
+                            0.0, 1.0, w0, w1, _TRUE, te, remaining, tt, P, W, n, d, i, y
                         )
                         g0 = te - abs(w0)
                         s = _defect_root(
-                            0.0, sc, g0, te, False, te, remaining, tt, P, W, n, d, i, y
+                            0.0, sc, g0, te, _FALSE, te, remaining, tt, P, W, n, d, i, y
                         )
                 if s <= 1.0:
                     E[0, n_ev] = d * n + i
@@ -607,7 +621,7 @@ def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
             return
         hs = s_best * remaining
         if hs > 0.0:
-            _rk4(tt, hs, tt + hs, y, P, modes, S, W, B, ytrial, True)  # same start as the trial
+            _rk4(tt, hs, tt + hs, y, P, modes, S, W, B, ytrial, _TRUE)  # same start as the trial
             for j in range(N_STATE):
                 y[j] = ytrial[j]
         tol = 1e-9
@@ -624,7 +638,7 @@ def _substep(t, t_end, y, P, modes, S, W, B, E, have_k1):
         if remaining <= h * 1e-12:
             return
     # too many events in one step (chattering): finish the step with the modes as they are
-    _rk4(tt, remaining, t_end, y, P, modes, S, W, B, ytrial, False)
+    _rk4(tt, remaining, t_end, y, P, modes, S, W, B, ytrial, _FALSE)
     for j in range(N_STATE):
         y[j] = ytrial[j]
 
@@ -693,8 +707,10 @@ def clear_step_stats(S):
 
 
 @njit(nogil=True, **JIT)
-def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
-    """Emit samples k0 .. k0+n_samples-1 into ``out`` (N_OUT, n) and leave y at sample k0+n_samples.
+def advance(y, modes, S, W, B, E, k0, n_samples, P, out, col):
+    """Emit samples k0 .. k0+n_samples-1 into columns col .. col+n_samples-1 of ``out``
+    (N_OUT, >= col+n_samples; always the whole, C-contiguous array: a column slice would be
+    another array type, hence another compilation) and leave y at sample k0+n_samples.
 
     Steps per sample: P[I_NSUB], or P[I_NSUBF] (when > 0) for a sample whose start finds the
     disk clear of the stator and unable to reach it within the sample (_near_contact): the
@@ -716,9 +732,9 @@ def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
     set_clearances(P, modes, S)
     grid = P[I_ALPHA] == 0.0 and P[I_SLIP_SIG] <= 0.0 and nsub_c <= MAX_SUBSTEPS
     if grid:
-        _grid_rotations(P, S, nsub_c, R_ROT)
+        _grid_rotations(P, S, nsub_c, _R_ROT)
         if nsub_f != nsub_c:
-            _grid_rotations(P, S, nsub_f, R_ROT_F)
+            _grid_rotations(P, S, nsub_f, _R_ROT_F)
     for j in range(n_samples):
         k = k0 + j
         t = k / fs
@@ -737,21 +753,22 @@ def advance(y, modes, S, W, B, E, k0, n_samples, P, out):
         if grid:
             # the cached end of the previous sample was rotated from that sample's instant:
             # drop it so that sample k depends on its own grid only (blocks == one call)
-            _fill_grid(k, P, S, nsub, R_ROT if nsub == nsub_c else R_ROT_F)
+            _fill_grid(k, P, S, nsub, _R_ROT if nsub == nsub_c else _R_ROT_F)
             S[2, 0] = np.nan
             S[3, 0] = np.nan
         y[12] = shaft_angle(t, P)
         rhs(t, y, P, modes, S, W, dy)
+        c = col + j
         for q in range(12):
-            out[q, j] = y[q]
+            out[q, c] = y[q]
         for q in range(6):
-            out[COL_ACC + q, j] = dy[6 + q]
-        out[COL_PHI, j] = y[12]
-        out[COL_OMEGA, j] = dy[12]
+            out[COL_ACC + q, c] = dy[6 + q]
+        out[COL_PHI, c] = y[12]
+        out[COL_OMEGA, c] = dy[12]
         contact = 0.0
         if P[I_RUB] > 0.0 and rub_gap(y[2] - P[I_XS], y[3] - P[I_YS], P[I_DELTA]) >= 0.0:
             contact = 1.0
-        out[COL_CONTACT, j] = contact
+        out[COL_CONTACT, c] = contact
         for m in range(nsub):
             ts = (k * nsub + m) / (fs * nsub)
             te = (k * nsub + m + 1) / (fs * nsub)

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from importlib.resources.abc import Traversable
 
 from rotor_twin.errors import InputError, ParameterError
 from rotor_twin.validate import Rule
@@ -52,7 +53,7 @@ class Spec:
         return self.rule.check(self.key, value)
 
 
-def _s(key, kind, default, unit, doc, **kw) -> Spec:
+def _s(key: str, kind: type, default: Any, unit: str, doc: str, **kw: Any) -> Spec:
     return Spec(key, kind, default, unit, doc, **kw)
 
 
@@ -523,23 +524,25 @@ class Params(Mapping[str, Any]):
         _cross_check(v)
         object.__setattr__(self, "_v", v)
 
-    def __getitem__(self, key):
+    _v: dict[str, Any]
+
+    def __getitem__(self, key: str) -> Any:
         return self._v[key]
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[str]:
         return iter(self._v)
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self._v)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         changed = {k: v for k, v in self._v.items() if v != DEFAULTS[k]}
         return f"Params({changed!r})"
 
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         return isinstance(other, Params) and self._v == other._v
 
-    def __hash__(self):
+    def __hash__(self) -> int:
         return hash(tuple(sorted(self._v.items())))
 
     def with_updates(self, updates: Mapping[str, Any]) -> Params:
@@ -664,7 +667,7 @@ PRESETS: dict[str, str] = {
 }
 
 
-def preset_path(name: str):
+def preset_path(name: str) -> Traversable:
     return resources.files("rotor_twin").joinpath("presets", f"{name}.toml")
 
 

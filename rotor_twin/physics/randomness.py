@@ -21,14 +21,14 @@ _M2 = uint64(0x94D049BB133111EB)
 
 
 @njit(**JIT)
-def _mix(z):
+def _mix(z: np.uint64) -> np.uint64:
     z = (z ^ (z >> uint64(30))) * _M1
     z = (z ^ (z >> uint64(27))) * _M2
     return z ^ (z >> uint64(31))
 
 
 @njit(**JIT)
-def std_normal(seed, stream, index):
+def std_normal(seed: int, stream: int, index: int) -> float:
     """One N(0, 1) draw for (seed, stream, index); all three are non-negative integers."""
     h = _mix(uint64(seed) * _GOLDEN + uint64(stream) * _M1 + uint64(index) * _M2 + _GOLDEN)
     h2 = _mix(h + _GOLDEN)
@@ -38,7 +38,7 @@ def std_normal(seed, stream, index):
 
 
 @njit(**JIT)
-def normal_block(seed, stream, first_index, n, out):
+def normal_block(seed: int, stream: int, first_index: int, n: int, out: np.ndarray) -> None:
     """Fill ``out[:n]`` with draws for indices first_index .. first_index + n - 1."""
     for j in range(n):
         out[j] = std_normal(seed, stream, first_index + j)

@@ -13,11 +13,12 @@ samples; parameter changes (``stepper.update({...})``) take effect at the next c
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from collections.abc import Mapping
 
 import numpy as np
 
+from rotor_twin.bearing_geometry import fault_orders
 from rotor_twin.errors import ParameterError, RunawayError
 from rotor_twin.physics import kernel as K
 from rotor_twin.physics.bearing import BearingGeometry, hertz_stiffness
@@ -26,6 +27,9 @@ from rotor_twin.physics.equilibrium import bearing_jacobian, static_equilibrium
 from rotor_twin.physics.params import SPECS, Params
 from rotor_twin.physics.randomness import sensor_noise
 from rotor_twin.physics.speed import SpeedProfile
+
+if TYPE_CHECKING:
+    from rotor_twin.physics.runfile import Run
 
 BODIES = ("bearing_left", "disk", "bearing_right")  # kernel order
 #: Rub switched on while running engages at the first check (every RUB_ENGAGE_CHECK samples,
@@ -43,18 +47,10 @@ CHANNELS = tuple(
 _BODY_INDEX = {"bearing_left": 0, "disk": 1, "bearing_right": 2}
 
 
-def _fault_frequencies(geom: BearingGeometry, f_r: float) -> dict:
-    from rotor_twin.analysis.bearing_frequencies import (
-        BearingGeometry as KinematicGeometry,
-        fault_frequencies,
-    )
-
-    kin = KinematicGeometry(
-        n_balls=geom.n_balls,
-        ball_diameter_m=geom.ball_diameter_m,
-        pitch_diameter_m=geom.pitch_diameter_m,
-    )
-    return {f"{k}_hz": float(v) for k, v in fault_frequencies(kin, f_r).items()}
+def _fault_frequencies(geom: BearingGeometry, f_r: float) -> dict[str, float]:
+    """Kinematic defect frequencies (Hz) at shaft speed ``f_r`` ({"ftf_hz", ...})."""
+    fr = float(f_r)
+    return {f"{k}_hz": float(v * fr) for k, v in fault_orders(geom).items()}
 
 
 #: most RK4 steps per output sample (automatic step)
@@ -71,7 +67,10 @@ def step_text(info: Mapping[str, Any]) -> str:
     19.5 us (2) elsewhere"."""
     text = f"{info['step_s'] * 1e6:.3g} us ({info['substeps']} per sample)"
     if info.get("substeps_free", info["substeps"]) != info["substeps"]:
-        text += f" near the stator, {info['step_free_s'] * 1e6:.3g} us ({info['substeps_free']}) elsewhere"
+        text += (
+            f" near the stator, {info['step_free_s'] * 1e6:.3g} us ({info['substeps_free']})"
+            " elsewhere"
+        )
     return text
 
 
@@ -87,7 +86,10 @@ def fill_live(P: np.ndarray, p: Params, g: BearingGeometry) -> None:
     P[K.I_FRIC] = p["rub.friction"]
     r_ball = g.ball_diameter_m / 2
     for d, (part, race_d) in enumerate(
-        (("inner_defect", g.inner_race_diameter_m), ("outer_defect", g.outer_race_diameter_m))
+        (
+            ("inner_defect", p["bearing.inner_race_diameter_m"]),
+            ("outer_defect", p["bearing.outer_race_diameter_m"]),
+        )
     ):
         base = K.I_IN_ON if d == 0 else K.I_OUT_ON
         P[base] = 1.0 if p[f"{part}.enabled"] else 0.0
@@ -185,12 +187,12 @@ class Rotor:
         y0 = np.zeros(K.N_STATE)
         y0[:6] = self.healthy_equilibrium
         modes = np.zeros(2 * n + 1, dtype=np.int8)
-        K.init_modes(0.0, y0, P, modes, self._W)
+        K.init_modes(y0, P, modes, self._W)
         self.equilibrium = static_equilibrium(
             P, modes, self._S, self._W, self.healthy_equilibrium, weight
         )
         y0[:6] = self.equilibrium
-        K.init_modes(0.0, y0, P, modes, self._W)
+        K.init_modes(y0, P, modes, self._W)
         if modes[2 * n]:  # misaligned stator: equilibrium with the stator pushing
             self.equilibrium = static_equilibrium(
                 P, modes, self._S, self._W, self.equilibrium, weight
@@ -216,7 +218,8 @@ class Rotor:
                 "sim.substeps",
                 p["sim.substeps"],
                 f"auto step needs {self.substeps} RK4 steps per sample for the stiffest mode "
-                f"({self.omega_max:.3g} rad/s); allowed at most {MAX_SUBSTEPS}: raise sim.fs_hz or check the masses and stiffnesses",
+                f"({self.omega_max:.3g} rad/s); allowed at most {MAX_SUBSTEPS}: raise sim.fs_hz "
+                "or check the masses and stiffnesses",
             )
         if rub_ready and self.auto_step and not p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
             w_rub = self.live_rate(p.with_updates({"rub.enabled": True}))[0]
@@ -224,7 +227,7 @@ class Rotor:
                 self.substeps,
                 min(MAX_SUBSTEPS, auto_substeps(max(w_rub, self.omega_max), p["sim.fs_hz"])),
             )
-        # steps per sample while the disk is clear of the stator: the contact mode does not act there
+        # steps per sample while the disk is clear of the stator (the contact mode does not act)
         self._free_fixed = p["sim.substeps_free"] or (0 if self.auto_step else self.substeps)
         self.substeps_free = min(self.substeps, self._free_fixed or self._auto_free(p))
         P[K.I_NSUB] = self.substeps
@@ -297,10 +300,10 @@ class Rotor:
             "fault_frequencies_hz": _fault_frequencies(g, p["speed_hz"]),
             "fault_orders": _fault_frequencies(g, 1.0),
             "inner_defect_half_angle_rad": half_angle(
-                p["inner_defect.width_m"], g.inner_race_diameter_m / 2
+                p["inner_defect.width_m"], p["bearing.inner_race_diameter_m"] / 2
             ),
             "outer_defect_half_angle_rad": half_angle(
-                p["outer_defect.width_m"], g.outer_race_diameter_m / 2
+                p["outer_defect.width_m"], p["bearing.outer_race_diameter_m"] / 2
             ),
             "inner_defect_extra_clearance_m": extra_clearance(
                 p["inner_defect.width_m"], p["inner_defect.depth_m"], g.ball_diameter_m / 2
@@ -322,7 +325,9 @@ class Rotor:
         """A fresh stepper at the static equilibrium (t = 0)."""
         return Stepper(self)
 
-    def simulate(self, duration_s: float, settle_s: float | None = None, progress: bool = False):
+    def simulate(
+        self, duration_s: float, settle_s: float | None = None, progress: bool = False
+    ) -> Run:
         """Simulate ``duration_s`` seconds after dropping ``settle_s`` (default ``sim.settle_s``).
 
         Returns a :class:`rotor_twin.physics.runfile.Run` (its ``info``: :meth:`info` plus
@@ -371,7 +376,7 @@ class Rotor:
             done = 0
             while done < n:
                 m = min(chunk, n - done)
-                st.advance(m, raw=True, out=raw[:, done : done + m])
+                st.advance(m, raw=True, out=raw, col=done)
                 done += m
                 if bar:
                     bar.update(round(m / fs, 3))
@@ -411,7 +416,7 @@ class Stepper:
         self.speed = SpeedProfile.from_params(self.params)
         self.modes = np.zeros(2 * self.rotor.n_balls + 1, dtype=np.int8)
         K.slip_reset(self._P, self._W)
-        K.init_modes(0.0, self.y, self._P, self.modes, self._W)
+        K.init_modes(self.y, self._P, self.modes, self._W)
         K.clear_step_stats(self._S)
         self.failed: RunawayError | None = None
         self._rub_wait = 0
@@ -422,12 +427,14 @@ class Stepper:
 
     @property
     def substeps(self) -> int:
-        """RK4 steps per sample now (the automatic step follows live changes, see Rotor.substeps_for)."""
+        """RK4 steps per sample now (the automatic step follows live changes, see
+        Rotor.substeps_for)."""
         return int(self._P[K.I_NSUB])
 
     @property
     def substeps_free(self) -> int:
-        """RK4 steps per sample now for samples that start clear of the stator (see kernel.advance)."""
+        """RK4 steps per sample now for samples that start clear of the stator (see
+        kernel.advance)."""
         return int(self._P[K.I_NSUBF])
 
     def step_stats(self) -> dict:
@@ -491,7 +498,7 @@ class Stepper:
         if self.rub_pending:
             self._P[K.I_RUB] = 0.0
         # modes must describe the current state under the new geometry
-        K.init_modes(self.t, self.y, self._P, self.modes, self._W)
+        K.init_modes(self.y, self._P, self.modes, self._W)
         if speed_changed:
             ramp = new["speed.ramp_duration_s"]
             target = new["speed.ramp_to_hz"] if ramp > 0 else new["speed_hz"]
@@ -507,7 +514,7 @@ class Stepper:
         limit = p["sim.fs_hz"] / max(p["speed_hz"], 1.0)  # one revolution
         if self._disk_radius() < RUB_ENGAGE_FRACTION * p["rub.clearance_m"] or waited >= limit:
             self._P[K.I_RUB] = 1.0
-            K.init_modes(self.t, self.y, self._P, self.modes, self._W)
+            K.init_modes(self.y, self._P, self.modes, self._W)
             self.rub_pending = False
             self.rub_engaged_at = self.t
 
@@ -519,15 +526,23 @@ class Stepper:
         )
 
     # -- integration
-    def advance(self, n: int, raw: bool = False, out: np.ndarray | None = None):
+    def advance(
+        self, n: int, raw: bool = False, out: np.ndarray | None = None, col: int = 0
+    ) -> dict[str, np.ndarray] | np.ndarray:
         """Integrate ``n`` samples. Returns the dict of channels (or the raw (21, n) array if
-        ``raw``; ``out``: a (21, >= n) array to write them into, returned as its first n
-        columns). On a runaway raises RunawayError carrying the valid samples in ``.block``;
-        the stepper then refuses to advance until :meth:`reset`."""
+        ``raw``; ``out``: a (21, >= col + n) array to write them into, at columns col ..
+        col+n-1, returned as that view). On a runaway raises RunawayError carrying the valid
+        samples in ``.block``; the stepper then refuses to advance until :meth:`reset`."""
         if self.failed is not None:
             raise self.failed
         n = int(n)
-        out = np.empty((K.N_OUT, n)) if out is None else out[:, :n]
+        col = int(col)
+        if out is None:
+            buf, c0 = np.empty((K.N_OUT, n)), 0
+        elif out.flags.c_contiguous:
+            buf, c0 = out, col
+        else:  # the kernel takes whole C-contiguous arrays (one compilation): fill a copy
+            buf, c0 = np.empty((K.N_OUT, n)), 0
         done = 0
         fs = self.params["sim.fs_hz"]
         status = K.STATUS_OK
@@ -550,7 +565,8 @@ class Stepper:
                 self.k,
                 chunk,
                 self._P,
-                out[:, done:],
+                buf,
+                c0 + done,
             )
             self.k += m
             done += m
@@ -562,7 +578,11 @@ class Stepper:
                     self._engage_rub_if_inside(self._rub_wait)
             else:
                 self._rub_wait = 0
-        block = out if raw else self._channels(out[:, :done], self.k - done)
+        written = buf[:, c0 : c0 + n]
+        if out is not None and buf is not out:
+            out[:, col : col + n] = written
+            written = out[:, col : col + n]
+        block = written if raw else self._channels(written[:, :done], self.k - done)
         if status != K.STATUS_OK:
             err = RunawayError(self._runaway_message(status), t=self.t)
             err.block = block
@@ -606,22 +626,28 @@ class Stepper:
         what = (
             "the state became non-finite"
             if status == K.STATUS_NONFINITE
-            else f"a displacement left the bound of {self._P[K.I_BOUND] * 1e3:.3g} mm from equilibrium ({p['sim.runaway_clearances']:g} clearances, sim.runaway_clearances)"
+            else f"a displacement left the bound of {self._P[K.I_BOUND] * 1e3:.3g} mm from "
+            f"equilibrium ({p['sim.runaway_clearances']:g} clearances, sim.runaway_clearances)"
         )
         if p["rub.enabled"] and p["rub.stiffness_n_per_m"] > 0:
             h = 1.0 / (p["sim.fs_hz"] * self.substeps)
             w = math.sqrt(p["rub.stiffness_n_per_m"] / p["disk.mass_kg"])
             if w * h > 2.0:
                 cause = (
-                    f"the rub contact is too stiff for the time step (sqrt(k_c/m_r) * h = {w * h:.2f} > 2): "
+                    "the rub contact is too stiff for the time step "
+                    f"(sqrt(k_c/m_r) * h = {w * h:.2f} > 2): "
                     f"set sim.substeps above {self.substeps} or lower rub.stiffness_n_per_m"
                 )
             else:
                 cause = (
-                    f"friction-driven rub instability (rub.friction = {p['rub.friction']:g}, rub.stiffness_n_per_m = "
-                    f"{p['rub.stiffness_n_per_m']:g}, stator offset {p['rub.stator_offset_x_m']:g}, {p['rub.stator_offset_y_m']:g} m): "
+                    f"friction-driven rub instability (rub.friction = {p['rub.friction']:g}, "
+                    f"rub.stiffness_n_per_m = {p['rub.stiffness_n_per_m']:g}, stator offset "
+                    f"{p['rub.stator_offset_x_m']:g}, {p['rub.stator_offset_y_m']:g} m): "
                     "lower the friction or the contact stiffness, or align the stator"
                 )
         else:
-            cause = "unbounded resonance or an unphysical parameter set (check speed against the critical speed, damping, eccentricity)"
+            cause = (
+                "unbounded resonance or an unphysical parameter set (check speed against the "
+                "critical speed, damping, eccentricity)"
+            )
         return f"simulation ran away at t = {self.t:.6f} s: {what}; likely cause: {cause}"

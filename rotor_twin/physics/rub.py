@@ -28,13 +28,15 @@ from rotor_twin.physics._jit import INLINE, JIT
 
 
 @njit(**JIT)
-def rub_gap(dx, dy, delta):
+def rub_gap(dx: float, dy: float, delta: float) -> float:
     """Signed gap function r - delta (m): positive in contact."""
     return math.sqrt(dx * dx + dy * dy) - delta
 
 
 @njit(**INLINE)
-def rub_force(dx, dy, kc, delta, friction_signed):
+def rub_force(
+    dx: float, dy: float, kc: float, delta: float, friction_signed: float
+) -> tuple[float, float]:
     """Contact force (P_x, P_y) on the disk, evaluated as if in contact.
 
     The caller decides contact (the integrator freezes the contact state over a step and

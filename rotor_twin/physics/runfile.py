@@ -7,7 +7,7 @@ import os
 import zipfile
 from pathlib import Path
 from typing import Any
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 
@@ -26,13 +26,13 @@ class Run(Mapping[str, np.ndarray]):
         self.params = params
         self.info = dict(info)
 
-    def __getitem__(self, key):
+    def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key]
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[str]:
         return iter(self.data)
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.data)
 
     @property
@@ -53,7 +53,7 @@ class Run(Mapping[str, np.ndarray]):
                     fs=np.float64(self.fs),
                     params_json=np.str_(self.params.to_json()),
                     info_json=np.str_(json.dumps(self.info)),
-                    **self.data,
+                    **self.data,  # type: ignore[arg-type]  # numpy's stub: as if flags
                 )
             os.replace(tmp, path)
         except OSError as err:

@@ -12,7 +12,9 @@ speed: use a short ramp for a physical change).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from rotor_twin.errors import ParameterError
 
@@ -25,7 +27,7 @@ class SpeedProfile:
     )  # (sample, Hz, shaft angle rad)
 
     @classmethod
-    def from_params(cls, p) -> SpeedProfile:
+    def from_params(cls, p: Mapping[str, Any]) -> SpeedProfile:
         fs = p["sim.fs_hz"]
         prof = cls(fs, [(0, p["speed_hz"], 0.0)])
         if p["speed.ramp_duration_s"] > 0:
