@@ -17,9 +17,11 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from importlib.resources.abc import Traversable
 
 from rotor_twin.errors import InputError, ParameterError
+from rotor_twin.validate import Rule
 
 
 @dataclass(frozen=True)
@@ -38,79 +40,21 @@ class Spec:
     why_not_live: str = ""  # when not live: the reason given when a live change is refused
     live: bool = True  # may change while running (applied at the next block boundary)
 
+    @property
+    def rule(self) -> Rule:
+        """The :class:`rotor_twin.validate.Rule` this parameter's values must satisfy."""
+        return Rule(self.kind, self.lo, self.hi, self.lo_open, False, self.unit, self.choices)
+
     def allowed(self) -> str:
-        if self.kind is bool:
-            return "allowed: true or false"
-        if self.choices:
-            return "allowed: " + ", ".join(repr(c) for c in self.choices)
-        if self.kind is str:
-            return "allowed: a string"
-        lo = "-inf" if self.lo is None else f"{self.lo:g}"
-        hi = "inf" if self.hi is None else f"{self.hi:g}"
-        left = "(" if (self.lo is None or self.lo_open) else "["
-        kind = "an integer" if self.kind is int else "a finite number"
-        return f"allowed: {kind} in {left}{lo}, {hi}]" + (
-            f" {self.unit}" if self.unit not in ("", "-") else ""
-        )
+        """``"allowed: ..."``: what the error message says a value may be."""
+        return self.rule.allowed()
 
     def coerce(self, value: Any) -> Any:
         """Return ``value`` converted to this parameter's type, or raise ParameterError."""
-        k = self.key
-        if self.kind is bool:
-            if isinstance(value, bool):
-                return value
-            if isinstance(value, str) and value.strip().lower() in (
-                "true",
-                "false",
-                "1",
-                "0",
-                "yes",
-                "no",
-                "on",
-                "off",
-            ):
-                return value.strip().lower() in ("true", "1", "yes", "on")
-            if isinstance(value, int) and value in (0, 1):
-                return bool(value)
-            raise ParameterError(k, value, self.allowed())
-        if self.kind is str:
-            if not isinstance(value, str):
-                raise ParameterError(k, value, self.allowed())
-            if not self.choices:
-                return value
-            v = value.strip().lower()
-            if v not in self.choices:
-                raise ParameterError(k, value, self.allowed())
-            return v
-        # numeric
-        if isinstance(value, bool):
-            raise ParameterError(k, value, self.allowed())
-        if isinstance(value, str):
-            try:
-                value = float(value.strip()) if self.kind is float else int(value.strip(), 0)
-            except ValueError:
-                raise ParameterError(k, value, self.allowed()) from None
-        if self.kind is int:
-            if isinstance(value, float):
-                if not math.isfinite(value) or value != int(value):
-                    raise ParameterError(k, value, self.allowed())
-                value = int(value)
-            if not isinstance(value, int):
-                raise ParameterError(k, value, self.allowed())
-        else:
-            if not isinstance(value, (int, float)):
-                raise ParameterError(k, value, self.allowed())
-            value = float(value)
-            if not math.isfinite(value):
-                raise ParameterError(k, value, self.allowed())
-        if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
-            raise ParameterError(k, value, self.allowed())
-        if self.hi is not None and value > self.hi:
-            raise ParameterError(k, value, self.allowed())
-        return value
+        return self.rule.check(self.key, value)
 
 
-def _s(key, kind, default, unit, doc, **kw) -> Spec:
+def _s(key: str, kind: type, default: Any, unit: str, doc: str, **kw: Any) -> Spec:
     return Spec(key, kind, default, unit, doc, **kw)
 
 
@@ -310,7 +254,10 @@ SCHEMA: tuple[Spec, ...] = (
         str,
         "hertz",
         "",
-        "bearing force law: 'hertz' (nonlinear, the model) or 'linear' (linearised at the static equilibrium, for validation)",
+        (
+            "bearing force law: 'hertz' (nonlinear, the model) or 'linear' (linearised at the "
+            "static equilibrium, for validation)"
+        ),
         choices=("hertz", "linear"),
         live=False,
     ),
@@ -451,7 +398,10 @@ SCHEMA: tuple[Spec, ...] = (
         float,
         0.0,
         "-",
-        "random cage slip: RMS jitter of the interval between successive ball passes, as a fraction (a random walk of the cage angle; 0 = off; real bearings 0.01-0.02)",
+        (
+            "random cage slip: RMS jitter of the interval between successive ball passes, as a "
+            "fraction (a random walk of the cage angle; 0 = off; real bearings 0.01-0.02)"
+        ),
         lo=0.0,
         hi=0.1,
     ),
@@ -482,7 +432,11 @@ SCHEMA: tuple[Spec, ...] = (
         int,
         0,
         "-",
-        "RK4 steps per output sample (with rub on: in the samples where the disk touches or can reach the stator, see sim.substeps_free); 0 = auto: the stiffest active mode gets omega*h <= 0.2, at least 2 (docs/convergence.md)",
+        (
+            "RK4 steps per output sample (with rub on: in the samples where the disk touches or "
+            "can reach the stator, see sim.substeps_free); 0 = auto: the stiffest active mode gets "
+            "omega*h <= 0.2, at least 2 (docs/convergence.md)"
+        ),
         lo=0,
         hi=256,
         live=False,
@@ -492,7 +446,12 @@ SCHEMA: tuple[Spec, ...] = (
         int,
         0,
         "-",
-        "RK4 steps per sample while the disk is clear of the stator (rub on) and cannot reach it within the sample; 0 = auto: the modes except the rub contact's get omega*h <= 0.2, at least 2 (with a fixed sim.substeps: the same number, one step everywhere); at most sim.substeps (docs/convergence.md)",
+        (
+            "RK4 steps per sample while the disk is clear of the stator (rub on) and cannot reach "
+            "it within the sample; 0 = auto: the modes except the rub contact's get omega*h <= "
+            "0.2, at least 2 (with a fixed sim.substeps: the same number, one step everywhere); at "
+            "most sim.substeps (docs/convergence.md)"
+        ),
         lo=0,
         hi=256,
         live=False,
@@ -512,7 +471,10 @@ SCHEMA: tuple[Spec, ...] = (
         float,
         300.0,
         "-",
-        "a displacement beyond this many rub (or bearing) clearances from equilibrium stops the run",
+        (
+            "a displacement beyond this many rub (or bearing) clearances from equilibrium stops "
+            "the run"
+        ),
         lo=2.0,
         hi=1e6,
     ),
@@ -565,23 +527,25 @@ class Params(Mapping[str, Any]):
         _cross_check(v)
         object.__setattr__(self, "_v", v)
 
-    def __getitem__(self, key):
+    _v: dict[str, Any]
+
+    def __getitem__(self, key: str) -> Any:
         return self._v[key]
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[str]:
         return iter(self._v)
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self._v)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         changed = {k: v for k, v in self._v.items() if v != DEFAULTS[k]}
         return f"Params({changed!r})"
 
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         return isinstance(other, Params) and self._v == other._v
 
-    def __hash__(self):
+    def __hash__(self) -> int:
         return hash(tuple(sorted(self._v.items())))
 
     def with_updates(self, updates: Mapping[str, Any]) -> Params:
@@ -652,7 +616,10 @@ def _cross_check(v: dict[str, Any]) -> None:
         raise ParameterError(
             "bearing.outer_race_diameter_m",
             do,
-            f"(outer - inner raceway diameter)/2 must be close to the ball diameter {d:g} m (within 25 %)",
+            (
+                f"(outer - inner raceway diameter)/2 must be close to the ball diameter {d:g} m "
+                "(within 25 %)"
+            ),
         )
     n = v["bearing.n_balls"]
     if n * d >= math.pi * D:
@@ -672,7 +639,10 @@ def _cross_check(v: dict[str, Any]) -> None:
                 raise ParameterError(
                     f"{part}.enabled",
                     True,
-                    "a race defect acts through the Hertz contact: it needs bearing.model = 'hertz'",
+                    (
+                        "a race defect acts through the Hertz contact: it needs bearing.model = "
+                        "'hertz'"
+                    ),
                 )
     if v["sim.substeps"] and v["sim.substeps_free"] > v["sim.substeps"]:
         raise ParameterError(
@@ -700,7 +670,7 @@ PRESETS: dict[str, str] = {
 }
 
 
-def preset_path(name: str):
+def preset_path(name: str) -> Traversable:
     return resources.files("rotor_twin").joinpath("presets", f"{name}.toml")
 
 
