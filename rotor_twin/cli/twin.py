@@ -93,6 +93,7 @@ def apply_overrides(params, node_params: dict, overrides: dict):
 
 
 def run(args) -> int:
+    import sys
     import time
 
     from rotor_twin.cli._common import params_from_args
@@ -109,11 +110,18 @@ def run(args) -> int:
 
     box: list = []
 
+    def warmup() -> None:  # every kernel variant, before the first block (no stall at a fault)
+        from rotor_twin.physics import warmup as physics_warmup
+
+        physics_warmup(lambda line: print(line, file=sys.stderr, flush=True))
+
     def make(ctx):
         nonlocal params, node_params
         ov = parameter_overrides(ctx, TWIN_NODE, ns)  # (creates the participant: discovery starts)
         params, node_params = apply_overrides(params, node_params, ov.node_values())
-        box.append(TwinNode(params, ns, node_params, context=ctx, duration_s=duration))
+        box.append(
+            TwinNode(params, ns, node_params, context=ctx, duration_s=duration, warmup=warmup)
+        )
         return box[0]
 
     t_start: list[float] = []

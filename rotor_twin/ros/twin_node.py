@@ -69,7 +69,7 @@ class TwinNode(Node):
         check_conflict_s: float | None = None,
         duration_s: float | None = None,
         warmup: Callable[[], None] | None = None,
-    ):
+    ):  # warmup(): called after the node's creation, before the model (physics.warmup)
         super().__init__(
             C.TWIN_NODE,
             namespace=C.normalize_namespace(namespace),
