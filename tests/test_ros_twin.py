@@ -80,7 +80,7 @@ def test_live_change_at_a_block_boundary_and_refusals_keep_it_running(twin_and_p
         "rub.enabled": "yes please",
     }
     res = client.set(bad, atomic=False)
-    for key, value, ok, reason in res:
+    for key, _value, ok, reason in res:
         assert not ok, key
         assert reason.startswith(f"{key} = ") and (
             "allowed" in reason
@@ -106,9 +106,9 @@ def test_live_change_at_a_block_boundary_and_refusals_keep_it_running(twin_and_p
         sp = _speeds(d)
         assert np.ptp(sp) < 1e-6, "a speed change inside a block: must apply at a block boundary"
     ks = [int(round(d["t"][0] * 25600)) for _, _, d in seen]
-    assert all(b == a + len(seen[i][2]["t"]) for i, (a, b) in enumerate(zip(ks, ks[1:]))), (
-        "gap in t"
-    )
+    assert all(
+        b == a + len(seen[i][2]["t"]) for i, (a, b) in enumerate(zip(ks, ks[1:], strict=False))
+    ), "gap in t"
 
 
 # a fixed time step (the automatic one follows a stiffer contact: tests/test_physics_live_step.py)
@@ -134,7 +134,7 @@ def test_runaway_stops_the_stream_reports_error_and_reset_recovers(twin_and_prob
         "the valid part of the block comes last"
     )
     ks = [(int(round(d["t"][0] * 25600)), len(d["t"])) for _, _, d in seen]
-    assert all(a + n == b for (a, n), (b, _) in zip(ks, ks[1:]))
+    assert all(a + n == b for (a, n), (b, _) in zip(ks, ks[1:], strict=False))
 
     # heal while stopped (applies at the reset), then reset
     assert all(r[2] for r in client.set({"rub.enabled": False}))
@@ -173,7 +173,7 @@ def test_block_length_is_live_and_the_schedule_stays_contiguous(twin_and_probe):
     assert wait_for(lambda: any(len(b[2]["t"]) == 2560 for b in blocks.since(i0)), 10.0)
     seen = blocks.since(i0 - 1)
     ks = [(int(round(d["t"][0] * 25600)), len(d["t"])) for _, _, d in seen]
-    assert all(a + n == b for (a, n), (b, _) in zip(ks, ks[1:])), "gap in t"
+    assert all(a + n == b for (a, n), (b, _) in zip(ks, ks[1:], strict=False)), "gap in t"
     assert {n for _, n in ks} <= {1280, 2560}
 
 
@@ -234,7 +234,7 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
         assert wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0)
         stream = C.stream_status_name(ns)
 
-        def send(k0, cols):
+        def send(_k0, cols):
             for s in C.SENSORS:
                 f = C.waveform_fields(s)
                 msg = to_pointcloud(PointCloud2(), f, pack(f, cols[s]))
@@ -245,7 +245,7 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
         k0, cols = next(gen)  # joining: the first block reaches one subscription only
         f = C.waveform_fields("disk")
         pubs["disk"].publish(to_pointcloud(PointCloud2(), f, pack(f, cols["disk"])))
-        for i in range(50):  # 2.5 s, faster than real time
+        for _ in range(50):  # 2.5 s, faster than real time
             send(*next(gen))
             time.sleep(0.01)
         assert wait_for(lambda: len(spectra) > 0, 10.0), "no envelope spectrum"
@@ -262,7 +262,7 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
             and diag.latest[stream]["values"]["dropped"] == "0"
         )
         next(gen)  # one block never sent: a gap
-        for i in range(3):
+        for _ in range(3):
             last = next(gen)
             send(*last)
             time.sleep(0.01)
@@ -282,7 +282,7 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
         )
         assert diag.latest[stream]["values"]["gaps"] == "1"
         gen = _synthetic_blocks()  # t back to 0: a restart (twin reset), not a gap
-        for i in range(3):
+        for _ in range(3):
             send(*next(gen))
             time.sleep(0.01)
         assert wait_for(lambda: diag.latest[stream]["values"].get("restarts") == "1", 5.0)
@@ -307,7 +307,7 @@ def test_rub_switched_on_live_engages_without_a_runaway(twin_and_probe):
             lambda: twin.stepper.params["rub.enabled"] and not twin.stepper.rub_pending, 5.0
         ), "rub never engaged"
         n = len(blocks)
-        assert wait_for(lambda: len(blocks) >= n + 10, 5.0)
+        assert wait_for(lambda n=n: len(blocks) >= n + 10, 5.0)
         assert twin.state == "running", (
             (diag.latest.get(name) or {}).get("values", {}).get("runaway_cause")
         )
@@ -332,7 +332,6 @@ def test_final_status_counts_every_published_sample_and_the_last_blocks_arrive(r
     try:
         got = {s: Blocks(probe, sensor=s) for s in C.SENSORS}
         diag = DiagnosticsWatcher(probe.node, NS)
-        name = C.twin_status_name(NS)
         assert wait_for(lambda: all(len(b) >= 10 for b in got.values()), 30.0), (
             "no waveforms from the twin"
         )
@@ -354,7 +353,9 @@ def test_final_status_counts_every_published_sample_and_the_last_blocks_arrive(r
         for s, b in got.items():
             items = b.since(0)
             ks = [(int(round(d["t"][0] * 25600)), len(d["t"])) for _, _, d in items]
-            assert all(a + n == c for (a, n), (c, _) in zip(ks, ks[1:])), f"{s}: gap in t"
+            assert all(a + n == c for (a, n), (c, _) in zip(ks, ks[1:], strict=False)), (
+                f"{s}: gap in t"
+            )
             end = ks[-1][0] + ks[-1][1]
             assert int(final["values"][f"samples_{s}"]) == end, (s, final["values"], end)
         assert int(final["values"]["blocks"]) * 1280 == end
