@@ -32,7 +32,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-_WARM = "import time; t=time.perf_counter(); from rotor_twin.sweep.worker import warm_up; w=warm_up(); print(time.perf_counter()-t, w)"
+_WARM = (
+    "import time; t=time.perf_counter(); from rotor_twin.sweep.worker import "
+    "warm_up; w=warm_up(); print(time.perf_counter()-t, w)"
+)
 
 
 def jit_times():
@@ -107,7 +110,8 @@ def bench(n, duration, settle, jobs, preset):
     t0 = time.perf_counter()
     pool = local_pool(jobs, initializer=warm_up)
     try:
-        # start every worker (spawn, imports, kernels from the cache) before the clock of the sweep starts
+        # start every worker (spawn, imports, kernels from the cache) before the clock of the sweep
+        # starts
         list(pool.map(time.sleep, [0.05] * (4 * jobs)))
         t1 = time.perf_counter()
         rows = run_tasks(
@@ -144,7 +148,8 @@ def bench(n, duration, settle, jobs, preset):
         else float("nan"),
         "mean_sim_cpu_s_per_run": mean("sim_cpu_s"),
         "mean_feature_cpu_s_per_run": mean("feature_cpu_s"),
-        # what the same work gives when the `jobs` cores are ours alone (CPU seconds, not wall seconds)
+        # what the same work gives when the `jobs` cores are ours alone (CPU seconds, not wall
+        # seconds)
         "cpu_bound_system_s_per_wall_s": sim_s / (cpu / jobs) if cpu > 0 else float("nan"),
         "load_average_before": load0,
         "load_average_after": load_average(),
@@ -191,8 +196,10 @@ def main(argv=None):
         result["jit"] = jit_times()
         j = result["jit"]
         print(
-            f"JIT compile (empty cache): {j['compile_s']:.1f} s (process incl. imports {j['compile_process_s']:.1f} s); "
-            f"load from cache: {j['cached_load_s']:.2f} s (process {j['cached_load_process_s']:.1f} s)",
+            f"JIT compile (empty cache): {j['compile_s']:.1f} s (process incl. "
+            f"imports {j['compile_process_s']:.1f} s); "
+            f"load from cache: {j['cached_load_s']:.2f} s (process "
+            f"{j['cached_load_process_s']:.1f} s)",
             flush=True,
         )
     for n in sizes:
@@ -200,17 +207,25 @@ def main(argv=None):
         result["sweeps"].append(r)
         verdict = "meets" if r["system_s_per_wall_s"] >= 25 else "below"
         print(
-            f"{n:4d} runs x ({args.duration:g} + {args.settle:g} s) on {jobs} processes: {r['wall_s']:.1f} s wall "
-            f"(+ {r['pool_start_s']:.1f} s pool start) -> {r['system_s_per_wall_s']:.1f} system-s per wall-s "
-            f"({verdict} the target 25), {r['recorded_s_per_wall_s']:.1f} recorded-s per wall-s; per run "
-            f"{r['mean_sim_wall_s_per_run']:.3f} s simulating + {r['mean_feature_wall_s_per_run']:.3f} s features "
-            f"({r['realtime_factor_per_core_sim_only']:.0f}x real time per core); {r['failed']} failed; "
-            f"load average before/after {_la(r['load_average_before'])} / {_la(r['load_average_after'])}",
+            f"{n:4d} runs x ({args.duration:g} + {args.settle:g} s) on {jobs} "
+            f"processes: {r['wall_s']:.1f} s wall "
+            f"(+ {r['pool_start_s']:.1f} s pool start) -> "
+            f"{r['system_s_per_wall_s']:.1f} system-s per wall-s "
+            f"({verdict} the target 25), {r['recorded_s_per_wall_s']:.1f} recorded-s "
+            f"per wall-s; per run "
+            f"{r['mean_sim_wall_s_per_run']:.3f} s simulating + "
+            f"{r['mean_feature_wall_s_per_run']:.3f} s features "
+            f"({r['realtime_factor_per_core_sim_only']:.0f}x real time per core); "
+            f"{r['failed']} failed; "
+            f"load average before/after {_la(r['load_average_before'])} / "
+            f"{_la(r['load_average_after'])}",
             flush=True,
         )
         print(
-            f"     CPU time per run {r['mean_sim_cpu_s_per_run']:.3f} s simulating + {r['mean_feature_cpu_s_per_run']:.3f} s "
-            f"features -> {r['cpu_bound_system_s_per_wall_s']:.1f} system-s per wall-s if the {jobs} cores were ours alone",
+            f"     CPU time per run {r['mean_sim_cpu_s_per_run']:.3f} s simulating + "
+            f"{r['mean_feature_cpu_s_per_run']:.3f} s "
+            f"features -> {r['cpu_bound_system_s_per_wall_s']:.1f} system-s per "
+            f"wall-s if the {jobs} cores were ours alone",
             flush=True,
         )
     out = Path(args.out)

@@ -120,7 +120,8 @@ def main(argv=None) -> int:
             time.sleep(1.0)
         client.set_time(P.TIMELINE, duration=float(t_at), play_state="paused")
         print(
-            f"viewer loaded {rrd.name}; cursor at sim_time {t_at:.3f} s; letting it paint for {a.settle:g} s"
+            f"viewer loaded {rrd.name}; cursor at sim_time {t_at:.3f} s; letting it "
+            f"paint for {a.settle:g} s"
         )
         time.sleep(a.settle)
         client.save_screenshot(str(out))

@@ -7,7 +7,7 @@ def add_arguments(p):
     pass
 
 
-def run(args) -> int:
+def run(_args: object) -> int:
     from rotor_twin.physics.params import PRESETS
 
     width = max(map(len, PRESETS))

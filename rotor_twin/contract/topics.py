@@ -236,7 +236,9 @@ class NodeParam:
     def rule(self) -> Rule:
         """The :class:`rotor_twin.validate.Rule` of this parameter (one validator for model and
         node parameters)."""
-        return Rule(self.kind, self.lo, self.hi, unit=self.unit, choices=tuple(self.choices) or None)
+        return Rule(
+            self.kind, self.lo, self.hi, unit=self.unit, choices=tuple(self.choices) or None
+        )
 
     def allowed(self) -> str:
         return self.rule.allowed()
@@ -428,9 +430,11 @@ TOPICS: tuple[Topic, ...] = (
         doc="linear_acceleration = (ax, ay + g, 0) m/s^2 in the sensor frame after an elliptic "
         "anti-aliasing low-pass (0.1 dB ripple up to 0.4 x imu_rate_hz, >= 80 dB above 0.5 x "
         "imu_rate_hz), sampled at t = m / imu_rate_hz: what an accelerometer measures, gravity "
-        "included as REP 145 asks (+g = gravity_m_per_s2 on y, upward, at rest; the waveform topics' "
+        "included as REP 145 asks (+g = gravity_m_per_s2 on y, upward, at rest; "
+        "the waveform topics' "
         "ax / ay are the dynamic vibration without gravity). orientation_covariance[0] = -1 and "
-        "angular_velocity_covariance[0] = -1 (not provided); linear_acceleration_covariance all 0 (unknown). "
+        "angular_velocity_covariance[0] = -1 (not provided); "
+        "linear_acceleration_covariance all 0 (unknown). "
         "header.stamp = ROS time of the sample.",
     ),
     Topic(
@@ -568,7 +572,8 @@ TWIN_PARAMS: tuple[NodeParam, ...] = (
         True,
         "",
         "when sim.substeps = 0 (auto), choose the time step for the rub "
-        "contact even if rub starts disabled, so that enabling rub live stays accurate (costs ~2x CPU for a "
+        "contact even if rub starts disabled, so that enabling rub live stays "
+        "accurate (costs ~2x CPU for a "
         "healthy start)",
     ),
     NodeParam(
@@ -629,7 +634,8 @@ MONITOR_PARAMS: tuple[NodeParam, ...] = (
 TWIN_DIAG_VALUES = (
     (
         "state",
-        "running | runaway | starting | stopped (the final status, published once when the node stops)",
+        "running | runaway | starting | stopped (the final status, published "
+        "once when the node stops)",
     ),
     (
         "real_time_factor",
@@ -646,7 +652,8 @@ TWIN_DIAG_VALUES = (
     ("block_s", "block length (s)"),
     (
         "substeps",
-        "RK4 steps per sample (with rub on: in samples where the disk touches or can reach the stator)",
+        "RK4 steps per sample (with rub on: in samples where the disk touches or "
+        "can reach the stator)",
     ),
     (
         "substeps_free",
