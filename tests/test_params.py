@@ -49,7 +49,8 @@ def test_presets_load_and_differ():
     for name in PRESETS:
         p = load_preset(name)
         seen.add(p)
-        assert p["speed_hz"] == pytest.approx(59.94)
+        if not name.startswith("paper_regime"):  # the regime presets leave the paper's point
+            assert p["speed_hz"] == pytest.approx(59.94)
     assert len(seen) == len(PRESETS)
     assert (
         load_preset("rub_inner")["rub.enabled"] and load_preset("rub_inner")["inner_defect.enabled"]
