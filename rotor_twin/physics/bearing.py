@@ -23,15 +23,21 @@ from typing import Any
 
 import numpy as np
 
+# scipy stays imported with the module although only hertz_stiffness() of an untabulated
+# geometry uses it: importing it lazily changed the heap layout under the kernel's work arrays
+# and, with it, the kernel's speed by up to 20 % (memory alignment, not arithmetic: results are
+# bit-identical either way); measured with paired runs, issue 13.
+from scipy.optimize import brentq
+from scipy.special import ellipe, ellipk
+
 from rotor_twin.bearing_geometry import BearingGeometry
 from rotor_twin.errors import ParameterError
 
 __all__ = ["BearingGeometry", "bearing_force", "hertz_point_contact_constant", "hertz_stiffness"]
 
 #: hertz_stiffness() of the presets' bearing, as scipy computes it (tests/test_physics_static.py
-#: recomputes it): the common case then needs no scipy import, a third of the simulator's
-#: import time (issue 13). Keys: (n_balls, d, D, inner, outer race diameter, groove curvature,
-#: Young's modulus, Poisson ratio).
+#: recomputes it): a Rotor of the common case skips the 50 ms solve (issue 13). Keys: (n_balls,
+#: d, D, inner, outer race diameter, groove curvature, Young's modulus, Poisson ratio).
 _KNOWN_STIFFNESS: dict[tuple[Any, ...], dict[str, float]] = {
     (8, 0.0238, 0.104, 0.0802, 0.1278, 0.52, 207000000000.0, 0.3): {
         "inner": np.float64(43864809912.31313),
@@ -43,8 +49,6 @@ _KNOWN_STIFFNESS: dict[tuple[Any, ...], dict[str, float]] = {
 
 def _kappa_from_curvature_difference(f_rho: float) -> float:
     """Solve F(rho) = ((kappa^2 + 1) E(e) - 2 K(e)) / ((kappa^2 - 1) E(e)) for kappa = a/b > 1."""
-    from scipy.optimize import brentq
-    from scipy.special import ellipe, ellipk
 
     def resid(kappa: float) -> float:
         m = 1.0 - 1.0 / kappa**2  # scipy's parameter m = e^2
@@ -63,8 +67,6 @@ def hertz_point_contact_constant(sum_rho: float, f_rho: float, e_pa: float, nu: 
     f_rho : curvature difference F(rho) (-), 0 <= F < 1.
     e_pa, nu : Young's modulus (Pa) and Poisson ratio of both bodies.
     """
-    from scipy.special import ellipe, ellipk
-
     kappa = _kappa_from_curvature_difference(f_rho)
     m = 1.0 - 1.0 / kappa**2
     E, K = ellipe(m), ellipk(m)
