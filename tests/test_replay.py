@@ -445,7 +445,8 @@ def test_replay_into_monitor_gives_the_live_alarms(tmp_path, live_bag, rate, dom
 
 def _transitions_with_stamps(arrays, ns=NS):
     """The alarm transitions of decoded DiagnosticArrays (in order), each with the header
-    stamp (ns) of the array that first carried it."""
+    stamp (ns) of the array that first carried it and the monitor's ``lag_s`` in it (how far
+    its clock was past the data it had analysed: processing delay, in the clock's time)."""
     from rotor_twin.io.bag import alarm_changes
 
     out = []
@@ -454,7 +455,15 @@ def _transitions_with_stamps(arrays, ns=NS):
         stamp = int(arrays[i]["header"]["stamp"]["sec"]) * 1_000_000_000 + int(
             arrays[i]["header"]["stamp"]["nanosec"]
         )
-        out += [dict(a, stamp=stamp) for a in changes[len(out) :]]
+        lag = 0.0
+        for st in arrays[i]["status"]:
+            if st["name"] == f"{ns}/monitor: stream":
+                v = {kv["key"]: kv["value"] for kv in st["values"]}.get("lag_s") or "0"
+                try:
+                    lag = float(v)
+                except ValueError:  # not a number: no lag known
+                    lag = 0.0
+        out += [dict(a, stamp=stamp, lag_s=lag) for a in changes[len(out) :]]
     return out
 
 
@@ -490,7 +499,10 @@ class _TestClock:
 def test_replay_clock_into_a_sim_time_monitor_gives_the_live_alarms_at_bag_time(tmp_path, live_bag):
     """``replay --rate 4 --clock`` into ``monitor --ros-args -p use_sim_time:=true``: the same
     alarm transitions as the live run, each stamped (the monitor's clock = /clock = bag time)
-    within one monitor hop (update_s, 0.5 s) of the live one's stamp in the bag."""
+    within one monitor hop (update_s, 0.5 s) of the live one's stamp in the bag, plus the
+    processing lag both monitors report with it (``lag_s``; at rate 4 a monitor delayed by a
+    loaded machine is 4 s of bag time late per wall second: 38 ms in all at load 17 once,
+    ~3 s at load 18 another time)."""
     from rotor_twin.bag.cdr import Decoder
     from rotor_twin.bag.msgdefs import message_definition
 
@@ -558,10 +570,15 @@ def test_replay_clock_into_a_sim_time_monitor_gives_the_live_alarms_at_bag_time(
         print("live:", [(_key([a])[0], a["stamp"]) for a in live])
         print("replay x4 on /clock:", [(_key([a])[0], a["stamp"]) for a in replayed])
         assert _key(replayed) == _key(live), (tmp_path / "mon.err").read_text()[-3000:]
-        hop_ns = 500_000_000  # the monitor's update_s
-        dt = [(r["stamp"] - a["stamp"]) / 1e9 for r, a in zip(replayed, live, strict=True)]
-        print(f"replayed - live stamps (s of bag time): {[round(x, 3) for x in dt]}")
-        assert all(abs(x) * 1e9 <= hop_ns for x in dt), dt
+        hop_s = 0.5  # the monitor's update_s
+        pairs = list(zip(replayed, live, strict=True))
+        dt = [(r["stamp"] - a["stamp"]) / 1e9 for r, a in pairs]
+        lags = [(r["lag_s"], a["lag_s"]) for r, a in pairs]
+        print(f"replayed - live stamps (s of bag time): {[round(x, 3) for x in dt]}; lags {lags}")
+        # not wall time (minutes after the bag): bag time, up to a hop and the reported lags
+        assert all(
+            abs(x) <= hop_s + abs(lr) + abs(la) for x, (lr, la) in zip(dt, lags, strict=True)
+        ), (dt, lags)
     finally:
         if clock is not None:
             clock.close()

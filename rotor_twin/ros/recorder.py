@@ -342,18 +342,11 @@ class Recorder:
 
     # ------------------------------------------------------------------ receiving (executor thread)
     def _on_message(self, st: _TopicState, data: bytes, info: dict) -> None:
-        """The executor hands over one message; take every other one already waiting.
+        """Take this message and every other one already waiting (up to DRAIN_MAX).
 
-        rclpy's executors take at most one message per subscription per wait-set pass
-        (round robin), and a pass costs far more in Python than a take. The twin publishes
-        each block's 12-13 messages per IMU in one burst: served one per pass, a 250 Hz
-        topic fell behind whenever the passes slowed (load, the writer thread holding the
-        GIL), its reader queue (SUB_DEPTH = 4 s at 250 Hz) filled, and the oldest samples
-        were dropped by the middleware (counted as lost in transport); the late takes also
-        came after the writer's reorder window, so their log times were raised by seconds.
-        Draining the subscription here (up to DRAIN_MAX takes, then the executor serves the
-        others) keeps every queue near empty.
-        """
+        rclpy's executors take one message per subscription per wait-set pass; served so,
+        the 250 Hz IMU bursts (12-13 per block) queued up for seconds under load, overflowed
+        SUB_DEPTH (lost in transport) and were logged late (docs/reliability.md)."""
         sub = st.sub
         self._accept(st, data, info, self._publisher_count(st))
         if sub is None:
