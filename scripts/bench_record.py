@@ -401,13 +401,15 @@ def main(argv=None):
                     f"({r['written_mb_per_min']:.0f} MB/min, ratio {r['ratio']:.2f}); published "
                     f"{r['published']}, received {r['received']}, written {r['written']}, dropped "
                     f"{r['dropped']}, lost in transport {r['transport_gaps']} "
-                    f"(load {r['load_avg_1min']})",
+                    f"(load {r['load_avg_1min']}); the publisher's own lateness p99 "
+                    f"{r['publisher_late_p99_ms']:.0f} ms",
                     flush=True,
                 )
                 for topic, v in r["log_minus_stamp_ms"].items():
                     print(
                         f"       log_time - stamp {topic}: p50 {v['p50_ms']:.1f} ms, p99 "
-                        f"{v['p99_ms']:.1f} ms, max {v['max_ms']:.1f} ms ({v['count']} messages)",
+                        f"{v['p99_ms']:.1f} ms, max {v['max_ms']:.1f} ms ({v['count']} messages);"
+                        f" log_time - publish_time p99 {v['after_publish_p99_ms']:.1f} ms",
                         flush=True,
                     )
     finally:

@@ -595,10 +595,14 @@ def summary(fig: dict, checks) -> str:
         f"{fig['bag_info']['size_bytes'] / MB:.1f} MB, "
         f"{fig['bag_info']['message_count']} messages"
     )
-    lines.append("log_time - header.stamp (ms)                      n     p50     p99     max")
+    lines.append(
+        "log_time - header.stamp (ms)                      n     p50     p99     max"
+        "  (log - publish p99)"
+    )
     for topic, v in (fig.get("log_minus_stamp_ms") or {}).items():
         lines.append(
             f"{topic:44s} {v['count']:7d} {v['p50_ms']:7.1f} {v['p99_ms']:7.1f} {v['max_ms']:7.1f}"
+            f"  {v.get('after_publish_p99_ms', float('nan')):7.1f}"
         )
     lines.append("process   RSS start   end (MB)  growth  slope (MB/min)  CPU (% of a core)")
     for name in PROCS:

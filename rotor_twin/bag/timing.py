@@ -3,7 +3,8 @@
 The recorder's log time is the DDS receive time; a message whose first field is a
 ``std_msgs/Header`` carries the time its data belongs to.  The difference is the delay from
 the data to the bag (for the twin's blocks it includes the block length: a block is
-published once its last sample is computed).  ``scripts/bench_record.py`` and
+published once its last sample is computed, and a publisher behind its schedule adds its
+own lateness; ``after_publish_p99_ms`` leaves that out).  ``scripts/bench_record.py`` and
 ``scripts/soak.py`` report it; a recorder that falls behind shows here (docs/recording.md).
 """
 
@@ -33,6 +34,9 @@ class Lateness:
     p50_ms: float
     p99_ms: float
     max_ms: float
+    #: p99 of ``log_time - publish_time`` (the publisher's source time stamp): the delay
+    #: after the publish call, without the publisher's own lateness
+    after_publish_p99_ms: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -70,6 +74,7 @@ def lateness(
         if not topics:
             return out
         delays: dict[str, list[int]] = {n: [] for n in topics}
+        after: dict[str, list[int]] = {n: [] for n in topics}
         t0: int | None = None
         for m in bag.messages(topics=topics):
             if t0 is None:
@@ -83,6 +88,7 @@ def lateness(
             stamp = header_stamp_ns(m.data)
             if stamp:  # 0: the publisher left the header unset
                 delays[m.topic].append(m.log_time - stamp)
+                after[m.topic].append(m.log_time - m.publish_time)
     for name in sorted(delays):
         d = np.asarray(delays[name], dtype=np.float64) / 1e6
         if d.size == 0:
@@ -93,5 +99,6 @@ def lateness(
             round(float(np.percentile(d, 50)), 2),
             round(float(np.percentile(d, 99)), 2),
             round(float(d.max()), 2),
+            round(float(np.percentile(np.asarray(after[name], dtype=np.float64), 99)) / 1e6, 2),
         )
     return out
