@@ -53,6 +53,8 @@ if str(REPO) not in sys.path:
 
 MB = 1e6
 PROCS = ("twin", "monitor", "recorder")
+#: the launcher's stop budget for the children at the end (s; SIGTERM at 60 %, SIGKILL at 100 %)
+STOP_TIMEOUT_S = 30.0
 
 
 # ---------------------------------------------------------------------- the children
@@ -407,7 +409,10 @@ def run_soak(
     finally:
         if sampler is not None:
             sampler.stop()
-        la.stop()
+        # a generous stop budget: a child that needs seconds to exit on a loaded machine
+        # (the monitor took over 4.5 s at load 19) still stops cleanly, and is not counted
+        # as died
+        la.stop(timeout=STOP_TIMEOUT_S)
         codes = {c.name: c.poll() for c in la.children}
         probe.close()
     fig["exit_codes"] = codes

@@ -88,7 +88,7 @@ def _write_bag(path, n=60, compression="zstd", flush_every=20, close=True, **kw)
     return w, recs
 
 
-# ------------------------------------------------------------------ metadata and independent readers
+# ------------------------------------------------------------- metadata and independent readers
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
 def test_rosbags_reads_bag_directory(tmp_path, compression):
     bag = tmp_path / "b"
@@ -102,7 +102,7 @@ def test_rosbags_reads_bag_directory(tmp_path, compression):
         assert conns[DIAG].ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
         got = [(t, ts.deserialize_cdr(raw, c.msgtype)) for c, t, raw in r.messages([conns[WAVE]])]
     assert [t for t, _ in got] == [T0 + i * 50_000_000 for i in range(60)]
-    for (_, m), (_, rec) in zip(got, recs):
+    for (_, m), (_, rec) in zip(got, recs, strict=True):
         arr = np.frombuffer(m.data.tobytes(), dtype=rec.dtype)
         np.testing.assert_array_equal(arr, rec)
     # the mcap library (independent) agrees and validates the CRCs
@@ -303,7 +303,7 @@ def test_disk_full_keeps_what_was_committed(tmp_path, monkeypatch):
     monkeypatch.setattr(
         os,
         "pwrite",
-        lambda fd, data, off: (_ for _ in ()).throw(
+        lambda _fd, _data, _off: (_ for _ in ()).throw(
             OSError(errno.ENOSPC, "No space left on device")
         ),
     )

@@ -7,7 +7,7 @@ sleep 2 s in every callback, while ``scripts/soak.py`` runs twin + monitor + rec
 (``rotor-twin up --record``'s processes) and checks afterwards that the bag holds every
 sample the twin published with a contiguous ``t``, that the twin kept real time, that the
 monitor and the recorder report no gap (and would report one: see tests/test_soak.py), and
-that the recorder logged every message within 1 s of its header stamp (it once fell
+that the recorder logged every message within 3 s of its header stamp at p99 (it once fell
 seconds behind on the 250 Hz IMU bursts here and lost thousands of them).  The stalled
 keep-last readers themselves lose blocks, and ``t`` shows where (as msgs_docs/topics.md
 says); the keep-all one keeps them all, in its own memory.
@@ -102,7 +102,7 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
             "--json-out",
             str(js),
             "--max-log-delay-ms",
-            "1000",
+            "3000",  # generous, as in tests/test_soak.py
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -125,7 +125,7 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
     failed = [c for c in rep["checks"] if not c["ok"]]
     # the bag holds every published sample, t contiguous, the received rate is fs (within 0.1 %),
     # the monitor saw no gap and dropped nothing, the recorder dropped / lost nothing and
-    # logged every message within 1 s of its header stamp (p99, per topic)
+    # logged every message within 3 s of its header stamp (p99, per topic)
     assert proc.returncode == 0 and not failed, f"{failed}\n{out}"
     fv = rep["twin_final"]["values"]
     hist = [v for _, v in rep["twin_history"] if v.get("state") == "running"]
