@@ -53,6 +53,8 @@ if str(REPO) not in sys.path:
 
 MB = 1e6
 PROCS = ("twin", "monitor", "recorder")
+#: the launcher's stop budget for the children at the end (s; SIGTERM at 60 %, SIGKILL at 100 %)
+STOP_TIMEOUT_S = 30.0
 
 
 # ---------------------------------------------------------------------- the children
@@ -407,7 +409,10 @@ def run_soak(
     finally:
         if sampler is not None:
             sampler.stop()
-        la.stop()
+        # a generous stop budget: a child that needs seconds to exit on a loaded machine
+        # (the monitor took over 4.5 s at load 19) still stops cleanly, and is not counted
+        # as died
+        la.stop(timeout=STOP_TIMEOUT_S)
         codes = {c.name: c.poll() for c in la.children}
         probe.close()
     fig["exit_codes"] = codes
@@ -595,10 +600,14 @@ def summary(fig: dict, checks) -> str:
         f"{fig['bag_info']['size_bytes'] / MB:.1f} MB, "
         f"{fig['bag_info']['message_count']} messages"
     )
-    lines.append("log_time - header.stamp (ms)                      n     p50     p99     max")
+    lines.append(
+        "log_time - header.stamp (ms)                      n     p50     p99     max"
+        "  (log - publish p99)"
+    )
     for topic, v in (fig.get("log_minus_stamp_ms") or {}).items():
         lines.append(
             f"{topic:44s} {v['count']:7d} {v['p50_ms']:7.1f} {v['p99_ms']:7.1f} {v['max_ms']:7.1f}"
+            f"  {v.get('after_publish_p99_ms', float('nan')):7.1f}"
         )
     lines.append("process   RSS start   end (MB)  growth  slope (MB/min)  CPU (% of a core)")
     for name in PROCS:
