@@ -273,7 +273,8 @@ def main(argv=None):
                 r = onset(fault, w, noisy, noise_rms=noise)
                 results["onset"].append(r)
                 print(
-                    f"  {fault:5s} {w * 1e3:.0f} mm {'noise+slip' if noisy else 'clean     '}  delay "
+                    f"  {fault:5s} {w * 1e3:.0f} mm {'noise+slip' if noisy else 'clean     '} "
+                    f" delay "
                     f"{r['delay_after_first_full_window_s']} s  wrong {len(r['wrong_alarms'])}  "
                     f"{'PASS' if r['pass'] else 'FAIL'}"
                 )
@@ -289,15 +290,18 @@ def main(argv=None):
         r = steady(preset, secs, noisy, noise_rms=noise)
         results["steady"].append(r)
         print(
-            f"  {preset:9s} {secs:6.0f} s {'noise+slip' if noisy else 'clean     '} bearing alarm windows "
-            f"{r['bearing_alarm_windows']:4d} (wrong {len(r['wrong_bearing_alarms'])})  rub {r['rub_final']}  "
+            f"  {preset:9s} {secs:6.0f} s {'noise+slip' if noisy else 'clean     '} "
+            f"bearing alarm windows "
+            f"{r['bearing_alarm_windows']:4d} (wrong "
+            f"{len(r['wrong_bearing_alarms'])})  rub {r['rub_final']}  "
             f"max scores {r['max_bearing_score_db']}  {'PASS' if r['pass'] else 'FAIL'}"
         )
     print(f"noise only ({long_s:g} s each, 12 kHz, SKF 6205):")
     results["noise"] = noise_only(long_s)
     for kind, r in results["noise"].items():
         print(
-            f"  {kind:18s} {r['windows']} windows, not ok {r['windows_not_ok']}, max score {r['max_score_db']} dB, "
+            f"  {kind:18s} {r['windows']} windows, not ok {r['windows_not_ok']}, max "
+            f"score {r['max_score_db']} dB, "
             f"max modulation {r['max_modulation']}  {'PASS' if r['pass'] else 'FAIL'}"
         )
     ok = all(

@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import pytest
@@ -91,5 +92,5 @@ def test_validation(kwargs):
 
 
 def test_frozen():
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         CATALOG["paper"].n_balls = 9

@@ -91,7 +91,8 @@ def test_csv_with_header_units_and_time(tmp_path):
     a, b = np.sin(2 * np.pi * 50 * t), np.cos(2 * np.pi * 70 * t)
     p = tmp_path / "rec.csv"
     rows = ["time_s,DE [g],acc_y (m/s^2),rpm"] + [
-        f"{float(ti)!r},{float(ai)!r},{float(bi)!r},1800" for ti, ai, bi in zip(t, a, b)
+        f"{float(ti)!r},{float(ai)!r},{float(bi)!r},1800"
+        for ti, ai, bi in zip(t, a, b, strict=True)
     ]
     p.write_text("\n".join(rows) + "\n")
     rec = read_recording(p)

@@ -154,7 +154,7 @@ def test_feeding_in_small_blocks_gives_the_same_verdicts():
         if i >= x.size:
             break
     assert len(va) == len(vb) > 0
-    for p, q in zip(va, vb):
+    for p, q in zip(va, vb, strict=True):
         assert (p.sensor, p.fault, p.raw_level, p.level) == (
             q.sensor,
             q.fault,

@@ -161,6 +161,7 @@ def fault_frequencies(geometry: BearingGeometry, shaft_hz) -> dict:
     """
     import numpy as np
 
+    fr: float | np.ndarray
     if np.ndim(shaft_hz) == 0:
         fr = float(shaft_hz)
         if not math.isfinite(fr):

@@ -246,7 +246,7 @@ class Kurtogram:
         nyq = self.freqs[0][-1]
         f = np.linspace(0.0, nyq, int(n_freq))
         img = np.empty((len(self.levels), f.size))
-        for i, (fc, k) in enumerate(zip(self.freqs, self.sk)):
+        for i, (fc, k) in enumerate(zip(self.freqs, self.sk, strict=True)):
             df = fc[1] - fc[0]
             idx = np.clip(np.rint(f / df).astype(int), 0, fc.size - 1)
             img[i] = k[idx]

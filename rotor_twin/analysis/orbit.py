@@ -34,7 +34,7 @@ def _rev_slices(shaft_angle):
     if n_rev < 1:
         return []
     edges = np.searchsorted(phi, phi[0] + _TWO_PI * np.arange(n_rev + 1), side="left")
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
 def _contact_flags(contact, n):

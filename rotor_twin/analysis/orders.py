@@ -303,7 +303,7 @@ def order_amplitudes(
     amp, ph, cplx = {}, {}, {}
     m = xr.size
     exact = True
-    for k, key in zip(ords, orders):
+    for k, key in zip(ords, orders, strict=True):
         if k == 0:
             c = complex(xr.mean())
             amp[key], ph[key] = abs(c.real), (0.0 if c.real >= 0 else math.pi)

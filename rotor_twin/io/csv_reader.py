@@ -34,7 +34,8 @@ def _is_number(s: str) -> bool:
         return False
 
 
-def read_csv(path: Path, fs=None) -> Recording:
+def read_csv(path: Path, fs: float | None = None) -> Recording:  # noqa: ARG001
+    # ``fs`` (the user's) is applied by read_recording after the reader (registry protocol)
     try:
         with open(path, encoding="utf-8-sig") as fh:
             lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
@@ -73,7 +74,7 @@ def read_csv(path: Path, fs=None) -> Recording:
     chans, cu = {}, {}
     file_fs = rpm = None
     angle = speed = None
-    for i, (nm, un) in enumerate(zip(names, units)):
+    for i, (nm, un) in enumerate(zip(names, units, strict=True)):
         col = data[:, i]
         low = nm.lower()
         if low in _TIME:

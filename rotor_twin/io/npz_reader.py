@@ -23,7 +23,8 @@ __all__ = ["read_npz"]
 _BODIES = ("bearing_left", "bearing_right", "disk")
 
 
-def read_npz(path: Path, fs=None) -> Recording:
+def read_npz(path: Path, fs: float | None = None) -> Recording:  # noqa: ARG001
+    # ``fs`` (the user's) is applied by read_recording after the reader (registry protocol)
     try:
         with np.load(str(path), allow_pickle=False) as z:
             files = {k: z[k] for k in z.files}

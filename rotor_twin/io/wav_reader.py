@@ -16,7 +16,8 @@ from rotor_twin.io.recording import Recording
 __all__ = ["read_wav"]
 
 
-def read_wav(path: Path, fs=None) -> Recording:
+def read_wav(path: Path, fs: float | None = None) -> Recording:  # noqa: ARG001
+    # ``fs`` (the user's) is applied by read_recording after the reader (registry protocol)
     import warnings
 
     import scipy.io.wavfile as wavfile
