@@ -292,7 +292,13 @@ def test_disk_order_amplitudes_leave_no_reference_cycle():
     phi = 2 * np.pi * fr * np.arange(n) / fs
     d = DiskStats(fs, n, 5.0 * 1.25 * fr)
     d.process(np.cos(phi), phi)
-    gc.collect()
+    # Free the garbage of earlier tests first: some takes more than one pass (the matplotlib
+    # figure of `diagnose --plot`: the first pass finds ~1600 objects, and only the next finds
+    # the ~7800 that those held), and counting it below made this test fail after them.
+    passes = [gc.collect()]
+    while passes[-1] and len(passes) < 10:
+        passes.append(gc.collect())
+    assert passes[-1] == 0, f"the collector does not settle before the test: {passes}"
     was = gc.isenabled()
     gc.disable()
     try:
