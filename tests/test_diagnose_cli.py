@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_monitor_signals import impulse_train, machine
 from rotor_twin.analysis import fault_orders, get_bearing
 from rotor_twin.cli import main
+from tests.helpers.signals import impulse_train, machine
 
 REPO = Path(__file__).resolve().parents[1]
 CWRU = REPO.parent / "shared" / "data" / "cwru"

@@ -19,12 +19,12 @@ from rotor_twin.io import read_recording
 from rotor_twin.monitor import MonitorConfig
 from rotor_twin.monitor.monitor import segment_for
 from rotor_twin.monitor.offline import DiagnoseConfig, Diagnosis, diagnose, plan_window
+from tests.helpers.signals import impulse_train, machine
 
 REPO = Path(__file__).resolve().parents[1]
 CWRU = REPO.parent / "shared" / "data" / "cwru"
 sys.path.insert(0, str(REPO / "scripts"))
 import benchmark_cwru as bench  # noqa: E402
-from test_monitor_signals import impulse_train, machine  # noqa: E402
 
 # The dev set ships beside the repository (its absence is a broken checkout: a failure).
 FILES = sorted(p for p in CWRU.glob("*.mat") if bench.parse_name(p.name) is not None)

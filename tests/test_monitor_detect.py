@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from test_monitor_signals import impulse_train, machine
 from rotor_twin.analysis import fault_orders, get_bearing
 from rotor_twin.errors import InputError, ParameterError
 from rotor_twin.monitor import ChannelConfig, Monitor, MonitorConfig
+from tests.helpers.signals import impulse_train, machine
 
 FS = 20000.0
 FR = 25.0

@@ -2,31 +2,30 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
+from collections.abc import Mapping
+from typing import Any
 
 import pytest
 
-import rotor_twin.physics.rotor  # noqa: F401,E402  (the simulator is part of the package)
+from rotor_twin.monitor.validation import healthy_rms, onset, steady
+from rotor_twin.physics.params import load_preset
+from rotor_twin.physics.rotor import Rotor
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location(
-    "validate_monitor", REPO / "scripts" / "validate_monitor.py"
-)
-V = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(V)
+
+def rotor_for(preset: str, updates: Mapping[str, Any]) -> Rotor:
+    return Rotor(load_preset(preset).with_updates(dict(updates)))
 
 
 @pytest.fixture(scope="module")
 def noise_rms():
-    return V.healthy_rms(1.0)
+    return healthy_rms(rotor_for, 1.0)
 
 
 @pytest.mark.parametrize("fault", ["inner", "outer"])
 def test_1mm_defect_with_slip_and_noise_is_flagged_error_within_2s_of_the_first_full_window(
     fault, noise_rms
 ):
-    r = V.onset(fault, 1e-3, noisy=True, lead_s=5.0, after_s=6.5, noise_rms=noise_rms)
+    r = onset(rotor_for, fault, 1e-3, noisy=True, lead_s=5.0, after_s=6.5, noise_rms=noise_rms)
     assert r["alarms_before_onset"] == []
     assert r["wrong_alarms"] == []  # inner never called outer and vice versa
     assert r["delay_after_first_full_window_s"] is not None
@@ -36,14 +35,14 @@ def test_1mm_defect_with_slip_and_noise_is_flagged_error_within_2s_of_the_first_
 
 
 def test_clean_2mm_outer_defect_is_flagged_on_the_left_bearing_only():
-    r = V.onset("outer", 2e-3, noisy=False, lead_s=5.0, after_s=6.5)
+    r = onset(rotor_for, "outer", 2e-3, noisy=False, lead_s=5.0, after_s=6.5)
     assert r["pass"], r
     assert all(k.startswith("bearing_left") for k in r["final_alarms"])
 
 
 @pytest.mark.parametrize("preset", ["healthy", "rub"])
 def test_healthy_and_rub_raise_no_bearing_alarm_and_rub_only_on_rub(preset):
-    r = V.steady(preset, 15.0)
+    r = steady(rotor_for, preset, 15.0)
     assert r["bearing_alarm_windows"] == 0, r["bearing_alarm_examples"]
     if preset == "rub":
         assert set(r["rub_final"].values()) <= {"warn", "error"} and r["rub_final"]

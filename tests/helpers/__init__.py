@@ -2,6 +2,8 @@
 
 * :mod:`tests.helpers.procs`: the CLI in a subprocess (run to completion, or started with its
   output collected and stopped cleanly).
+* :mod:`tests.helpers.signals`: synthetic vibration signals (bearing impulse trains, a healthy
+  machine) for the monitor and diagnose tests.
 * :mod:`tests.helpers.up`: the session-scoped ``shared_up`` fixture, one ``rotor-twin up``
   (twin + monitor) for every ROS test that only reads from it.
 
