@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from test_monitor_signals import impulse_train, machine
 from rotor_twin.analysis import fault_orders, get_bearing
 from rotor_twin.errors import InputError, ParameterError
 from rotor_twin.monitor import ChannelConfig, Monitor, MonitorConfig
+from tests.helpers.signals import impulse_train, machine
 
 FS = 20000.0
 FR = 25.0
@@ -154,7 +154,7 @@ def test_feeding_in_small_blocks_gives_the_same_verdicts():
         if i >= x.size:
             break
     assert len(va) == len(vb) > 0
-    for p, q in zip(va, vb):
+    for p, q in zip(va, vb, strict=True):
         assert (p.sensor, p.fault, p.raw_level, p.level) == (
             q.sensor,
             q.fault,
