@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-HELP = "show a bag's topics, types, message counts, duration, start/end, size and compression (like ros2 bag info)"
+HELP = (
+    "show a bag's topics, types, message counts, duration, start/end, size "
+    "and compression (like ros2 bag info)"
+)
 
 
 def add_arguments(p):
@@ -13,7 +16,8 @@ def add_arguments(p):
     p.add_argument(
         "--repair",
         action="store_true",
-        help="give files left by a killed recorder their summary and rewrite metadata.yaml (in place)",
+        help="give files left by a killed recorder their summary and rewrite "
+        "metadata.yaml (in place)",
     )
 
 
