@@ -144,6 +144,9 @@ def run(args) -> int:  # noqa: ANN001
         kids.insert(
             0, ("recorder", ["record", "--namespace", ns, "--out", str(bag)], None, True)
         )  # stopped last
+    from rotor_twin.cli.up import warm_simulator_if_cold
+
+    warm_simulator_if_cold()  # the "compiling the simulator" line on a first run
     la = Launcher(kids, out=sys.stdout if args.logs else None, log_dir=out)
     import signal
 

@@ -240,6 +240,19 @@ def child_ros_args(args: argparse.Namespace):  # noqa: ANN201 (a callable for la
     return extra
 
 
+def warm_simulator_if_cold() -> None:
+    """On a first run (numba's cache empty or stale) compile the simulator here, once, with
+    the line that says so, before the children start (they then load the cache instead of
+    compiling at the same time); on a warm cache do nothing, so the children start at once."""
+    import sys
+
+    from rotor_twin.physics import warmup
+    from rotor_twin.physics._warmup import expected_compile_s
+
+    if expected_compile_s() is not None:
+        warmup(lambda line: print(line, file=sys.stderr, flush=True))
+
+
 def run(args: argparse.Namespace) -> int:
     import signal
     import sys
@@ -248,6 +261,7 @@ def run(args: argparse.Namespace) -> int:
 
     extra = child_ros_args(args)
     prepare(args)
+    warm_simulator_if_cold()
     la = Launcher(launch_entries(args, extra), restart=args.restart, log_dir=args.log_dir)
     old = {s: signal.signal(s, la.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -40,6 +40,9 @@ __all__ = [
 #: every child is stopped within this time after a stop request (SIGINT, then SIGTERM, then SIGKILL)
 STOP_TIMEOUT_S = 4.5
 
+#: lines of a child's output shown on stderr even when its log is not forwarded (``demo``)
+NOTICE_PREFIXES = ("rotor-twin: compiling the simulator",)
+
 
 def _param_args(a: Namespace) -> list[str]:
     out = []
@@ -271,6 +274,8 @@ class Child:
             line = raw.decode("utf-8", "replace").rstrip("\n")
             if line.startswith("rotor-twin: error: "):
                 self.error_line = line[len("rotor-twin: error: ") :]
+            if self.out is None and line.startswith(NOTICE_PREFIXES):
+                print(line, file=sys.stderr, flush=True)  # said even when the logs are not
             if self.out is not None:
                 try:
                     self.out.write(prefix + line + "\n")
