@@ -17,7 +17,7 @@ import subprocess
 import sys
 import threading
 import time
-from argparse import Namespace
+import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,11 +40,14 @@ __all__ = [
 #: every child is stopped within this time after a stop request (SIGINT, then SIGTERM, then SIGKILL)
 STOP_TIMEOUT_S = 4.5
 
+#: the parsed ``up`` arguments (an argparse Namespace built by rotor_twin.cli.up)
+Args = Any
+
 #: lines of a child's output shown on stderr even when its log is not forwarded (``demo``)
 NOTICE_PREFIXES = ("rotor-twin: compiling the simulator",)
 
 
-def _param_args(a: Namespace) -> list[str]:
+def _param_args(a: Args) -> list[str]:
     out = []
     if getattr(a, "preset", None):
         out += ["--preset", a.preset]
@@ -55,7 +58,7 @@ def _param_args(a: Namespace) -> list[str]:
     return out
 
 
-def _twin_command(a: Namespace) -> list[str]:
+def _twin_command(a: Args) -> list[str]:
     cmd = ["twin", "--namespace", a.namespace, *_param_args(a)]
     if getattr(a, "block_s", None):
         cmd += ["--block-s", str(a.block_s)]
@@ -66,21 +69,21 @@ def _twin_command(a: Namespace) -> list[str]:
     return cmd
 
 
-def _monitor_command(a: Namespace) -> list[str]:
+def _monitor_command(a: Args) -> list[str]:
     return ["monitor", "--namespace", a.namespace]
 
 
-def _monitor_enabled(a: Namespace) -> bool:
+def _monitor_enabled(a: Args) -> bool:
     return not getattr(a, "no_monitor", False)
 
 
-def _record_dir(a: Namespace) -> str:
+def _record_dir(a: Args) -> str:
     out = getattr(a, "record", None) or time.strftime("recordings/rotor_twin_%Y_%m_%d-%H_%M_%S")
     rig = getattr(a, "rig", None)
     return out if rig is None else str(Path(out) / rig)
 
 
-def _record_command(a: Namespace) -> list[str]:
+def _record_command(a: Args) -> list[str]:
     return [
         "record",
         "--namespace",
@@ -92,7 +95,7 @@ def _record_command(a: Namespace) -> list[str]:
     ]
 
 
-def _record_enabled(a: Namespace) -> bool:
+def _record_enabled(a: Args) -> bool:
     return getattr(a, "record", None) is not None
 
 
@@ -106,7 +109,7 @@ def _record_restart(argv: list[str], n: int) -> list[str]:
     return out
 
 
-def _view_command(a: Namespace) -> list[str]:
+def _view_command(a: Args) -> list[str]:
     from rotor_twin.viz.sinks import has_display
 
     mode = getattr(a, "view", None) or "save"
@@ -123,11 +126,11 @@ def _view_command(a: Namespace) -> list[str]:
     return cmd
 
 
-def _view_enabled(a: Namespace) -> bool:
+def _view_enabled(a: Args) -> bool:
     return getattr(a, "view", None) is not None or getattr(a, "view_save", None) is not None
 
 
-def _always(a: Namespace) -> bool:  # noqa: ARG001 (the signature of ChildSpec.enabled)
+def _always(a: Args) -> bool:  # noqa: ARG001 (the signature of ChildSpec.enabled)
     return True
 
 
@@ -148,8 +151,8 @@ class ChildSpec:
     """
 
     name: str
-    command: Callable[[Namespace], list[str]]
-    enabled: Callable[[Namespace], bool] = _always
+    command: Callable[[Args], list[str]]
+    enabled: Callable[[Args], bool] = _always
     on_restart: Callable[[list[str], int], list[str]] | None = None
     stop_last: bool = False
     ends_run: bool = False
@@ -186,7 +189,7 @@ def fleet_namespaces(n: int, prefix: str | None = None) -> list[str]:
 
 
 def launch_entries(
-    args: Namespace, extra: Callable[[ChildSpec, Namespace], list[str]] | None = None
+    args: Args, extra: Callable[[ChildSpec, Args], list[str]] | None = None
 ) -> list[tuple]:
     """``[(name, argv, on_restart, stop_last, ends_run)]`` of the enabled children for the
     parsed ``up`` arguments. With ``args.fleet = N`` (> 0): every child once per namespace of
@@ -194,10 +197,11 @@ def launch_entries(
     returns arguments appended to a child's command line (``--ros-args ...``)."""
     fleet = int(getattr(args, "fleet", None) or 0)
     if fleet > 0:
-        rigs = [
-            (str(k), Namespace(**{**vars(args), "namespace": ns, "rig": ns.strip("/")}))
-            for k, ns in enumerate(fleet_namespaces(fleet, getattr(args, "fleet_prefix", None)), 1)
-        ]
+        rigs = []
+        for k, ns in enumerate(fleet_namespaces(fleet, getattr(args, "fleet_prefix", None)), 1):
+            rig = copy.copy(args)  # the parsed arguments with this rig's namespace
+            rig.namespace, rig.rig = ns, ns.strip("/")
+            rigs.append((str(k), rig))
     else:
         rigs = [("", args)]
     out = []
