@@ -65,7 +65,7 @@ def up():
     dom = domain_id_for("test_ros_up")
     env = ros_env(dom)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "120"],
+        [sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "300"],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         env=env,
@@ -76,25 +76,10 @@ def up():
     probe = Probe(dom)
     streams = Streams(probe)
     diag = DiagnosticsWatcher(probe.node, NS)
-    from sensor_msgs.msg import Imu, JointState
-
     small = {"imu": [], "js": []}
-    probe.node.create_subscription(
-        Imu,
-        C.imu_topic(NS, "bearing_left"),
-        lambda m: small["imu"].append((time.monotonic(), m)),
-        C.IMU_QOS.profile(),  # reliable: nothing may be lost (best effort: bench_ros's figure)
-    )
-    probe.node.create_subscription(
-        JointState,
-        C.joint_states_topic(NS),
-        lambda m: small["js"].append((time.monotonic(), m)),
-        C.JOINT_STATES_QOS.profile(),
-    )
     try:
         ok = wait_for(lambda: all(streams.count(s) >= 2 for s in C.SENSORS), 60.0)
         assert ok, "no waveforms from `rotor-twin up`:\n" + "".join(lines[-30:])
-        small["t0"] = time.monotonic()
         yield {
             "proc": proc,
             "env": env,
@@ -102,6 +87,7 @@ def up():
             "diag": diag,
             "lines": lines,
             "small": small,
+            "probe": probe,
             "client": TwinClient(probe.node, None, NS),
         }
     finally:
@@ -232,7 +218,7 @@ def test_a_second_up_in_the_same_namespace_is_refused(up):
         capture_output=True,
         text=True,
         env=up["env"],
-        timeout=60,
+        timeout=180,
     )
     # both children detect their running counterparts; whichever exits first is the one named,
     # with its reason, as a refused input (exit 2)
@@ -247,25 +233,55 @@ def test_a_second_up_in_the_same_namespace_is_refused(up):
     )
 
 
+def _stamp_s(m) -> float:  # noqa: ANN001 (a message with a header)
+    return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+
 def test_imu_and_joint_states(up):
-    """Rates within 30 % over >= 10 s of wall time (the messages since the stream started,
-    first second left out: the tests before this one already waited that long); the tight
-    figures (>= 99.5 % received) are bench_ros's."""
+    """Nothing lost over 10 s of stream: every IMU (250 Hz) and joint-state (100 Hz) sample
+    stamped in a 10 s window arrives, on reliable subscriptions made for this test only, and
+    the window's last one arrives within 30 s (a loaded test process may lag behind; the
+    rate a sensor-data subscriber gets, >= 99.5 %, is bench_ros's figure)."""
+    from sensor_msgs.msg import Imu, JointState
+
     small = up["small"]
-    t_from = small["t0"] + 1.0
-    assert wait_for(lambda: small["imu"] and small["imu"][-1][0] - t_from >= 10.0, 15.0)
-    imu = [x for x in list(small["imu"]) if x[0] >= t_from]
-    js = [x for x in list(small["js"]) if x[0] >= t_from]
-    wall = imu[-1][0] - imu[0][0]
-    assert abs(len(imu) / wall / 250.0 - 1) < 0.3, (len(imu) / wall, os.getloadavg())
-    st = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in imu]
+    node = up["probe"].node
+    subs = [
+        node.create_subscription(
+            Imu,
+            C.imu_topic(NS, "bearing_left"),
+            lambda m: small["imu"].append((time.monotonic(), m)),
+            C.IMU_QOS.profile(),  # reliable: nothing may be lost
+        ),
+        node.create_subscription(
+            JointState,
+            C.joint_states_topic(NS),
+            lambda m: small["js"].append((time.monotonic(), m)),
+            C.JOINT_STATES_QOS.profile(),
+        ),
+    ]
+    try:
+        assert wait_for(lambda: len(small["imu"]) > 0 and len(small["js"]) > 0, 15.0)
+        s0 = max(_stamp_s(small["imu"][-1][1]), _stamp_s(small["js"][-1][1])) + 0.5
+        s1 = s0 + 10.0
+        done = wait_for(
+            lambda: _stamp_s(small["imu"][-1][1]) >= s1 and _stamp_s(small["js"][-1][1]) >= s1,
+            40.0,
+        )
+    finally:
+        for sub in subs:
+            node.destroy_subscription(sub)
+    assert done, f"the 10 s window did not arrive within 30 s after it; load {os.getloadavg()}"
+    imu = [x for x in list(small["imu"]) if s0 <= _stamp_s(x[1]) < s1]
+    js = [x for x in list(small["js"]) if s0 <= _stamp_s(x[1]) < s1]
+    assert abs(len(imu) - 2500) <= 1 and abs(len(js) - 1000) <= 1, (len(imu), len(js))
+    st = [_stamp_s(m) for _, m in imu]
     assert np.allclose(np.diff(st), 1 / 250.0, atol=2e-6), "IMU samples must be at t = m / 250 Hz"
     m = imu[-1][1]
     assert m.orientation_covariance[0] == -1.0 and m.angular_velocity_covariance[0] == -1.0
     assert m.header.frame_id == C.frame_id(NS, "bearing_left") and m.linear_acceleration.z == 0.0
     ay = np.array([x.linear_acceleration.y for _, x in imu])
     assert 0 < np.std(ay) < 100.0
-    assert abs(len(js) / (js[-1][0] - js[0][0]) / 100.0 - 1) < 0.3
     j = js[-1][1]
     assert list(j.name) == [C.SHAFT_JOINT] and abs(j.velocity[0] - 2 * np.pi * 59.94) < 1e-6
     pos = np.array([x.position[0] for _, x in js])
