@@ -233,7 +233,12 @@ def test_a_second_up_in_the_same_namespace_is_refused(up):
     )
 
 
-def _stamp_s(m) -> float:  # noqa: ANN001 (a message with a header)
+def _stamp_s(m) -> float:  # noqa: ANN001 (a message with a header, or its CDR bytes)
+    if isinstance(m, bytes):  # little-endian CDR: 4-byte encapsulation, then the stamp
+        import struct
+
+        sec, nsec = struct.unpack_from("<iI", m, 4)
+        return sec + nsec * 1e-9
     return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
 
 
@@ -250,8 +255,9 @@ def test_imu_and_joint_states(up):
         node.create_subscription(
             Imu,
             C.imu_topic(NS, "bearing_left"),
-            lambda m: small["imu"].append((time.monotonic(), m)),
+            lambda m: small["imu"].append((time.monotonic(), bytes(m))),
             C.IMU_QOS.profile(),  # reliable: nothing may be lost
+            raw=True,  # 250 a second: the test process only reads the stamps (cheap under load)
         ),
         node.create_subscription(
             JointState,
@@ -277,6 +283,9 @@ def test_imu_and_joint_states(up):
     assert abs(len(imu) - 2500) <= 1 and abs(len(js) - 1000) <= 1, (len(imu), len(js))
     st = [_stamp_s(m) for _, m in imu]
     assert np.allclose(np.diff(st), 1 / 250.0, atol=2e-6), "IMU samples must be at t = m / 250 Hz"
+    from rclpy.serialization import deserialize_message
+
+    imu = [(t, deserialize_message(raw, Imu)) for t, raw in imu]
     m = imu[-1][1]
     assert m.orientation_covariance[0] == -1.0 and m.angular_velocity_covariance[0] == -1.0
     assert m.header.frame_id == C.frame_id(NS, "bearing_left") and m.linear_acceleration.z == 0.0
