@@ -73,7 +73,8 @@ def test_logger_entities_rows_and_times(tmp_path):
         assert s[P.accel(sensor)].rows == n == lg.counts[f"samples/{sensor}"]
         t = s[P.accel(sensor)].times
         assert t.size == n and np.all(np.diff(t) > 0)
-        # crossings of phi = 2 pi k in (phi_0, phi_end]: one Poincaré point per revolution, every sensor
+        # crossings of phi = 2 pi k in (phi_0, phi_end]: one Poincaré point per revolution, every
+        # sensor
         revs = math.floor(F_R * (0.0013 + (n - 1) / FS)) - math.floor(F_R * 0.0013)
         assert s[P.poincare_points(sensor)].rows == revs
         assert np.all(np.diff(s[P.poincare_points(sensor)].times) > 0)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-HELP = "set parameters on a running twin, e.g. `rotor-twin inject inner_defect.enabled=true`; exit 2 if refused"
+HELP = (
+    "set parameters on a running twin, e.g. `rotor-twin inject "
+    "inner_defect.enabled=true`; exit 2 if refused"
+)
 
 
 def add_arguments(p):
@@ -10,7 +13,8 @@ def add_arguments(p):
         "assignments",
         nargs="*",
         metavar="KEY=VALUE",
-        help="parameters to set (model keys as in `rotor-twin params`, or block_s); applied together at the "
+        help="parameters to set (model keys as in `rotor-twin params`, or block_s); "
+        "applied together at the "
         "next block boundary",
     )
     p.add_argument(

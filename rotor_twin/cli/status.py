@@ -53,7 +53,8 @@ def run(args) -> int:
         got = dict(w.latest)
     if not got:
         raise InputError(
-            f"no /diagnostics from {ns}/twin or {ns}/monitor within {timeout:g} s (is `rotor-twin up` "
+            f"no /diagnostics from {ns}/twin or {ns}/monitor within {timeout:g} s (is "
+            f"`rotor-twin up` "
             "running with this --namespace, the same ROS_DOMAIN_ID and discovery range?)"
         )
     order = {n: i for i, n in enumerate(want)}
@@ -69,8 +70,10 @@ def run(args) -> int:
         if not args.verbose:
             v = d["values"]
             print(
-                f"         real-time factor {v.get('real_time_factor')}, overruns {v.get('overruns')}, "
-                f"sim time {v.get('sim_time_s')} s, speed {v.get('speed_hz')} Hz, faults: {v.get('faults')}"
+                f"         real-time factor {v.get('real_time_factor')}, overruns "
+                f"{v.get('overruns')}, "
+                f"sim time {v.get('sim_time_s')} s, speed {v.get('speed_hz')} Hz, faults: "
+                f"{v.get('faults')}"
             )
     if not twin:
         print("  (no status received)")

@@ -2,7 +2,8 @@
 
 Used by ``rotor-twin inject`` / ``status`` / ``demo``, the tests and the benchmark.
 
->>> typed_value("inner_defect.width_m", "1e-3"), typed_value("rub.enabled", "on"), typed_value("slip.seed", "7")
+>>> (typed_value("inner_defect.width_m", "1e-3"), typed_value("rub.enabled", "on"),
+...  typed_value("slip.seed", "7"))
 (0.001, True, 7)
 >>> typed_value("no.such_key", "12")
 12
@@ -148,7 +149,8 @@ class TwinClient:
     def _wait(self, client, timeout):
         if not _spin_until(self.ex, client.service_is_ready, timeout):
             raise InputError(
-                f"no twin answers at {C.twin_node_name(self.ns)} within {timeout:g} s (is `rotor-twin up` "
+                f"no twin answers at {C.twin_node_name(self.ns)} within {timeout:g} s (is "
+                f"`rotor-twin up` "
                 "running with this --namespace, the same ROS_DOMAIN_ID and discovery range?)"
             )
 
@@ -185,14 +187,16 @@ class TwinClient:
                     out.append((k, v, False, "not applied (the change is atomic)"))
             return out
         res = self._call(self._set, SetParameters.Request(parameters=params), timeout).results
-        return [(k, v, r.successful, r.reason) for (k, v), r in zip(changes.items(), res)]
+        return [
+            (k, v, r.successful, r.reason) for (k, v), r in zip(changes.items(), res, strict=False)
+        ]
 
     def get(self, names, timeout: float = 10.0) -> dict:
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
 
         res = self._call(self._get, GetParameters.Request(names=list(names)), timeout)
-        return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
+        return {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=False)}
 
     def reset(self, timeout: float = 10.0):
         from std_srvs.srv import Trigger

@@ -130,7 +130,7 @@ def bag_to_rrd(
         for m in reader.messages(topics=wanted):
             try:
                 msg = reader.decode(m)
-            except Exception as err:  # a damaged message: count it, go on
+            except Exception as err:  # noqa: BLE001 - any decoder failure: counted, reported, skipped
                 logger.counts["decode_errors"] += 1
                 if logger.counts["decode_errors"] == 1 and progress:
                     progress(
@@ -168,7 +168,8 @@ def run_to_rrd(path, out=None, *, params=None, sinks=None, settings=None, block_
     missing = [k for k in need if k not in data]
     if missing:
         raise InputError(
-            f"run file {str(path)!r}: missing {', '.join(missing)} (not a rotor-twin simulate file?)"
+            f"run file {str(path)!r}: missing {', '.join(missing)} (not a rotor-twin "
+            f"simulate file?)"
         )
     source = "given parameters"
     if params is None and "params_json" in data:
@@ -230,7 +231,8 @@ def rrd_beside_bag(bag, out=None, log=print) -> Path:
     s = bag_to_rrd(bag, out)
     if log is not None:
         log(
-            f"viewer recording: {out} ({s['sim_s']:.1f} s of simulation, converted in {s['wall_s']:.1f} s)"
+            f"viewer recording: {out} ({s['sim_s']:.1f} s of simulation, converted in "
+            f"{s['wall_s']:.1f} s)"
         )
         log(f"  open it with:  rerun {out}      (or: rotor-twin view {bag} --spawn / --serve)")
     return out

@@ -13,6 +13,7 @@ spectra every ``spectrum_period_s`` of simulation time).
 
 from __future__ import annotations
 
+import logging
 import math
 import re
 from collections import Counter, deque
@@ -23,6 +24,8 @@ import rerun as rr
 from rotor_twin import contract as C
 from rotor_twin.viz import paths as P
 from rotor_twin.viz.config import VizConfig
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["TwinLogger", "level_of"]
 
@@ -252,7 +255,8 @@ class TwinLogger:
                 self.rec.log(
                     P.alarms("twin"),
                     rr.TextLog(
-                        f"twin reset: simulation time restarted at {t0:.3f} s; sim_time continues from {base:.3f} s "
+                        f"twin reset: simulation time restarted at {t0:.3f} s; sim_time continues "
+                        f"from {base:.3f} s "
                         f"(offset {self._offsets[-1]:.3f} s)",
                         level="INFO",
                     ),
@@ -573,7 +577,8 @@ class TwinLogger:
             if b[0] <= 0 and b[1] >= self.fs / 2:
                 b = None
             f, S = envelope_spectrum(x, self.fs, band=b)
-        except Exception:  # an unusable window (e.g. constant signal): skip this update
+        except Exception as err:  # noqa: BLE001 - an unusable window (e.g. constant signal)
+            _log.debug("envelope of %s at t = %.3f s skipped: %s", sensor, t_end, err)
             return
         self._envelope(sensor, t_end, f, S)
 
@@ -607,7 +612,7 @@ class TwinLogger:
         self.counts[f"envelope/{sensor}"] += 1
 
     # ------------------------------------------------------------------ shaft
-    def joint_state(self, t: float, position=None, velocity=None) -> None:
+    def joint_state(self, t: float, position=None, velocity=None) -> None:  # noqa: ARG002
         """Shaft joint state: angle (rad) and angular velocity (rad/s)."""
         if velocity is None:
             return

@@ -19,6 +19,7 @@ the oldest data, so a long live session cannot exhaust the memory.
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
 import subprocess
@@ -28,6 +29,8 @@ import urllib.parse
 from pathlib import Path
 
 from rotor_twin.errors import InputError
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["Sinks", "rerun_binary", "free_port", "port_open", "has_display"]
 
@@ -118,7 +121,8 @@ class Sinks:
 
         if not (save or spawn or serve):
             raise InputError(
-                "choose an output: --save FILE.rrd, --spawn (local viewer) and/or --serve (web viewer)"
+                "choose an output: --save FILE.rrd, --spawn (local viewer) and/or "
+                "--serve (web viewer)"
             )
         if spawn and serve:
             raise InputError(
@@ -157,7 +161,8 @@ class Sinks:
             return
         if not has_display():
             raise InputError(
-                "--spawn: no display (DISPLAY / WAYLAND_DISPLAY unset), a local viewer cannot start; "
+                "--spawn: no display (DISPLAY / WAYLAND_DISPLAY unset), a local viewer "
+                "cannot start; "
                 "use --serve (web viewer on 127.0.0.1) or --save FILE.rrd"
             )
         cmd = [
@@ -181,7 +186,8 @@ class Sinks:
         proc.stderr.close()
         self.viewer_pid = proc.pid
         self.notes.append(
-            f"rerun viewer started (pid {proc.pid}, {HOST}:{port}); it stays open after this command"
+            f"rerun viewer started (pid {proc.pid}, {HOST}:{port}); it stays open "
+            f"after this command"
         )
 
     def _serve(self, grpc_port: int, web_port: int, memory_limit: str) -> None:
@@ -190,7 +196,8 @@ class Sinks:
         for port, opt in ((grpc_port, "--grpc-port"), (web_port, "--web-port")):
             if port_open(port):
                 raise InputError(
-                    f"{opt} {port}: {HOST}:{port} is already in use (another viewer?); pass another port "
+                    f"{opt} {port}: {HOST}:{port} is already in use (another viewer?); pass "
+                    f"another port "
                     f"or 0 for a free one"
                 )
         cmd = [
@@ -246,8 +253,8 @@ class Sinks:
                 rec.flush()
             try:
                 rec.disconnect()
-            except Exception:
-                pass
+            except Exception as err:  # noqa: BLE001 - the stream is closed either way
+                _log.debug("rerun disconnect failed: %s", err)
         if self.server is not None and keep_serving_s > 0:
             time.sleep(keep_serving_s)
         self._stop_server()
