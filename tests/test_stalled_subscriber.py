@@ -16,6 +16,7 @@ says); the keep-all one keeps them all, in its own memory.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -86,7 +87,8 @@ class Stalled:
 def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path, request):
     dom = domain_id_for(request.node.name)
     env = ros_env(dom)
-    minutes = 0.3
+    # ROTOR_TWIN_SOAK_MINUTES=10 makes this the 10-minute soak of docs/reliability.md
+    minutes = float(os.environ.get("ROTOR_TWIN_SOAK_MINUTES", "0.3"))
     stalled = [Stalled(dom, "/rotor_twin", r) for r in ("reliable", "best_effort", "keep_all")]
     js = tmp_path / "soak.json"
     proc = subprocess.Popen(
@@ -112,7 +114,7 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
     try:
         assert wait_for(lambda: all(s.matched() for s in stalled) or proc.poll() is not None, 90.0)
         assert all(s.matched() for s in stalled), "the stalled subscribers never matched the twin"
-        out, _ = proc.communicate(timeout=240)
+        out, _ = proc.communicate(timeout=240 + 90 * minutes)
     finally:
         if proc.poll() is None:
             proc.kill()
