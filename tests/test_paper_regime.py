@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 import pytest
 
 from rotor_twin import Rotor, load_preset
@@ -71,3 +73,60 @@ def test_paper_regime_preset_shows_petals_and_the_kc_effect():
     assert a["rub_class"] == "partial" and a["contact_arcs_per_rev"] >= 2
     change = b["disk_x_1x_m"] / a["disk_x_1x_m"] - 1
     assert -0.30 < change < -0.10  # the paper's claim 2: about -20 %
+
+
+def _fake_results(tasks, fail_key):
+    """Deterministic stand-in metrics per regime task (no simulation): the rub runs at the
+    larger k_c have a 20 % smaller 1x; every other quantity fixed."""
+    import json
+
+    out = []
+    for key, t in tasks.items():
+        p = json.loads(t["params_json"])
+        rub = p["rub.enabled"]
+        one_x = 1e-5 if not rub or p["rub.stiffness_n_per_m"] < 2e10 else 0.8e-5
+        if key == fail_key:
+            out.append({"key": key, "status": "runaway", "error": "boom", "cpu_s": 0.1})
+            continue
+        m = dict(peak_radius_m=1.2e-5, x_peak_m=1.1e-5, one_x_m=one_x, half_m=1e-8,
+                 third_m=1e-8, disk_3x_m=1e-7, disk_4x_m=1e-7, bear_3x=1.0, bear_4x=0.5,
+                 bear_5x=0.2, nonsync=0.1 if rub else 0.001, contact_fraction=0.2 if rub else 0,
+                 arcs=3.0 if rub else 0.0, rub_class="partial" if rub else "none",
+                 raw_ratio=0.5, env_ratio=0.005)  # fmt: skip
+        out.append({"key": key, "status": "ok", "error": "", "cpu_s": 0.1, "m": m})
+    return out
+
+
+def test_regime_evaluation_regions_and_section_without_simulating(tmp_path):
+    from rotor_twin.sweep.regime import QUICK_GRID, finish, plan
+    from rotor_twin.sweep.regime_report import (
+        PrintedSummary,
+        printed_text,
+        regime_figures,
+        render_section,
+        where,
+    )
+    from rotor_twin.sweep.paper_claims import ClaimRow
+
+    tasks, slices, hroles = plan(QUICK_GRID)
+    assert len(tasks) < sum(len(s.roles) * 3 for s in slices)  # shared runs simulated once
+    fail = hroles[(150.0, 6e-5)]  # used by the healthy map only
+    reg = finish(QUICK_GRID, slices, hroles, _fake_results(tasks, fail), wall_s=1.0)
+    assert reg.n_failed == 1
+    assert np.isnan(reg.healthy.x_peak_m).sum() == 1
+    kc = reg.slice("kc")
+    # k_c bases 1e8 and 1e10: only 1e10 -> 3e10 crosses the fake 2e10 step (-20 %)
+    assert kc.holds["2"][:, 1].tolist() == [1.0] * len(QUICK_GRID.deltas_m)
+    assert np.nansum(kc.holds["2"][:, 0]) == 0
+    assert "kc:" in reg.region("2")
+    assert reg.region("4b").startswith("nowhere in the explored ranges")
+    w = where(reg, "2")
+    assert w.at_paper == "holds"  # the paper's point is k_c = 1e10 -> 3e10 N/m
+    ps = PrintedSummary({}, 0.0)
+    assert printed_text(ps, "2").startswith("n/a")
+    rows = [ClaimRow("2", "1x falls by 20 %", "-20 %", "x", "no", "why")]
+    figs = regime_figures(reg, tmp_path, dpi=30)
+    assert set(figs) == {"speed", "kc", "ecc", "healthy"}
+    assert all((tmp_path / f).stat().st_size > 1000 for f in figs.values())
+    text = "\n".join(render_section(reg, ps, rows, figs))
+    assert "## Where the paper's claims hold" in text and "| 2 | 1x falls by 20 % | no |" in text

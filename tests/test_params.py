@@ -49,7 +49,8 @@ def test_presets_load_and_differ():
     for name in PRESETS:
         p = load_preset(name)
         seen.add(p)
-        assert p["speed_hz"] == pytest.approx(59.94)
+        if not name.startswith("paper_regime"):  # issue 16: those sit where the picture appears
+            assert p["speed_hz"] == pytest.approx(59.94)
     assert len(seen) == len(PRESETS)
     assert (
         load_preset("rub_inner")["rub.enabled"] and load_preset("rub_inner")["inner_defect.enabled"]

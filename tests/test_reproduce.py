@@ -1,4 +1,5 @@
-"""scripts/reproduce_paper.py --quick: the report exists, every claim row has numbers and a verdict."""
+"""scripts/reproduce_paper.py --quick: the report exists, every claim row has numbers and a
+verdict, and the section "Where the paper's claims hold" has its maps and printed equations."""
 
 from __future__ import annotations
 
@@ -49,7 +50,7 @@ def _claim_rows(text):
     rows = {}
     for line in text.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split(" | ")]
-        if line.startswith("| ") and len(cells) == 6 and cells[0] in CLAIM_IDS:
+        if line.startswith("| ") and len(cells) == 8 and cells[0] in CLAIM_IDS:
             rows[cells[0]] = cells
     return rows
 
@@ -58,12 +59,14 @@ def test_every_claim_has_a_row_with_numbers_and_a_verdict(report):
     _, text = report
     rows = _claim_rows(text)
     assert set(rows) == set(CLAIM_IDS), sorted(rows)
-    for cid, (_, claim, paper, ours, verdict, note) in rows.items():
+    for cid, (_, claim, paper, ours, verdict, note, where, printed) in rows.items():
         assert claim and paper
         assert re.search(r"\d", ours) and "n/a" not in ours, (cid, ours)
         assert verdict in ("yes", "no", "partly"), (cid, verdict)
         if verdict != "yes":
             assert len(note) > 20, (cid, "a claim that does not reproduce needs the reason")
+        assert where and where != "not run", (cid, where)
+        assert printed and printed != "not run", (cid, printed)
 
 
 def test_report_details_table3_resolution_and_figures(report):
@@ -92,3 +95,27 @@ def test_table3_lines_are_on_the_kinematic_frequencies(report):
         assert (
             m and float(m.group(1)) < 0.12
         )  # even at 1 Hz resolution, the interpolated lines sit on theory
+
+
+def test_where_the_claims_hold_section_maps_and_printed_equations(report):
+    out, text = report
+    assert "## Where the paper's claims hold" in text
+    assert "### The paper's equations as printed" in text
+    for name in ("regime_speed", "regime_kc", "regime_ecc", "regime_healthy"):
+        assert f"]({name}.png)" in text
+        assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the printed equations were integrated for every case in both scalings
+    for case in ("k0:", "k1:", "k3:", "e1:", "e3:"):
+        for scaling in ("printed", "consistent"):
+            assert re.search(rf"\| {case}[^|]*\| {scaling} \|[^|]*\|[^|]*\| ok \|", text), (
+                case,
+                scaling,
+            )
+    assert "What matched and what did not" in text
+    claims = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
+    for cid in CLAIM_IDS:
+        c = claims[cid]
+        assert c["where_it_holds"] and c["printed_equations"], cid
+        assert c["at_paper_point_regime_grid"] in ("holds", "does not hold", "n/a"), cid
+    # the paper's own point, as the studies measure it: claim 2 does not hold there
+    assert claims["2"]["at_paper_point_regime_grid"] == "does not hold"

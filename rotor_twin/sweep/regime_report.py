@@ -256,9 +256,10 @@ def render_section(
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
-        w = where(reg, r[0])
+        w = where(reg, r.id)
         L.append(
-            f"| {r[0]} | {r[1]} | {r[4]} | {w.at_paper} | {w.region} | {printed_text(ps, r[0])} |"
+            f"| {r.id} | {r.claim} | {r.reproduced} | {w.at_paper} | {w.region} | "
+            f"{printed_text(ps, r.id)} |"
         )
     L += [""]
     for name, title in (("speed", "speed × δ"), ("kc", "k_c × δ"), ("ecc", "e × δ"),
@@ -271,34 +272,47 @@ def render_section(
 
 
 def _reading(reg: RegimeResult) -> list[str]:
-    """Measured statements that follow from the maps (computed, not written by hand)."""
-    s = reg.slice("speed")
-    inside = s.metrics["healthy_over_delta"] < 1
-    cls = s.metrics["class"]
-    contact_inside = int(np.sum(inside & (cls > 0)))
-    n_inside = int(np.sum(inside))
-    lines = [
-        "**Reading the maps.** "
-        f"In the speed × δ slice the healthy orbit lies inside the clearance at {n_inside} "
-        "points; at "
-        f"{contact_inside} of them the rub run touches the stator. With the stator centred on "
-        "the rotor's "
-        "equilibrium and nothing but unbalance to drive it, an orbit that fits inside δ never "
-        "reaches the "
-        "stator, so the paper's sequence *ellipse inside the clearance → petals under rub at the "
-        "same δ* "
-        "(claim 5a as stated) cannot occur at one operating point of this model; petals (partial "
-        "rub, several "
-        "contacts per revolution) appear where the free orbit exceeds δ by a moderate factor.",
-    ]
-    c2 = reg.slice("kc").holds["2"]
-    if np.nansum(c2) > 0:
-        lines[0] += (
-            " The −20 % 1x step appears where k_c is comparable to the shaft stiffness (2.5e7 "
-            "N/m) rather than "
-            "at 1e10 N/m, and where the free orbit is a few clearances large."
+    """Measured statements that follow from the maps (computed from them, not hand-written)."""
+    ratio_all, petal_ratio, c2_ratio, c2_kc = [], [], [], []
+    n_inside = contact_inside = 0
+    for s in reg.slices:
+        hr, cls = s.metrics["healthy_over_delta"], s.metrics["class"]
+        ok = np.isfinite(hr) & np.isfinite(cls)
+        n_inside += int(np.sum(ok & (hr < 1)))
+        contact_inside += int(np.sum(ok & (hr < 1) & (cls > 0)))
+        ratio_all += list(hr[ok])
+        petal_ratio += list(hr[s.holds["5a_petals"] == 1])
+        c2_ratio += list(hr[s.holds["2"] == 1])
+        if s.name == "kc":
+            jj, ii = np.nonzero(s.holds["2"] == 1)
+            c2_kc += [s.x_values[i] for i in ii]
+    text = (
+        f"**Reading the maps.** Over the three slices the healthy orbit lies inside the clearance "
+        f"at {n_inside} points; at {contact_inside} of them the rub run touches the stator. With "
+        "the stator centred on the rotor's equilibrium and nothing but unbalance to drive it, an "
+        "orbit that fits inside δ does not reach the stator, so the paper's sequence *ellipse "
+        "inside the clearance → petals under rub at the same δ* (claim 5a as stated) needs a "
+        "change of operating point in this model (preset `paper_regime_runup` changes the speed)."
+    )
+    if petal_ratio:
+        text += (
+            f" Petals (partial rub, ≥ 2 contacts per revolution) appear at {len(petal_ratio)} "
+            f"points, where the free orbit is {min(petal_ratio):.2g}–{max(petal_ratio):.2g} "
+            "clearances large."
         )
-    return lines + [""]
+    if c2_ratio:
+        text += (
+            f" The −20 % 1x step (claim 2) holds at {len(c2_ratio)} points, with free orbits of "
+            f"{min(c2_ratio):.2g}–{max(c2_ratio):.2g} clearances"
+            + (
+                f"; in the k_c slice at k_c = {min(c2_kc):.0e}–{max(c2_kc):.0e} N/m (the shaft "
+                "stiffness is 2.5e7 N/m), not at 1e10 N/m"
+                if c2_kc
+                else ""
+            )
+            + "."
+        )
+    return [text, ""]
 
 
 def _printed_section(ps: PrintedSummary) -> list[str]:
