@@ -694,7 +694,7 @@ PRESETS: dict[str, str] = {
     "outer": "2 mm outer-race defect on the left bearing (bottom of the load zone)",
     "rub_inner": "rub-impact and a 2 mm inner-race defect on the left bearing",
     "rub_outer": "rub-impact and a 2 mm outer-race defect on the left bearing",
-    "paper_regime": "the paper's rub picture: 150 Hz, clearance 70 um, k_c 2e8 N/m (3 petals)",
+    "paper_regime": "the paper's rub picture: 150 Hz, clearance 70 um, k_c 2e8 N/m (flower orbit)",
     "paper_regime_runup": "110 -> 150 Hz run-up: healthy ellipse inside the clearance -> petals",
 }
 

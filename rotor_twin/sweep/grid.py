@@ -71,7 +71,8 @@ def parse_vary(item: str) -> Vary:
         raise ParameterError(
             f"--vary {key}",
             spec,
-            f"{key} is {kind}; only numeric parameters can be swept (vary it with separate runs and --set)",
+            f"{key} is {kind}; only numeric parameters can be swept (vary it with separate runs "
+            "and --set)",
         )
     if ":" in spec:
         parts = spec.split(":")
@@ -81,7 +82,8 @@ def parse_vary(item: str) -> Vary:
             parts = parts[:3]
         if len(parts) != 3:
             raise InputError(
-                f"--vary {item!r}: expected key=start:stop:count or key=start:stop:count:log ({_EXAMPLE})"
+                f"--vary {item!r}: expected key=start:stop:count or key=start:stop:count:log "
+                f"({_EXAMPLE})"
             )
         start = _number(item, key, "start", parts[0])
         stop = _number(item, key, "stop", parts[1])
@@ -104,7 +106,8 @@ def parse_vary(item: str) -> Vary:
             raise InputError(f"--vary {item!r}: count {count} of {key} exceeds {MAX_POINTS}")
         if count == 1 and start != stop:
             raise InputError(
-                f"--vary {item!r}: count 1 needs start = stop (one value); use key=VALUE for a single value"
+                f"--vary {item!r}: count 1 needs start = stop (one value); use key=VALUE for a "
+                "single value"
             )
         if log:
             if not (start > 0 and stop > 0):
@@ -129,13 +132,15 @@ def parse_vary(item: str) -> Vary:
                 raise ParameterError(
                     key,
                     v,
-                    f"{key} is an integer parameter: choose start, stop and count so that every value is an integer",
+                    f"{key} is an integer parameter: choose start, stop and count so that every "
+                    "value is an integer",
                 )
             v = int(round(v))
         values.append(s.coerce(v))  # range check, error names the key
     if len(set(values)) != len(values):
         raise InputError(
-            f"--vary {item!r}: the values of {key} repeat ({', '.join(f'{v:g}' for v in values[:6])}...)"
+            f"--vary {item!r}: the values of {key} repeat "
+            f"({', '.join(f'{v:g}' for v in values[:6])}...)"
         )
     return Vary(key, tuple(values), item)
 
@@ -163,7 +168,10 @@ def grid_points(varies: Sequence[Vary]) -> list[dict[str, Any]]:
     if not varies:
         return [{}]
     keys = [v.key for v in varies]
-    return [dict(zip(keys, combo)) for combo in itertools.product(*(v.values for v in varies))]
+    return [
+        dict(zip(keys, combo, strict=True))
+        for combo in itertools.product(*(v.values for v in varies))
+    ]
 
 
 def validate_points(base, points: Sequence[Mapping[str, Any]]):

@@ -20,7 +20,8 @@ from rotor_twin.sweep.worker import make_task, simulate_features, simulate_poinc
 def base_params(
     preset: str | None = None, config: str | None = None, sets: Sequence[str] | None = None
 ):
-    """The fixed part of a sweep: a preset (default ``healthy``) or TOML file, plus ``--set`` items."""
+    """The fixed part of a sweep: a preset (default ``healthy``) or TOML file, plus ``--set``
+    items."""
     from rotor_twin.physics.params import Params, load_preset, parse_set
 
     base = Params.from_toml(config) if config else load_preset(preset or "healthy")
@@ -50,7 +51,7 @@ def _tasks(base, varies, duration_s, revs, settle_s, **extra):
     params = validate_points(base, points)
     return [
         make_task(i, p, pt, duration_s=duration_s, revs=revs, settle_s=settle_s, **extra)
-        for i, (p, pt) in enumerate(zip(params, points))
+        for i, (p, pt) in enumerate(zip(params, points, strict=True))
     ]
 
 
@@ -88,7 +89,8 @@ def run_sweep(
     feature_kw: Mapping[str, Any] | None = None,
     connect_timeout_s: float = 20.0,
 ):
-    """Simulate every grid point and return ``(rows, meta)``; one feature row per point, in grid order.
+    """Simulate every grid point and return ``(rows, meta)``; one feature row per point, in
+    grid order.
 
     Row keys: ``run_index``, the swept parameters (dotted keys), ``status`` (``ok`` /
     ``runaway`` / ``error``), ``error``, ``sim_duration_s``, ``sim_settle_s``,
