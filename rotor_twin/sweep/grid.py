@@ -11,6 +11,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from rotor_twin.errors import InputError, ParameterError
+from rotor_twin.validate import integer
+from rotor_twin.validate import number as number_rule
 
 #: A sweep of more points than this is refused (a typo in a count, most likely).
 MAX_POINTS = 200_000
@@ -30,18 +32,34 @@ class Vary:
         return len(self.values)
 
 
-def _number(item, key, field, text):
+_FINITE = number_rule()
+_COUNT = integer(lo=1, hi=MAX_POINTS)
+
+
+def _number(item: str, key: str, field: str, text: str) -> float:
+    """One number of a ``--vary`` item, validated by :mod:`rotor_twin.validate`."""
     try:
-        v = float(text.strip())
-    except (TypeError, ValueError):
+        return _FINITE.check(f"--vary {key} {field}", text.strip())
+    except ParameterError as err:
         raise InputError(
-            f"--vary {item!r}: {field} {text.strip()!r} of {key} is not a number ({_EXAMPLE})"
+            f"--vary {item!r}: {field} {text.strip()!r} of {key} is not a number "
+            f"({err.allowed}; {_EXAMPLE})"
         ) from None
-    if not math.isfinite(v):
+
+
+def _count(item: str, key: str, text: str) -> int:
+    """The count of a ``--vary`` item (``3`` or ``3.0``), checked by :mod:`rotor_twin.validate`."""
+    t = text.strip()
+    try:
+        value: object = float(t) if "." in t or "e" in t.lower() else t
+    except ValueError:
+        value = t
+    try:
+        return int(_COUNT.check(f"--vary {key} count", value))
+    except ParameterError as err:
         raise InputError(
-            f"--vary {item!r}: {field} {text.strip()!r} of {key} is not a finite number"
-        )
-    return v
+            f"--vary {item!r}: count {t!r} of {key} must be an integer >= 1 ({err.allowed})"
+        ) from None
 
 
 def parse_vary(item: str) -> Vary:
@@ -87,23 +105,7 @@ def parse_vary(item: str) -> Vary:
             )
         start = _number(item, key, "start", parts[0])
         stop = _number(item, key, "stop", parts[1])
-        c = parts[2].strip()
-        try:
-            count = int(c)
-        except ValueError:
-            try:
-                cf = float(c)
-            except ValueError:
-                cf = math.nan
-            if not (math.isfinite(cf) and cf == int(cf)):
-                raise InputError(
-                    f"--vary {item!r}: count {c!r} of {key} is not an integer >= 1"
-                ) from None
-            count = int(cf)
-        if count < 1:
-            raise InputError(f"--vary {item!r}: count {c!r} of {key} must be an integer >= 1")
-        if count > MAX_POINTS:
-            raise InputError(f"--vary {item!r}: count {count} of {key} exceeds {MAX_POINTS}")
+        count = _count(item, key, parts[2])
         if count == 1 and start != stop:
             raise InputError(
                 f"--vary {item!r}: count 1 needs start = stop (one value); use key=VALUE for a "

@@ -58,14 +58,20 @@ def printed_text(ps: PrintedSummary, cid: str) -> str:
     if h is None or k1 is None:
         return f"n/a ({ps.status('k0')}; {ps.status('k1')})"
     if cid == "2":
-        return f"{ps.one_x_change() * 100:+.2f} % (no contact: R ≤ {k1['R_peak']:.2f} < Δ = 1.9)"
+        d = ps.cases[("k1", "printed")]["groups"]["Delta"]
+        touch = "no contact" if k1["contact_fraction"] == 0 else "contact"
+        return f"{ps.one_x_change() * 100:+.2f} % ({touch}: R ≤ {k1['R_peak']:.2f}, Δ = {d:.3g})"
     if cid == "2b":
         e1, e3 = ps.s("e1"), ps.s("e3")
         if not e1 or not e3:
             return "n/a"
+        v = [e1["x_1x_gamma_m"], k1["x_1x_gamma_m"], e3["x_1x_gamma_m"]]
+        trend = (
+            "falls" if v[0] > v[1] > v[2] else "grows" if v[0] < v[1] < v[2] else "is not monotonic"
+        )
         return (
-            f"1x grows with e: {e1['x_1x_gamma_m'] * 1e6:.2f} / {k1['x_1x_gamma_m'] * 1e6:.2f} / "
-            f"{e3['x_1x_gamma_m'] * 1e6:.2f} µm (x = X γ) at e = 0.047 / 0.05 / 0.06 mm"
+            f"1x {trend} with e: {v[0] * 1e6:.2f} / {v[1] * 1e6:.2f} / {v[2] * 1e6:.2f} µm "
+            "(x = X γ) at e = 0.047 / 0.05 / 0.06 mm"
         )
     if cid == "4a":
         return (
@@ -84,17 +90,22 @@ def printed_text(ps: PrintedSummary, cid: str) -> str:
             f"not 320 µm{extra}"
         )
     if cid == "5a":
+        d = ps.cases[("k0", "printed")]["groups"]["Delta"]
+        inside = "inside" if h["R_peak"] < d else "not inside"
+        cf = k1["contact_fraction"]
         return (
-            f"ellipse inside the clearance (R ≤ {h['R_peak']:.2f} < Δ = 1.9, axes "
-            f"{h['ellipse_major']:.2f} × {h['ellipse_minor']:.2g}: a line, both forcings are "
-            "cos τ), and with k_c on still no "
-            f"contact (contact fraction {k1['contact_fraction']:.2f}): no petals"
+            f"healthy ellipse {inside} the clearance (R ≤ {h['R_peak']:.2f}, Δ = {d:.3g}; axes "
+            f"{h['ellipse_major']:.2f} × {h['ellipse_minor']:.2g}, both forcings cos τ); with "
+            f"k_c = 1e10 N/m contact fraction {cf:.2f}, "
+            + ("no petals" if cf == 0 else f"{k1['contacts_per_rev']:.2f} contacts per revolution")
         )
     if cid == "5c":
+        same = abs(k1["half_over_1x"] - h["half_over_1x"]) <= 0.01 * max(h["half_over_1x"], 1e-12)
         return (
             f"0.5x / 1x {k1['half_over_1x']:.3f} with k_c = 1e10 vs {h['half_over_1x']:.3f} "
-            "healthy "
-            "(the same: no contact)"
+            f"healthy (contact fraction {k1['contact_fraction']:.2f}"
+            + ("; no change" if same else "")
+            + ")"
         )
     return "not evaluated (no defect / study not run with the printed equations)"
 
@@ -364,6 +375,21 @@ def _printed_section(ps: PrintedSummary) -> list[str]:
         chg = ps.one_x_change()
         cf = k1["contact_fraction"]
         petals = "no" if cf == 0 else f"contact fraction {cf:.2f}"
+        gp, gc = ps.cases[("k0", "printed")]["groups"], ps.cases.get(("k0", "consistent"))
+        stiff = gp["K"] / gc["groups"]["K"] if gc else float("nan")
+        delta = gp["Delta"]
+        why = (
+            f" — with the printed K the shaft is {stiff:.0f} times (ω) stiffer than with the "
+            "consistent scaling and the ball deflection keeps almost no clearance (X − γ with X "
+            "~ 1), "
+            f"so the disk's orbit (nondimensional radius {h['R_peak']:.2f}) stays inside "
+            f"Δ = {delta:.3g} and the stator is never touched. What *does* match is the "
+            "qualitative "
+            "picture of Fig 7a: an ellipse inside the clearance — but nothing changes when k_c is "
+            "switched on."
+            if cf == 0 and h["R_peak"] < delta
+            else f" (healthy radius {h['R_peak']:.2f}, Δ = {delta:.3g})."
+        )
         L += [
             "**What matched and what did not.** "
             f"Healthy peak: {_um(h['x_peak_gamma_m'], 2)} (X γ) / {_um(h['x_peak_e_m'], 1)} (X "
@@ -374,24 +400,19 @@ def _printed_section(ps: PrintedSummary) -> list[str]:
             f"{chg * 100:+.2f} % — the "
             f"−20 % {'reproduced' if abs(chg + 0.2) <= 0.05 else 'not reproduced'}. Petal orbits: "
             + petals
-            + " — with the printed K the shaft is ω ≈ 377 times too stiff and the ball deflection "
-            "keeps almost no "
-            "clearance (X − γ with X ~ 1), so the disk's orbit (nondimensional radius "
-            f"{h['R_peak']:.2f}) stays inside Δ = 1.9 and the stator is never touched. What "
-            "*does* match is the "
-            "qualitative picture of Fig 7a: an ellipse inside the clearance — but nothing "
-            "changes when k_c is "
-            "switched on. The paper's numbers therefore do not follow from its printed scaling "
-            "either.",
+            + why
+            + " Whether the paper's numbers follow from its printed scaling: "
+            + ("yes" if ok120 and ok320 and abs(chg + 0.2) <= 0.05 else "no")
+            + ".",
             "",
         ]
     if hc:
         L += [
             f"The consistent scaling gives a healthy 1x of {_um(hc['x_1x_gamma_m'], 2)} (x = X "
-            "γ), the "
-            "dimensional simulator's value at the paper's point (11.8 µm): the reference "
-            "integrates the same "
-            "model, and the difference above is the printed scaling alone.",
+            "γ), "
+            "to compare with the dimensional simulator's healthy 1x at the paper's point (the "
+            "free 1x orbit in claim 2's note); where they agree, the reference integrates the "
+            "same model and the difference above is the printed scaling alone.",
             "",
         ]
     return L
