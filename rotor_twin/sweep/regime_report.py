@@ -58,14 +58,20 @@ def printed_text(ps: PrintedSummary, cid: str) -> str:
     if h is None or k1 is None:
         return f"n/a ({ps.status('k0')}; {ps.status('k1')})"
     if cid == "2":
-        return f"{ps.one_x_change() * 100:+.2f} % (no contact: R ≤ {k1['R_peak']:.2f} < Δ = 1.9)"
+        d = ps.cases[("k1", "printed")]["groups"]["Delta"]
+        touch = "no contact" if k1["contact_fraction"] == 0 else "contact"
+        return f"{ps.one_x_change() * 100:+.2f} % ({touch}: R ≤ {k1['R_peak']:.2f}, Δ = {d:.3g})"
     if cid == "2b":
         e1, e3 = ps.s("e1"), ps.s("e3")
         if not e1 or not e3:
             return "n/a"
+        v = [e1["x_1x_gamma_m"], k1["x_1x_gamma_m"], e3["x_1x_gamma_m"]]
+        trend = (
+            "falls" if v[0] > v[1] > v[2] else "grows" if v[0] < v[1] < v[2] else "is not monotonic"
+        )
         return (
-            f"1x grows with e: {e1['x_1x_gamma_m'] * 1e6:.2f} / {k1['x_1x_gamma_m'] * 1e6:.2f} / "
-            f"{e3['x_1x_gamma_m'] * 1e6:.2f} µm (x = X γ) at e = 0.047 / 0.05 / 0.06 mm"
+            f"1x {trend} with e: {v[0] * 1e6:.2f} / {v[1] * 1e6:.2f} / {v[2] * 1e6:.2f} µm "
+            "(x = X γ) at e = 0.047 / 0.05 / 0.06 mm"
         )
     if cid == "4a":
         return (
@@ -84,17 +90,22 @@ def printed_text(ps: PrintedSummary, cid: str) -> str:
             f"not 320 µm{extra}"
         )
     if cid == "5a":
+        d = ps.cases[("k0", "printed")]["groups"]["Delta"]
+        inside = "inside" if h["R_peak"] < d else "not inside"
+        cf = k1["contact_fraction"]
         return (
-            f"ellipse inside the clearance (R ≤ {h['R_peak']:.2f} < Δ = 1.9, axes "
-            f"{h['ellipse_major']:.2f} × {h['ellipse_minor']:.2g}: a line, both forcings are "
-            "cos τ), and with k_c on still no "
-            f"contact (contact fraction {k1['contact_fraction']:.2f}): no petals"
+            f"healthy ellipse {inside} the clearance (R ≤ {h['R_peak']:.2f}, Δ = {d:.3g}; axes "
+            f"{h['ellipse_major']:.2f} × {h['ellipse_minor']:.2g}, both forcings cos τ); with "
+            f"k_c = 1e10 N/m contact fraction {cf:.2f}, "
+            + ("no petals" if cf == 0 else f"{k1['contacts_per_rev']:.2f} contacts per revolution")
         )
     if cid == "5c":
+        same = abs(k1["half_over_1x"] - h["half_over_1x"]) <= 0.01 * max(h["half_over_1x"], 1e-12)
         return (
             f"0.5x / 1x {k1['half_over_1x']:.3f} with k_c = 1e10 vs {h['half_over_1x']:.3f} "
-            "healthy "
-            "(the same: no contact)"
+            f"healthy (contact fraction {k1['contact_fraction']:.2f}"
+            + ("; no change" if same else "")
+            + ")"
         )
     return "not evaluated (no defect / study not run with the printed equations)"
 
@@ -256,9 +267,10 @@ def render_section(
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
-        w = where(reg, r[0])
+        w = where(reg, r.id)
         L.append(
-            f"| {r[0]} | {r[1]} | {r[4]} | {w.at_paper} | {w.region} | {printed_text(ps, r[0])} |"
+            f"| {r.id} | {r.claim} | {r.reproduced} | {w.at_paper} | {w.region} | "
+            f"{printed_text(ps, r.id)} |"
         )
     L += [""]
     for name, title in (("speed", "speed × δ"), ("kc", "k_c × δ"), ("ecc", "e × δ"),
@@ -271,34 +283,47 @@ def render_section(
 
 
 def _reading(reg: RegimeResult) -> list[str]:
-    """Measured statements that follow from the maps (computed, not written by hand)."""
-    s = reg.slice("speed")
-    inside = s.metrics["healthy_over_delta"] < 1
-    cls = s.metrics["class"]
-    contact_inside = int(np.sum(inside & (cls > 0)))
-    n_inside = int(np.sum(inside))
-    lines = [
-        "**Reading the maps.** "
-        f"In the speed × δ slice the healthy orbit lies inside the clearance at {n_inside} "
-        "points; at "
-        f"{contact_inside} of them the rub run touches the stator. With the stator centred on "
-        "the rotor's "
-        "equilibrium and nothing but unbalance to drive it, an orbit that fits inside δ never "
-        "reaches the "
-        "stator, so the paper's sequence *ellipse inside the clearance → petals under rub at the "
-        "same δ* "
-        "(claim 5a as stated) cannot occur at one operating point of this model; petals (partial "
-        "rub, several "
-        "contacts per revolution) appear where the free orbit exceeds δ by a moderate factor.",
-    ]
-    c2 = reg.slice("kc").holds["2"]
-    if np.nansum(c2) > 0:
-        lines[0] += (
-            " The −20 % 1x step appears where k_c is comparable to the shaft stiffness (2.5e7 "
-            "N/m) rather than "
-            "at 1e10 N/m, and where the free orbit is a few clearances large."
+    """Measured statements that follow from the maps (computed from them, not hand-written)."""
+    ratio_all, petal_ratio, c2_ratio, c2_kc = [], [], [], []
+    n_inside = contact_inside = 0
+    for s in reg.slices:
+        hr, cls = s.metrics["healthy_over_delta"], s.metrics["class"]
+        ok = np.isfinite(hr) & np.isfinite(cls)
+        n_inside += int(np.sum(ok & (hr < 1)))
+        contact_inside += int(np.sum(ok & (hr < 1) & (cls > 0)))
+        ratio_all += list(hr[ok])
+        petal_ratio += list(hr[s.holds["5a_petals"] == 1])
+        c2_ratio += list(hr[s.holds["2"] == 1])
+        if s.name == "kc":
+            jj, ii = np.nonzero(s.holds["2"] == 1)
+            c2_kc += [s.x_values[i] for i in ii]
+    text = (
+        f"**Reading the maps.** Over the three slices the healthy orbit lies inside the clearance "
+        f"at {n_inside} points; at {contact_inside} of them the rub run touches the stator. With "
+        "the stator centred on the rotor's equilibrium and nothing but unbalance to drive it, an "
+        "orbit that fits inside δ does not reach the stator, so the paper's sequence *ellipse "
+        "inside the clearance → petals under rub at the same δ* (claim 5a as stated) needs a "
+        "change of operating point in this model (preset `paper_regime_runup` changes the speed)."
+    )
+    if petal_ratio:
+        text += (
+            f" Petals (partial rub, ≥ 2 contacts per revolution) appear at {len(petal_ratio)} "
+            f"points, where the free orbit is {min(petal_ratio):.2g}–{max(petal_ratio):.2g} "
+            "clearances large."
         )
-    return lines + [""]
+    if c2_ratio:
+        text += (
+            f" The −20 % 1x step (claim 2) holds at {len(c2_ratio)} points, with free orbits of "
+            f"{min(c2_ratio):.2g}–{max(c2_ratio):.2g} clearances"
+            + (
+                f"; in the k_c slice at k_c = {min(c2_kc):.0e}–{max(c2_kc):.0e} N/m (the shaft "
+                "stiffness is 2.5e7 N/m), not at 1e10 N/m"
+                if c2_kc
+                else ""
+            )
+            + "."
+        )
+    return [text, ""]
 
 
 def _printed_section(ps: PrintedSummary) -> list[str]:
@@ -350,6 +375,21 @@ def _printed_section(ps: PrintedSummary) -> list[str]:
         chg = ps.one_x_change()
         cf = k1["contact_fraction"]
         petals = "no" if cf == 0 else f"contact fraction {cf:.2f}"
+        gp, gc = ps.cases[("k0", "printed")]["groups"], ps.cases.get(("k0", "consistent"))
+        stiff = gp["K"] / gc["groups"]["K"] if gc else float("nan")
+        delta = gp["Delta"]
+        why = (
+            f" — with the printed K the shaft is {stiff:.0f} times (ω) stiffer than with the "
+            "consistent scaling and the ball deflection keeps almost no clearance (X − γ with X "
+            "~ 1), "
+            f"so the disk's orbit (nondimensional radius {h['R_peak']:.2f}) stays inside "
+            f"Δ = {delta:.3g} and the stator is never touched. What *does* match is the "
+            "qualitative "
+            "picture of Fig 7a: an ellipse inside the clearance — but nothing changes when k_c is "
+            "switched on."
+            if cf == 0 and h["R_peak"] < delta
+            else f" (healthy radius {h['R_peak']:.2f}, Δ = {delta:.3g})."
+        )
         L += [
             "**What matched and what did not.** "
             f"Healthy peak: {_um(h['x_peak_gamma_m'], 2)} (X γ) / {_um(h['x_peak_e_m'], 1)} (X "
@@ -360,24 +400,19 @@ def _printed_section(ps: PrintedSummary) -> list[str]:
             f"{chg * 100:+.2f} % — the "
             f"−20 % {'reproduced' if abs(chg + 0.2) <= 0.05 else 'not reproduced'}. Petal orbits: "
             + petals
-            + " — with the printed K the shaft is ω ≈ 377 times too stiff and the ball deflection "
-            "keeps almost no "
-            "clearance (X − γ with X ~ 1), so the disk's orbit (nondimensional radius "
-            f"{h['R_peak']:.2f}) stays inside Δ = 1.9 and the stator is never touched. What "
-            "*does* match is the "
-            "qualitative picture of Fig 7a: an ellipse inside the clearance — but nothing "
-            "changes when k_c is "
-            "switched on. The paper's numbers therefore do not follow from its printed scaling "
-            "either.",
+            + why
+            + " Whether the paper's numbers follow from its printed scaling: "
+            + ("yes" if ok120 and ok320 and abs(chg + 0.2) <= 0.05 else "no")
+            + ".",
             "",
         ]
     if hc:
         L += [
             f"The consistent scaling gives a healthy 1x of {_um(hc['x_1x_gamma_m'], 2)} (x = X "
-            "γ), the "
-            "dimensional simulator's value at the paper's point (11.8 µm): the reference "
-            "integrates the same "
-            "model, and the difference above is the printed scaling alone.",
+            "γ), "
+            "to compare with the dimensional simulator's healthy 1x at the paper's point (the "
+            "free 1x orbit in claim 2's note); where they agree, the reference integrates the "
+            "same model and the difference above is the printed scaling alone.",
             "",
         ]
     return L
