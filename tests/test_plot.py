@@ -96,7 +96,8 @@ def test_body_data_holds_what_the_panels_show(run_file):
     assert abs(d.pc_x.size - 0.4 * f_r) <= 1
     assert (d.t_zoom[-1] - d.t_zoom[0]) * f_r == pytest.approx(4, abs=0.01)
     assert d.zoom_revs == 4 and d.orbit_revs == 10
-    # the direct spectrum of the disk displacement peaks at 1x; its amplitude matches the order amplitude
+    # the direct spectrum of the disk displacement peaks at 1x; its amplitude matches the order
+    # amplitude
     i = int(np.argmax(d.spec_a))
     assert d.spec_f[i] == pytest.approx(f_r, abs=2 * (d.spec_f[1] - d.spec_f[0]))
     assert d.summary["x_1x_m"] == pytest.approx(d.spec_a[i], rel=0.2)
@@ -162,7 +163,8 @@ def test_no_pyplot_no_gui_and_physics_analysis_do_not_import_plotting(run_file, 
     code = f"""
 import sys
 import rotor_twin.physics, rotor_twin.analysis, rotor_twin.physics.rotor
-assert 'rotor_twin.plotting' not in sys.modules and 'matplotlib' not in sys.modules, 'physics/analysis pulled in plotting'
+assert 'rotor_twin.plotting' not in sys.modules, 'physics/analysis pulled in plotting'
+assert 'matplotlib' not in sys.modules, 'physics/analysis pulled in matplotlib'
 from rotor_twin.plotting import plot_run, load_run
 plot_run(load_run({str(run_file)!r}), {str(tmp_path / 'p')!r}, bodies=('disk',), dpi=40)
 assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'

@@ -1,4 +1,5 @@
-"""rotor-twin plot: figures of a run file (time history, phase portrait, Poincaré, orbit, spectra)."""
+"""rotor-twin plot: figures of a run file (time history, phase portrait, Poincaré, orbit,
+spectra)."""
 
 from __future__ import annotations
 
@@ -45,7 +46,8 @@ def add_arguments(p):
         "--fmax",
         default=None,
         metavar="HZ",
-        help="upper frequency of the direct spectrum (default 10.5 x shaft speed; 4.5 x BPFI for acceleration)",
+        help="upper frequency of the direct spectrum (default 10.5 x shaft speed; 4.5 "
+        "x BPFI for acceleration)",
     )
     p.add_argument(
         "--skip",

@@ -183,6 +183,7 @@ def _node_params(params: Iterable[C.NodeParam]) -> str:
 
 def _model_params() -> str:
     from rotor_twin.physics.params import SCHEMA
+
     return _table(
         ("parameter", "type", "default", "unit", "live", "allowed", "meaning"),
         [

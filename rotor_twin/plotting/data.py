@@ -387,6 +387,7 @@ def describe_text(desc: Mapping[str, Any]) -> str:
     for part, name in (("inner_defect", "inner"), ("outer_defect", "outer")):
         if f"{part}_width_m" in desc:
             parts.append(
-                f"{name}-race defect {desc[f'{part}_width_m'] * 1e3:g} mm ({desc[f'{part}_bearing']})"
+                f"{name}-race defect {desc[f'{part}_width_m'] * 1e3:g} mm "
+                f"({desc[f'{part}_bearing']})"
             )
     return ", ".join(parts)

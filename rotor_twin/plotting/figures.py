@@ -26,7 +26,8 @@ def new_figure(width_in, height_in, layout=None):
 
 
 def _subplots(fig, *args, **kw):
-    """``fig.subplots`` with fixed title positions (automatic title placement measures every axis)."""
+    """``fig.subplots`` with fixed title positions (automatic title placement measures every
+    axis)."""
     import matplotlib
 
     with matplotlib.rc_context({"axes.titley": 1.0, "axes.titlepad": 4.0}):
@@ -64,7 +65,7 @@ def run_figure(d, title=""):
         ),
     )
     order = ("time", "zoom", "phase", "poincare", "orbit", "spectrum", "envelope")
-    for ax, name in zip(axes.flat, order):
+    for ax, name in zip(axes.flat, order, strict=False):
         DRAW[name](ax, d)
     draw_summary(axes.flat[7], d)
     fig.suptitle(f"{d.title}: {title}" if title else d.title, fontsize=11)
@@ -189,7 +190,7 @@ def load_run(path):
         run = Run.load(p)
     except InputError:
         raise
-    except Exception as err:  # np.load raises EOFError, zipfile errors, ... on foreign files
+    except Exception as err:  # noqa: BLE001 - np.load: EOFError, zipfile errors, ... -> InputError
         raise InputError(
             f"{str(p)!r}: not a rotor_twin run file ({err.__class__.__name__}: {err})"
         ) from None

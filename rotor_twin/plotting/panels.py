@@ -142,7 +142,11 @@ def draw_orbit(ax, d: BodyData, color=C_TRACE, show_title=True):
 def _vline_labels(ax, freqs, labels, color, ls="--", lw=0.8, alpha=0.9, y=0.98, fontsize=6.5):
     """Vertical marker lines (one collection, cheap to draw) with rotated labels at the top."""
     lo, hi = ax.get_xlim()
-    keep = [(f0, lab) for f0, lab in zip(freqs, labels) if math.isfinite(f0) and lo <= f0 <= hi]
+    keep = [
+        (f0, lab)
+        for f0, lab in zip(freqs, labels, strict=False)
+        if math.isfinite(f0) and lo <= f0 <= hi
+    ]
     if not keep:
         return
     ax.vlines(
