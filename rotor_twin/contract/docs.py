@@ -17,7 +17,7 @@ import sys
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
-from rotor_twin.contract import topics as C
+from rotor_twin import contract as C
 
 __all__ = ["BLOCKS", "render", "update_text", "check", "write", "DOCS_DIR"]
 
