@@ -5,11 +5,11 @@ All thresholds are documented, with their rationale, in ``docs/monitor.md``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 from rotor_twin.errors import ParameterError
+from rotor_twin.validate import Rule, boolean, choice, integer, number, text
 
 __all__ = [
     "ROLES",
@@ -27,49 +27,38 @@ ROLES = ("bearing", "disk")
 UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "g": 9.80665, "mm/s^2": 1e-3, "mm/s2": 1e-3}
 
 
+_UNIT = choice(*UNITS)
+_ROLE = choice(*ROLES)
+_FLAG = boolean()
+
+
 def unit_scale(unit: object) -> float | None:
     """Factor that converts a channel in ``unit`` to m/s^2 (None for an unknown unit)."""
     if unit is None:
         return None
     try:
-        return UNITS[str(unit).strip().lower().replace(" ", "")]
-    except KeyError:
-        raise ParameterError(
-            "unit", unit, f"one of {sorted(set(UNITS))} or None (unknown)"
-        ) from None
+        return UNITS[_UNIT.check("unit", str(unit).replace(" ", ""))]
+    except ParameterError:
+        raise ParameterError("unit", unit, _UNIT.allowed() + " or None (unknown)") from None
 
 
-def _num(
-    key: str,
-    v: Any,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_open: bool = False,
-    allow_none: bool = False,
-) -> Any:
-    if v is None and allow_none:
-        return None
-    if isinstance(v, bool):
-        raise ParameterError(key, v, "a finite number")
+def _check(obj: object, prefix: str, name: str, rule: Rule, optional: bool = False) -> None:
+    """Validate ``obj.<name>`` with ``rule`` (keyed ``prefix + name`` in the message) and
+    store the converted value; ``optional``: None is kept."""
+    v = getattr(obj, name)
+    if not (optional and v is None):
+        setattr(obj, name, rule.check(prefix + name, v))
+
+
+def _numbers(key: str, value: Any, n: int, allowed: str) -> tuple[float, ...]:
+    """``value`` as a tuple of ``n`` finite numbers, or a ParameterError (``allowed``)."""
     try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ParameterError(key, v, "a finite number") from None
-    if not math.isfinite(f):
-        raise ParameterError(key, v, "a finite number")
-    bad = (lo is not None and (f <= lo if lo_open else f < lo)) or (hi is not None and f > hi)
-    if bad:
-        rng = f"{'>' if lo_open else '>='} {lo:g}" if lo is not None else ""
-        if hi is not None:
-            rng = f"{rng} and <= {hi:g}" if rng else f"<= {hi:g}"
-        raise ParameterError(key, v, f"a finite number {rng}")
-    return f
-
-
-def _int(key: str, v: Any, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise ParameterError(key, v, f"an integer >= {lo}")
-    return v
+        out = tuple(number().check(key, v) for v in value)
+    except (TypeError, ParameterError):
+        raise ParameterError(key, value, allowed) from None
+    if len(out) != n:
+        raise ParameterError(key, value, allowed)
+    return out
 
 
 @dataclass
@@ -101,10 +90,9 @@ class ChannelConfig:
     displacement: tuple | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise ParameterError("channel.name", self.name, "a non-empty string")
-        if self.role not in ROLES:
-            raise ParameterError(f"channel[{self.name}].role", self.role, f"one of {list(ROLES)}")
+        if not text().check("channel.name", self.name):
+            raise ParameterError("channel.name", self.name, "allowed: a non-empty string")
+        self.role = _ROLE.check(f"channel[{self.name}].role", self.role)
         unit_scale(self.unit)
         if self.displacement is not None:
             d = self.displacement
@@ -116,11 +104,13 @@ class ChannelConfig:
                 raise ParameterError(
                     f"channel[{self.name}].displacement",
                     d,
-                    "a pair of channel names (x, y) or None",
+                    "allowed: a pair of channel names (x, y) or None",
                 )
             if self.role != "disk":
                 raise ParameterError(
-                    f"channel[{self.name}].displacement", d, "only for a channel with role 'disk'"
+                    f"channel[{self.name}].displacement",
+                    d,
+                    "allowed: only for a channel with role 'disk'",
                 )
             self.displacement = (d[0], d[1])
 
@@ -152,20 +142,16 @@ class BearingThresholds:
 
     def __post_init__(self) -> None:
         p = "bearing_thresholds."
-        self.line_warn_db = _num(p + "line_warn_db", self.line_warn_db, 0.0, 100.0, lo_open=True)
-        self.line_error_db = _num(p + "line_error_db", self.line_error_db, self.line_warn_db, 100.0)
-        self.modulation_warn = _num(p + "modulation_warn", self.modulation_warn, 0.0, 2.0)
-        self.modulation_error = _num(
-            p + "modulation_error", self.modulation_error, self.modulation_warn, 2.0
-        )
-        self.sideband_db = _num(p + "sideband_db", self.sideband_db, 0.0, 100.0)
-        self.hysteresis_db = _num(p + "hysteresis_db", self.hysteresis_db, 0.0, self.line_warn_db)
-        self.hysteresis_modulation = _num(
-            p + "hysteresis_modulation", self.hysteresis_modulation, 0.0, 1.0, lo_open=True
-        )
-        self.harmonic_tol = _num(p + "harmonic_tol", self.harmonic_tol, 0.0, 0.2, lo_open=True)
-        self.n_harmonics = _int(p + "n_harmonics", self.n_harmonics, 2)
-        self.floor_bins = _int(p + "floor_bins", self.floor_bins, 5)
+        _check(self, p, "line_warn_db", number(0.0, 100.0, lo_open=True))
+        _check(self, p, "line_error_db", number(self.line_warn_db, 100.0))
+        _check(self, p, "modulation_warn", number(0.0, 2.0))
+        _check(self, p, "modulation_error", number(self.modulation_warn, 2.0))
+        _check(self, p, "sideband_db", number(0.0, 100.0))
+        _check(self, p, "hysteresis_db", number(0.0, self.line_warn_db))
+        _check(self, p, "hysteresis_modulation", number(0.0, 1.0, lo_open=True))
+        _check(self, p, "harmonic_tol", number(0.0, 0.2, lo_open=True))
+        _check(self, p, "n_harmonics", integer(2))
+        _check(self, p, "floor_bins", integer(5))
 
 
 @dataclass
@@ -188,27 +174,19 @@ class RubThresholds:
 
     def __post_init__(self) -> None:
         p = "rub_thresholds."
-        self.kurtosis_warn = _num(p + "kurtosis_warn", self.kurtosis_warn, 3.0, 1e6, lo_open=True)
-        self.kurtosis_error = _num(
-            p + "kurtosis_error", self.kurtosis_error, self.kurtosis_warn, 1e6
-        )
-        self.sync_min = _num(p + "sync_min", self.sync_min, 0.0, 1.0)
-        self.impact_sigma = _num(p + "impact_sigma", self.impact_sigma, 1.0, 100.0)
-        self.orbit_warn = _num(p + "orbit_warn", self.orbit_warn, 0.0, 1.0, lo_open=True)
-        self.orbit_error = _num(p + "orbit_error", self.orbit_error, self.orbit_warn, 1.0)
-        self.orbit_tolerance = _num(p + "orbit_tolerance", self.orbit_tolerance, 0.0, 0.5)
-        self.subharmonic_warn_db = _num(
-            p + "subharmonic_warn_db", self.subharmonic_warn_db, -200.0, 100.0
-        )
-        self.subharmonic_error_db = _num(
-            p + "subharmonic_error_db", self.subharmonic_error_db, self.subharmonic_warn_db, 100.0
-        )
-        self.subharmonic_growth_db = _num(
-            p + "subharmonic_growth_db", self.subharmonic_growth_db, 0.0, 200.0, lo_open=True
-        )
-        self.drop_1x_db = _num(p + "drop_1x_db", self.drop_1x_db, 0.0, 100.0, lo_open=True)
-        self.growth_db = _num(p + "growth_db", self.growth_db, 0.0, 100.0, lo_open=True)
-        self.hysteresis = _num(p + "hysteresis", self.hysteresis, 0.0, 1.0, lo_open=True)
+        _check(self, p, "kurtosis_warn", number(3.0, 1e6, lo_open=True))
+        _check(self, p, "kurtosis_error", number(self.kurtosis_warn, 1e6))
+        _check(self, p, "sync_min", number(0.0, 1.0))
+        _check(self, p, "impact_sigma", number(1.0, 100.0))
+        _check(self, p, "orbit_warn", number(0.0, 1.0, lo_open=True))
+        _check(self, p, "orbit_error", number(self.orbit_warn, 1.0))
+        _check(self, p, "orbit_tolerance", number(0.0, 0.5))
+        _check(self, p, "subharmonic_warn_db", number(-200.0, 100.0))
+        _check(self, p, "subharmonic_error_db", number(self.subharmonic_warn_db, 100.0))
+        _check(self, p, "subharmonic_growth_db", number(0.0, 200.0, lo_open=True))
+        _check(self, p, "drop_1x_db", number(0.0, 100.0, lo_open=True))
+        _check(self, p, "growth_db", number(0.0, 100.0, lo_open=True))
+        _check(self, p, "hysteresis", number(0.0, 1.0, lo_open=True))
 
 
 @dataclass
@@ -226,30 +204,17 @@ class SeverityThresholds:
 
     def __post_init__(self) -> None:
         p = "severity_thresholds."
-        z = self.zones_mm_s
-        try:
-            z = tuple(float(v) for v in z)
-        except (TypeError, ValueError):
-            raise ParameterError(
-                p + "zones_mm_s", self.zones_mm_s, "three increasing positive numbers"
-            ) from None
-        if len(z) != 3 or not (0 < z[0] < z[1] < z[2]) or not all(math.isfinite(v) for v in z):
-            raise ParameterError(
-                p + "zones_mm_s",
-                self.zones_mm_s,
-                "three increasing positive numbers (A/B, B/C, C/D in mm/s)",
-            )
+        zones = "allowed: three increasing positive numbers (A/B, B/C, C/D in mm/s)"
+        z = _numbers(p + "zones_mm_s", self.zones_mm_s, 3, zones)
+        if not 0 < z[0] < z[1] < z[2]:
+            raise ParameterError(p + "zones_mm_s", self.zones_mm_s, zones)
         self.zones_mm_s = z
-        try:
-            lo, hi = (float(v) for v in self.band_hz)
-        except (TypeError, ValueError):
-            raise ParameterError(
-                p + "band_hz", self.band_hz, "a pair (lo_hz, hi_hz), 0 < lo < hi"
-            ) from None
-        if not (0 < lo < hi and math.isfinite(hi)):
-            raise ParameterError(p + "band_hz", self.band_hz, "a pair (lo_hz, hi_hz), 0 < lo < hi")
+        band = "allowed: a pair (lo_hz, hi_hz), 0 < lo < hi"
+        lo, hi = _numbers(p + "band_hz", self.band_hz, 2, band)
+        if not 0 < lo < hi:
+            raise ParameterError(p + "band_hz", self.band_hz, band)
         self.band_hz = (lo, hi)
-        self.hysteresis = _num(p + "hysteresis", self.hysteresis, 0.0, 1.0, lo_open=True)
+        _check(self, p, "hysteresis", number(0.0, 1.0, lo_open=True))
 
 
 @dataclass
@@ -312,11 +277,11 @@ class MonitorConfig:
     severity_thresholds: SeverityThresholds = field(default_factory=SeverityThresholds)
 
     def __post_init__(self) -> None:
-        self.fs = _num("monitor.fs", self.fs, 0.0, 1e8, lo_open=True)
+        _check(self, "monitor.", "fs", number(0.0, 1e8, lo_open=True))
         chans = self.channels
         if isinstance(chans, (str, ChannelConfig, dict)) or not hasattr(chans, "__iter__"):
             raise ParameterError(
-                "monitor.channels", chans, "a non-empty list of ChannelConfig / names"
+                "monitor.channels", chans, "allowed: a non-empty list of ChannelConfig / names"
             )
         out = []
         for c in chans:
@@ -326,66 +291,62 @@ class MonitorConfig:
                 allowed = {f.name for f in fields(ChannelConfig)}
                 bad = set(c) - allowed
                 if bad:
-                    raise ParameterError("channel", sorted(bad)[0], f"one of {sorted(allowed)}")
+                    raise ParameterError(
+                        "channel", sorted(bad)[0], f"allowed: one of {sorted(allowed)}"
+                    )
                 c = ChannelConfig(**c)
             elif not isinstance(c, ChannelConfig):
-                raise ParameterError("monitor.channels", c, "ChannelConfig, dict or channel name")
+                raise ParameterError(
+                    "monitor.channels", c, "allowed: ChannelConfig, dict or channel name"
+                )
             out.append(c)
         if not out:
-            raise ParameterError("monitor.channels", chans, "at least one channel")
+            raise ParameterError("monitor.channels", chans, "allowed: at least one channel")
         names = [c.name for c in out]
         if len(set(names)) != len(names):
-            raise ParameterError("monitor.channels", names, "unique channel names")
+            raise ParameterError("monitor.channels", names, "allowed: unique channel names")
         for c in out:
             if c.displacement and set(c.displacement) & set(names):
                 raise ParameterError(
                     f"channel[{c.name}].displacement",
                     c.displacement,
-                    "names different from the acceleration channels",
+                    "allowed: names different from the acceleration channels",
                 )
         self.channels = out
-        self.window_s = _num("monitor.window_s", self.window_s, 0.0, 3600.0, lo_open=True)
-        self.update_s = _num("monitor.update_s", self.update_s, 0.0, self.window_s, lo_open=True)
+        _check(self, "monitor.", "window_s", number(0.0, 3600.0, lo_open=True))
+        _check(self, "monitor.", "update_s", number(0.0, self.window_s, lo_open=True))
         ratio = self.window_s / self.update_s
         if abs(ratio - round(ratio)) > 1e-6:
             raise ParameterError(
                 "monitor.update_s",
                 self.update_s,
-                f"a divisor of window_s = {self.window_s:g} s (window_s / update_s an integer)",
+                f"allowed: a divisor of window_s = {self.window_s:g} s "
+                "(window_s / update_s an integer)",
             )
-        self.segment_s = _num("monitor.segment_s", self.segment_s, 0.0, self.window_s, lo_open=True)
+        _check(self, "monitor.", "segment_s", number(0.0, self.window_s, lo_open=True))
         if self.update_s * self.fs < 1:
             raise ParameterError(
-                "monitor.update_s", self.update_s, f"at least one sample (1/fs = {1 / self.fs:g} s)"
+                "monitor.update_s",
+                self.update_s,
+                f"allowed: at least one sample (1/fs = {1 / self.fs:g} s)",
             )
-        self.persistence = _int("monitor.persistence", self.persistence, 1)
-        self.clear_persistence = _int("monitor.clear_persistence", self.clear_persistence, 1)
-        self.speed_hz = _num(
-            "monitor.speed_hz", self.speed_hz, 0.0, 1e5, lo_open=True, allow_none=True
-        )
-        self.max_speed_hz = _num(
-            "monitor.max_speed_hz", self.max_speed_hz, 0.0, 1e5, lo_open=True, allow_none=True
-        )
-        self.min_speed_hz = _num("monitor.min_speed_hz", self.min_speed_hz, 0.0, 1e5)
+        _check(self, "monitor.", "persistence", integer(1))
+        _check(self, "monitor.", "clear_persistence", integer(1))
+        _check(self, "monitor.", "speed_hz", number(0.0, 1e5, lo_open=True), optional=True)
+        _check(self, "monitor.", "max_speed_hz", number(0.0, 1e5, lo_open=True), optional=True)
+        _check(self, "monitor.", "min_speed_hz", number(0.0, 1e5))
         for key in ("detect_ball", "detect_cage", "learn_baseline"):
-            if not isinstance(getattr(self, key), bool):
-                raise ParameterError(f"monitor.{key}", getattr(self, key), "True or False")
-        self.clearance_m = _num(
-            "monitor.clearance_m", self.clearance_m, 0.0, 10.0, lo_open=True, allow_none=True
+            _check(self, "monitor.", key, _FLAG)
+        _check(self, "monitor.", "clearance_m", number(0.0, 10.0, lo_open=True), optional=True)
+        self.stator_center_m = _numbers(
+            "monitor.stator_center_m", self.stator_center_m, 2, "allowed: a pair (x_m, y_m)"
         )
-        try:
-            sc = tuple(float(v) for v in self.stator_center_m)
-            if len(sc) != 2 or not all(math.isfinite(v) for v in sc):
-                raise ValueError
-        except (TypeError, ValueError):
-            raise ParameterError(
-                "monitor.stator_center_m", self.stator_center_m, "a pair (x_m, y_m)"
-            ) from None
-        self.stator_center_m = sc
-        self.baseline_windows = _int("monitor.baseline_windows", self.baseline_windows, 1)
+        _check(self, "monitor.", "baseline_windows", integer(1))
         if self.rub_baseline is not None and not isinstance(self.rub_baseline, dict):
             raise ParameterError(
-                "monitor.rub_baseline", self.rub_baseline, "a dict per disk channel or None"
+                "monitor.rub_baseline",
+                self.rub_baseline,
+                "allowed: a dict per disk channel or None",
             )
         for key, cls in (
             ("bearing_thresholds", BearingThresholds),
@@ -398,11 +359,13 @@ class MonitorConfig:
                 bad = set(v) - allowed
                 if bad:
                     raise ParameterError(
-                        f"{key}.{sorted(bad)[0]}", v[sorted(bad)[0]], f"one of {sorted(allowed)}"
+                        f"{key}.{sorted(bad)[0]}",
+                        v[sorted(bad)[0]],
+                        f"allowed: one of {sorted(allowed)}",
                     )
                 setattr(self, key, cls(**v))
             elif not isinstance(v, cls):
-                raise ParameterError(f"monitor.{key}", v, f"a {cls.__name__} or dict")
+                raise ParameterError(f"monitor.{key}", v, f"allowed: a {cls.__name__} or dict")
         # resolve bearings now so that a bad name fails at construction
         from rotor_twin.analysis.bearing_frequencies import get_bearing
 
@@ -430,4 +393,4 @@ class MonitorConfig:
         for c in self.channels:
             if c.name == name:
                 return c
-        raise ParameterError("channel", name, f"one of {[c.name for c in self.channels]}")
+        raise ParameterError("channel", name, f"allowed: one of {[c.name for c in self.channels]}")
