@@ -139,8 +139,12 @@ def _bad_subprocess(args, key):
 
 
 def _bad(args, key, capsys):
-    """Same contract, in process (the CLI's main() is what the console script runs)."""
-    rc = main(["diagnose", *map(str, args)])
+    """Same contract, in process (the CLI's main() is what the console script runs; a number
+    refused by argparse's type= exits through SystemExit, as under the console script)."""
+    try:
+        rc = main(["diagnose", *map(str, args)])
+    except SystemExit as e:  # argparse: type=arg(rule) refused a value
+        rc = e.code
     err = capsys.readouterr().err
     assert rc == 2, (args, err)
     lines = [ln for ln in err.splitlines() if ln.strip()]

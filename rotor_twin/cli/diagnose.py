@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from rotor_twin.cli._common import arg
+from rotor_twin.validate import integer, number, positive
+
 HELP = "diagnose bearing faults, rub and severity in a recording (.mat CWRU, .csv, .wav, .npz, bag)"
 
 #: library option names -> the flags a user typed (error messages name the flag)
@@ -43,10 +46,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=".mat files: the signal variable or struct field, e.g. bearing.gs (default: a "
         "CWRU X<nnn>_DE_time, a struct with gs/sr/rate, or the numeric vectors)",
     )
-    p.add_argument("--fs", metavar="HZ", help="sample rate in Hz (default: from the file)")
-    p.add_argument("--rpm", metavar="RPM", help="shaft speed in rev/min (default: from the file)")
+    p.add_argument(
+        "--fs",
+        type=arg(positive(unit="Hz")),
+        metavar="HZ",
+        help="sample rate in Hz (default: from the file)",
+    )
+    p.add_argument(
+        "--rpm",
+        type=arg(positive(unit="rpm")),
+        metavar="RPM",
+        help="shaft speed in rev/min (default: from the file)",
+    )
     p.add_argument(
         "--rpm-nominal",
+        type=arg(positive(unit="rpm")),
         metavar="RPM",
         help="nominal speed in rev/min: when the file stores no speed, the shaft speed is "
         "estimated from the signal within +-10 %% of it (reported as estimated)",
@@ -56,11 +70,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="catalog bearing: paper, skf6205 (CWRU drive end), skf6203 (CWRU fan end)",
     )
-    p.add_argument("--balls", metavar="N", help="custom bearing: number of balls")
-    p.add_argument("--ball-diameter", metavar="MM", help="custom bearing: ball diameter in mm")
-    p.add_argument("--pitch-diameter", metavar="MM", help="custom bearing: pitch diameter in mm")
+    p.add_argument(
+        "--balls", type=arg(integer(3)), metavar="N", help="custom bearing: number of balls"
+    )
+    p.add_argument(
+        "--ball-diameter",
+        type=arg(positive(unit="mm")),
+        metavar="MM",
+        help="custom bearing: ball diameter in mm",
+    )
+    p.add_argument(
+        "--pitch-diameter",
+        type=arg(positive(unit="mm")),
+        metavar="MM",
+        help="custom bearing: pitch diameter in mm",
+    )
     p.add_argument(
         "--contact-angle",
+        type=arg(number(0.0, 90.0, hi_open=True, unit="deg")),
         metavar="DEG",
         help="custom bearing: contact angle in degrees (default 0)",
     )
@@ -72,11 +99,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--window",
+        type=arg(positive(unit="s")),
         metavar="S",
         help="analysis window in s (default 4; shorter records get the longest window that "
         "allows 3 evaluations, down to 3 Hz resolution)",
     )
-    p.add_argument("--update", metavar="S", help="update period in s (default 0.5)")
+    p.add_argument(
+        "--update",
+        type=arg(positive(unit="s")),
+        metavar="S",
+        help="update period in s (default 0.5)",
+    )
     p.add_argument("--cage", action="store_true", help="also detect cage (FTF) faults")
     p.add_argument(
         "--json", action="store_true", help="print one JSON object instead of the summary"
@@ -87,24 +120,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 # ------------------------------------------------------------------ argument parsing
-def _number(
-    key: str, value: object, lo: float | None = None, lo_open: bool = False, integer: bool = False
-) -> float:
-    import math
-
-    from rotor_twin.errors import ParameterError
-
-    what = "an integer" if integer else "a number"
-    bound = "" if lo is None else f" {'>' if lo_open else '>='} {lo:g}"
-    try:
-        v = int(value) if integer else float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ParameterError(key, value, f"{what}{bound}") from None
-    if not math.isfinite(v) or (lo is not None and (v <= lo if lo_open else v < lo)):
-        raise ParameterError(key, value, f"{what}{bound}")
-    return v
-
-
 def _bearing(args: argparse.Namespace) -> object:
     """The bearing from --bearing / --balls ... (None: the file's)."""
     import math
@@ -133,20 +148,14 @@ def _bearing(args: argparse.Namespace) -> object:
             raise ParameterError(
                 missing[0], None, "required with " + ", ".join(given) + " (custom bearing)"
             )
-        n = int(_number("--balls", args.balls, 3, integer=True))
-        d = _number("--ball-diameter", args.ball_diameter, 0.0, lo_open=True)
-        D = _number("--pitch-diameter", args.pitch_diameter, 0.0, lo_open=True)
+        n, d, D = args.balls, args.ball_diameter, args.pitch_diameter  # checked by argparse
         if not d < D:
             raise ParameterError(
-                "--ball-diameter", args.ball_diameter, f"smaller than --pitch-diameter = {D:g} mm"
+                "--ball-diameter",
+                args.ball_diameter,
+                f"allowed: smaller than --pitch-diameter = {D:g} mm",
             )
-        a = (
-            0.0
-            if args.contact_angle is None
-            else _number("--contact-angle", args.contact_angle, 0.0)
-        )
-        if a >= 90:
-            raise ParameterError("--contact-angle", args.contact_angle, "0 <= angle < 90 degrees")
+        a = 0.0 if args.contact_angle is None else args.contact_angle
         return BearingGeometry(
             n, d * 1e-3, D * 1e-3, math.radians(a), name=f"custom {n}x{d:g}/{D:g} mm"
         )
@@ -164,18 +173,15 @@ def _diagnose(args: argparse.Namespace):  # -> rotor_twin.monitor.offline.Diagno
     from rotor_twin.io import read_recording
     from rotor_twin.monitor.offline import DiagnoseConfig, diagnose
 
-    def opt(key: str, value: object) -> float | None:
-        return None if value is None else _number(key, value, 0.0, lo_open=True)
-
-    fs = opt("--fs", args.fs)
+    fs = args.fs  # numbers: checked by argparse (type=arg(rule))
     cfg = DiagnoseConfig(
         channels=args.channel,
         bearing=_bearing(args),
-        rpm=opt("--rpm", args.rpm),
-        rpm_nominal=opt("--rpm-nominal", args.rpm_nominal),
+        rpm=args.rpm,
+        rpm_nominal=args.rpm_nominal,
         unit=args.unit,
-        window_s=opt("--window", args.window),
-        update_s=opt("--update", args.update),
+        window_s=args.window,
+        update_s=args.update,
         detect_cage=bool(args.cage),
     )
     try:
