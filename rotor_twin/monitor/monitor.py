@@ -16,148 +16,32 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from rotor_twin.analysis.bearing_frequencies import BearingGeometry, fault_orders
 from rotor_twin.errors import InputError, ParameterError
-from rotor_twin.monitor.alarm import OK, AlarmTracker, level_name
-from rotor_twin.monitor.bearing import (
-    FAMILY_ORDER,
-    FamilyResult,
-    analyze_spectrum,
-    noise_floor,
+from rotor_twin.monitor.channel import ChannelState, segment_for
+from rotor_twin.monitor.config import MonitorConfig
+from rotor_twin.monitor.evaluate import Evaluator
+from rotor_twin.monitor.frontend import DiskStats, EnvelopeBank
+from rotor_twin.monitor.verdict import (
+    BEARING_FAULTS,
+    FAULTS,
+    AlarmState,
+    EnvelopeSpectrum,
+    Verdict,
 )
-from rotor_twin.monitor.config import ChannelConfig, MonitorConfig
-from rotor_twin.monitor.frontend import DiskStats, EnvelopeBank, VelocityRMS
-from rotor_twin.monitor.rub import OFF_ORDERS, ORDERS, order_key, phase_concentration, rub_evaluate
-from rotor_twin.monitor.severity import severity_levels, zone
 
-__all__ = ["Monitor", "Verdict", "AlarmState", "EnvelopeSpectrum", "BEARING_FAULTS", "FAULTS"]
-
-BEARING_FAULTS = FAMILY_ORDER  # outer_race, inner_race, ball, cage
-FAULTS = BEARING_FAULTS + ("rub", "severity")
-
-
-@dataclass
-class Verdict:
-    """One evaluation of one (sensor, fault) on one window.
-
-    Attributes
-    ----------
-    t : float
-        Time of the last sample of the window (s, the stream's clock).
-    sensor, fault : str
-    level : str
-        Alarm state *after* this window (``ok`` / ``warn`` / ``error``).
-    raw_level : str
-        What this window alone supports (before persistence / hysteresis).
-    previous : str
-        State before this window; ``changed`` is ``level != previous``.
-    score : float or None
-        Bearing: series score in dB over the noise floor; rub: indicator points;
-        severity: RMS velocity in mm/s (channel units x s if the unit is unknown).
-    threshold_warn, threshold_error : float
-        The thresholds ``score`` is compared with.
-    frequency_hz : float or None
-        Bearing: the fundamental found; rub: the shaft speed; severity: None.
-    evidence : dict
-        Everything the decision used (lines, sidebands, modulation, band, indicators...).
-    """
-
-    t: float
-    sensor: str
-    fault: str
-    level: str
-    raw_level: str
-    previous: str
-    score: float | None
-    threshold_warn: float | None
-    threshold_error: float | None
-    frequency_hz: float | None
-    evidence: dict = field(default_factory=dict)
-
-    @property
-    def changed(self) -> bool:
-        return self.level != self.previous
-
-    def as_dict(self) -> dict:
-        return {
-            "t": round(self.t, 6),
-            "sensor": self.sensor,
-            "fault": self.fault,
-            "level": self.level,
-            "raw_level": self.raw_level,
-            "previous": self.previous,
-            "changed": self.changed,
-            "score": _r(self.score),
-            "threshold_warn": self.threshold_warn,
-            "threshold_error": self.threshold_error,
-            "frequency_hz": _r(self.frequency_hz),
-            "evidence": self.evidence,
-        }
-
-
-@dataclass
-class AlarmState:
-    """Current alarm of one (sensor, fault): level, since when, and the latest verdict."""
-
-    sensor: str
-    fault: str
-    level: str
-    since_t: float | None
-    verdict: Verdict | None
-
-
-@dataclass
-class EnvelopeSpectrum:
-    """Squared-envelope spectrum of one channel over the latest window (for publishing)."""
-
-    channel: str
-    t: float
-    freqs_hz: np.ndarray
-    amplitude: np.ndarray  # amplitude of the squared envelope (channel unit ** 2)
-    floor: np.ndarray  # noise floor, same unit
-    band_hz: tuple
-    shaft_hz: float
-    n_segments: int
-    mean_envelope: float
-    fault_frequencies_hz: dict
-
-
-def _r(v: Any, nd: int = 4) -> float | None:
-    if v is None:
-        return None
-    v = float(v)
-    return round(v, nd) if math.isfinite(v) else None
-
-
-class _Channel:
-    """Per-channel state of the monitor."""
-
-    def __init__(self, cfg: ChannelConfig, mon_cfg: MonitorConfig) -> None:
-        self.cfg = cfg
-        self.name = cfg.name
-        self.role = cfg.role
-        self.geometry: BearingGeometry = (
-            cfg.bearing if cfg.bearing is not None else mon_cfg.bearing  # type: ignore[assignment]
-        )
-        self.orders = fault_orders(self.geometry)
-        self.scale = cfg.scale_to_si
-        self.bank: EnvelopeBank | None = None
-        self.disk: DiskStats | None = None
-        self.vel = VelocityRMS(mon_cfg.fs, mon_cfg.severity_thresholds.band_hz)
-        n = mon_cfg.n_periods
-        self.vel_periods: deque[tuple[float, int]] = deque(maxlen=n)
-        self.disk_periods: deque[dict] = deque(maxlen=n)
-        self.orbit_periods: deque[tuple[int, int]] = deque(maxlen=n)
-        self.orbit_acc = [0, 0]
-        self.spectrum: EnvelopeSpectrum | None = None
-        self.segment_s = mon_cfg.segment_s
-        self.baseline: dict | None = None
-        self.baseline_acc: list[tuple[float, dict]] = []
+__all__ = [
+    "Monitor",
+    "Verdict",
+    "AlarmState",
+    "EnvelopeSpectrum",
+    "BEARING_FAULTS",
+    "FAULTS",
+    "segment_for",
+]
 
 
 class Monitor:
@@ -172,7 +56,7 @@ class Monitor:
         if not isinstance(config, MonitorConfig):
             raise ParameterError("config", type(config).__name__, "a MonitorConfig")
         self.config = config
-        self._channels = {c.name: _Channel(c, config) for c in config.channels}
+        self._channels = {c.name: ChannelState(c, config) for c in config.channels}
         self._disp: dict[str, None] = {}
         for c in config.channels:
             if c.displacement:
@@ -184,15 +68,11 @@ class Monitor:
     def reset(self) -> None:
         """Forget all data and alarms (keeps the configuration)."""
         cfg = self.config
-        self._channels = {n: _Channel(ch.cfg, cfg) for n, ch in self._channels.items()}
-        self._trackers: dict[tuple[str, str], AlarmTracker] = {}
-        self._states: dict[tuple[str, str], AlarmState] = {}
-        for ch in self._channels.values():
-            faults = self._faults_of(ch)
-            for f in faults:
-                self._trackers[(ch.name, f)] = AlarmTracker(cfg.persistence, cfg.clear_persistence)
-                self._states[(ch.name, f)] = AlarmState(ch.name, f, "ok", None, None)
-        self.events: list[Verdict] = []  # verdicts that changed a state (the alarm timeline)
+        self._channels = {n: ChannelState(ch.cfg, cfg) for n, ch in self._channels.items()}
+        self._notes: deque[str] = deque(maxlen=50)
+        self._eval = Evaluator(cfg, self._channels, self._notes)
+        self._states = self._eval.states
+        self.events: list[Verdict] = self._eval.events  # the alarm timeline (state changes)
         self.n_samples = 0  # samples fed per channel
         self.n_evaluations = 0
         self._t_start: float | None = None
@@ -202,7 +82,6 @@ class Monitor:
         self._period_speed: deque[float] = deque(maxlen=cfg.n_periods)
         self._fr_design: float | None = None
         self._built_at: int | None = None  # n_samples when the front ends were (re)built
-        self._notes: deque[str] = deque(maxlen=50)
 
     @property
     def t(self) -> float | None:
@@ -326,17 +205,6 @@ class Monitor:
         return out
 
     # ------------------------------------------------------------------ internals
-    def _faults_of(self, ch: _Channel) -> list[str]:
-        cfg = self.config
-        if ch.role == "bearing":
-            f = ["outer_race", "inner_race"]
-            if cfg.detect_ball:
-                f.append("ball")
-            if cfg.detect_cage:
-                f.append("cage")
-            return f + ["severity"]
-        return ["rub"]
-
     def _angles(self, n: int, shaft_angle: Any, speed_hz: Any) -> np.ndarray:
         fs = self.config.fs
         if shaft_angle is not None:
@@ -475,315 +343,8 @@ class Monitor:
         out = []
         for ch in self._channels.values():
             if ch.role == "bearing":
-                out.extend(self._eval_bearing(ch, fr, spread, t))
-                out.append(self._eval_severity(ch, t))
+                out.extend(self._eval.bearing(ch, fr, spread, t))
+                out.append(self._eval.severity(ch, t))
             else:
-                out.extend(self._eval_rub(ch, fr, t))
+                out.extend(self._eval.rub(ch, fr, t))
         return out
-
-    # -- verdict plumbing
-    def _verdict(
-        self,
-        ch: _Channel,
-        fault: str,
-        t: float,
-        raise_lv: int,
-        hold_lv: int,
-        score: float | None,
-        thr_w: float | None,
-        thr_e: float | None,
-        freq: float | None,
-        evidence: dict,
-    ) -> Verdict:
-        tr = self._trackers[(ch.name, fault)]
-        prev = tr.level
-        changed = tr.update(raise_lv, hold_lv, t)
-        v = Verdict(
-            t=t,
-            sensor=ch.name,
-            fault=fault,
-            level=level_name(tr.level),
-            raw_level=level_name(raise_lv),
-            previous=level_name(prev),
-            score=score,
-            threshold_warn=thr_w,
-            threshold_error=thr_e,
-            frequency_hz=freq,
-            evidence=evidence,
-        )
-        st = self._states[(ch.name, fault)]
-        st.level = v.level
-        if changed:
-            st.since_t = t
-            self.events.append(v)
-        st.verdict = v
-        return v
-
-    def _eval_bearing(self, ch: _Channel, fr: float, spread: float, t: float) -> list[Verdict]:
-        cfg = self.config
-        th = cfg.bearing_thresholds
-        o = ch.orders
-        fams = {"outer_race": (o["bpfo"] * fr, fr), "inner_race": (o["bpfi"] * fr, fr)}
-        if cfg.detect_ball:
-            fams["ball"] = (2 * o["bsf"] * fr, o["ftf"] * fr)
-        if cfg.detect_cage:
-            fams["cage"] = (o["ftf"] * fr, None)  # type: ignore[assignment]
-        bank = ch.bank
-        assert bank is not None  # built before the first evaluation
-        best: dict[str, tuple[FamilyResult, int, int] | None] = {f: None for f in fams}
-        best_band: tuple[tuple, int] | None = None
-        specs = bank.spectra()
-        if spread > th.harmonic_tol:
-            # the lines would smear over more than the search window: hold the states
-            self._notes.append(
-                f"t={t:.2f} s: speed varied by {100 * spread:.1f} % in the window; bearing faults "
-                "not evaluated"
-            )
-            out = []
-            for f in fams:
-                tr = self._trackers[(ch.name, f)]
-                out.append(
-                    self._verdict(
-                        ch,
-                        f,
-                        t,
-                        tr.level,
-                        tr.level,
-                        None,
-                        th.line_warn_db,
-                        th.line_error_db,
-                        None,
-                        {
-                            "skipped": f"speed varied by {100 * spread:.1f} % in the window",
-                            "shaft_hz": fr,
-                        },
-                    )
-                )
-            return out
-        # only the bins the searches can reach (plus the floor's half width) are analysed
-        top = max(
-            F * (1 + th.harmonic_tol) * th.n_harmonics + (sb or 0.0) for F, sb in fams.values()
-        )
-        n_use = min(bank.n_bins, int(math.ceil(top / bank.df)) + th.floor_bins + 4)
-        for b, sp in enumerate(specs):
-            if sp is None:
-                continue
-            P, mean_e, nseg = sp
-            res = analyze_spectrum(P[:n_use], mean_e, bank.df, fr, fams, th, band=bank.bands[b])
-            for f, r in res.items():
-                cur = best[f]
-                if cur is None or r.level_rank() > cur[0].level_rank():
-                    best[f] = (r, b, nseg)
-            rk = max(r.level_rank() for r in res.values())
-            if best_band is None or rk > best_band[0]:
-                best_band = (rk, b)
-        out = []
-        for f in fams:
-            bf = best[f]
-            if bf is None:
-                continue
-            r, b, nseg = bf
-            ev = r.as_dict()
-            ev.update(
-                {
-                    "shaft_hz": round(fr, 4),
-                    "n_segments": nseg,
-                    "resolution_hz": round(bank.df, 4),
-                    "thresholds": {
-                        "line_warn_db": th.line_warn_db,
-                        "line_error_db": th.line_error_db,
-                        "modulation_warn": th.modulation_warn,
-                        "modulation_error": th.modulation_error,
-                        "sideband_db": th.sideband_db,
-                    },
-                    "bearing": getattr(ch.geometry, "name", "") or "custom",
-                }
-            )
-            out.append(
-                self._verdict(
-                    ch,
-                    f,
-                    t,
-                    r.raise_level,
-                    r.hold_level,
-                    r.score_db,
-                    th.line_warn_db,
-                    th.line_error_db,
-                    r.frequency_hz,
-                    ev,
-                )
-            )
-        # spectrum for publishing: the band with the strongest evidence (widest if all quiet)
-        if best_band is not None:
-            b = (
-                best_band[1]
-                if best_band[0][0] > OK or best_band[0][1] > OK
-                else len(bank.bands) - 1
-            )
-            sp = specs[b] if specs[b] is not None else specs[best_band[1]]
-            assert sp is not None
-            P, mean_e, nseg = sp
-            ch.spectrum = EnvelopeSpectrum(
-                channel=ch.name,
-                t=t,
-                freqs_hz=bank.freqs.copy(),
-                amplitude=np.sqrt(P),
-                floor=np.sqrt(noise_floor(P, th.floor_bins)),
-                band_hz=bank.bands[b],
-                shaft_hz=fr,
-                n_segments=nseg,
-                mean_envelope=mean_e,
-                fault_frequencies_hz={k: v * fr for k, v in o.items()},
-            )
-        return out
-
-    def _eval_severity(self, ch: _Channel, t: float) -> Verdict:
-        cfg = self.config
-        th = cfg.severity_thresholds
-        ss = sum(a for a, _ in ch.vel_periods)
-        nn = sum(n for _, n in ch.vel_periods)
-        v_rms = math.sqrt(ss / nn) if nn else 0.0
-        if ch.scale is None:
-            ev = {
-                "v_rms_channel_unit_s": v_rms,
-                "zone": None,
-                "band_hz": list(th.band_hz),
-                "note": "channel unit unknown: no ISO zone (give the unit, e.g. g or m/s^2)",
-            }
-            return self._verdict(
-                ch, "severity", t, OK, OK, None, th.zones_mm_s[1], th.zones_mm_s[2], None, ev
-            )
-        v_mm = v_rms * ch.scale * 1e3
-        r, h = severity_levels(v_mm, th)
-        ev = {
-            "v_rms_mm_s": round(v_mm, 4),
-            "zone": zone(v_mm, th.zones_mm_s),
-            "band_hz": list(th.band_hz),
-            "zones_mm_s": list(th.zones_mm_s),
-            "unit": ch.cfg.unit,
-        }
-        return self._verdict(
-            ch, "severity", t, r, h, v_mm, th.zones_mm_s[1], th.zones_mm_s[2], None, ev
-        )
-
-    def _eval_rub(self, ch: _Channel, fr: float, t: float) -> list[Verdict]:
-        cfg = self.config
-        th = cfg.rub_thresholds
-        d = ch.disk
-        assert d is not None  # built before the first evaluation
-        per = list(ch.disk_periods)
-        n = sum(p["n"] for p in per)
-        s2 = sum(p["s2"] for p in per)
-        s4 = sum(p["s4"] for p in per)
-        ms = s2 / n if n else 0.0
-        kurt = (s4 / n) / (ms * ms) if ms > 0 else None
-        rms = math.sqrt(ms)
-        crest = max(p["peak"] for p in per) / rms if rms > 0 else None
-        hist = np.sum([p["hist"] for p in per], axis=0)
-        n_imp = int(hist.sum())
-        sync = phase_concentration(hist) if n_imp >= 20 else None
-        d.ref_rms = rms if rms > 0 else None
-        amps = d.order_amplitudes(ORDERS + OFF_ORDERS, cfg.n_window // d.D)
-        orders = {order_key(k): amps[k] for k in ORDERS}
-        orders["floor"] = float(np.median([amps[k] for k in OFF_ORDERS]))
-        orbit = None
-        if ch.cfg.displacement and cfg.clearance_m and ch.orbit_periods:
-            hit = sum(a for a, _ in ch.orbit_periods)
-            tot = sum(b for _, b in ch.orbit_periods)
-            orbit = hit / tot if tot else None
-        base = self._baseline_for(ch, fr)
-        stats = {"kurtosis": kurt, "crest": crest, "sync": sync, "n_impacts": n_imp}
-        res = rub_evaluate(stats, orders, th, base, orbit)
-        hold = rub_evaluate(stats, orders, th, base, orbit, hysteresis=True)
-        if (
-            base is None
-            and cfg.learn_baseline
-            and res["strong_points"] == 0
-            and hold["strong_points"] == 0
-        ):
-            ch.baseline_acc.append((fr, orders))
-            if len(ch.baseline_acc) >= cfg.baseline_windows:
-                f0 = float(np.mean([f for f, _ in ch.baseline_acc]))
-                ch.baseline = {
-                    "speed_hz": f0,
-                    **{
-                        k: float(np.mean([o[k] for _, o in ch.baseline_acc]))
-                        for k in orders
-                        if k != "floor"
-                    },
-                }
-                ch.baseline_acc = []
-                self._notes.append(f"t={t:.2f} s: rub baseline of {ch.name} learned at {f0:.3g} Hz")
-        ev = {
-            "shaft_hz": round(fr, 4),
-            "orders": {k: float(f"{v:.6g}") for k, v in orders.items()},
-            "baseline": None if base is None else {k: float(f"{v:.6g}") for k, v in base.items()},
-            "indicators": _round_tree(res["indicators"]),
-            "points": res["points"],
-            "strong_points": res["strong_points"],
-        }
-        return [
-            self._verdict(
-                ch,
-                "rub",
-                t,
-                res["level"],
-                max(res["level"], hold["level"]),
-                float(res["points"]),
-                1.0,
-                2.0,
-                fr,
-                ev,
-            )
-        ]
-
-    def _baseline_for(self, ch: _Channel, fr: float) -> dict | None:
-        cfg = self.config
-        base = None
-        if cfg.rub_baseline and ch.name in cfg.rub_baseline:
-            base = cfg.rub_baseline[ch.name]
-        elif ch.baseline is not None:
-            base = ch.baseline
-        if base is None:
-            return None
-        f0 = base.get("speed_hz")
-        if f0 and abs(fr - f0) > 0.05 * f0:
-            return None
-        return base
-
-
-#: the fundamental must lie >= this many bins from the nearest shaft harmonic (line searches skip
-#: +-1.5 bins around shaft harmonics; a Hann line is ~2 bins wide)
-SEPARATION_BINS = 3.0
-#: fault orders closer than this (relative) to a shaft harmonic are not resolvable in a window
-UNRESOLVABLE_REL = 0.005
-
-
-def segment_for(orders: dict, fr_hz: float, cfg: MonitorConfig) -> float:
-    """Welch segment (s) that resolves every fault fundamental from its nearest shaft harmonic.
-
-    ``cfg.segment_s`` (1 s, 1 Hz) unless a fault order lies within ``SEPARATION_BINS`` bins of
-    an integer order: e.g. the SKF 6203's BPFO / BPFI (3.053x / 4.947x) sit 0.053x = 1.6 Hz from
-    3x / 5x at 30 Hz, so 1 Hz bins put them inside the shaft-harmonic guard of the line search.
-    Longer segments, capped at half the window (>= 3 averages); orders within 0.5 % of a
-    harmonic are ignored (not separable in any window: documented limitation).
-    """
-    seg = cfg.segment_s
-    if fr_hz <= 0:
-        return seg
-    keys = ["bpfo", "bpfi"] + (["2bsf"] if cfg.detect_ball else [])
-    for k in keys:
-        f = 2 * orders["bsf"] if k == "2bsf" else orders[k]
-        d = abs(f - round(f))
-        if round(f) < 1 or d / f < UNRESOLVABLE_REL:
-            continue
-        seg = max(seg, SEPARATION_BINS / (d * fr_hz))
-    return float(min(seg, cfg.window_s / 2.0)) if seg > cfg.segment_s else float(seg)
-
-
-def _round_tree(d: Any) -> Any:
-    if isinstance(d, dict):
-        return {k: _round_tree(v) for k, v in d.items()}
-    if isinstance(d, float):
-        return float(f"{d:.5g}") if math.isfinite(d) else None
-    return d
