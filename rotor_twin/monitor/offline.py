@@ -33,6 +33,7 @@ from rotor_twin.errors import InputError, ParameterError
 from rotor_twin.monitor.config import ChannelConfig, MonitorConfig, unit_scale
 from rotor_twin.monitor.monitor import Monitor, Verdict
 from rotor_twin.monitor.report import FAULT_ORDER, build_report, format_summary
+from rotor_twin.validate import positive
 
 __all__ = [
     "RecordingLike",
@@ -50,6 +51,7 @@ __all__ = [
 MAX_RESOLUTION_HZ = 3.0
 #: a stored speed that the signal contradicts by more than this is replaced by the estimate
 SPEED_CHECK_TOL = 0.01
+_RPM = positive(unit="rpm")
 
 
 class RecordingLike(Protocol):
@@ -259,17 +261,16 @@ def _estimate(rec: RecordingLike, names: list[str], nominal_hz: float) -> SpeedE
 def _speed(cfg: DiagnoseConfig, rec: RecordingLike, names: list[str]) -> SpeedInfo:
     n = rec.n_samples
     if cfg.rpm is not None:
-        if not (math.isfinite(cfg.rpm) and cfg.rpm > 0):
-            raise ParameterError("rpm", cfg.rpm, "the shaft speed in rev/min, > 0")
-        return SpeedInfo(f"{cfg.rpm:g} rpm (--rpm)", False, speed_hz=cfg.rpm / 60.0)
+        rpm = _RPM.check("rpm", cfg.rpm)
+        return SpeedInfo(f"{rpm:g} rpm (--rpm)", False, speed_hz=rpm / 60.0)
     if rec.shaft_angle is not None and len(rec.shaft_angle) == n:
         return SpeedInfo(
             "shaft angle in the file", False, shaft_angle=np.asarray(rec.shaft_angle, dtype=float)
         )
     if rec.speed_hz is not None and len(rec.speed_hz) == n:
         return SpeedInfo("speed in the file", False, speed_hz=np.asarray(rec.speed_hz, dtype=float))
-    if cfg.rpm_nominal is not None and not (math.isfinite(cfg.rpm_nominal) and cfg.rpm_nominal > 0):
-        raise ParameterError("rpm_nominal", cfg.rpm_nominal, "a nominal speed in rev/min, > 0")
+    if cfg.rpm_nominal is not None:
+        _RPM.check("rpm_nominal", cfg.rpm_nominal)
     if rec.rpm is not None and rec.rpm > 0:
         stored = float(rec.rpm)
         est = _estimate(rec, names, stored / 60.0)
@@ -342,8 +343,8 @@ def _configure(
             raise ParameterError("unit", cfg.unit, "g, m/s^2 or mm/s^2") from None
     for key in ("window_s", "update_s"):
         v = getattr(cfg, key)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise ParameterError(key, v, "a duration in s > 0")
+        if v is not None:
+            positive(unit="s").check(key, v)
     geometry = _bearing(cfg, rec)
     duration = rec.n_samples / rec.fs
     speed = _speed(cfg, rec, names)
