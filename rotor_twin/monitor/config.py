@@ -142,12 +142,12 @@ class BearingThresholds:
 
     def __post_init__(self) -> None:
         p = "bearing_thresholds."
-        _check(self, p, "line_warn_db", number(0.0, 100.0, lo_open=True))
-        _check(self, p, "line_error_db", number(self.line_warn_db, 100.0))
+        _check(self, p, "line_warn_db", number(0.0, 100.0, lo_open=True, unit="dB"))
+        _check(self, p, "line_error_db", number(self.line_warn_db, 100.0, unit="dB"))
         _check(self, p, "modulation_warn", number(0.0, 2.0))
         _check(self, p, "modulation_error", number(self.modulation_warn, 2.0))
-        _check(self, p, "sideband_db", number(0.0, 100.0))
-        _check(self, p, "hysteresis_db", number(0.0, self.line_warn_db))
+        _check(self, p, "sideband_db", number(0.0, 100.0, unit="dB"))
+        _check(self, p, "hysteresis_db", number(0.0, self.line_warn_db, unit="dB"))
         _check(self, p, "hysteresis_modulation", number(0.0, 1.0, lo_open=True))
         _check(self, p, "harmonic_tol", number(0.0, 0.2, lo_open=True))
         _check(self, p, "n_harmonics", integer(2))
@@ -181,11 +181,11 @@ class RubThresholds:
         _check(self, p, "orbit_warn", number(0.0, 1.0, lo_open=True))
         _check(self, p, "orbit_error", number(self.orbit_warn, 1.0))
         _check(self, p, "orbit_tolerance", number(0.0, 0.5))
-        _check(self, p, "subharmonic_warn_db", number(-200.0, 100.0))
-        _check(self, p, "subharmonic_error_db", number(self.subharmonic_warn_db, 100.0))
-        _check(self, p, "subharmonic_growth_db", number(0.0, 200.0, lo_open=True))
-        _check(self, p, "drop_1x_db", number(0.0, 100.0, lo_open=True))
-        _check(self, p, "growth_db", number(0.0, 100.0, lo_open=True))
+        _check(self, p, "subharmonic_warn_db", number(-200.0, 100.0, unit="dB"))
+        _check(self, p, "subharmonic_error_db", number(self.subharmonic_warn_db, 100.0, unit="dB"))
+        _check(self, p, "subharmonic_growth_db", number(0.0, 200.0, lo_open=True, unit="dB"))
+        _check(self, p, "drop_1x_db", number(0.0, 100.0, lo_open=True, unit="dB"))
+        _check(self, p, "growth_db", number(0.0, 100.0, lo_open=True, unit="dB"))
         _check(self, p, "hysteresis", number(0.0, 1.0, lo_open=True))
 
 
@@ -277,7 +277,7 @@ class MonitorConfig:
     severity_thresholds: SeverityThresholds = field(default_factory=SeverityThresholds)
 
     def __post_init__(self) -> None:
-        _check(self, "monitor.", "fs", number(0.0, 1e8, lo_open=True))
+        _check(self, "monitor.", "fs", number(0.0, 1e8, lo_open=True, unit="Hz"))
         chans = self.channels
         if isinstance(chans, (str, ChannelConfig, dict)) or not hasattr(chans, "__iter__"):
             raise ParameterError(
@@ -313,8 +313,8 @@ class MonitorConfig:
                     "allowed: names different from the acceleration channels",
                 )
         self.channels = out
-        _check(self, "monitor.", "window_s", number(0.0, 3600.0, lo_open=True))
-        _check(self, "monitor.", "update_s", number(0.0, self.window_s, lo_open=True))
+        _check(self, "monitor.", "window_s", number(0.0, 3600.0, lo_open=True, unit="s"))
+        _check(self, "monitor.", "update_s", number(0.0, self.window_s, lo_open=True, unit="s"))
         ratio = self.window_s / self.update_s
         if abs(ratio - round(ratio)) > 1e-6:
             raise ParameterError(
@@ -323,7 +323,7 @@ class MonitorConfig:
                 f"allowed: a divisor of window_s = {self.window_s:g} s "
                 "(window_s / update_s an integer)",
             )
-        _check(self, "monitor.", "segment_s", number(0.0, self.window_s, lo_open=True))
+        _check(self, "monitor.", "segment_s", number(0.0, self.window_s, lo_open=True, unit="s"))
         if self.update_s * self.fs < 1:
             raise ParameterError(
                 "monitor.update_s",
@@ -332,12 +332,26 @@ class MonitorConfig:
             )
         _check(self, "monitor.", "persistence", integer(1))
         _check(self, "monitor.", "clear_persistence", integer(1))
-        _check(self, "monitor.", "speed_hz", number(0.0, 1e5, lo_open=True), optional=True)
-        _check(self, "monitor.", "max_speed_hz", number(0.0, 1e5, lo_open=True), optional=True)
-        _check(self, "monitor.", "min_speed_hz", number(0.0, 1e5))
+        _check(
+            self, "monitor.", "speed_hz", number(0.0, 1e5, lo_open=True, unit="Hz"), optional=True
+        )
+        _check(
+            self,
+            "monitor.",
+            "max_speed_hz",
+            number(0.0, 1e5, lo_open=True, unit="Hz"),
+            optional=True,
+        )
+        _check(self, "monitor.", "min_speed_hz", number(0.0, 1e5, unit="Hz"))
         for key in ("detect_ball", "detect_cage", "learn_baseline"):
             _check(self, "monitor.", key, _FLAG)
-        _check(self, "monitor.", "clearance_m", number(0.0, 10.0, lo_open=True), optional=True)
+        _check(
+            self,
+            "monitor.",
+            "clearance_m",
+            number(0.0, 10.0, lo_open=True, unit="m"),
+            optional=True,
+        )
         self.stator_center_m = _numbers(
             "monitor.stator_center_m", self.stator_center_m, 2, "allowed: a pair (x_m, y_m)"
         )
