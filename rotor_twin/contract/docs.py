@@ -203,7 +203,7 @@ def _model_params() -> str:
 
 def _version() -> str:
     return (
-        f"Contract version {C.CONTRACT_VERSION} (`rotor_twin/contract/topics.py`), "
+        f"Contract version {C.CONTRACT_VERSION} (`rotor_twin/contract/`), "
         f"default namespace `{C.DEFAULT_NAMESPACE}`."
     )
 
