@@ -15,6 +15,17 @@ to the waveform from this process and measures:
 Prints a summary and writes JSON (default recordings/bench_ros.json).
 
     python scripts/bench_ros.py [--window 20] [--out recordings/bench_ros.json] [-- extra up args]
+
+``--qos-check SECONDS`` measures instead what a monitoring stack's subscriber gets of the paced
+IMU and joint states (issue 12): ``rotor-twin up --preset healthy --record`` (twin, monitor,
+recorder) and, in a process of its own, a subscriber with ``rclpy.qos.qos_profile_sensor_data``
+(best effort, depth 5) on ``<ns>/<sensor>/imu`` (x3) and ``<ns>/shaft/joint_states``; after
+``--warmup`` s it counts, per topic over the window, the messages expected from the header
+stamps (span x rate + 1), the distinct ones received, the % and the largest stamp gap;
+``--stress N`` runs N CPU-bound processes (scripts/stress.py) during the window. Prints a
+table and writes JSON (default recordings/bench_ros_qos.json) with the load averages.
+
+    python scripts/bench_ros.py --qos-check 60 [--stress 2] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -36,7 +47,13 @@ import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
 from rotor_twin import contract as C  # noqa: E402
-from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for  # noqa: E402
+from rotor_twin.ros.testing import (  # noqa: E402
+    Probe,
+    domain_id_for,
+    ros_env,
+    up_children,
+    wait_for,
+)
 
 NS = "/bench"
 
@@ -92,6 +109,290 @@ def _pct(a, q):
     return round(float(np.percentile(a, q)) * 1e3, 2) if len(a) else None
 
 
+# --- --qos-check: IMU / JointState reception at qos_profile_sensor_data (issue 12) -----------
+
+
+def _nominal_rates_hz() -> dict[str, float]:
+    """Topic -> its rate at the twin's default parameters (imu_rate_hz, joint_rate_hz)."""
+    d = {p.key: p.default for p in C.TWIN_PARAMS}
+    rates = {C.imu_topic(NS, s): float(d["imu_rate_hz"]) for s in C.SENSORS}
+    rates[C.joint_states_topic(NS)] = float(d["joint_rate_hz"])
+    return rates
+
+
+def reception_stats(rows: np.ndarray, rate_hz: float) -> dict:
+    """Reception of one topic from what it delivered in the window, ``rows`` = (header stamp,
+    source timestamp, middleware receive timestamp, callback time) in ns per message.
+    Expected = the sample instants from the first to the last stamp (span x rate + 1),
+    received = the distinct stamps among them; the largest stamp gap; and where the time
+    goes: the publisher's lateness (source timestamp - stamp: one block by design, plus the
+    pacing's delay), the middleware's (receive - source) and the wait in the subscriber's
+    depth-5 queue (callback - receive: a wait beyond 5 / rate means the queue overflowed);
+    ``max_published_in_queue_span``: the most messages published within 5 sample periods."""
+    stamps, src, rcv, take = (rows[:, i] for i in range(4))
+    st = np.unique(stamps)
+    if st.size < 2:
+        return {"expected": None, "received": int(st.size), "pct": None}
+    expected = int(round((st[-1] - st[0]) * 1e-9 * rate_hz)) + 1
+    gaps = np.diff(st) * 1e-9
+    missing_runs = np.round(gaps * rate_hz).astype(np.int64) - 1
+    # the most messages the twin published within 5 sample periods (what a depth-5 queue
+    # holds): 5 when paced; more means a catch-up burst after a delayed wake-up
+    srt = np.sort(src)
+    span_ns = int(5e9 / rate_hz)
+    burst = int((np.searchsorted(srt, srt + span_ns, side="left") - np.arange(srt.size)).max())
+
+    def ms(a: np.ndarray) -> dict:
+        return {q: _pct(a * 1e-9, v) for q, v in (("p50", 50), ("p99", 99), ("max", 100))}
+
+    return {
+        "expected": expected,
+        "received": int(st.size),
+        "duplicates": int(stamps.size - st.size),
+        "out_of_order": int(np.sum(np.diff(stamps) < 0)),
+        "pct": round(100.0 * st.size / expected, 3),
+        "missing_runs": int(np.sum(missing_runs > 0)),
+        "largest_stamp_gap_ms": round(float(gaps.max()) * 1e3, 2),
+        "largest_publish_gap_ms": round(float(np.diff(srt).max()) * 1e-6, 2),
+        "max_published_in_queue_span": burst,
+        "lateness_ms": ms(take - stamps),
+        "publish_after_stamp_ms": ms(src - stamps),
+        "transport_ms": ms(rcv - src),
+        "queue_wait_ms": ms(take - rcv),
+    }
+
+
+def _p99max(d: dict | None) -> str:
+    return f"{d['p99']} / {d['max']}" if d else "-"
+
+
+def _qos_subscriber(seconds: float, warmup_s: float) -> int:
+    """The subscriber process of --qos-check: qos_profile_sensor_data on the three IMU
+    topics and the joint states; after ``warmup_s`` from the first message of every topic,
+    keeps the stamps received during ``seconds`` and prints one JSON line of statistics."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu, JointState
+
+    rates = _nominal_rates_hz()
+    probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), "sensor_qos_probe")
+    got: dict[str, list[tuple[int, int, int, int]]] = {t: [] for t in rates}
+    lost: dict[str, int] = dict.fromkeys(rates, 0)
+    keep = [True]
+
+    def on(msg, info: dict, topic: str) -> None:
+        if keep[0]:
+            s = msg.header.stamp
+            got[topic].append(
+                (
+                    s.sec * 1_000_000_000 + s.nanosec,
+                    info["source_timestamp"],
+                    info["received_timestamp"],
+                    time.time_ns(),
+                )
+            )
+
+    def on_lost(ev, topic: str) -> None:
+        lost[topic] = int(ev.total_count)
+
+    for topic in rates:
+        cls = JointState if topic.endswith("joint_states") else Imu
+
+        def cb(m, info, t=topic) -> None:  # two parameters: rclpy passes the MessageInfo
+            on(m, info, t)
+
+        probe.node.create_subscription(
+            cls,
+            topic,
+            cb,
+            qos_profile_sensor_data,
+            event_callbacks=SubscriptionEventCallbacks(
+                message_lost=lambda ev, t=topic: on_lost(ev, t)
+            ),
+        )
+    print("ready", flush=True)
+    try:
+        if not wait_for(lambda: all(got.values()), 180.0):
+            print(json.dumps({"error": "no message on " + ", ".join(t for t in got if not got[t])}))
+            return 1
+        time.sleep(warmup_s)
+        w0 = time.time_ns()
+        print("window", flush=True)
+        time.sleep(seconds)
+        w1 = time.time_ns()
+        keep[0] = False
+        time.sleep(0.1)  # a callback running now finishes
+    finally:
+        probe.close()
+    out = {}
+    for topic, rate in rates.items():
+        a = np.array([x for x in got[topic] if w0 <= x[3] < w1], dtype=np.int64).reshape(-1, 4)
+        out[topic] = {
+            "rate_hz": rate,
+            **reception_stats(a, rate),
+            "message_lost_events_total": lost[topic],
+        }
+    print(json.dumps({"window_s": round((w1 - w0) * 1e-9, 3), "topics": out}), flush=True)
+    return 0
+
+
+def qos_check(
+    seconds: float,
+    warmup_s: float,
+    stress: int,
+    record_dir: str | None,
+    out: str,
+    up_args: list[str],
+) -> int:
+    """``rotor-twin up --preset healthy --record DIR`` (twin, monitor, recorder), a
+    subscriber process of its own at ``qos_profile_sensor_data`` (:func:`_qos_subscriber`),
+    optionally ``stress`` CPU-bound processes (scripts/stress.py) from the first message to
+    the end; prints a table per topic and writes JSON."""
+    import shutil
+    import tempfile
+
+    from rotor_twin.ros.client import DiagnosticsWatcher
+
+    dom = domain_id_for(f"bench_ros_qos:{time.time()}")
+    env = ros_env(dom)
+    keep_bag = record_dir is not None
+    if record_dir is None:
+        (ROOT / "recordings").mkdir(exist_ok=True)
+        record_dir = str(
+            Path(tempfile.mkdtemp(prefix="qos_check_", dir=ROOT / "recordings")) / "bag"
+        )
+    me = [sys.executable, str(Path(__file__).resolve())]
+    sub = subprocess.Popen(
+        [*me, "--qos-subscriber", str(seconds), "--warmup", str(warmup_s)],
+        stdout=subprocess.PIPE,
+        env=env,
+        text=True,
+    )
+    if sub.stdout.readline().strip() != "ready":
+        raise SystemExit("the subscriber process did not start")
+    cmd = [
+        sys.executable,
+        "-m",
+        "rotor_twin",
+        "up",
+        "--preset",
+        "healthy",
+        "--namespace",
+        NS,
+        "--record",
+        record_dir,
+        *up_args,
+    ]
+    print(f"starting {' '.join(cmd[2:])} on ROS_DOMAIN_ID={dom}", flush=True)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True
+    )
+    logs: list[str] = []
+    threading.Thread(target=lambda: [logs.append(x) for x in proc.stdout], daemon=True).start()
+    probe = Probe(dom, "qos_check_diag")
+    diag = DiagnosticsWatcher(probe.node, NS)
+    stress_proc = None
+    result: dict = {
+        "mode": "qos-check",
+        "namespace": NS,
+        "ros_domain_id": dom,
+        "command": " ".join(cmd[2:]),
+        "subscriber_qos": "rclpy.qos.qos_profile_sensor_data (best effort, volatile, depth 5)",
+        "window_s": seconds,
+        "warmup_s": warmup_s,
+        "stress_processes": stress,
+        "cpu_count": psutil.cpu_count(),
+        "loadavg_launch": [round(x, 2) for x in os.getloadavg()],
+    }
+    try:
+        line = sub.stdout.readline().strip()
+        if line != "window":
+            raise SystemExit(f"subscriber: {line}\n" + "".join(logs[-30:]))
+        if stress:
+            stress_proc = subprocess.Popen(
+                [sys.executable, str(ROOT / "scripts" / "stress.py"), str(stress)],
+                stdout=subprocess.DEVNULL,
+            )
+        result["loadavg_start"] = [round(x, 2) for x in os.getloadavg()]
+        print(f"measuring for {seconds:g} s (stress: {stress}) ...", flush=True)
+        kids = up_children(proc.pid)
+        t0 = {n: p.cpu_times() for n, p in kids.items()}
+        w0 = time.monotonic()
+        res_line, _ = sub.communicate(timeout=seconds + 120)
+        dw = time.monotonic() - w0
+        result["cpu_pct_of_one_core"] = {}
+        for n, p in kids.items():
+            try:
+                t1 = p.cpu_times()
+            except psutil.Error:
+                continue
+            used = (t1.user + t1.system) - (t0[n].user + t0[n].system)
+            result["cpu_pct_of_one_core"][n] = round(100 * used / dw, 1)
+        result["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+        res = json.loads(res_line.strip().splitlines()[-1])
+        if "error" in res:
+            raise SystemExit("subscriber: " + res["error"])
+        result.update(res)
+        tw = diag.twin()
+        result["twin_status_end"] = tw["values"] if tw else None
+        result["up_alive_at_end"] = proc.poll() is None
+    finally:
+        if stress_proc is not None:
+            stress_proc.send_signal(signal.SIGINT)
+            stress_proc.wait(15)
+        probe.close()
+        if sub.poll() is None:
+            sub.kill()
+            sub.wait()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        if not keep_bag:
+            shutil.rmtree(Path(record_dir).parent, ignore_errors=True)
+
+    print("\n== bench_ros --qos-check (qos_profile_sensor_data subscriber, own process) ==")
+    print(
+        f"{'topic':<34} {'rate':>5} {'expected':>9} {'received':>9} {'%':>8} "
+        f"{'max gap ms':>10} {'pub-stamp p99/max ms':>21} {'queue wait p99/max ms':>22} "
+        f"{'burst':>5}"
+    )
+    worst = 100.0
+    for topic, r in result["topics"].items():
+        pct = r.get("pct")
+        worst = min(worst, pct if pct is not None else 0.0)
+        print(
+            f"{topic:<34} {r['rate_hz']:>5g} {r.get('expected')!s:>9} {r['received']:>9} "
+            f"{pct!s:>8} {r.get('largest_stamp_gap_ms')!s:>10} "
+            f"{_p99max(r.get('publish_after_stamp_ms')):>21} "
+            f"{_p99max(r.get('queue_wait_ms')):>22} "
+            f"{r.get('max_published_in_queue_span')!s:>5}"
+        )
+    result["worst_pct"] = worst
+    result["target_pct"] = 99.5
+    tw = result.get("twin_status_end") or {}
+    print(
+        "pub-stamp: publish (source timestamp) - header stamp, one block (50 ms) by design; "
+        "queue wait: callback - middleware receive (> 5 / rate: the depth-5 queue overflowed); "
+        "burst: most messages published within 5 sample periods (5 when paced)"
+    )
+    print(
+        f"worst {worst} % (target >= 99.5 %); window {result['window_s']} s after "
+        f"{warmup_s:g} s warm-up; stress {stress}; CPU % of one core "
+        f"{result['cpu_pct_of_one_core']}; twin real-time factor "
+        f"{tw.get('real_time_factor')}, overruns {tw.get('overruns')}; load average "
+        f"{result['loadavg_start']} -> {result['loadavg_end']} on {result['cpu_count']} CPUs"
+    )
+    o = Path(out)
+    o.parent.mkdir(parents=True, exist_ok=True)
+    o.write_text(json.dumps(result, indent=1))
+    print(f"wrote {o}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -100,9 +401,44 @@ def main(argv=None) -> int:
         default=20.0,
         help="CPU measurement window per phase (s, default 20)",
     )
-    ap.add_argument("--out", default=str(ROOT / "recordings" / "bench_ros.json"))
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="JSON output (default recordings/bench_ros.json, with --qos-check "
+        "recordings/bench_ros_qos.json)",
+    )
+    ap.add_argument(
+        "--qos-check",
+        type=float,
+        metavar="SECONDS",
+        default=None,
+        help="instead: `up --preset healthy --record` and a subscriber process at "
+        "qos_profile_sensor_data on the IMU and joint-state topics; %% received over SECONDS",
+    )
+    ap.add_argument(
+        "--warmup", type=float, default=5.0, help="--qos-check: warm-up before the window (s)"
+    )
+    ap.add_argument(
+        "--stress",
+        type=int,
+        default=0,
+        metavar="N",
+        help="--qos-check: N CPU-bound processes (scripts/stress.py) during the window",
+    )
+    ap.add_argument(
+        "--record-dir",
+        default=None,
+        help="--qos-check: keep the bag in DIR (default: a temporary one, removed)",
+    )
+    ap.add_argument("--qos-subscriber", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("up_args", nargs="*", help="extra `rotor-twin up` arguments (after --)")
     a = ap.parse_args(argv)
+    if a.qos_subscriber is not None:
+        return _qos_subscriber(a.qos_subscriber, a.warmup)
+    if a.qos_check is not None:
+        out = a.out or str(ROOT / "recordings" / "bench_ros_qos.json")
+        return qos_check(a.qos_check, a.warmup, a.stress, a.record_dir, out, a.up_args)
+    a.out = a.out or str(ROOT / "recordings" / "bench_ros.json")
 
     from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient
     from rotor_twin.contract.pointcloud import decode
