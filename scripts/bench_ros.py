@@ -145,7 +145,7 @@ def reception_stats(rows: np.ndarray, rate_hz: float) -> dict:
     def ms(a: np.ndarray) -> dict:
         return {q: _pct(a * 1e-9, v) for q, v in (("p50", 50), ("p99", 99), ("max", 100))}
 
-    return {
+    res = {
         "expected": expected,
         "received": int(st.size),
         "duplicates": int(stamps.size - st.size),
@@ -153,20 +153,28 @@ def reception_stats(rows: np.ndarray, rate_hz: float) -> dict:
         "pct": round(100.0 * st.size / expected, 3),
         "missing_runs": int(np.sum(missing_runs > 0)),
         "largest_stamp_gap_ms": round(float(gaps.max()) * 1e3, 2),
-        "largest_publish_gap_ms": round(float(np.diff(srt).max()) * 1e-6, 2),
-        "max_published_in_queue_span": burst,
         "lateness_ms": ms(take - stamps),
-        "publish_after_stamp_ms": ms(src - stamps),
-        "transport_ms": ms(rcv - src),
-        "queue_wait_ms": ms(take - rcv),
     }
+    if np.all(src > 0):  # the MessageInfo timestamps are known
+        res |= {
+            "largest_publish_gap_ms": round(float(np.diff(srt).max()) * 1e-6, 2),
+            "max_published_in_queue_span": burst,
+            "publish_after_stamp_ms": ms(src - stamps),
+            "transport_ms": ms(rcv - src),
+            "queue_wait_ms": ms(take - rcv),
+        }
+    return res
+
+
+#: MessageInfo stand-in where rclpy does not give it (EventsExecutor): timestamps unknown
+NO_INFO = {"source_timestamp": 0, "received_timestamp": 0}
 
 
 def _p99max(d: dict | None) -> str:
     return f"{d['p99']} / {d['max']}" if d else "-"
 
 
-def _qos_subscriber(seconds: float, warmup_s: float) -> int:
+def _qos_subscriber(seconds: float, warmup_s: float, executor: str) -> int:
     """The subscriber process of --qos-check: qos_profile_sensor_data on the three IMU
     topics and the joint states; after ``warmup_s`` from the first message of every topic,
     keeps the stamps received during ``seconds`` and prints one JSON line of statistics."""
@@ -175,7 +183,7 @@ def _qos_subscriber(seconds: float, warmup_s: float) -> int:
     from sensor_msgs.msg import Imu, JointState
 
     rates = _nominal_rates_hz()
-    probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), "sensor_qos_probe")
+    probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), "sensor_qos_probe", executor)
     got: dict[str, list[tuple[int, int, int, int]]] = {t: [] for t in rates}
     lost: dict[str, int] = dict.fromkeys(rates, 0)
     keep = [True]
@@ -198,8 +206,15 @@ def _qos_subscriber(seconds: float, warmup_s: float) -> int:
     for topic in rates:
         cls = JointState if topic.endswith("joint_states") else Imu
 
-        def cb(m, info, t=topic) -> None:  # two parameters: rclpy passes the MessageInfo
-            on(m, info, t)
+        if executor == "single":
+
+            def cb(m, info, t=topic) -> None:  # two parameters: rclpy passes the MessageInfo
+                on(m, info, t)
+
+        else:  # rclpy's EventsExecutor (Jazzy) fails on callbacks taking the MessageInfo
+
+            def cb(m, t=topic) -> None:
+                on(m, NO_INFO, t)
 
         probe.node.create_subscription(
             cls,
@@ -216,10 +231,10 @@ def _qos_subscriber(seconds: float, warmup_s: float) -> int:
             print(json.dumps({"error": "no message on " + ", ".join(t for t in got if not got[t])}))
             return 1
         time.sleep(warmup_s)
-        w0 = time.time_ns()
+        w0, c0 = time.time_ns(), time.process_time()
         print("window", flush=True)
         time.sleep(seconds)
-        w1 = time.time_ns()
+        w1, c1 = time.time_ns(), time.process_time()
         keep[0] = False
         time.sleep(0.1)  # a callback running now finishes
     finally:
@@ -232,11 +247,18 @@ def _qos_subscriber(seconds: float, warmup_s: float) -> int:
             **reception_stats(a, rate),
             "message_lost_events_total": lost[topic],
         }
-    print(json.dumps({"window_s": round((w1 - w0) * 1e-9, 3), "topics": out}), flush=True)
+    res = {
+        "window_s": round((w1 - w0) * 1e-9, 3),
+        "subscriber_executor": executor,
+        "subscriber_cpu_pct_of_one_core": round(100 * (c1 - c0) / ((w1 - w0) * 1e-9), 1),
+        "topics": out,
+    }
+    print(json.dumps(res), flush=True)
     return 0
 
 
 def qos_check(
+    executor: str,
     seconds: float,
     warmup_s: float,
     stress: int,
@@ -263,7 +285,7 @@ def qos_check(
         )
     me = [sys.executable, str(Path(__file__).resolve())]
     sub = subprocess.Popen(
-        [*me, "--qos-subscriber", str(seconds), "--warmup", str(warmup_s)],
+        [*me, "--qos-subscriber", str(seconds), "--warmup", str(warmup_s), "--executor", executor],
         stdout=subprocess.PIPE,
         env=env,
         text=True,
@@ -382,7 +404,8 @@ def qos_check(
     print(
         f"worst {worst} % (target >= 99.5 %); window {result['window_s']} s after "
         f"{warmup_s:g} s warm-up; stress {stress}; CPU % of one core "
-        f"{result['cpu_pct_of_one_core']}; twin real-time factor "
+        f"{result['cpu_pct_of_one_core']}, subscriber ({executor} executor) "
+        f"{result.get('subscriber_cpu_pct_of_one_core')}; twin real-time factor "
         f"{tw.get('real_time_factor')}, overruns {tw.get('overruns')}; load average "
         f"{result['loadavg_start']} -> {result['loadavg_end']} on {result['cpu_count']} CPUs"
     )
@@ -430,14 +453,22 @@ def main(argv=None) -> int:
         default=None,
         help="--qos-check: keep the bag in DIR (default: a temporary one, removed)",
     )
+    ap.add_argument(
+        "--executor",
+        choices=("single", "events"),
+        default="single",
+        help="--qos-check: the subscriber's executor: single (SingleThreadedExecutor, as "
+        "rclpy.spin; default) or events (rclpy's EventsExecutor, as the node processes: "
+        "cheaper per message, but without the MessageInfo timestamps)",
+    )
     ap.add_argument("--qos-subscriber", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("up_args", nargs="*", help="extra `rotor-twin up` arguments (after --)")
     a = ap.parse_args(argv)
     if a.qos_subscriber is not None:
-        return _qos_subscriber(a.qos_subscriber, a.warmup)
+        return _qos_subscriber(a.qos_subscriber, a.warmup, a.executor)
     if a.qos_check is not None:
         out = a.out or str(ROOT / "recordings" / "bench_ros_qos.json")
-        return qos_check(a.qos_check, a.warmup, a.stress, a.record_dir, out, a.up_args)
+        return qos_check(a.executor, a.qos_check, a.warmup, a.stress, a.record_dir, out, a.up_args)
     a.out = a.out or str(ROOT / "recordings" / "bench_ros.json")
 
     from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient

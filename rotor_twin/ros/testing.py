@@ -91,10 +91,12 @@ class Probe:
     """An rclpy node in its own context on ``domain_id``, spun by a background thread.
 
     ``probe.node`` is the node; create subscriptions/clients on it (their callbacks run in
-    the background thread); ``probe.close()`` tears everything down.
+    the background thread); ``probe.close()`` tears everything down. ``executor``: "single"
+    (rclpy's SingleThreadedExecutor, what ``rclpy.spin`` uses) or "events" (the EventsExecutor
+    of the node processes, :func:`rotor_twin.ros.runtime.make_executor`).
     """
 
-    def __init__(self, domain_id: int, name: str = "probe"):
+    def __init__(self, domain_id: int, name: str = "probe", executor: str = "single"):
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
 
@@ -102,7 +104,14 @@ class Probe:
 
         self.context = init_context(domain_id)
         self.node = Node(name, context=self.context, start_parameter_services=False)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        if executor == "events":
+            from rclpy.experimental import EventsExecutor
+
+            self.executor = EventsExecutor(context=self.context)
+        elif executor == "single":
+            self.executor = SingleThreadedExecutor(context=self.context)
+        else:
+            raise ValueError(f"executor = {executor!r}: allowed: 'single', 'events'")
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
