@@ -277,12 +277,6 @@ def qos_check(
 
     dom = domain_id_for(f"bench_ros_qos:{time.time()}")
     env = ros_env(dom)
-    keep_bag = record_dir is not None
-    if record_dir is None:
-        (ROOT / "recordings").mkdir(exist_ok=True)
-        record_dir = str(
-            Path(tempfile.mkdtemp(prefix="qos_check_", dir=ROOT / "recordings")) / "bag"
-        )
     me = [sys.executable, str(Path(__file__).resolve())]
     sub = subprocess.Popen(
         [*me, "--qos-subscriber", str(seconds), "--warmup", str(warmup_s), "--executor", executor],
@@ -292,6 +286,12 @@ def qos_check(
     )
     if sub.stdout.readline().strip() != "ready":
         raise SystemExit("the subscriber process did not start")
+    keep_bag = record_dir is not None
+    if record_dir is None:
+        (ROOT / "recordings").mkdir(exist_ok=True)
+        record_dir = str(
+            Path(tempfile.mkdtemp(prefix="qos_check_", dir=ROOT / "recordings")) / "bag"
+        )
     cmd = [
         sys.executable,
         "-m",
