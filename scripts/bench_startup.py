@@ -191,9 +191,22 @@ def _print_twin(res: dict) -> None:
         print(f" {c.get('gap_at_rub_injection_s')} s")
 
 
-#: command -> (benchmark, printer); the `up` figures join here
+def bench_up(a: argparse.Namespace) -> dict:
+    """``rotor-twin up --preset healthy`` (twin + monitor): launch -> first waveform, warm."""
+    from rotor_twin.ros.testing import up_startup_figures
+
+    return up_startup_figures(runs=a.runs)
+
+
+def _print_up(res: dict) -> None:
+    runs = ", ".join(f"{v:.2f}" for v in res["runs_s"])
+    print(f"{res['command']}: launch -> first waveform, median {res['median_s']:.2f} s ({runs})")
+
+
+#: command -> (benchmark, printer)
 COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], dict], Callable[[dict], None]]] = {
     "twin": (bench_twin, _print_twin),
+    "up": (bench_up, _print_up),
 }
 
 
