@@ -96,3 +96,19 @@ def warmup_simulator() -> float:
     from rotor_twin.physics import warmup
 
     return warmup(lambda line: print(line, file=sys.stderr, flush=True))
+
+
+def add_node_arguments(p: argparse.ArgumentParser, duration_help: str | None = None) -> None:
+    """``--namespace`` and ``--duration`` of the node commands (twin, monitor)."""
+    p.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NS",
+        help="namespace of the topics (default /rotor_twin)",
+    )
+    p.add_argument(
+        "--duration",
+        default=None,
+        metavar="S",
+        help=duration_help or "stop after S seconds (default: run until Ctrl-C / SIGTERM)",
+    )

@@ -16,17 +16,11 @@ EPILOG = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--namespace",
-        default=None,
-        metavar="NS",
-        help="namespace of the topics (default /rotor_twin)",
-    )
-    p.add_argument(
-        "--duration",
-        default=None,
-        metavar="S",
-        help="stop after analysing S seconds of stream (stream time, not wall time; "
+    from rotor_twin.cli._common import add_node_arguments
+
+    add_node_arguments(
+        p,
+        "stop after analysing S seconds of stream (stream time, not wall time; "
         "default: run until Ctrl-C / SIGTERM)",
     )
     p.add_argument(

@@ -17,10 +17,10 @@ EPILOG = (
 
 
 def add_arguments(p):
-    from rotor_twin.cli._common import add_param_arguments
+    from rotor_twin.cli._common import add_node_arguments, add_param_arguments
 
     add_param_arguments(p)
-    add_ros_arguments(p, TWIN_DURATION_HELP)
+    add_node_arguments(p, TWIN_DURATION_HELP)
     p.add_argument("--block-s", metavar="S", help="waveform block length (default 0.05 s)")
     p.add_argument("--imu-rate-hz", metavar="HZ", help="IMU rate (default 250 Hz)")
     p.add_argument("--joint-rate-hz", metavar="HZ", help="joint-state rate (default 100 Hz)")
@@ -37,21 +37,6 @@ TWIN_DURATION_HELP = (
     "S * fs samples per sensor, contiguous), then stops with its final status; a stream stopped "
     "by a runaway ends after S s of wall time (default: run until Ctrl-C / SIGTERM)"
 )
-
-
-def add_ros_arguments(p, duration_help: str | None = None):
-    p.add_argument(
-        "--namespace",
-        default=None,
-        metavar="NS",
-        help="namespace of the topics (default /rotor_twin)",
-    )
-    p.add_argument(
-        "--duration",
-        default=None,
-        metavar="S",
-        help=duration_help or "stop after S seconds (default: run until Ctrl-C / SIGTERM)",
-    )
 
 
 def duration_from_args(args):
