@@ -180,7 +180,9 @@ def test_offline_bag_gives_the_same_entities(live_session, tmp_path):
     print(f"bag -> rrd at {summary['speedup']:.2f}x real time (load {os.getloadavg()[0]:.1f})")
     live = rrd_summary(live_session["rrd"])
     off = rrd_summary(out)
-    ignore = {"/__properties"}
+    # the recorder's own status is in the bag it writes; a live viewer shows it only if one is
+    # published inside its 6 s window (1 s period: not on a loaded machine)
+    ignore = {"/__properties", "/alarms/recorder"}
     assert set(off) - ignore == set(live) - ignore
     for sensor in SENSORS:
         assert off[P.accel(sensor)].rows == summary["counts"][f"samples/{sensor}"]

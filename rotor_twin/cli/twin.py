@@ -25,6 +25,12 @@ def add_arguments(p):
     p.add_argument("--imu-rate-hz", metavar="HZ", help="IMU rate (default 250 Hz)")
     p.add_argument("--joint-rate-hz", metavar="HZ", help="joint-state rate (default 100 Hz)")
     p.add_argument(
+        "--start-subscribers",
+        metavar="N",
+        help="before the first block, wait (at most 30 s) until N subscriptions are matched on "
+        "every waveform topic (default 0: only those discovery already knows of)",
+    )
+    p.add_argument(
         "--exact-substeps",
         action="store_true",
         help="auto time step for the starting configuration only (cheaper; enabling rub live "
@@ -53,6 +59,7 @@ def node_params_from_args(args) -> dict:
         ("block_s", "block_s"),
         ("imu_rate_hz", "imu_rate_hz"),
         ("joint_rate_hz", "joint_rate_hz"),
+        ("start_subscribers", "start_subscribers"),
     ):
         v = getattr(args, opt, None)
         if v is not None:

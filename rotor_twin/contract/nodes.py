@@ -42,6 +42,18 @@ TWIN_PARAMS: tuple[NodeParam, ...] = (
         "joint_rate_hz", float, 100.0, "Hz", "rate of the joint-state messages", lo=50.0, hi=1000.0
     ),
     NodeParam(
+        "start_subscribers",
+        int,
+        0,
+        "",
+        "before the first block, wait (at most 30 s) until this many subscriptions are "
+        "matched on every waveform topic, so readers started first get the stream from t = 0 "
+        "(`up` sets it to its recorder, monitor and viewer; 0: wait only for the ones "
+        "discovery already knows of, at most 3 s)",
+        lo=0,
+        hi=100,
+    ),
+    NodeParam(
         "diagnostics_period_s",
         float,
         1.0,

@@ -66,6 +66,11 @@ def _twin_command(a: Args) -> list[str]:
         cmd.append("--exact-substeps")
     if getattr(a, "duration", None) is not None:
         cmd += ["--duration", str(a.duration)]  # S s of stream; `up` ends when the twin has
+    # the readers `up` starts with the twin: the twin waits for them before its first block,
+    # so the recorder's bag and the monitor's stream start at t = 0 however slow discovery is
+    readers = int(_record_enabled(a)) + int(_monitor_enabled(a))
+    if readers:
+        cmd += ["--start-subscribers", str(readers)]
     return cmd
 
 

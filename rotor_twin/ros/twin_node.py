@@ -36,6 +36,8 @@ __all__ = ["TwinNode", "build_rotor", "validate_changes", "TWIN_PARAM", "is_live
 
 #: at start: longest wait for the subscriptions discovery knows of to be matched (s)
 START_MATCH_S = 3.0
+#: ... and for the ``start_subscribers`` it was told to expect (s)
+START_EXPECTED_S = 30.0
 #: at stop: longest wait for the acknowledgement of the last waveforms and final status (s)
 FINAL_ACK_S = 1.0
 #: ... of which the final status gets at least this much
@@ -184,18 +186,29 @@ class TwinNode(Node):
         return self.engine.finished and self.output.idle
 
     # ------------------------------------------------------------------ lifecycle
-    def await_subscribers(self, timeout_s: float = START_MATCH_S) -> dict:
+    def await_subscribers(self, timeout_s: float | None = None) -> dict:
         """Wait until every subscription discovery knows of on the waveform topics is
-        matched, at most ``timeout_s``; returns ``{topic: matched}``.  Samples published
-        before a reader is matched never reach it (volatile)."""
+        matched, and at least ``start_subscribers`` on each, at most ``timeout_s`` (default
+        START_MATCH_S, or START_EXPECTED_S when subscribers are expected); returns
+        ``{topic: matched}``.  Samples published before a reader is matched never reach it
+        (volatile): a launcher that starts a recorder first says how many to expect, since
+        discovery on a busy machine can take seconds to find them."""
+        expected = int(self.get_parameter("start_subscribers").value or 0)
+        if timeout_s is None:
+            timeout_s = START_EXPECTED_S if expected else START_MATCH_S
         pubs = list(self.output.wave_pub.values())
         end = time.monotonic() + timeout_s
         while True:
             matched = [p.get_subscription_count() for p in pubs]
-            known = [self.count_subscribers(p.topic_name) for p in pubs]
-            if all(m >= k for m, k in zip(matched, known, strict=True)) or (
-                time.monotonic() >= end
-            ):
+            known = [max(expected, self.count_subscribers(p.topic_name)) for p in pubs]
+            if all(m >= k for m, k in zip(matched, known, strict=True)):
+                return {p.topic_name: m for p, m in zip(pubs, matched, strict=True)}
+            if time.monotonic() >= end:
+                if expected:
+                    self.get_logger().warning(
+                        f"start: {min(matched)} of the {expected} expected subscriptions "
+                        f"matched after {timeout_s:g} s; publishing anyway"
+                    )
                 return {p.topic_name: m for p, m in zip(pubs, matched, strict=True)}
             time.sleep(0.02)
 
