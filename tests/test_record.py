@@ -159,7 +159,17 @@ def test_record_live_twin_10s(tmp_path):
             "the recorder's subscriptions",
         )
         probe = RawProbe(ros, WAVES)
-        twin = ros.popen("twin", "--preset", "outer", "--duration", "10", log=tmp_path / "twin.err")
+        # the twin waits for both subscribers (recorder, probe) before its first block
+        twin = ros.popen(
+            "twin",
+            "--preset",
+            "outer",
+            "--duration",
+            "10",
+            "--start-subscribers",
+            "2",
+            log=tmp_path / "twin.err",
+        )
         ros.spin_until(lambda: twin.poll() is not None, 120, "the twin to finish")
         ros.spin(1.5)
         rec.send_signal(signal.SIGINT)
@@ -179,8 +189,7 @@ def test_record_live_twin_10s(tmp_path):
         for t in WAVES:
             recorded = bag[t]
             seen = probe.got[t]
-            # blocks published before DDS discovery matched the twin's publishers (a new
-            # participant can take seconds to be discovered) reached no subscriber at all
+            # the twin waited for both subscriptions: nothing published before they matched
             first_t = np.frombuffer(
                 TYPESTORE.deserialize_cdr(
                     recorded[0][1], "sensor_msgs/msg/PointCloud2"
@@ -188,9 +197,9 @@ def test_record_live_twin_10s(tmp_path):
                 dtype="<f8",
                 count=1,
             )[0]
-            before = int(round(first_t / 0.05))
-            assert before * 0.05 < 8.0, f"{t}: first block recorded at t = {first_t} s"
-            assert len(recorded) + before >= twin_blocks, t
+            assert first_t == 0.0, f"{t}: first block recorded at t = {first_t} s"
+            # --duration 10 is 200 blocks of 50 ms: all of them, none beyond the twin's count
+            assert len(recorded) == 200 >= twin_blocks, (t, len(recorded), twin_blocks)
             # from the first block both could receive on, the bag and an independent subscriber
             # hold the same blocks, byte for byte, up to the twin's last block
             common = max(stamp_of(recorded[0][1]), stamp_of(seen[0][1]))

@@ -328,7 +328,17 @@ def live_bag(tmp_path_factory):
             60,
             "the recorder's and the monitor's subscriptions",
         )
-        twin = ros.popen("twin", "--preset", "outer", "--duration", "12", log=tmp / "twin.err")
+        # the twin waits for both (recorder, monitor) before its first block, as `up` has it
+        twin = ros.popen(
+            "twin",
+            "--preset",
+            "outer",
+            "--duration",
+            "12",
+            "--start-subscribers",
+            "2",
+            log=tmp / "twin.err",
+        )
         ros.spin_until(lambda: twin.poll() is not None, 180, "the twin to finish")
         ros.spin(2.0)
         for p in (mon, rec):

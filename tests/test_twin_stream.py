@@ -59,7 +59,10 @@ def test_duration_is_stream_time_every_sample_published_contiguous(request):
             C.WAVEFORM_QOS.profile(),
         )
     diag = _final_status(probe, NS)
-    p = _twin(dom, "--preset", "healthy", "--duration", "3")
+    # discovery of a new participant can take seconds on a busy machine: the twin is told
+    # to wait for the one subscriber this test starts (samples published before it is
+    # matched would reach nobody: volatile durability)
+    p = _twin(dom, "--preset", "healthy", "--duration", "3", "--start-subscribers", "1")
     try:
         _, err = p.communicate(timeout=240)
         assert p.returncode == 0, err[-2000:]
