@@ -8,22 +8,25 @@ not import ROS; the bridge node and the bag converter both drive it.
 High-rate data (the accelerations, every sample) goes through ``send_columns``; everything
 derived (orbit strips, Poincaré points, spectra) is computed here with
 :mod:`rotor_twin.analysis` and logged at a display rate (orbit every ``ORBIT_PERIOD_S``,
-spectra every ``spectrum_period_s`` of simulation time).
+spectra every ``spectrum_period_s`` of simulation time). The static entities are
+:mod:`rotor_twin.viz.static`, the bar charts :mod:`rotor_twin.viz.spectra`, the alarm text
+logs :mod:`rotor_twin.viz.alarms`.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import re
 from collections import Counter, deque
 
 import numpy as np
 import rerun as rr
 
-from rotor_twin import contract as C
 from rotor_twin.viz import paths as P
+from rotor_twin.viz.alarms import AlarmLog, level_of
 from rotor_twin.viz.config import VizConfig
+from rotor_twin.viz.spectra import MAX_BARS, Marks, log_bars, maxpool, spectrum_fmax
+from rotor_twin.viz.static import log_static
 
 _log = logging.getLogger(__name__)
 
@@ -33,30 +36,6 @@ ORBIT_PERIOD_S = 0.1
 BAND_RESELECT_S = 10.0
 BATCH_S = 0.25  # Poincaré points and shaft speed are sent in columns every BATCH_S of sim time
 HISTORY_S = 2.0
-MAX_BARS = 2000
-
-C_AX = (31, 119, 180)
-C_AY = (255, 127, 14)
-C_ORBIT = (80, 170, 255)
-C_NOW = (255, 255, 255)
-C_CONTACT = (230, 30, 30)
-C_STATOR = (200, 200, 200)
-C_POINCARE = (255, 200, 40)
-C_SPECTRUM = (120, 180, 255)
-C_MARK = {"1x": (150, 150, 150), "bpfo": (230, 60, 60), "bpfi": (60, 200, 90)}
-
-# DiagnosticStatus levels -> rerun TextLog levels
-_LEVELS = {0: ("ok", "INFO"), 1: ("warn", "WARN"), 2: ("error", "ERROR"), 3: ("stale", "DEBUG")}
-
-
-def level_of(level) -> int:
-    """A DiagnosticStatus level as an int (rclpy gives ``bytes`` of length 1)."""
-    if isinstance(level, (bytes, bytearray)):
-        return level[0] if level else 0
-    return int(level)
-
-
-_OTHER_STATUS = re.compile(r"^(?P<ns>/\S*)/(?P<node>\w+): (?P<what>.+)$")
 
 
 class _Ring:
@@ -86,22 +65,6 @@ class _Ring:
 
     def __len__(self):
         return min(self.n, self.cap)
-
-
-def _circle(center, radius, n=256):
-    a = np.linspace(0.0, 2 * math.pi, n + 1)
-    return np.column_stack([center[0] + radius * np.cos(a), center[1] + radius * np.sin(a)])
-
-
-def _maxpool(f, a, n_max):
-    """At most ``n_max`` bars, keeping each group's peak (peaks survive decimation)."""
-    if f.size <= n_max:
-        return f, a
-    k = int(math.ceil(f.size / n_max))
-    m = (f.size // k) * k
-    a2 = a[:m].reshape(-1, k)
-    idx = np.argmax(a2, axis=1) + np.arange(a2.shape[0]) * k
-    return f[idx], a[idx]
 
 
 class TwinLogger:
@@ -135,8 +98,8 @@ class TwinLogger:
         self._env_topic: set[str] = set()
         self._pc_pending: dict[str, deque] = {s: deque() for s in P_SENSORS_ALL}
         self._pc_last: dict[str, tuple] = {}
-        self._alarm: dict[str, tuple] = {}
-        self._marks_key: dict[str, tuple] = {}
+        self._alarms = AlarmLog()
+        self._marks = Marks()
         self._pc_out: dict[str, list] = {}  # sensor -> [(times, points)] not yet sent
         self._speed_out: list = []  # [(t, speed_hz)] not yet sent
         self._next_batch = -math.inf
@@ -153,73 +116,7 @@ class TwinLogger:
     def log_static(self) -> None:
         """Series names/colours, point styles, the y-up frames, the stator circle: once,
         before the data."""
-        rec = self.rec
-        flip = rr.Transform3D(
-            scale=[1.0, -1.0, 1.0]
-        )  # rerun's 2D views have y down; the twin's y is up
-        for s in self.cfg.sensors:
-            rec.log(
-                P.accel(s),
-                rr.SeriesLines(
-                    names=["ax", "ay"],
-                    colors=[C_AX, C_AY],
-                    widths=[1.0, 1.0],
-                    aggregation_policy="MinMax",
-                ),
-                static=True,
-            )
-            rec.log(P.orbit_xy(s), flip, static=True)
-            rec.log(
-                P.orbit_path(s),
-                rr.LineStrips2D.from_fields(colors=[C_ORBIT], radii=rr.Radius.ui_points(1.0)),
-                static=True,
-            )
-            rec.log(
-                P.orbit_now(s),
-                rr.Points2D.from_fields(colors=[C_NOW], radii=rr.Radius.ui_points(4.0)),
-                static=True,
-            )
-            rec.log(P.poincare_xy(s), flip, static=True)
-            rec.log(
-                P.poincare_points(s),
-                rr.Points2D.from_fields(colors=[C_POINCARE], radii=rr.Radius.ui_points(2.0)),
-                static=True,
-            )
-        rec.log(
-            P.SHAFT_SPEED,
-            rr.SeriesLines(names=["shaft speed (Hz)"], colors=[(200, 200, 200)]),
-            static=True,
-        )
-        if self.cfg.has_stator and "disk" in self.cfg.sensors:
-            rec.log(
-                P.contact("disk"),
-                rr.Points2D.from_fields(colors=[C_CONTACT], radii=rr.Radius.ui_points(2.5)),
-                static=True,
-            )
-            c = np.asarray(self.cfg.stator_center_m) * P.UM_PER_M
-            r = self.cfg.clearance_m * P.UM_PER_M
-            rec.log(
-                P.stator("disk"),
-                rr.LineStrips2D(
-                    [_circle(c, r)],
-                    colors=[C_STATOR],
-                    radii=rr.Radius.ui_points(1.0),
-                    labels=[f"stator clearance {r:.3g} um"],
-                    show_labels=False,
-                ),
-                static=True,
-            )
-            rec.log(
-                P.stator("disk") + "/center",
-                rr.Points2D(
-                    [c],
-                    colors=[C_STATOR],
-                    radii=rr.Radius.ui_points(3.0),
-                    labels=["stator centre"],
-                    show_labels=False,
-                ),
-                static=True,
-            )
+        log_static(self.rec, self.cfg)
         self._static_done = True
 
     def update_config(self, cfg: VizConfig) -> None:
@@ -470,48 +367,6 @@ class TwinLogger:
             )
 
     # -- spectra
-    def _marks(
-        self, root: str, fmax: float, ymax: float, df: float, f_r: float | None, max_orders: int
-    ) -> None:
-        """BarChart 'marks' at 1x .. max_orders x and the BPFO/BPFI harmonics (Hz) up to fmax."""
-        fam = {}
-        if f_r and f_r > 0:
-            fam["1x"] = (f_r, max_orders)
-            fo = self.cfg.fault_orders
-            if fo:
-                fam["bpfo"] = (fo["bpfo"] * f_r, None)
-                fam["bpfi"] = (fo["bpfi"] * f_r, None)
-        height = ymax if ymax > 0 else 1.0
-        old = self._marks_key.get(root)
-        if (
-            old is not None
-            and old[1] == fmax
-            and old[3] == (self.cfg.fault_orders is not None)
-            and abs(old[0] - (f_r or 0.0)) <= 2e-3 * max(f_r or 0.0, 1e-9)
-            and 0.5 * old[2] <= height <= 1.25 * old[2]
-        ):
-            return  # the marks logged last time still fit (speed and scale unchanged)
-        self._marks_key[root] = (f_r or 0.0, fmax, height, self.cfg.fault_orders is not None)
-        width = max(df, fmax / 700.0)
-        for name in P.MARKS:
-            f0, n_max = fam.get(name, (None, None))
-            h = np.empty(0)
-            if f0:
-                n = int(fmax // f0)
-                h = np.arange(1, (n if n_max is None else min(n, n_max)) + 1) * f0
-            if h.size == 0:
-                self.rec.log(f"{root}/{name}", rr.Clear(recursive=False))
-                continue
-            self.rec.log(
-                f"{root}/{name}",
-                rr.BarChart(
-                    np.full(h.size, height, np.float32),
-                    abscissa=h.astype(np.float32),
-                    color=C_MARK[name],
-                    widths=np.full(h.size, width, np.float32),
-                ),
-            )
-
     def _log_spectrum(self, sensor: str, t_end: float) -> None:
         from rotor_twin.analysis import amplitude_spectrum
 
@@ -520,36 +375,9 @@ class TwinLogger:
         x = ring.last(int(self.cfg.spectrum_window_s * self.fs))[:, col]
         f, amp = amplitude_spectrum(x - x.mean(), self.fs)
         f_r = self.speed_hz()
-        fmax = self._spectrum_fmax(f_r, self.cfg.spectrum_max_orders, spectrum=True)
-        keep = f <= fmax
-        f, amp = _maxpool(f[keep], amp[keep], MAX_BARS)
-        self.rec.set_time(P.TIMELINE, duration=t_end)
-        root = P.spectrum(sensor)
-        df = float(f[1] - f[0]) if f.size > 1 else 1.0
-        self.rec.log(
-            f"{root}/amplitude",
-            rr.BarChart(
-                amp.astype(np.float32),
-                abscissa=f.astype(np.float32),
-                color=C_SPECTRUM,
-                widths=np.full(f.size, df, np.float32),
-            ),
-        )
-        self._marks(
-            root, fmax, float(amp[1:].max()) if amp.size > 1 else 0.0, df, f_r, max_orders=10
-        )
+        fmax = spectrum_fmax(self.cfg, self.fs, f_r, self.cfg.spectrum_max_orders, spectrum=True)
+        self._chart(P.spectrum(sensor), t_end, f, amp, fmax, f_r, max_orders=10)
         self.counts[f"spectrum/{sensor}"] += 1
-
-    def _spectrum_fmax(self, f_r, orders, spectrum):
-        fo = self.cfg.fault_orders
-        if not f_r or f_r <= 0:
-            return 1000.0
-        if spectrum:
-            base = orders * f_r
-            if fo:
-                base = max(base, 3.3 * fo["bpfi"] * f_r)
-            return min(base, self.fs / 2)
-        return min(orders * (fo["bpfi"] if fo else 4.0) * f_r, self.fs / 2)
 
     def _compute_envelope(self, sensor: str) -> bool:
         if self._envelope_mode == "compute":
@@ -591,25 +419,31 @@ class TwinLogger:
 
     def _envelope(self, sensor, t, f, S):
         f_r = self.speed_hz()
-        fmax = self._spectrum_fmax(f_r, self.cfg.envelope_max_orders, spectrum=False)
+        fmax = spectrum_fmax(self.cfg, self.fs, f_r, self.cfg.envelope_max_orders, spectrum=False)
+        if self._chart(P.envelope(sensor), t, f, S, fmax, f_r, max_orders=3):
+            self.counts[f"envelope/{sensor}"] += 1
+
+    def _chart(
+        self,
+        root: str,
+        t: float,
+        f: np.ndarray,
+        amp: np.ndarray,
+        fmax: float,
+        f_r: float | None,
+        max_orders: int,
+    ) -> bool:
+        """The bars up to ``fmax`` (at most MAX_BARS) and their marks at time ``t``; False if
+        no frequency is left to show."""
         keep = f <= fmax
-        f, S = _maxpool(f[keep], S[keep], MAX_BARS)
+        f, amp = maxpool(f[keep], amp[keep], MAX_BARS)
         if f.size == 0:
-            return
+            return False
         self.rec.set_time(P.TIMELINE, duration=t)
-        root = P.envelope(sensor)
-        df = float(f[1] - f[0]) if f.size > 1 else 1.0
-        self.rec.log(
-            f"{root}/amplitude",
-            rr.BarChart(
-                S.astype(np.float32),
-                abscissa=f.astype(np.float32),
-                color=C_SPECTRUM,
-                widths=np.full(f.size, df, np.float32),
-            ),
-        )
-        self._marks(root, fmax, float(S[1:].max()) if S.size > 1 else 0.0, df, f_r, max_orders=3)
-        self.counts[f"envelope/{sensor}"] += 1
+        df = log_bars(self.rec, root, f, amp)
+        ymax = float(amp[1:].max()) if amp.size > 1 else 0.0
+        self._marks.log(self.rec, self.cfg, root, fmax, ymax, df, f_r, max_orders=max_orders)
+        return True
 
     # ------------------------------------------------------------------ shaft
     def joint_state(self, t: float, position=None, velocity=None) -> None:  # noqa: ARG002
@@ -642,50 +476,13 @@ class TwinLogger:
         (monitor ``<ns>/monitor: <sensor>/<fault>``) or ``/alarms/<node>`` (twin, monitor
         stream). The time is the status's ``t_s`` (stream time) when it has one, else ``t``
         (simulation time of the message stamp). Returns the number of lines logged."""
-        logged = 0
-        ns = None if namespace is None else C.normalize_namespace(namespace)
-        for item in statuses:
-            name, level, message = item[0], item[1], item[2]
-            values = item[3] if len(item) > 3 and item[3] else {}
-            parsed = C.parse_monitor_status_name(name)
-            if parsed is not None:
-                sns, sensor, fault = parsed
-                path, label = P.alarms(sensor), f"{sensor}/{fault}"
-            else:
-                m = _OTHER_STATUS.match(name or "")
-                if m is None:
-                    continue
-                sns, node, what = m["ns"], m["node"], m["what"]
-                path, label = P.alarms(node), f"{node} {what}"
-            if ns is not None and sns != ns:
-                continue
-            lv = level_of(level)
-            prev = self._alarm.get(label)
-            if prev is not None and prev[0] == lv:
-                continue
-            ts = t
-            try:
-                if "t_s" in values and values["t_s"] not in ("", None):
-                    ts = float(values["t_s"])
-            except (TypeError, ValueError):
-                pass
-            if ts is None:
-                continue  # no time for it yet (no waveform seen): try again with the next array
-            self._alarm[label] = (lv, message)
-            word, rr_level = _LEVELS.get(lv, (str(lv), "INFO"))
-            change = (
-                word if prev is None else f"{_LEVELS.get(prev[0], (str(prev[0]),))[0]} -> {word}"
-            )
-            text = f"{label}: {change}" + (f" - {message}" if message else "")
-            self.rec.set_time(P.TIMELINE, duration=float(ts) + self.offset)
-            self.rec.log(path, rr.TextLog(text, level=rr_level))
-            logged += 1
+        logged = self._alarms.log(self.rec, t, statuses, namespace, self.offset)
         self.counts["alarms"] += logged
         return logged
 
     def alarm_levels(self) -> dict:
         """Current level per (sensor, fault) as logged."""
-        return {k: v[0] for k, v in self._alarm.items()}
+        return self._alarms.levels()
 
     def flush(self) -> None:
         """Send what is buffered (Poincaré points of every block whose angle is known, shaft
