@@ -32,7 +32,9 @@ for p in (REPO, REPO / "scripts"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from bench_record import SyntheticTwin, ros_env, start_cpu_hogs, stop_cpu_hogs  # noqa: E402
+from _bench import hog_run_doc, start_cpu_hogs, stop_cpu_hogs, write_json  # noqa: E402
+from rotor_twin.ros.synthetic import SyntheticTwin  # noqa: E402
+from rotor_twin.ros.testing import ros_env  # noqa: E402
 
 T0 = 1_800_000_000_000_000_000
 
@@ -173,18 +175,14 @@ def main(argv: list | None = None) -> int:
                 )
     finally:
         stop_cpu_hogs(hogs)
-    doc = {
-        "benchmark": "rotor-twin replay of a synthetic full-rate bag, recorded again",
-        "target": "replay lateness p99 <= 10 ms",
-        "cpu_count": os.cpu_count(),
-        "cpu_hogs": args.cpu_hogs,
-        "load_avg_1min_at_start": load0,
-        "load_avg_1min": round(os.getloadavg()[0], 2),
-        "results": results,
-    }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(f"wrote {args.out}")
+    doc = hog_run_doc(
+        "rotor-twin replay of a synthetic full-rate bag, recorded again",
+        args.cpu_hogs,
+        load0,
+        results,
+        target="replay lateness p99 <= 10 ms",
+    )
+    write_json(args.out, doc, indent=2)
     return 0
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from rotor_twin.analysis import fault_orders, get_bearing
 from rotor_twin.analysis.speed import estimate_shaft_speed
 from rotor_twin.cli import main
 from rotor_twin.io import read_recording
+from rotor_twin.io.cwru import NOMINAL_RPM, parse_name
 from rotor_twin.monitor import MonitorConfig
 from rotor_twin.monitor.monitor import segment_for
 from rotor_twin.monitor.offline import DiagnoseConfig, Diagnosis, diagnose, plan_window
@@ -23,11 +25,9 @@ from tests.helpers.signals import impulse_train, machine
 
 REPO = Path(__file__).resolve().parents[1]
 CWRU = REPO.parent / "shared" / "data" / "cwru"
-sys.path.insert(0, str(REPO / "scripts"))
-import benchmark_cwru as bench  # noqa: E402
 
 # The dev set ships beside the repository (its absence is a broken checkout: a failure).
-FILES = sorted(p for p in CWRU.glob("*.mat") if bench.parse_name(p.name) is not None)
+FILES = sorted(p for p in CWRU.glob("*.mat") if parse_name(p.name) is not None)
 
 
 def test_dev_set_present():
@@ -49,8 +49,20 @@ EXPECTED = {
 
 
 @pytest.mark.slow
-def test_benchmark_dev_set_result():
-    rows = [bench.evaluate(f, bench.parse_name(f.name)) for f in FILES]
+def test_benchmark_dev_set_result(tmp_path):
+    # the benchmark as a user runs it (scripts/benchmark_cwru.py), its JSON read back
+    out = tmp_path / "benchmark_cwru.json"
+    script = REPO / "scripts" / "benchmark_cwru.py"
+    r = subprocess.run(
+        [sys.executable, str(script), str(CWRU), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads(out.read_text())
+    rows = res["records"]
+    assert [r["file"] for r in rows] == [f.name for f in FILES]
     tab = {
         t["records"]: (
             t["n"],
@@ -60,7 +72,7 @@ def test_benchmark_dev_set_result():
             t["wrong_type"],
             t["no_verdict"],
         )
-        for t in bench.table(rows)
+        for t in res["table"]
     }
     assert tab == EXPECTED, json.dumps(rows, indent=1)
     by = {r["file"]: r for r in rows}
@@ -85,7 +97,7 @@ def _stored(path: Path) -> tuple[float | None, dict, dict]:
     rk = [k for k in d if re.match(r"^X\d+RPM$", k)]
     rpm = float(np.ravel(d[rk[0]])[0]) if rk else None
     chans = {k.split("_")[1]: np.ravel(d[k]).astype(float) for k in d if k.endswith("_time")}
-    return rpm, chans, bench.parse_name(path.name)
+    return rpm, chans, parse_name(path.name)
 
 
 #: record 279 stores 1732 rpm, but all three accelerometers put the shaft comb at 1772 rpm (the
@@ -97,11 +109,11 @@ def test_speed_estimate_within_half_a_percent_of_the_stored_rpm():
     checked = 0
     for f in FILES:
         rpm, chans, meta = _stored(f)
-        nominal = bench.NOMINAL_RPM[meta["load_hp"]] / 60.0
+        nominal = NOMINAL_RPM[meta["load_hp"]] / 60.0
         fs = 1000.0 * meta["rate_khz"]
         est = estimate_shaft_speed(chans[meta["end"]], fs, nominal_hz=nominal)
         if rpm is None:
-            assert est.rpm == pytest.approx(bench.NOMINAL_RPM[meta["load_hp"]], rel=0.02)
+            assert est.rpm == pytest.approx(NOMINAL_RPM[meta["load_hp"]], rel=0.02)
             continue
         if f.name in BAD_STORED_RPM:
             others = [estimate_shaft_speed(x, fs, nominal_hz=nominal).rpm for x in chans.values()]

@@ -7,7 +7,6 @@ Each test uses its own ROS_DOMAIN_ID (160-169) with discovery on localhost only.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import resource
 import signal
 import subprocess
@@ -22,11 +21,9 @@ import rosbags  # noqa: F401  (a dependency: missing means a broken install)
 from rosbags.rosbag2 import Reader as RosbagsReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("bench_record", REPO / "scripts" / "bench_record.py")
-bench = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bench)
-SyntheticTwin, ros_env = bench.SyntheticTwin, bench.ros_env
+from rotor_twin.ros.synthetic import SyntheticTwin
+from rotor_twin.ros.testing import ros_env
+
 
 NS = "/rotor_twin"
 WAVES = [f"{NS}/{s}/waveform" for s in ("disk", "bearing_left", "bearing_right")]

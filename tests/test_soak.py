@@ -1,9 +1,9 @@
 """The soak (scripts/soak.py) in short: twin + monitor + recorder for 30 s with every check
-of the 10-minute run, and its bag checker on a bag with a missing and a duplicated block."""
+of the 10-minute run, and its bag checker (rotor_twin.ros.soak) on a bag with a missing and a
+duplicated block."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -12,13 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from rotor_twin import contract as C
+from rotor_twin.ros import soak
 from rotor_twin.ros.testing import domain_id_for, ros_env
 
 REPO = Path(__file__).resolve().parents[1]
 SOAK = REPO / "scripts" / "soak.py"
-_spec = importlib.util.spec_from_file_location("soak", SOAK)
-soak = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(soak)
 
 
 def run_soak(tmp_path, request, *extra, minutes=0.5, warmup=5.0, timeout=240):
