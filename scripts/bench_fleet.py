@@ -24,7 +24,6 @@ and the load average, and writes JSON (default recordings/bench_fleet.json).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import signal
 import subprocess
@@ -39,6 +38,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
+from _bench import write_json  # noqa: E402
 from rotor_twin import contract as C  # noqa: E402
 from rotor_twin.ros.launcher import fleet_namespaces  # noqa: E402
 from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for  # noqa: E402
@@ -234,12 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  total CPU {r['total_cpu_pct']:.0f} % of one core; holds: {r['holds']}")
     held = [r["n"] for r in results if r["holds"]]
     print(f"\nlargest N that holds: {max(held) if held else 'none'} (of {a.n})")
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(
-        json.dumps({"runs": results, "largest_n_holding": max(held, default=None)}, indent=1)
-    )
-    print(f"wrote {out}")
+    write_json(Path(a.out), {"runs": results, "largest_n_holding": max(held, default=None)})
     return 0
 
 

@@ -46,6 +46,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
+from _bench import write_json  # noqa: E402
 from rotor_twin import contract as C  # noqa: E402
 from rotor_twin.ros.testing import (  # noqa: E402
     Probe,
@@ -409,10 +410,7 @@ def qos_check(
         f"{tw.get('real_time_factor')}, overruns {tw.get('overruns')}; load average "
         f"{result['loadavg_start']} -> {result['loadavg_end']} on {result['cpu_count']} CPUs"
     )
-    o = Path(out)
-    o.parent.mkdir(parents=True, exist_ok=True)
-    o.write_text(json.dumps(result, indent=1))
-    print(f"wrote {o}")
+    write_json(Path(out), result)
     return 0
 
 
@@ -622,10 +620,7 @@ def main(argv=None) -> int:
         f"load average {result['loadavg_start']} -> {result['loadavg_end']} "
         f"on {result['cpu_count']} CPUs"
     )
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {out}")
+    write_json(Path(a.out), result)
     return 0
 
 

@@ -15,7 +15,6 @@ Prints a table and writes recordings/bench_sim.json.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import resource
@@ -31,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
+from _bench import write_json  # noqa: E402
 from rotor_twin import Rotor, load_preset  # noqa: E402
 
 CASES = ("healthy", "rub", "rub_inner", "rub_outer")
@@ -198,9 +198,7 @@ def main(argv=None):
             for v in (res["load_average_before"], res["load_average_after"])
         )
     )
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(res, indent=2))
-    print(f"wrote {args.out}")
+    write_json(args.out, res, indent=2)
     return 0
 
 

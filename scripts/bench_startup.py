@@ -29,7 +29,6 @@ recordings/bench_startup.json).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import subprocess
@@ -45,6 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
+from _bench import write_json  # noqa: E402
 from rotor_twin import contract as C  # noqa: E402
 from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for  # noqa: E402
 
@@ -224,9 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         show(result[name])
     result["load_average_end"] = list(os.getloadavg())
     print(f"load average: {result['load_average']} -> {result['load_average_end']}")
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(result, indent=2))
-    print(f"wrote {a.out}")
+    write_json(a.out, result, indent=2)
     return 0
 
 

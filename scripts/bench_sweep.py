@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import os
 import platform
 import subprocess
@@ -31,6 +30,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+from _bench import write_json  # noqa: E402
 
 _WARM = (
     "import time; t=time.perf_counter(); from rotor_twin.sweep.worker import "
@@ -228,10 +229,7 @@ def main(argv=None):
             f"wall-s if the {jobs} cores were ours alone",
             flush=True,
         )
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {out}")
+    write_json(Path(args.out), result)
     return 0
 
 

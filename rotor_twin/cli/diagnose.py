@@ -28,6 +28,11 @@ _FLAGS = {
 }
 
 
+def _positive(p: argparse.ArgumentParser, flag: str, unit: str, metavar: str, text: str) -> None:
+    """An option taking one positive number in ``unit``."""
+    p.add_argument(flag, type=arg(positive(unit=unit)), metavar=metavar, help=text)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "path",
@@ -46,23 +51,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=".mat files: the signal variable or struct field, e.g. bearing.gs (default: a "
         "CWRU X<nnn>_DE_time, a struct with gs/sr/rate, or the numeric vectors)",
     )
-    p.add_argument(
-        "--fs",
-        type=arg(positive(unit="Hz")),
-        metavar="HZ",
-        help="sample rate in Hz (default: from the file)",
-    )
-    p.add_argument(
-        "--rpm",
-        type=arg(positive(unit="rpm")),
-        metavar="RPM",
-        help="shaft speed in rev/min (default: from the file)",
-    )
-    p.add_argument(
+    _positive(p, "--fs", "Hz", "HZ", "sample rate in Hz (default: from the file)")
+    _positive(p, "--rpm", "rpm", "RPM", "shaft speed in rev/min (default: from the file)")
+    _positive(
+        p,
         "--rpm-nominal",
-        type=arg(positive(unit="rpm")),
-        metavar="RPM",
-        help="nominal speed in rev/min: when the file stores no speed, the shaft speed is "
+        "rpm",
+        "RPM",
+        "nominal speed in rev/min: when the file stores no speed, the shaft speed is "
         "estimated from the signal within +-10 %% of it (reported as estimated)",
     )
     p.add_argument(
@@ -73,18 +69,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--balls", type=arg(integer(3)), metavar="N", help="custom bearing: number of balls"
     )
-    p.add_argument(
-        "--ball-diameter",
-        type=arg(positive(unit="mm")),
-        metavar="MM",
-        help="custom bearing: ball diameter in mm",
-    )
-    p.add_argument(
-        "--pitch-diameter",
-        type=arg(positive(unit="mm")),
-        metavar="MM",
-        help="custom bearing: pitch diameter in mm",
-    )
+    _positive(p, "--ball-diameter", "mm", "MM", "custom bearing: ball diameter in mm")
+    _positive(p, "--pitch-diameter", "mm", "MM", "custom bearing: pitch diameter in mm")
     p.add_argument(
         "--contact-angle",
         type=arg(number(0.0, 90.0, hi_open=True, unit="deg")),
@@ -97,19 +83,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="unit of the channels: g or m/s^2 (default: from the file; CWRU = g, run files "
         "= m/s^2)",
     )
-    p.add_argument(
+    _positive(
+        p,
         "--window",
-        type=arg(positive(unit="s")),
-        metavar="S",
-        help="analysis window in s (default 4; shorter records get the longest window that "
+        "s",
+        "S",
+        "analysis window in s (default 4; shorter records get the longest window that "
         "allows 3 evaluations, down to 3 Hz resolution)",
     )
-    p.add_argument(
-        "--update",
-        type=arg(positive(unit="s")),
-        metavar="S",
-        help="update period in s (default 0.5)",
-    )
+    _positive(p, "--update", "s", "S", "update period in s (default 0.5)")
     p.add_argument("--cage", action="store_true", help="also detect cage (FTF) faults")
     p.add_argument(
         "--json", action="store_true", help="print one JSON object instead of the summary"
