@@ -314,27 +314,19 @@ SCHEMA: tuple[Spec, ...] = (
         hi=1e-2,
     ),
     _s("rub.friction", float, 0.1, "-", "Coulomb friction coefficient f", lo=0.0, hi=2.0),
-    _s(
-        "rub.stator_offset_x_m",
-        float,
-        0.0,
-        "m",
-        "stator centre minus the disk's static equilibrium, x (misalignment)",
-        lo=-1e-2,
-        hi=1e-2,
-        live=False,
-        why_not_live="the stator centre is fixed when the model is built",
-    ),
-    _s(
-        "rub.stator_offset_y_m",
-        float,
-        0.0,
-        "m",
-        "stator centre minus the disk's static equilibrium, y (misalignment)",
-        lo=-1e-2,
-        hi=1e-2,
-        live=False,
-        why_not_live="the stator centre is fixed when the model is built",
+    *(
+        _s(
+            f"rub.stator_offset_{axis}_m",
+            float,
+            0.0,
+            "m",
+            f"stator centre minus the disk's static equilibrium, {axis} (misalignment)",
+            lo=-1e-2,
+            hi=1e-2,
+            live=False,
+            why_not_live="the stator centre is fixed when the model is built",
+        )
+        for axis in ("x", "y")
     ),
     # local race defects
     *_race_defect("inner", 0.0, "defect centre angle at shaft angle 0 (turns with the shaft)"),

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from rotor_twin.errors import InputError
 from rotor_twin import contract as C
 from rotor_twin.viz import paths as P
 from rotor_twin.viz.config import VizConfig
+
+if TYPE_CHECKING:
+    from rotor_twin.viz.logger import TwinLogger
 
 __all__ = [
     "bag_to_rrd",
@@ -79,6 +83,28 @@ def _cfg_for(params, source, settings):
     return VizConfig(geometry_source="none", **settings)
 
 
+def _start(
+    kind: str, path: str | Path, cfg: VizConfig, sinks: Any, out: str | Path | None
+) -> tuple[Any, Any, TwinLogger]:
+    """The sinks (``--save out`` unless given), the recording of ``path`` (a ``kind`` =
+    "bag" or "run") on them, and a logger that has logged the static entities."""
+    from rotor_twin.viz.logger import TwinLogger
+    from rotor_twin.viz.sinks import Sinks
+
+    if sinks is None:
+        if out is None:
+            raise InputError(
+                f"{kind} conversion needs an output: --save FILE.rrd (or --spawn / --serve)"
+            )
+        sinks = Sinks.open(save=out)
+    rec = open_recording(
+        sinks, cfg, recording_id=f"{kind}:{Path(path).resolve()}", name=Path(path).name
+    )
+    logger = TwinLogger(rec, cfg)
+    logger.log_static()
+    return sinks, rec, logger
+
+
 def bag_to_rrd(
     bag, out=None, *, params=None, namespace=None, sinks=None, settings=None, progress=None
 ) -> dict:
@@ -90,8 +116,6 @@ def bag_to_rrd(
     """
     from rotor_twin.bag import BagReader
     from rotor_twin.viz.feed import Feeder
-    from rotor_twin.viz.logger import TwinLogger
-    from rotor_twin.viz.sinks import Sinks
 
     settings = dict(settings or {})
     t_wall = time.perf_counter()
@@ -113,17 +137,7 @@ def bag_to_rrd(
                     params = None
                 source = "the twin's parameters stored in the bag"
         cfg = _cfg_for(params, source if params is not None else "none", settings)
-        if sinks is None:
-            if out is None:
-                raise InputError(
-                    "bag conversion needs an output: --save FILE.rrd (or --spawn / --serve)"
-                )
-            sinks = Sinks.open(save=out)
-        rec = open_recording(
-            sinks, cfg, recording_id=f"bag:{Path(bag).resolve()}", name=Path(bag).name
-        )
-        logger = TwinLogger(rec, cfg)
-        logger.log_static()
+        sinks, rec, logger = _start("bag", bag, cfg, sinks, out)
         feeder = Feeder(logger, ns)
         wanted = [t for t in topics if feeder.topic_kind(t) is not None]
         n = 0
@@ -150,8 +164,6 @@ def run_to_rrd(path, out=None, *, params=None, sinks=None, settings=None, block_
     """Convert a simulator run file (``rotor-twin simulate`` .npz) the same way (blocks of
     ``block_s``, like the twin's topics; the disk carries the shaft angle)."""
     from rotor_twin.physics.params import Params
-    from rotor_twin.viz.logger import TwinLogger
-    from rotor_twin.viz.sinks import Sinks
 
     settings = dict(settings or {})
     t_wall = time.perf_counter()
@@ -176,17 +188,7 @@ def run_to_rrd(path, out=None, *, params=None, sinks=None, settings=None, block_
         params = Params.from_json(str(data["params_json"]))
         source = "the run file's parameters"
     cfg = _cfg_for(params, source if params is not None else "none", settings)
-    if sinks is None:
-        if out is None:
-            raise InputError(
-                "run conversion needs an output: --save FILE.rrd (or --spawn / --serve)"
-            )
-        sinks = Sinks.open(save=out)
-    rec = open_recording(
-        sinks, cfg, recording_id=f"run:{Path(path).resolve()}", name=Path(path).name
-    )
-    logger = TwinLogger(rec, cfg)
-    logger.log_static()
+    sinks, rec, logger = _start("run", path, cfg, sinks, out)
     fs = float(data["fs"]) if "fs" in data else cfg.fs_hz or 25600.0
     b = max(1, int(round(block_s * fs)))
     t = data["t"]
