@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Benchmark `rotor-twin replay`: publish lateness and end-to-end timing error.
 
-A synthetic full-rate bag (``bench_record.SyntheticTwin``'s blocks: three waveforms, three
+A synthetic full-rate bag (``rotor_twin.ros.synthetic.synthetic_bag``: three waveforms, three
 250 Hz IMUs in bursts, 100 Hz joint states; log times on the twin's schedule with jitter) is
 replayed by ``rotor-twin replay`` at each ``--rates``; ``rotor-twin record`` captures it.
 Per rate: the replay's own publish lateness (p50 / p99 / max against its schedule; the target
@@ -33,49 +33,8 @@ for p in (REPO, REPO / "scripts"):
         sys.path.insert(0, str(p))
 
 from _bench import hog_run_doc, start_cpu_hogs, stop_cpu_hogs, write_json  # noqa: E402
-from rotor_twin.ros.synthetic import SyntheticTwin  # noqa: E402
+from rotor_twin.ros.synthetic import synthetic_bag  # noqa: E402
 from rotor_twin.ros.testing import ros_env  # noqa: E402
-
-T0 = 1_800_000_000_000_000_000
-
-
-def synthetic_bag(path: Path, seconds: float, domain: int) -> Path:
-    """A bag like the recorder writes for the twin, log times on its schedule plus jitter."""
-    import rclpy
-    from rclpy.context import Context
-
-    from rotor_twin.bag import BagWriter
-    from rotor_twin.bag import qos as bag_qos
-
-    types = {
-        "waveform": "sensor_msgs/msg/PointCloud2",
-        "imu": "sensor_msgs/msg/Imu",
-        "joint_states": "sensor_msgs/msg/JointState",
-    }
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    try:
-        twin = SyntheticTwin(ctx)
-        w = BagWriter(path)
-        topics: dict = {}
-        rng = np.random.default_rng(1)
-        k = 0
-        for i in range(int(seconds / twin.block_s)):
-            t_block = T0 + int((i + 1) * twin.block_s * 1e9)
-            for j, (_pub, topic, data, _stamp) in enumerate(
-                twin._block(k, T0 + int(i * twin.block_s * 1e9))
-            ):
-                if topic not in topics:
-                    tname = types[topic.rsplit("/", 1)[-1]]
-                    topics[topic] = w.add_topic(topic, tname, [bag_qos.profile_dict()])
-                lt = t_block + j * 20_000 + int(rng.integers(0, 200_000))
-                w.write(topics[topic], lt, lt, data)
-            k += twin.n
-        w.close()
-        twin.destroy()
-    finally:
-        rclpy.shutdown(context=ctx)
-    return path
 
 
 def _percentiles(x: np.ndarray) -> dict:

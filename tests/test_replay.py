@@ -24,57 +24,21 @@ from test_record import (
     WAVES,
     RawProbe,
     Ros,
-    SyntheticTwin,
     same_payload,
     stamp_of,
     wait_for_file,
 )  # noqa: E402
 
-from rotor_twin.bag import BagReader, BagWriter  # noqa: E402
+from rotor_twin.bag import BagReader  # noqa: E402
+from rotor_twin.ros.synthetic import T0_NS, SyntheticTwin, synthetic_bag  # noqa: E402
 from rotor_twin.ros.recorder import msg_class  # noqa: E402
-from rotor_twin.bag import qos as bag_qos  # noqa: E402
 from rotor_twin import contract as C  # noqa: E402
-
-T0 = 1_800_000_000_000_000_000
 
 
 def _synthetic_bag(path, seconds=4.0):
     """A bag like the recorder writes for the twin (waveforms, imu bursts, joint states),
     with log times on the twin's schedule plus per-message jitter."""
-    from rclpy.context import Context
-
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=179)
-    try:
-        twin = SyntheticTwin(ctx, NS)
-        w = BagWriter(path)
-        topics = {}
-        rng = np.random.default_rng(1)
-        n_blocks = int(seconds / twin.block_s)
-        k = 0
-        for i in range(n_blocks):
-            t_block = T0 + int((i + 1) * twin.block_s * 1e9)
-            msgs = twin._block(k, T0 + int(i * twin.block_s * 1e9))
-            for j, (_pub, topic, data, _stamp) in enumerate(msgs):
-                if topic not in topics:
-                    tname = (
-                        "sensor_msgs/msg/PointCloud2"
-                        if topic.endswith("waveform")
-                        else (
-                            "sensor_msgs/msg/Imu"
-                            if topic.endswith("imu")
-                            else "sensor_msgs/msg/JointState"
-                        )
-                    )
-                    topics[topic] = w.add_topic(topic, tname, [bag_qos.profile_dict()])
-                lt = t_block + j * 20_000 + int(rng.integers(0, 200_000))
-                w.write(topics[topic], lt, lt, data)
-            k += twin.n
-        w.close()
-        twin.destroy()
-    finally:
-        rclpy.shutdown(context=ctx)
-    return path
+    return synthetic_bag(path, seconds, domain=179, namespace=NS)
 
 
 MONITOR_INPUTS = WAVES + [C.joint_states_topic(NS)]
@@ -182,7 +146,7 @@ def test_replay_options(tmp_path):
         assert p.returncode == 0, (tmp_path / "replay.err").read_text()
         rep = json.loads(out)
         assert rep["published"] == {WAVES[0]: 20} and len(probe.got[new]) == 20
-        assert stamp_of(probe.got[new][0][1]) == T0 + 20 * 50_000_000
+        assert stamp_of(probe.got[new][0][1]) == T0_NS + 20 * 50_000_000
     finally:
         ros.close()
 

@@ -13,10 +13,15 @@ import math
 import threading
 import time
 from collections import Counter
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-__all__ = ["SyntheticTwin"]
+__all__ = ["T0_NS", "SyntheticTwin", "synthetic_bag"]
+
+#: header stamp (ns) of the first block of :func:`synthetic_bag`
+T0_NS = 1_800_000_000_000_000_000
 
 
 class SyntheticTwin:
@@ -236,3 +241,48 @@ class SyntheticTwin:
     def destroy(self):
         self.stop()
         self.node.destroy_node()
+
+
+def synthetic_bag(
+    path: str | Path, seconds: float, domain: int, namespace: str = "/rotor_twin"
+) -> Path:
+    """A bag like the recorder writes for the twin (waveforms, IMU bursts, joint states) of
+    ``seconds``, stamped from :data:`T0_NS`, with log times on the twin's schedule plus up to
+    0.2 ms of jitter per message (seeded). ``domain``: the ROS domain of the rclpy context
+    the messages are built in (nothing is published)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from rotor_twin.bag import BagWriter
+    from rotor_twin.bag import qos as bag_qos
+
+    types = {
+        "waveform": "sensor_msgs/msg/PointCloud2",
+        "imu": "sensor_msgs/msg/Imu",
+        "joint_states": "sensor_msgs/msg/JointState",
+    }
+    path = Path(path)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    try:
+        twin = SyntheticTwin(ctx, namespace)
+        w = BagWriter(path)
+        topics: dict[str, Any] = {}
+        rng = np.random.default_rng(1)
+        k = 0
+        for i in range(int(seconds / twin.block_s)):
+            t_block = T0_NS + int((i + 1) * twin.block_s * 1e9)
+            for j, (_pub, topic, data, _stamp) in enumerate(
+                twin._block(k, T0_NS + int(i * twin.block_s * 1e9))
+            ):
+                if topic not in topics:
+                    tname = types[topic.rsplit("/", 1)[-1]]
+                    topics[topic] = w.add_topic(topic, tname, [bag_qos.profile_dict()])
+                lt = t_block + j * 20_000 + int(rng.integers(0, 200_000))
+                w.write(topics[topic], lt, lt, data)
+            k += twin.n
+        w.close()
+        twin.destroy()
+    finally:
+        rclpy.shutdown(context=ctx)
+    return path
