@@ -23,13 +23,6 @@ from typing import Any
 
 import numpy as np
 
-# scipy stays imported with the module although only hertz_stiffness() of an untabulated
-# geometry uses it: importing it lazily changed the heap layout under the kernel's work arrays
-# and, with it, the kernel's speed by up to 20 % (memory alignment, not arithmetic: results are
-# bit-identical either way); measured with paired runs, issue 13.
-from scipy.optimize import brentq
-from scipy.special import ellipe, ellipk
-
 from rotor_twin.bearing_geometry import BearingGeometry
 from rotor_twin.errors import ParameterError
 
@@ -49,6 +42,8 @@ _KNOWN_STIFFNESS: dict[tuple[Any, ...], dict[str, float]] = {
 
 def _kappa_from_curvature_difference(f_rho: float) -> float:
     """Solve F(rho) = ((kappa^2 + 1) E(e) - 2 K(e)) / ((kappa^2 - 1) E(e)) for kappa = a/b > 1."""
+    from scipy.optimize import brentq  # only for an untabulated geometry (0.8 s of import)
+    from scipy.special import ellipe, ellipk
 
     def resid(kappa: float) -> float:
         m = 1.0 - 1.0 / kappa**2  # scipy's parameter m = e^2
@@ -67,6 +62,8 @@ def hertz_point_contact_constant(sum_rho: float, f_rho: float, e_pa: float, nu: 
     f_rho : curvature difference F(rho) (-), 0 <= F < 1.
     e_pa, nu : Young's modulus (Pa) and Poisson ratio of both bodies.
     """
+    from scipy.special import ellipe, ellipk
+
     kappa = _kappa_from_curvature_difference(f_rho)
     m = 1.0 - 1.0 / kappa**2
     E, K = ellipe(m), ellipk(m)
