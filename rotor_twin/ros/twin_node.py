@@ -1,18 +1,15 @@
 """The twin node: the real-time engine (:mod:`rotor_twin.twin.engine`) wired to ROS.
 
-The node declares every model parameter and the contract's node parameters, serves the
-reset service and the periodic diagnostics (in the caller's executor), and runs two threads:
-the **stepper** (:meth:`TwinEngine.run`: one block at each deadline, changes applied between
-blocks) and the **publisher** (:class:`twin_messages.TwinOutput`: a block's waveforms at
-once, then its IMU and JointState instants one at a time at their rate).
-
-Start-up publishes at once: :meth:`TwinNode.start` waits only for the subscriptions that
-discovery already knows of on the waveform topics to be matched (at most ``START_MATCH_S``;
-the node is created before the model, so discovery runs during the set-up), and a
-:class:`runtime.PublisherWatch` looks for a second twin in the namespace for as long as the
-node lives.  :meth:`TwinNode.stop` waits (at most ``FINAL_ACK_S`` in all) until the reliable
-subscribers acknowledged the last waveforms, then publishes one final status (state
-``stopped``) with the final counters (``blocks``, ``samples_<sensor>``, ``overruns``).
+It declares the model and node parameters, serves the reset service and the periodic
+diagnostics (in the caller's executor), and runs two threads: the **stepper**
+(:meth:`TwinEngine.run`: one block per deadline, changes applied between blocks) and the
+**publisher** (:class:`twin_messages.TwinOutput`: a block's waveforms at once, then its IMU
+and JointState instants at their rate).  Its endpoints are created before the model, so
+that discovery runs during the set-up; :meth:`TwinNode.start` then waits only for the
+subscriptions discovery knows of (:func:`lifecycle.await_subscribers`), and a
+:class:`runtime.PublisherWatch` looks for a second twin in the namespace while the node
+lives.  :meth:`TwinNode.stop` waits (at most ``FINAL_ACK_S``) for the reliable subscribers'
+acknowledgements, then publishes the final status (state ``stopped``, final counters).
 """
 
 from __future__ import annotations
@@ -29,19 +26,18 @@ from rotor_twin.errors import ParameterError
 from rotor_twin.physics.params import Params
 from rotor_twin.ros.twin_messages import TwinOutput, diagnostic_status
 from rotor_twin.ros.twin_parameters import canonical_values, declare_twin_parameters
-from rotor_twin.twin.engine import Block, TwinEngine, build_rotor
-from rotor_twin.twin.params import TWIN_PARAM, is_live, validate_changes
+from rotor_twin.twin import lifecycle
+from rotor_twin.twin.engine import TwinEngine, build_rotor
+from rotor_twin.twin.lifecycle import (
+    FINAL_ACK_S,
+    FINAL_STATUS_ACK_S,
+    START_EXPECTED_S,
+    START_MATCH_S,
+)
+from rotor_twin.twin.params import TWIN_PARAM, is_live, node_values, validate_changes
 
 __all__ = ["TwinNode", "build_rotor", "validate_changes", "TWIN_PARAM", "is_live"]
-
-#: at start: longest wait for the subscriptions discovery knows of to be matched (s)
-START_MATCH_S = 3.0
-#: ... and for the ``start_subscribers`` it was told to expect (s)
-START_EXPECTED_S = 30.0
-#: at stop: longest wait for the acknowledgement of the last waveforms and final status (s)
-FINAL_ACK_S = 1.0
-#: ... of which the final status gets at least this much
-FINAL_STATUS_ACK_S = 0.3
+__all__ += ["START_MATCH_S", "START_EXPECTED_S", "FINAL_ACK_S", "FINAL_STATUS_ACK_S"]
 
 
 class TwinNode(Node):
@@ -82,7 +78,19 @@ class TwinNode(Node):
         self.ns = self.get_namespace()  # after remapping (-r __ns:= of --ros-args)
         log = self.get_logger()
         log.debug("startup: node created")  # (scripts/bench_startup.py reads these phases)
-        try:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from std_srvs.srv import Trigger
+
+        try:  # endpoints before the model: their discovery runs during its set-up
+            nv = node_values(node_params, params["sim.fs_hz"], self.ns)
+            frames = {s: C.frame_id(self.ns, s) for s in C.SENSORS}
+            self.output = TwinOutput(
+                self, frames, nv["imu_rate_hz"], nv["joint_rate_hz"], self._published
+            )
+            self._diag_pub = self.create_publisher(
+                DiagnosticArray, C.DIAGNOSTICS_TOPIC, C.DIAGNOSTICS_QOS.profile()
+            )
+            self._reset_srv = self.create_service(Trigger, "~/reset", self._on_reset)
             if warmup is not None:
                 warmup()
             self.engine = engine = TwinEngine(
@@ -100,21 +108,8 @@ class TwinNode(Node):
         declare_twin_parameters(self, engine.model, engine.node_values)
         self.add_pre_set_parameters_callback(canonical_values)
         self.add_on_set_parameters_callback(self._on_set)
-
-        from diagnostic_msgs.msg import DiagnosticArray
-        from std_srvs.srv import Trigger
-
-        nv = engine.node_values
-        frames = {s: C.frame_id(self.ns, s) for s in C.SENSORS}
-        self.output = TwinOutput(
-            self, frames, nv["imu_rate_hz"], nv["joint_rate_hz"], engine.published
-        )
-        self._diag_pub = self.create_publisher(
-            DiagnosticArray, C.DIAGNOSTICS_TOPIC, C.DIAGNOSTICS_QOS.profile()
-        )
         self._diag_cls = DiagnosticArray
         self._diag_lock = threading.Lock()
-        self._reset_srv = self.create_service(Trigger, "~/reset", self._on_reset)
         self._final_sent = False
         self._diag_timer = self.create_timer(nv["diagnostics_period_s"], self.publish_diagnostics)
         self._stepper_thread = threading.Thread(
@@ -188,29 +183,17 @@ class TwinNode(Node):
     # ------------------------------------------------------------------ lifecycle
     def await_subscribers(self, timeout_s: float | None = None) -> dict:
         """Wait until every subscription discovery knows of on the waveform topics is
-        matched, and at least ``start_subscribers`` on each, at most ``timeout_s`` (default
-        START_MATCH_S, or START_EXPECTED_S when subscribers are expected); returns
-        ``{topic: matched}``.  Samples published before a reader is matched never reach it
-        (volatile): a launcher that starts a recorder first says how many to expect, since
-        discovery on a busy machine can take seconds to find them."""
-        expected = int(self.get_parameter("start_subscribers").value or 0)
-        if timeout_s is None:
-            timeout_s = START_EXPECTED_S if expected else START_MATCH_S
+        matched, and at least ``start_subscribers`` on each (:func:`lifecycle.await_subscribers`:
+        at most ``timeout_s``); returns ``{topic: matched}``."""
         pubs = list(self.output.wave_pub.values())
-        end = time.monotonic() + timeout_s
-        while True:
-            matched = [p.get_subscription_count() for p in pubs]
-            known = [max(expected, self.count_subscribers(p.topic_name)) for p in pubs]
-            if all(m >= k for m, k in zip(matched, known, strict=True)):
-                return {p.topic_name: m for p, m in zip(pubs, matched, strict=True)}
-            if time.monotonic() >= end:
-                if expected:
-                    self.get_logger().warning(
-                        f"start: {min(matched)} of the {expected} expected subscriptions "
-                        f"matched after {timeout_s:g} s; publishing anyway"
-                    )
-                return {p.topic_name: m for p, m in zip(pubs, matched, strict=True)}
-            time.sleep(0.02)
+        got = lifecycle.await_subscribers(
+            lambda: [p.get_subscription_count() for p in pubs],
+            lambda: [self.count_subscribers(p.topic_name) for p in pubs],
+            int(self.get_parameter("start_subscribers").value or 0),
+            timeout_s,
+            self.get_logger().warning,
+        )
+        return {p.topic_name: m for p, m in zip(pubs, got, strict=True)}
 
     def start(self, await_subscribers: bool = True) -> TwinNode:
         """Start stepping and publishing (after :meth:`await_subscribers`, unless told not
@@ -281,23 +264,19 @@ class TwinNode(Node):
         )
         self.publish_diagnostics()
 
+    def _published(self) -> None:
+        self.engine.published()
+
     def _warm_up(self) -> None:
         """Load everything the first real block needs (numba, scipy, message types)."""
-        st = self.engine.rotor.stepper()
-        fs = float(st.params["sim.fs_hz"])
-        data = st.advance(max(1, round(self.engine.block_s * fs)))
-        self.output.warm_up(Block(0, data, 0, fs, True, 0.0, float(st.params["gravity_m_per_s2"])))
+        self.output.warm_up(lifecycle.warm_up_block(self.engine.rotor, self.engine.block_s))
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics_values(self) -> dict:
-        vals = self.engine.diagnostics_values()
-        out = {}
-        for k, v in vals.items():
-            out[k] = v
-            if k == "faults":
-                out["publish_queue"] = str(self.output.queued)
-        out.update({f"samples_{s}": str(n) for s, n in self.output.samples.items()})
-        return out
+        out = self.output
+        return lifecycle.with_output_counters(
+            self.engine.diagnostics_values(), out.queued, out.samples
+        )
 
     def publish_diagnostics(self) -> None:
         st = diagnostic_status(
