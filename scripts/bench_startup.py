@@ -10,8 +10,10 @@ then once with an empty ``NUMBA_CACHE_DIR`` (the cold first block). The phases c
 twin's own ``startup:`` debug log lines (``--ros-args --log-level <ns>.twin:=debug``), whose
 timestamps are wall-clock times like this process's:
 
-* ``imports``: launch -> the twin's node created (Python, numpy, rclpy, rotor_twin, context);
-* ``model``: node created -> model set up (``Rotor``: equilibrium, time step; kernel warm-up);
+* ``imports``: launch -> the twin's node created (Python, numpy, rclpy, the context and its
+  DDS participant, then numba and the node's modules while discovery runs);
+* ``model``: node created -> model set up (its publishers first, so that their discovery runs
+  meanwhile; then the numba cache load of every kernel variant and ``Rotor``);
 * ``warm-up``: one block computed and its messages built, not published;
 * ``discovery``: the conflict check and the wait for already-discovered subscriptions;
 * ``first block``: publishing -> the first waveform received here.

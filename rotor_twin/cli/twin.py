@@ -98,7 +98,6 @@ def run(args) -> int:
     node_params = node_params_from_args(args)
 
     from rotor_twin.ros.runtime import parameter_overrides, run_node
-    from rotor_twin.ros.twin_node import TwinNode
 
     box: list = []
 
@@ -109,8 +108,10 @@ def run(args) -> int:
 
     def make(ctx):
         nonlocal params, node_params
-        ov = parameter_overrides(ctx, TWIN_NODE, ns)  # (creates the participant: discovery starts)
+        ov = parameter_overrides(ctx, TWIN_NODE, ns)  # (run_node holds the participant)
         params, node_params = apply_overrides(params, node_params, ov.node_values())
+        from rotor_twin.ros.twin_node import TwinNode  # (numba: while discovery runs)
+
         box.append(
             TwinNode(params, ns, node_params, context=ctx, duration_s=duration, warmup=warmup)
         )

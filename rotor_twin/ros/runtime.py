@@ -34,6 +34,7 @@ __all__ = [
     "spin_until",
     "shutdown",
     "run_node",
+    "participant_anchor",
     "parameter_overrides",
     "NodeOverrides",
     "ROS_OWN_PARAMETERS",
@@ -180,6 +181,30 @@ def parameter_overrides(context: Any, name: str, namespace: str) -> NodeOverride
     return out
 
 
+#: name of the hidden node that holds a process's DDS participant during start-up
+ANCHOR_NODE = "_rotor_twin_start"
+
+
+@contextlib.contextmanager
+def participant_anchor(context: Any) -> Iterator[None]:
+    """Hold the context's DDS participant for the duration: a hidden rcl node handle (no
+    endpoints, no rosout), created first, destroyed at the end.
+
+    rmw_fastrtps creates the participant with a context's first node and destroys it with
+    its last one, so without an anchor :func:`parameter_overrides` (a node handle created and
+    destroyed at once) discarded the participant that had started discovery, and the real
+    node began it again: other processes' subscriptions were then matched 0.6-2.9 s later
+    (a lost first exchange waits for the next announcement) instead of during the set-up."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    with context.handle:
+        handle = _rclpy.Node(ANCHOR_NODE, "/", context.handle, None, False, False)
+    try:
+        yield
+    finally:
+        handle.destroy_when_not_in_use()
+
+
 def spin_until(executor, context, duration_s: float | None = None, stop=None) -> None:
     """Spin ``executor`` until the context shuts down (signal), ``duration_s`` passed, or
     ``stop()`` returns True."""
@@ -226,7 +251,8 @@ def run_node(
     ctx = init_context(domain_id, node_process=True, ros_args=ros_args)
     obj = ex = None
     try:
-        obj = factory(ctx)
+        with participant_anchor(ctx):
+            obj = factory(ctx)
         node = getattr(obj, "node", obj)
         ex = make_executor(ctx)
         ex.add_node(node)
