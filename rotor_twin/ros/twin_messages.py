@@ -1,11 +1,14 @@
 """Messages of the twin node, built from the engine's blocks (ROS side, no node state).
 
-* :class:`WaveformBuilder`: one PointCloud2 per sensor and block (the contract's layout).
+* :class:`WaveformBuilder`: one PointCloud2 per sensor and block (the contract's layout),
+  serialized (CDR bytes made from a per-size template: no message object per block).
 * :class:`PacedSamples`: the IMU and JointState messages of a block, resampled at their
-  rates and released one instant at a time at ``block deadline + (t - block start)``: a
-  250 Hz topic gets one message every 4 ms instead of a block's 12-13 in one burst, so a
-  subscriber with a shallow queue (``qos_profile_sensor_data``, depth 5) keeps up.  The
-  messages are one block (``block_s``, 50 ms) behind their stamps.
+  rates, serialized, and released one instant at a time at ``block deadline + (t - block
+  start)``: a 250 Hz topic gets one message every 4 ms instead of a block's 12-13 in one
+  burst, so a subscriber with a shallow queue (``qos_profile_sensor_data``, depth 5) keeps
+  up.  The messages are one block (``block_s``, 50 ms) behind their stamps.  A publisher
+  that woke late spreads its backlog (``CATCH_UP`` times the rate, ``CATCH_UP_BURST`` at
+  once) instead of bursting it.
 * :class:`TwinOutput`: the publishers and the publishing thread (waveforms of a block at
   once, then its paced IMU / JointState instants).
 * :func:`diagnostic_status`: the twin's DiagnosticStatus from the engine's values.
@@ -18,7 +21,6 @@ included (+g on y at rest); the waveform topics stay dynamic vibration (AC-coupl
 from __future__ import annotations
 
 import math
-import queue
 import threading
 import time
 from collections import deque
@@ -28,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from rotor_twin import contract as C
-from rotor_twin.contract.pointcloud import pack, pointfields, to_pointcloud
+from rotor_twin.contract.pointcloud import pointfields, record_dtype, to_pointcloud
 from rotor_twin.ros.resample import Resampler
 from rotor_twin.twin.engine import Block
 
@@ -39,6 +41,15 @@ HANDOFF_S = 0.005
 #: instants due this soon are released together (one wake-up: a 100 Hz JointState instant
 #: joins the nearest 250 Hz IMU one); they are still ~one block after their stamps (s)
 RELEASE_AHEAD_S = 0.002
+#: a late publisher catches up at this multiple of the instants' rate (a token bucket:
+#: ``CATCH_UP_BURST`` instants saved at most, plus those earned since the last wake-up),
+#: instead of releasing its backlog at once: a burst longer than a depth-5 reader's queue
+#: overflows it.  A starved publisher (wake-ups far apart) still keeps up.
+CATCH_UP = 2.0
+CATCH_UP_BURST = 3
+#: instants more than this late are dropped (counted in ``PacedSamples.dropped``): the
+#: stream goes back to its schedule after a long stall instead of lagging behind it (s)
+MAX_LAG_S = 1.0
 
 
 def set_stamp(header: Any, ns_total: int) -> None:
@@ -47,35 +58,63 @@ def set_stamp(header: Any, ns_total: int) -> None:
 
 
 class WaveformBuilder:
-    """PointCloud2 messages of a block, one per sensor (``frames``: sensor -> frame_id)."""
+    """The PointCloud2 of a block, one per sensor (``frames``: sensor -> frame_id), as
+    serialized CDR bytes (published with ``publisher.publish(bytes)``): the serialized
+    message of a block of ``n`` points is made once (:class:`SerializedTemplate`), then each
+    block is its copy with the stamp patched and the columns written into the data bytes
+    (one copy of the data instead of rclpy's message conversion and serialization)."""
 
     def __init__(self, frames: dict[str, str]):
-        from sensor_msgs.msg import PointCloud2
-
-        self._cls = PointCloud2
         self._fields = {s: C.waveform_fields(s) for s in C.SENSORS}
         self._pfields = {s: pointfields(self._fields[s]) for s in C.SENSORS}
+        self._dtype = {s: record_dtype(self._fields[s]) for s in C.SENSORS}
         self._frames = dict(frames)
+        self._layouts: dict[tuple[str, int], tuple[SerializedTemplate, int]] = {}
 
-    def messages(self, b: Block) -> list[tuple[str, Any]]:
+    def message(self, s: str, n: int) -> Any:
+        """An empty PointCloud2 of ``n`` points of sensor ``s`` (the layout of its blocks)."""
+        from sensor_msgs.msg import PointCloud2
+
+        rec = np.zeros(n, dtype=self._dtype[s])
+        msg = PointCloud2()
+        msg.header.frame_id = self._frames[s]
+        to_pointcloud(msg, self._fields[s], rec, self._pfields[s])
+        return msg
+
+    def _layout(self, s: str, n: int) -> tuple[SerializedTemplate, int]:
+        """The serialized message of ``n`` points of ``s`` and the offset of its data."""
+        key = (s, n)
+        got = self._layouts.get(key)
+        if got is None:
+            msg = self.message(s, n)
+            size = n * self._dtype[s].itemsize
+            msg.data = b"\xab" * size  # found in the serialized bytes by this pattern
+            tpl = SerializedTemplate(msg, _STAMP_FIELDS)
+            raw = tpl.base.tobytes()
+            off = raw.find(b"\xab" * size) if size else len(raw)
+            if off < 0 or (size and raw.find(b"\xab" * size, off + 1) >= 0):
+                raise RuntimeError("the PointCloud2 data not found once in its serialization")
+            got = self._layouts[key] = (tpl, off)
+        return got
+
+    def serialized(self, b: Block) -> list[tuple[str, bytes]]:
+        """The serialized PointCloud2 of each sensor for block ``b``."""
         d = b.data
+        n = b.n
+        sec, nsec = divmod(int(b.stamp_ns), 1_000_000_000)
         out = []
         for s in C.SENSORS:
-            cols = {
-                "t": d["t"],
-                "x": d[f"{s}_x"],
-                "y": d[f"{s}_y"],
-                "ax": d[f"{s}_ax"],
-                "ay": d[f"{s}_ay"],
-            }
+            tpl, off = self._layout(s, n)
+            buf = tpl.base.copy()
+            tpl.put(buf, sec=sec, nsec=nsec)
+            dt = self._dtype[s]
+            rec = buf[off : off + n * dt.itemsize].view(dt)
+            rec["t"] = d["t"]
+            rec["x"], rec["y"] = d[f"{s}_x"], d[f"{s}_y"]
+            rec["ax"], rec["ay"] = d[f"{s}_ax"], d[f"{s}_ay"]
             if s == "disk":
-                cols["shaft_angle"] = d["shaft_angle"]
-            rec = pack(self._fields[s], cols)
-            msg = self._cls()
-            set_stamp(msg.header, b.stamp_ns)
-            msg.header.frame_id = self._frames[s]
-            to_pointcloud(msg, self._fields[s], rec, self._pfields[s])
-            out.append((s, msg))
+                rec["shaft_angle"] = d["shaft_angle"]
+            out.append((s, buf.tobytes()))
         return out
 
 
@@ -109,6 +148,12 @@ class SerializedTemplate:
             self.offsets[name] = (off, dtype)
         self.base = np.frombuffer(raw, np.uint8)
 
+    def put(self, buf: np.ndarray, **values: Any) -> None:
+        """Write ``values`` (one per field) into ``buf``, a copy of :attr:`base`."""
+        for name, v in values.items():
+            off, dtype = self.offsets[name]
+            buf[off : off + dtype.itemsize].view(dtype)[0] = v
+
     def many(self, **columns: np.ndarray) -> list[bytes]:
         """Serialized messages, one per row of the equal-length ``columns``."""
         n = len(next(iter(columns.values())))
@@ -132,6 +177,13 @@ def _set(path: str, seq: bool = False) -> Callable[[Any, Any], None]:
     return setter
 
 
+#: the header stamp of a message (SerializedTemplate fields)
+_STAMP_FIELDS = {
+    "sec": (_set("header.stamp.sec"), "i4"),
+    "nsec": (_set("header.stamp.nanosec"), "u4"),
+}
+
+
 class PacedSamples:
     """The IMU (per sensor) and JointState samples of the blocks, released at their times.
 
@@ -145,10 +197,7 @@ class PacedSamples:
         from sensor_msgs.msg import Imu, JointState
 
         self.imu_rate_hz, self.joint_rate_hz = float(imu_rate_hz), float(joint_rate_hz)
-        stamp = {
-            "sec": (_set("header.stamp.sec"), "i4"),
-            "nsec": (_set("header.stamp.nanosec"), "u4"),
-        }
+        stamp = _STAMP_FIELDS
         self._imu = {}
         for s in C.SENSORS:
             m = Imu()
@@ -165,6 +214,9 @@ class PacedSamples:
         self._js_rs: Resampler | None = None
         # (due, kind, payloads): kind 0 = IMU (one payload per sensor), 1 = JointState
         self._queue: deque[tuple[float, int, tuple[bytes, ...]]] = deque()
+        self._fill_hz = CATCH_UP * (self.imu_rate_hz + self.joint_rate_hz)  # token bucket
+        self._tokens, self._t_tokens = float(CATCH_UP_BURST), -math.inf
+        self.dropped = 0  # messages dropped MAX_LAG_S late
 
     def __len__(self) -> int:
         return len(self._queue)
@@ -203,25 +255,47 @@ class PacedSamples:
         self._queue.extend(items)
 
     def next_due(self) -> float | None:
-        return self._queue[0][0] if self._queue else None
+        """When :meth:`release` has the next instant to publish (engine clock), or None."""
+        if not self._queue:
+            return None
+        tokens = min(CATCH_UP_BURST, self._tokens)
+        refill = (1.0 - tokens) / self._fill_hz if tokens < 1.0 else 0.0
+        return max(self._queue[0][0], self._t_tokens + refill)
 
     def release(self, now: float, publish_imu: Any, publish_js: Any) -> int:
-        """Publish every instant due by ``now``; returns how many messages were published."""
-        n = 0
+        """Publish the instants due by ``now`` (+ ``RELEASE_AHEAD_S``: a JointState instant
+        rides with the IMU one), as many as the token bucket allows: on schedule each at
+        its time; late, at ``CATCH_UP`` times their rate, at most ``CATCH_UP_BURST`` at once
+        (plus those earned since the last call); instants ``MAX_LAG_S`` late are dropped.
+        Returns the messages published."""
         q = self._queue
-        while q and q[0][0] <= now:
+        if not q:
+            return 0
+        if q[0][0] < now - MAX_LAG_S:
+            while q and q[0][0] < now - MAX_LAG_S:
+                self.dropped += len(q.popleft()[2])
+        gap = now - self._t_tokens if self._t_tokens > -math.inf else 0.0
+        tokens = min(CATCH_UP_BURST, self._tokens) + gap * self._fill_hz
+        n = 0
+        while q and tokens > 1.0 - 1e-6 and q[0][0] <= now + RELEASE_AHEAD_S:
             _, kind, payloads = q.popleft()
+            tokens -= 1.0
             if kind == 0:
                 for s, data in zip(C.SENSORS, payloads, strict=True):
                     publish_imu(s, data)
             else:
                 publish_js(payloads[0])
             n += len(payloads)
+        self._tokens, self._t_tokens = tokens, now
         return n
 
     def flush(self, publish_imu: Any, publish_js: Any) -> int:
         """Publish everything still queued (at stop)."""
-        return self.release(math.inf, publish_imu, publish_js)
+        n = 0
+        while self._queue:
+            self._tokens, self._t_tokens = 1.0, -math.inf
+            n += self.release(self._queue[0][0], publish_imu, publish_js)
+        return n
 
 
 class TwinOutput:
@@ -261,7 +335,11 @@ class TwinOutput:
         self._on_published = on_published
         self.samples = {s: 0 for s in C.SENSORS}
         self.on_block: Callable[[int, int], None] | None = None  # hook(k0, n): tests, benchmarks
-        self._queue: queue.Queue[Block] = queue.Queue()
+        self._blocks: deque[Block] = deque()
+        # a plain lock as the publisher's wake-up signal (released = a block is waiting):
+        # one system call per wait, cheaper than queue.Queue's condition variable
+        self._wake = threading.Lock()
+        self._wake.acquire()
         self._handoff = threading.Event()
         self._stop = threading.Event()
         self._busy = False
@@ -269,25 +347,38 @@ class TwinOutput:
 
     @property
     def queued(self) -> int:
-        return self._queue.qsize()
+        return len(self._blocks)
+
+    @property
+    def dropped(self) -> int:
+        """IMU / JointState messages dropped (more than ``MAX_LAG_S`` late)."""
+        return self._paced.dropped
 
     @property
     def idle(self) -> bool:
         """Nothing queued, being published or paced."""
-        return not self._busy and self._queue.empty() and not len(self._paced)
+        return not self._busy and not self._blocks and not len(self._paced)
 
     def warm_up(self, b: Block) -> None:
         """Build (not publish) a block's messages: loads the message types and scipy."""
-        self._waves.messages(b)
+        self._waves.serialized(b)
         PacedSamples(self._frames, *self._rates).add(b)
+
+    def _signal(self) -> None:
+        try:
+            self._wake.release()
+        except RuntimeError:  # already released: a wake-up is pending
+            pass
 
     def emit(self, b: Block) -> None:
         self._handoff.clear()
-        self._queue.put(b)
+        self._blocks.append(b)
+        self._signal()
         self._handoff.wait(HANDOFF_S)
 
     def stop(self, timeout: float) -> None:
         self._stop.set()
+        self._signal()
         if self.thread.is_alive():
             self.thread.join(timeout)
 
@@ -305,33 +396,33 @@ class TwinOutput:
         self._imu_pub[s].publish(m)
 
     def _loop(self) -> None:
-        paced, clock, pub_js = self._paced, time.monotonic, self._js_pub.publish
+        paced, clock, blocks = self._paced, time.monotonic, self._blocks
+        pub_js, pub_imu = self._js_pub.publish, self._publish_imu
         while not self._stop.is_set():
-            due = paced.next_due()
-            timeout = 0.2 if due is None else due - clock()
-            try:
-                b = self._queue.get(timeout=timeout) if timeout > 0 else self._queue.get_nowait()
-            except queue.Empty:
-                b = None
-            if b is not None:
+            if not blocks:
+                due = paced.next_due()
+                timeout = 0.2 if due is None else due - clock()
+                if timeout > 0:
+                    self._wake.acquire(timeout=timeout)
+            if blocks:
                 self._busy = True
                 try:
-                    self._publish_block(b)
+                    self._publish_block(blocks.popleft())
                 except (RuntimeError, ValueError) as err:  # never let the publisher die silently
                     if self._stop.is_set():
                         break
                     self._log.error(f"publishing failed: {err!r}")
-            paced.release(clock() + RELEASE_AHEAD_S, self._publish_imu, pub_js)
+            paced.release(clock(), pub_imu, pub_js)
             self._busy = False
         try:  # the last block's IMU / joint states
-            paced.flush(self._publish_imu, pub_js)
+            paced.flush(pub_imu, pub_js)
         except (RuntimeError, ValueError) as err:
             self._log.debug(f"last IMU samples not published: {err!r}")
 
     def _publish_block(self, b: Block) -> None:
         n = b.n
-        for s, msg in self._waves.messages(b):
-            self.wave_pub[s].publish(msg)
+        for s, raw in self._waves.serialized(b):
+            self.wave_pub[s].publish(raw)
             self.samples[s] += n
         self._handoff.set()
         self._on_published()
