@@ -112,7 +112,7 @@ def test_paced_instants_on_schedule_one_wake_each():
 
 
 def test_a_late_publisher_spreads_its_backlog_and_drops_beyond_max_lag():
-    """0.1 - 0.3 s late, woken at each next_due: at most CATCH_UP_BURST instants at once,
+    """Up to CATCH_UP_LAG_S late, woken at each next_due: at most CATCH_UP_BURST instants at once,
     CATCH_UP times their rate on average, nothing lost, in order; more than MAX_LAG_S late: dropped,
     counted; flush publishes the rest."""
     from sensor_msgs.msg import Imu
@@ -122,7 +122,7 @@ def test_a_late_publisher_spreads_its_backlog_and_drops_beyond_max_lag():
     n = 1280
     for i in range(4):  # 0.2 s of instants, all due by t = 10.2
         ps.add(_block(i * n, n, 10.0 + (i + 1) * n / FS, reset=(i == 0)))
-    now, sizes, times = 10.3, [], []
+    now, sizes, times = 10.05 + TM.CATCH_UP_LAG_S - 0.01, [], []
     while len(ps):
         due = ps.next_due()
         assert due is not None
@@ -140,12 +140,19 @@ def test_a_late_publisher_spreads_its_backlog_and_drops_beyond_max_lag():
     assert len(sink.js) == (4 * n - 1) * 100 // int(FS) + 1
     assert np.all(np.diff(_stamps(sink.imu["bearing_left"], Imu)) > 0)
 
-    # more than MAX_LAG_S late: dropped to the schedule, counted
-    ps.add(_block(4 * n, n, 10.0 + 5 * n / FS))
+    # starved (more than CATCH_UP_LAG_S behind): all that is due at once
+    for i in range(4, 8):
+        ps.add(_block(i * n, n, 10.0 + (i + 1) * n / FS))
+    late = 10.0 + 8 * n / FS + TM.CATCH_UP_LAG_S + 0.01
     queued = len(ps)
-    late = 10.0 + 5 * n / FS + TM.MAX_LAG_S + 1.0
+    assert ps.release(late, sink.imu_cb, sink.js_cb) > 0 and len(ps) == 0 and queued > 5
+
+    # more than MAX_LAG_S late: dropped to the schedule, counted
+    ps.add(_block(8 * n, n, 10.0 + 9 * n / FS))
+    queued = len(ps)
+    late = 10.0 + 9 * n / FS + TM.MAX_LAG_S + 1.0
     assert queued > 0 and ps.release(late, sink.imu_cb, sink.js_cb) == 0 and len(ps) == 0
     assert ps.dropped == 3 * 13 + 5  # 13 IMU instants (x 3 sensors), 5 JointState
-    ps.add(_block(5 * n, n, 20.0))
+    ps.add(_block(9 * n, n, 20.0))
     left = len(ps)
     assert ps.flush(sink.imu_cb, sink.js_cb) > 0 and len(ps) == 0 and left > 0

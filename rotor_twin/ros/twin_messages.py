@@ -7,8 +7,8 @@
   start)``: a 250 Hz topic gets one message every 4 ms instead of a block's 12-13 in one
   burst, so a subscriber with a shallow queue (``qos_profile_sensor_data``, depth 5) keeps
   up.  The messages are one block (``block_s``, 50 ms) behind their stamps.  A publisher
-  that woke late spreads its backlog (``CATCH_UP`` times the rate, ``CATCH_UP_BURST`` at
-  once) instead of bursting it.
+  that woke late spreads its backlog (``CATCH_UP`` times the rate, at most
+  ``CATCH_UP_BURST`` at once) instead of bursting it.
 * :class:`TwinOutput`: the publishers and the publishing thread (waveforms of a block at
   once, then its paced IMU / JointState instants).
 * :func:`diagnostic_status`: the twin's DiagnosticStatus from the engine's values.
@@ -41,12 +41,14 @@ HANDOFF_S = 0.005
 #: instants due this soon are released together (one wake-up: a 100 Hz JointState instant
 #: joins the nearest 250 Hz IMU one); they are still ~one block after their stamps (s)
 RELEASE_AHEAD_S = 0.002
-#: a late publisher catches up at this multiple of the instants' rate (a token bucket:
-#: ``CATCH_UP_BURST`` instants saved at most, plus those earned since the last wake-up),
-#: instead of releasing its backlog at once: a burst longer than a depth-5 reader's queue
-#: overflows it.  A starved publisher (wake-ups far apart) still keeps up.
+#: a late publisher catches up at this multiple of the instants' rate, at most
+#: ``CATCH_UP_BURST`` instants at once (a token bucket), instead of releasing its backlog at
+#: once: more messages at once than a depth-5 reader's queue holds overflow it.  Only a
+#: publisher more than ``CATCH_UP_LAG_S`` behind (starved: wake-ups too far apart for the
+#: bucket to keep up) releases all that is due.
 CATCH_UP = 2.0
-CATCH_UP_BURST = 3
+CATCH_UP_BURST = 5
+CATCH_UP_LAG_S = 0.25
 #: instants more than this late are dropped (counted in ``PacedSamples.dropped``): the
 #: stream goes back to its schedule after a long stall instead of lagging behind it (s)
 MAX_LAG_S = 1.0
@@ -258,7 +260,7 @@ class PacedSamples:
         """When :meth:`release` has the next instant to publish (engine clock), or None."""
         if not self._queue:
             return None
-        tokens = min(CATCH_UP_BURST, self._tokens)
+        tokens = self._tokens
         refill = (1.0 - tokens) / self._fill_hz if tokens < 1.0 else 0.0
         return max(self._queue[0][0], self._t_tokens + refill)
 
@@ -266,7 +268,7 @@ class PacedSamples:
         """Publish the instants due by ``now`` (+ ``RELEASE_AHEAD_S``: a JointState instant
         rides with the IMU one), as many as the token bucket allows: on schedule each at
         its time; late, at ``CATCH_UP`` times their rate, at most ``CATCH_UP_BURST`` at once
-        (plus those earned since the last call); instants ``MAX_LAG_S`` late are dropped.
+        (all that is due when ``CATCH_UP_LAG_S`` behind); ``MAX_LAG_S`` late: dropped.
         Returns the messages published."""
         q = self._queue
         if not q:
@@ -275,7 +277,9 @@ class PacedSamples:
             while q and q[0][0] < now - MAX_LAG_S:
                 self.dropped += len(q.popleft()[2])
         gap = now - self._t_tokens if self._t_tokens > -math.inf else 0.0
-        tokens = min(CATCH_UP_BURST, self._tokens) + gap * self._fill_hz
+        tokens = min(CATCH_UP_BURST, self._tokens + gap * self._fill_hz)
+        if q and q[0][0] < now - CATCH_UP_LAG_S:  # starved: all that is due
+            tokens = math.inf
         n = 0
         while q and tokens > 1.0 - 1e-6 and q[0][0] <= now + RELEASE_AHEAD_S:
             _, kind, payloads = q.popleft()
@@ -286,7 +290,7 @@ class PacedSamples:
             else:
                 publish_js(payloads[0])
             n += len(payloads)
-        self._tokens, self._t_tokens = tokens, now
+        self._tokens, self._t_tokens = min(tokens, CATCH_UP_BURST), now
         return n
 
     def flush(self, publish_imu: Any, publish_js: Any) -> int:
