@@ -462,13 +462,11 @@ def _comb(r: FamilyResult, fr: float, f_top: float) -> list[float]:
     """
     if r.fundamental is None or fr <= 0:
         return []
-    out = []
     kmax = int(math.ceil(f_top / fr)) + 1
     f1 = r.fundamental.freq_hz
-    for m in range(1, len(r.harmonics) + 2):
-        c0 = m * f1
-        for k in range(-kmax, kmax + 1):
-            c = abs(c0 + k * fr)
-            if 0 < c <= f_top:
-                out.append(c)
+    # one array operation (issue 18): the same IEEE products and sums as the loops
+    # ``abs(m * f1 + k * fr)`` over m = 1 .. len(harmonics) + 1 and k = -kmax .. kmax, m-major
+    c0 = np.arange(1, len(r.harmonics) + 2, dtype=np.float64)[:, None] * f1
+    c = np.abs(c0 + np.arange(-kmax, kmax + 1, dtype=np.float64)[None, :] * fr).ravel()
+    out: list[float] = c[(c > 0) & (c <= f_top)].tolist()
     return out
