@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import os
+import signal
 import subprocess
 import sys
 import warnings
@@ -38,6 +39,20 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 CWRU = SHARED / "data" / "cwru"
 TESTS = Path(__file__).resolve().parent
+
+
+# ----------------------------------------------------------------------------- signals
+def pytest_configure() -> None:
+    """Children of the session get SIGINT at its default, whatever the session inherited.
+
+    A pytest started in the background by a shell without job control (``scripts/test.sh &``
+    in a script, some CI runners) inherits SIGINT *ignored*, and so would every process the
+    tests start; the twin and the monitor keep an inherited SIG_IGN (the Unix convention for
+    background jobs: see rotor_twin.ros.runtime.init_context), so a test's SIGINT would not
+    stop them (tests/test_replay.py's live fixture saw its monitor run on 60 s after SIGINT
+    in such a run). A Python handler here is reset to SIG_DFL in each child at exec."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 # ----------------------------------------------------------------------------- fixtures

@@ -8,8 +8,6 @@ from __future__ import annotations
 import hashlib
 import json
 import signal
-import subprocess
-import sys
 import threading
 import time
 
@@ -344,14 +342,9 @@ def live_bag(tmp_path_factory):
         for p in (mon, rec):
             p.send_signal(signal.SIGINT)
         assert rec.wait(60) == 0, (tmp / "rec.err").read_text()
-        try:
-            mon.wait(20)
-        except subprocess.TimeoutExpired:
-            # seen in full-suite runs only (not reproduced by hand): the monitor did not exit
-            # on SIGINT; what this fixture needs is the bag, so stop it as `up` would
-            print("monitor still running 20 s after SIGINT: SIGTERM", file=sys.stderr)
-            mon.terminate()
-            mon.wait(30)
+        # (it once ran on after SIGINT: the session had inherited SIGINT ignored, and so had
+        # the monitor; tests/conftest.py's pytest_configure restores it for the children)
+        assert mon.wait(30) == 0, (tmp / "mon.err").read_text()[-2000:]
     finally:
         ros.close()
     from rotor_twin.io.bag import live_alarms
