@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import psutil
@@ -88,6 +87,16 @@ def _recorded(bag) -> int:
         return 0
 
 
+def _after_restart(bag) -> int:
+    """Disk blocks committed to ``bag`` after the (first) restart of ``t``, 0 if none yet."""
+    try:
+        t0 = [b[0] for b in _disk_t(bag)]
+    except Exception:  # noqa: BLE001 - not created / first chunk not committed yet
+        return 0
+    starts = [i for i in range(1, len(t0)) if t0[i] < t0[i - 1]]
+    return len(t0) - starts[0] if starts else 0
+
+
 def _contiguous(blocks, fs=25600.0) -> bool:
     t = np.concatenate(blocks)
     k = np.rint(t * fs).astype(np.int64)
@@ -115,7 +124,8 @@ def test_kill_each_child_in_turn_with_restart(request, tmp_path):
     assert wait_for(lambda: _count(lines, "[up]", "restarted monitor") == 1, 15.0), _tail(lines)
     kids2 = _wait_all(proc, lines, monitors=2)
     assert kids2["twin"].pid == kids["twin"].pid and kids2["recorder"].pid == kids["recorder"].pid
-    time.sleep(2.0)
+    # >= 2 s of stream in the first bag before its recorder dies (checked below)
+    assert wait_for(lambda: _recorded(bag) >= 40, 30.0), _tail(lines)
 
     # 2. the recorder: restarted into <bag>.restart-1; the twin and the monitor keep running
     kids2["recorder"].kill()
@@ -135,7 +145,8 @@ def test_kill_each_child_in_turn_with_restart(request, tmp_path):
         and kids4["recorder"].pid == kids3["recorder"].pid
     )
     assert wait_for(lambda: _count(lines, "[monitor]", "t restarted at") >= 1, 30.0), _tail(lines)
-    time.sleep(1.0)
+    # >= 10 blocks of the new twin in the second bag (checked below)
+    assert wait_for(lambda: _after_restart(tmp_path / "bag.restart-1") >= 10, 30.0), _tail(lines)
 
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(15) == 0, _tail(lines)
