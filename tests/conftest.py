@@ -30,7 +30,7 @@ from typing import Any
 
 import pytest
 
-from tests.helpers.up import shared_up  # noqa: F401  (a fixture: registered by the import)
+from tests.helpers.up import shared_up, stop_shared_up  # noqa: F401  (shared_up: a fixture)
 
 # timing: ROTOR_TWIN_TEST_TIMES=FILE.json gives per-test CPU time; pytester: tests/test_markers.py
 pytest_plugins = ["tests.helpers.timing", "pytester"]
@@ -118,7 +118,6 @@ SLOW = frozenset(
         "tests/test_ros_kill.py::test_kill_each_child_in_turn_with_restart",
         "tests/test_ros_kill.py::test_kill_without_restart_names_the_child_stops_the_others_and_keeps_the_bag",
         "tests/test_ros_kill.py::test_a_clean_stop_records_the_twins_last_block_and_final_status",
-        "tests/test_soak.py::test_short_soak_every_published_sample_is_in_the_bag_and_memory_is_flat",
         "tests/test_stalled_subscriber.py::test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder",
         "tests/test_ros_fuzz_live.py::test_1000_fuzzed_live_updates",
         "tests/test_record.py::test_record_live_twin_10s",
@@ -230,6 +229,18 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             pytest.PytestWarning(f"tests/conftest.py SLOW names tests that do not exist: {stale}"),
             stacklevel=1,
         )
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> None:
+    """Stop the session's ``shared_up`` after the last test that uses it (tests/helpers/up.py):
+    it would otherwise run on, taking CPU from every test after it, until the session ends."""
+    if "shared_up" not in getattr(item, "fixturenames", ()):
+        return
+    items = item.session.items
+    later = items[items.index(item) + 1 :] if nextitem is not None else []
+    if not any("shared_up" in getattr(it, "fixturenames", ()) for it in later):
+        stop_shared_up()
 
 
 # ----------------------------------------------------------------------------- the guard

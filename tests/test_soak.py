@@ -1,5 +1,7 @@
-"""The soak (scripts/soak.py) in short: twin + monitor + recorder for 30 s with every check
-of the 10-minute run, and its bag checker on a bag with a missing and a duplicated block."""
+"""The soak (scripts/soak.py): its bag checker on a bag with a missing and a duplicated block,
+and :func:`run_soak`, the soak in short (twin + monitor + recorder for 30 s with every check
+of the 10-minute run), which tests/test_stalled_subscriber.py runs with stalled subscribers
+beside it (one soak for both: the same processes, the checks of both)."""
 
 from __future__ import annotations
 
@@ -21,10 +23,10 @@ soak = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(soak)
 
 
-def run_soak(tmp_path, request, *extra, minutes=0.5, warmup=5.0, timeout=240):
-    """``scripts/soak.py`` in a subprocess on the test's own domain; returns (rc, report,
-    output)."""
-    env = ros_env(domain_id_for(request.node.name))
+def run_soak(tmp_path, request, *extra, minutes=0.5, warmup=5.0, timeout=240, domain=None):
+    """``scripts/soak.py`` in a subprocess on the test's own domain (or ``domain``); returns
+    (rc, report, output)."""
+    env = ros_env(domain_id_for(request.node.name) if domain is None else domain)
     out, js = tmp_path / "soak", tmp_path / "soak.json"
     r = subprocess.run(
         [
@@ -54,26 +56,6 @@ def run_soak(tmp_path, request, *extra, minutes=0.5, warmup=5.0, timeout=240):
     )
     rep = json.loads(js.read_text()) if js.exists() else None
     return r.returncode, rep, r.stdout + r.stderr
-
-
-def test_short_soak_every_published_sample_is_in_the_bag_and_memory_is_flat(tmp_path, request):
-    rc, rep, text = run_soak(tmp_path, request)
-    assert rep is not None, text
-    failed = [c for c in rep["checks"] if not c["ok"]]
-    assert rc == 0 and not failed, f"{failed}\n{text}"
-    fv = rep["twin_final"]["values"]
-    for s in C.SENSORS:
-        w = rep["bag_waveforms"][s]
-        assert w["samples"] == int(fv[f"samples_{s}"]) >= 25600 * 30, (s, w, fv)
-    assert {c["check"] for c in rep["checks"]} >= {
-        "recorder: nothing dropped or lost",
-        "recorder: log time - header stamp in time",
-        "twin: RSS flat",
-        "monitor: RSS flat",
-        "recorder: RSS flat",
-    }
-    assert all(rep["rss"][p]["samples"] >= 10 for p in soak.PROCS)
-    assert not Path(rep["bag"]).exists(), "a passing run deletes its bag"
 
 
 def _write_bag(path, blocks, fs=25600.0):

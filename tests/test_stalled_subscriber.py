@@ -15,19 +15,17 @@ says); the keep-all one keeps them all, in its own memory.
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
-import sys
 import threading
 from pathlib import Path
 
 import numpy as np
 
-from rotor_twin import contract as C
-from rotor_twin.ros.testing import Probe, domain_id_for, ros_env, wait_for
+from test_soak import run_soak, soak
 
-SOAK = Path(__file__).resolve().parents[1] / "scripts" / "soak.py"
+from rotor_twin import contract as C
+from rotor_twin.ros.testing import Probe, domain_id_for, wait_for
+
 SLEEP_S = 2.0
 FS = 25600.0
 
@@ -85,51 +83,61 @@ class Stalled:
 
 
 def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path, request):
+    """The short soak (scripts/soak.py: twin + monitor + recorder, 30 s measured, every check
+    of the 10-minute run) with the three stalled subscribers beside it: the soak's checks
+    pass, the bag holds every sample the twin says it published, the twin kept its schedule,
+    and the stall was real."""
     dom = domain_id_for(request.node.name)
-    env = ros_env(dom)
     # ROTOR_TWIN_SOAK_MINUTES=10 makes this the 10-minute soak of docs/reliability.md
-    minutes = float(os.environ.get("ROTOR_TWIN_SOAK_MINUTES", "0.3"))
+    minutes = float(os.environ.get("ROTOR_TWIN_SOAK_MINUTES", "0.5"))
     stalled = [Stalled(dom, "/rotor_twin", r) for r in ("reliable", "best_effort", "keep_all")]
-    js = tmp_path / "soak.json"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            str(SOAK),
-            "--minutes",
-            str(minutes),
-            "--warmup",
-            "2",
-            "--out",
-            str(tmp_path / "soak"),
-            "--json-out",
-            str(js),
-            "--max-log-delay-ms",
-            "3000",  # generous, as in tests/test_soak.py
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
+    got: dict = {}
+    run = threading.Thread(
+        target=lambda: got.update(
+            soak=run_soak(
+                tmp_path,
+                request,
+                minutes=minutes,
+                warmup=2.0,
+                timeout=240 + 90 * minutes,
+                domain=dom,
+            )
+        ),
+        daemon=True,
     )
     try:
-        assert wait_for(lambda: all(s.matched() for s in stalled) or proc.poll() is not None, 90.0)
-        assert all(s.matched() for s in stalled), "the stalled subscribers never matched the twin"
-        out, _ = proc.communicate(timeout=240 + 90 * minutes)
+        run.start()
+        # matched while the soak runs (they stall from the twin's first blocks or soon after)
+        wait_for(lambda: all(s.matched() for s in stalled) or not run.is_alive(), 90.0)
+        matched = {s.reliability: s.matched() for s in stalled}
+        run.join(300 + 90 * minutes)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
         calls = {s.reliability: s.callbacks() for s in stalled}
         gaps = {s.reliability: s.gaps() for s in stalled}
         for s in stalled:
             s.close()
-    rep = json.loads(js.read_text())
+    assert all(matched.values()), f"the stalled subscribers never matched the twin: {matched}"
+    assert "soak" in got, "the soak did not finish (or raised: see above)"
+    rc, rep, text = got["soak"]
+    assert rep is not None, text
     failed = [c for c in rep["checks"] if not c["ok"]]
     # the bag holds every published sample, t contiguous, the received rate is fs (within 0.1 %),
     # the monitor saw no gap and dropped nothing, the recorder dropped / lost nothing and
-    # logged every message within 3 s of its header stamp (p99, per topic)
-    assert proc.returncode == 0 and not failed, f"{failed}\n{out}"
+    # logged every message within 3 s of its header stamp (p99, per topic), RSS flat
+    assert rc == 0 and not failed, f"{failed}\n{text}"
+    assert {c["check"] for c in rep["checks"]} >= {
+        "recorder: nothing dropped or lost",
+        "recorder: log time - header stamp in time",
+        "twin: RSS flat",
+        "monitor: RSS flat",
+        "recorder: RSS flat",
+    }
+    assert all(rep["rss"][p]["samples"] >= 10 for p in soak.PROCS)
+    assert not Path(rep["bag"]).exists(), "a passing run deletes its bag"
     fv = rep["twin_final"]["values"]
+    for s in C.SENSORS:
+        w = rep["bag_waveforms"][s]
+        assert w["samples"] == int(fv[f"samples_{s}"]) >= FS * minutes * 60, (s, w, fv)
     hist = [v for _, v in rep["twin_history"] if v.get("state") == "running"]
     late = float(fv["max_lateness_s"])
     # a publish blocked by a stalled reader would make blocks seconds late and pile them up

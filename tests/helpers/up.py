@@ -10,7 +10,9 @@ starting their own::
 
 A test that changes the twin (parameters, injections, reset, kill) must start its own, so
 that the others see the process as it started. ``shared_up`` runs in its own namespace
-(:data:`NS`) on its own ROS domain; it is stopped at the end of the session.
+(:data:`NS`) on its own ROS domain; it is stopped right after the last test of the session
+that uses it (tests/conftest.py calls :func:`stop_shared_up`), so that it does not take CPU
+from the tests after it.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import pytest
 
 from tests.helpers.procs import Background
 
-__all__ = ["NS", "FS", "Streams", "SharedUp", "shared_up"]
+__all__ = ["NS", "FS", "Streams", "SharedUp", "shared_up", "stop_shared_up"]
 
 NS = "/shared_up"
 FS = 25600.0
@@ -133,6 +135,16 @@ class SharedUp:
         )
 
 
+#: how to stop the running shared ``up`` (set while it runs)
+_STOP: list[Callable[[], None]] = []
+
+
+def stop_shared_up() -> None:
+    """Stop the shared ``up`` now, if it runs (the fixture's teardown then has nothing left)."""
+    while _STOP:
+        _STOP.pop()()
+
+
 @pytest.fixture(scope="session")
 def shared_up() -> Iterator[SharedUp]:
     """One ``rotor-twin up --namespace /shared_up`` for the session (see the module doc)."""
@@ -144,7 +156,14 @@ def shared_up() -> Iterator[SharedUp]:
     dom = domain_id_for("shared_up")
     env = ros_env(dom)
     up = Background("up", "--namespace", NS, "--duration", DURATION_S, env=env)
-    probe = None
+    probe: Any = None
+
+    def stop() -> None:
+        if probe is not None:
+            probe.close()
+        up.stop()
+
+    _STOP.append(stop)
     try:
         probe = Probe(dom, "shared_up_probe")
         streams = Streams(probe.node, NS)
@@ -153,6 +172,4 @@ def shared_up() -> Iterator[SharedUp]:
         assert ok, "no waveforms from `rotor-twin up`:\n" + up.tail()
         yield SharedUp(NS, dom, env, up, streams, diag, probe)
     finally:
-        if probe is not None:
-            probe.close()
-        up.stop()
+        stop_shared_up()
