@@ -47,6 +47,11 @@ def run_soak(tmp_path, request, *extra, minutes=0.5, warmup=5.0, timeout=240, do
             # its 4 s queue depth and lost thousands
             "--max-log-delay-ms",
             "3000",
+            # the received rate over the measured period within 5 % of fs (the soak's own
+            # 0.1 % is the quiet-machine figure: at load 11 a twin that fell behind and caught
+            # up was received at 25790 samples/s over 18 s, 0.74 % off, nothing lost)
+            "--max-rate-error",
+            "0.05",
             *extra,
         ],
         capture_output=True,

@@ -140,9 +140,13 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
         assert w["samples"] == int(fv[f"samples_{s}"]) >= FS * minutes * 60, (s, w, fv)
     hist = [v for _, v in rep["twin_history"] if v.get("state") == "running"]
     late = float(fv["max_lateness_s"])
-    # a publish blocked by a stalled reader would make blocks seconds late and pile them up
-    assert late < 0.25, f"worst lateness {late} s; overruns {fv['overruns']}"
-    assert max(int(v["publish_queue"]) for v in hist) <= 2, [v["publish_queue"] for v in hist]
+    # a publish blocked by a stalled reader would make blocks SLEEP_S (2 s) late per stalled
+    # callback and pile them up (40 blocks per stall): bounds below that which a loaded
+    # machine meets (at load 11-12: 0.46 s, a queue of 10 blocks at the start; the quiet
+    # machine's figures, < 0.25 s and <= 2, are the soak's report)
+    assert late < 0.75 * SLEEP_S, f"worst lateness {late} s; overruns {fv['overruns']}"
+    queue = [int(v["publish_queue"]) for v in hist]
+    assert max(queue) <= 20, queue
     print(
         f"twin: overruns {fv['overruns']}, max lateness {late} s, real-time factors "
         f"{[v['real_time_factor'] for v in hist]}; stalled callbacks {calls}, gaps they saw {gaps}"
