@@ -58,29 +58,6 @@ class Streams:
             return list(self.rx[sensor])
 
 
-def _small_subscriptions(node, small):
-    """Reliable IMU (``bearing_left``) and joint-state subscriptions for the whole module,
-    made when ``up`` starts, so that the 10 s window test_imu_and_joint_states checks is
-    received while the other tests run (instead of after them)."""
-    from sensor_msgs.msg import Imu, JointState
-
-    return [
-        node.create_subscription(
-            Imu,
-            C.imu_topic(NS, "bearing_left"),
-            lambda m: small["imu"].append((time.monotonic(), bytes(m))),
-            C.IMU_QOS.profile(),  # reliable: nothing may be lost
-            raw=True,  # 250 a second: the test process only reads the stamps (cheap under load)
-        ),
-        node.create_subscription(
-            JointState,
-            C.joint_states_topic(NS),
-            lambda m: small["js"].append((time.monotonic(), m)),
-            C.JOINT_STATES_QOS.profile(),
-        ),
-    ]
-
-
 @pytest.fixture(scope="module")
 def up():
     from rotor_twin.ros.client import DiagnosticsWatcher, TwinClient
@@ -100,19 +77,16 @@ def up():
     streams = Streams(probe)
     diag = DiagnosticsWatcher(probe.node, NS)
     small = {"imu": [], "js": []}
-    small_subs = _small_subscriptions(probe.node, small)
     try:
         ok = wait_for(lambda: all(streams.count(s) >= 2 for s in C.SENSORS), 60.0)
         assert ok, "no waveforms from `rotor-twin up`:\n" + "".join(lines[-30:])
         yield {
-            "ready": time.monotonic(),
             "proc": proc,
             "env": env,
             "streams": streams,
             "diag": diag,
             "lines": lines,
             "small": small,
-            "small_subs": small_subs,
             "probe": probe,
             "client": TwinClient(probe.node, None, NS),
         }
@@ -126,38 +100,13 @@ def up():
                 proc.kill()
 
 
-def test_a_second_up_in_the_same_namespace_is_refused(up):
-    r = subprocess.run(
-        [sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "30"],
-        capture_output=True,
-        text=True,
-        env=up["env"],
-        timeout=180,
-    )
-    # both children detect their running counterparts; whichever exits first is the one named,
-    # with its reason, as a refused input (exit 2)
-    assert r.returncode == 2 and "already publishing" in r.stdout, r.stdout + r.stderr
-    err = r.stderr.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(
-        ("rotor-twin: error: twin: ", "rotor-twin: error: monitor: ")
-    ), r.stderr
-    s = up["diag"].latest[C.stream_status_name(NS)]
-    assert s["values"]["restarts"] == "0" and s["values"]["gaps"] == "0", (
-        "the running twin was disturbed"
-    )
-
-
 def test_waveforms_full_rate_no_gap_fields_by_name(up):
-    """10.5 s of every waveform (from 1 s after the first blocks: start-up transients pass),
-    received while the module's other tests ran, or waited for: contiguous ``t``, the full
-    rate (a generous bound), the fields by name."""
     st = up["streams"]
-    t0 = up["ready"] + 1.0
-    t1 = t0 + 10.5
-    done = wait_for(lambda: all(st.get(s)[-1][0] >= t1 for s in C.SENSORS), 60.0)
-    assert done, f"10.5 s of stream did not arrive; load {os.getloadavg()}"
+    time.sleep(1.0)  # let start-up transients pass
+    start = {s: st.count(s) for s in C.SENSORS}
+    time.sleep(10.5)
     for s in C.SENSORS:
-        rx = [r for r in st.get(s) if t0 <= r[0] <= t1]
+        rx = st.get(s)[start[s] :]
         k = np.array([r[1] for r in rx])
         n = np.array([r[2] for r in rx])
         assert np.all(k[1:] == k[:-1] + n[:-1]), f"{s}: gap in t"
@@ -184,79 +133,6 @@ def test_waveforms_full_rate_no_gap_fields_by_name(up):
         for f in C.waveform_fields(s):
             assert d[f.name].dtype == np.float64 and np.all(np.isfinite(d[f.name]))
         assert np.allclose(np.diff(d["t"]), 1 / FS, rtol=1e-6)
-
-
-def _stamp_s(m) -> float:  # noqa: ANN001 (a message with a header, or its CDR bytes)
-    if isinstance(m, bytes):  # little-endian CDR: 4-byte encapsulation, then the stamp
-        import struct
-
-        sec, nsec = struct.unpack_from("<iI", m, 4)
-        return sec + nsec * 1e-9
-    return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-
-
-def test_imu_and_joint_states(up):
-    """Nothing lost over 10 s of stream: every IMU (250 Hz) and joint-state (100 Hz) sample
-    stamped in a 10 s window arrives, on reliable subscriptions made when the module's ``up``
-    started (the window passes while the other tests run), and the window's last one arrives
-    within 30 s after it (a loaded test process may lag behind; the rate a sensor-data
-    subscriber gets, >= 99.5 %, is bench_ros's figure)."""
-    from sensor_msgs.msg import Imu
-
-    small = up["small"]
-    assert wait_for(lambda: len(small["imu"]) > 0 and len(small["js"]) > 0, 15.0)
-    s0 = max(_stamp_s(small["imu"][0][1]), _stamp_s(small["js"][0][1])) + 0.5
-    s1 = s0 + 10.0
-    done = wait_for(
-        lambda: _stamp_s(small["imu"][-1][1]) >= s1 and _stamp_s(small["js"][-1][1]) >= s1,
-        s1 - _stamp_s(small["imu"][-1][1]) + 30.0,
-    )
-    assert done, f"the 10 s window did not arrive within 30 s after it; load {os.getloadavg()}"
-    imu = [x for x in list(small["imu"]) if s0 <= _stamp_s(x[1]) < s1]
-    js = [x for x in list(small["js"]) if s0 <= _stamp_s(x[1]) < s1]
-    assert abs(len(imu) - 2500) <= 1 and abs(len(js) - 1000) <= 1, (len(imu), len(js))
-    st = [_stamp_s(m) for _, m in imu]
-    assert np.allclose(np.diff(st), 1 / 250.0, atol=2e-6), "IMU samples must be at t = m / 250 Hz"
-    from rclpy.serialization import deserialize_message
-
-    imu = [(t, deserialize_message(raw, Imu)) for t, raw in imu]
-    m = imu[-1][1]
-    assert m.orientation_covariance[0] == -1.0 and m.angular_velocity_covariance[0] == -1.0
-    assert m.header.frame_id == C.frame_id(NS, "bearing_left") and m.linear_acceleration.z == 0.0
-    ay = np.array([x.linear_acceleration.y for _, x in imu])
-    assert 0 < np.std(ay) < 100.0
-    j = js[-1][1]
-    assert list(j.name) == [C.SHAFT_JOINT] and abs(j.velocity[0] - 2 * np.pi * 59.94) < 1e-6
-    pos = np.array([x.position[0] for _, x in js])
-    assert np.all(np.diff(pos) > 0)
-
-
-def test_status_cli_prints_twin_and_monitor(up):
-    r = subprocess.run(
-        [sys.executable, "-m", "rotor_twin", "status", "--namespace", NS],
-        capture_output=True,
-        text=True,
-        env=up["env"],
-        timeout=60,
-    )
-    assert r.returncode == 0, r.stderr
-    assert (
-        f"{NS}/twin: simulator" in r.stdout and f"{NS}/monitor: bearing_left/inner_race" in r.stdout
-    )
-    assert "real-time factor" in r.stdout
-    assert f"{NS}/monitor: stream" in r.stdout
-
-
-def test_monitor_stream_has_no_gaps_and_up_logs_are_prefixed(up):
-    s = up["diag"].latest[C.stream_status_name(NS)]
-    assert s["values"]["gaps"] == "0" and s["values"]["state"] == "monitoring", s
-    assert s["values"]["bearing"].startswith("twin:")
-    fault = up["diag"].latest[C.monitor_status_name(NS, "bearing_left", "inner_race")]
-    assert fault["hardware_id"] == f"{NS}/bearing_left"  # unique per rig
-    lines = up["lines"]
-    assert any(x.startswith("[twin] ") for x in lines) and any(
-        x.startswith("[monitor] ") for x in lines
-    )
 
 
 def _wait_level(diag, sensor, fault, levels, timeout):
@@ -306,3 +182,116 @@ def test_injected_inner_race_defect_raises_error_within_5_s_and_bad_value_is_ref
     print(f"alarm latency {latency:.2f} s")
     other = diag.latest[C.monitor_status_name(NS, "bearing_right", "inner_race")]
     assert other["level"] == "OK"
+
+
+def test_status_cli_prints_twin_and_monitor(up):
+    r = subprocess.run(
+        [sys.executable, "-m", "rotor_twin", "status", "--namespace", NS],
+        capture_output=True,
+        text=True,
+        env=up["env"],
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    assert (
+        f"{NS}/twin: simulator" in r.stdout and f"{NS}/monitor: bearing_left/inner_race" in r.stdout
+    )
+    assert "real-time factor" in r.stdout
+    assert f"{NS}/monitor: stream" in r.stdout
+
+
+def test_monitor_stream_has_no_gaps_and_up_logs_are_prefixed(up):
+    s = up["diag"].latest[C.stream_status_name(NS)]
+    assert s["values"]["gaps"] == "0" and s["values"]["state"] == "monitoring", s
+    assert s["values"]["bearing"].startswith("twin:")
+    fault = up["diag"].latest[C.monitor_status_name(NS, "bearing_left", "inner_race")]
+    assert fault["hardware_id"] == f"{NS}/bearing_left"  # unique per rig
+    lines = up["lines"]
+    assert any(x.startswith("[twin] ") for x in lines) and any(
+        x.startswith("[monitor] ") for x in lines
+    )
+
+
+def test_a_second_up_in_the_same_namespace_is_refused(up):
+    r = subprocess.run(
+        [sys.executable, "-m", "rotor_twin", "up", "--namespace", NS, "--duration", "30"],
+        capture_output=True,
+        text=True,
+        env=up["env"],
+        timeout=180,
+    )
+    # both children detect their running counterparts; whichever exits first is the one named,
+    # with its reason, as a refused input (exit 2)
+    assert r.returncode == 2 and "already publishing" in r.stdout, r.stdout + r.stderr
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(
+        ("rotor-twin: error: twin: ", "rotor-twin: error: monitor: ")
+    ), r.stderr
+    s = up["diag"].latest[C.stream_status_name(NS)]
+    assert s["values"]["restarts"] == "0" and s["values"]["gaps"] == "0", (
+        "the running twin was disturbed"
+    )
+
+
+def _stamp_s(m) -> float:  # noqa: ANN001 (a message with a header, or its CDR bytes)
+    if isinstance(m, bytes):  # little-endian CDR: 4-byte encapsulation, then the stamp
+        import struct
+
+        sec, nsec = struct.unpack_from("<iI", m, 4)
+        return sec + nsec * 1e-9
+    return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+
+def test_imu_and_joint_states(up):
+    """Nothing lost over 10 s of stream: every IMU (250 Hz) and joint-state (100 Hz) sample
+    stamped in a 10 s window arrives, on reliable subscriptions made for this test only, and
+    the window's last one arrives within 30 s (a loaded test process may lag behind; the
+    rate a sensor-data subscriber gets, >= 99.5 %, is bench_ros's figure)."""
+    from sensor_msgs.msg import Imu, JointState
+
+    small = up["small"]
+    node = up["probe"].node
+    subs = [
+        node.create_subscription(
+            Imu,
+            C.imu_topic(NS, "bearing_left"),
+            lambda m: small["imu"].append((time.monotonic(), bytes(m))),
+            C.IMU_QOS.profile(),  # reliable: nothing may be lost
+            raw=True,  # 250 a second: the test process only reads the stamps (cheap under load)
+        ),
+        node.create_subscription(
+            JointState,
+            C.joint_states_topic(NS),
+            lambda m: small["js"].append((time.monotonic(), m)),
+            C.JOINT_STATES_QOS.profile(),
+        ),
+    ]
+    try:
+        assert wait_for(lambda: len(small["imu"]) > 0 and len(small["js"]) > 0, 15.0)
+        s0 = max(_stamp_s(small["imu"][-1][1]), _stamp_s(small["js"][-1][1])) + 0.5
+        s1 = s0 + 10.0
+        done = wait_for(
+            lambda: _stamp_s(small["imu"][-1][1]) >= s1 and _stamp_s(small["js"][-1][1]) >= s1,
+            40.0,
+        )
+    finally:
+        for sub in subs:
+            node.destroy_subscription(sub)
+    assert done, f"the 10 s window did not arrive within 30 s after it; load {os.getloadavg()}"
+    imu = [x for x in list(small["imu"]) if s0 <= _stamp_s(x[1]) < s1]
+    js = [x for x in list(small["js"]) if s0 <= _stamp_s(x[1]) < s1]
+    assert abs(len(imu) - 2500) <= 1 and abs(len(js) - 1000) <= 1, (len(imu), len(js))
+    st = [_stamp_s(m) for _, m in imu]
+    assert np.allclose(np.diff(st), 1 / 250.0, atol=2e-6), "IMU samples must be at t = m / 250 Hz"
+    from rclpy.serialization import deserialize_message
+
+    imu = [(t, deserialize_message(raw, Imu)) for t, raw in imu]
+    m = imu[-1][1]
+    assert m.orientation_covariance[0] == -1.0 and m.angular_velocity_covariance[0] == -1.0
+    assert m.header.frame_id == C.frame_id(NS, "bearing_left") and m.linear_acceleration.z == 0.0
+    ay = np.array([x.linear_acceleration.y for _, x in imu])
+    assert 0 < np.std(ay) < 100.0
+    j = js[-1][1]
+    assert list(j.name) == [C.SHAFT_JOINT] and abs(j.velocity[0] - 2 * np.pi * 59.94) < 1e-6
+    pos = np.array([x.position[0] for _, x in js])
+    assert np.all(np.diff(pos) > 0)
