@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import os
+import signal
 import subprocess
 import sys
 import warnings
@@ -29,7 +30,7 @@ from typing import Any
 
 import pytest
 
-from tests.helpers.up import shared_up  # noqa: F401  (a fixture: registered by the import)
+from tests.helpers.up import shared_up, stop_shared_up  # noqa: F401  (shared_up: a fixture)
 
 # timing: ROTOR_TWIN_TEST_TIMES=FILE.json gives per-test CPU time; pytester: tests/test_markers.py
 pytest_plugins = ["tests.helpers.timing", "pytester"]
@@ -38,6 +39,20 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 CWRU = SHARED / "data" / "cwru"
 TESTS = Path(__file__).resolve().parent
+
+
+# ----------------------------------------------------------------------------- signals
+def pytest_configure() -> None:
+    """Children of the session get SIGINT at its default, whatever the session inherited.
+
+    A pytest started in the background by a shell without job control (``scripts/test.sh &``
+    in a script, some CI runners) inherits SIGINT *ignored*, and so would every process the
+    tests start; the twin and the monitor keep an inherited SIG_IGN (the Unix convention for
+    background jobs: see rotor_twin.ros.runtime.init_context), so a test's SIGINT would not
+    stop them (tests/test_replay.py's live fixture saw its monitor run on 60 s after SIGINT
+    in such a run). A Python handler here is reset to SIG_DFL in each child at exec."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 # ----------------------------------------------------------------------------- fixtures
@@ -103,7 +118,6 @@ SLOW = frozenset(
         "tests/test_ros_kill.py::test_kill_each_child_in_turn_with_restart",
         "tests/test_ros_kill.py::test_kill_without_restart_names_the_child_stops_the_others_and_keeps_the_bag",
         "tests/test_ros_kill.py::test_a_clean_stop_records_the_twins_last_block_and_final_status",
-        "tests/test_soak.py::test_short_soak_every_published_sample_is_in_the_bag_and_memory_is_flat",
         "tests/test_stalled_subscriber.py::test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder",
         "tests/test_ros_fuzz_live.py::test_1000_fuzzed_live_updates",
         "tests/test_record.py::test_record_live_twin_10s",
@@ -215,6 +229,18 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             pytest.PytestWarning(f"tests/conftest.py SLOW names tests that do not exist: {stale}"),
             stacklevel=1,
         )
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> None:
+    """Stop the session's ``shared_up`` after the last test that uses it (tests/helpers/up.py):
+    it would otherwise run on, taking CPU from every test after it, until the session ends."""
+    if "shared_up" not in getattr(item, "fixturenames", ()):
+        return
+    items = item.session.items
+    later = items[items.index(item) + 1 :] if nextitem is not None else []
+    if not any("shared_up" in getattr(it, "fixturenames", ()) for it in later):
+        stop_shared_up()
 
 
 # ----------------------------------------------------------------------------- the guard
