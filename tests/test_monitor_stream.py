@@ -8,7 +8,7 @@ import numpy as np
 from rotor_twin import contract as C
 from rotor_twin.monitor import ChannelConfig, MonitorConfig
 from rotor_twin.monitor.status import fault_status, stream_status
-from rotor_twin.monitor.stream import JOIN_BLOCKS, BlockStream
+from rotor_twin.monitor.stream import CONFIRM_BLOCKS, JOIN_BLOCKS, BlockStream
 
 FS = 25600.0
 N = 1280
@@ -60,6 +60,7 @@ def test_block_stream_feeds_matched_blocks_and_counts_gaps_restarts_duplicates()
         "restarts": 0,
         "samples": k - N,
         "dropped": 0,
+        "foreign": 0,
     }
     assert st.evaluations > 0 and any("joining" in m for _, m in logs)
     k += N  # one block lost on every sensor: one gap
@@ -71,13 +72,47 @@ def test_block_stream_feeds_matched_blocks_and_counts_gaps_restarts_duplicates()
     for s in C.SENSORS:  # a duplicate of the last block
         st.add(s, _block(k - N, s, rng), k - N)
     assert st.stats["dropped"] == 3
-    for s in C.SENSORS:  # t back to 0: a restart, not a gap
-        st.add(s, _block(0, s, rng), 0)
+    samples = st.stats["samples"]
+    for i in range(CONFIRM_BLOCKS):  # t back to 0, the old stream silent: a restart, not a gap
+        assert st.stats["restarts"] == 0
+        for s in C.SENSORS:
+            st.add(s, _block(i * N, s, rng), 0)
     assert st.stats["restarts"] == 1 and st.stats["gaps"] == 1
+    assert st.stats["samples"] == samples + CONFIRM_BLOCKS * N  # the held blocks: none lost
     level, msg, vals = stream_status(st, 0.5, speed_hz=30.0, bearing="paper", waiting_for="x")
     assert level == "warn" and "gap" in msg and vals["gaps"] == "1" and vals["restarts"] == "1"
     level, _, vals = fault_status("bearing_left", "inner_race", None, st.monitor)
     assert level == "ok" and vals["score_unit"] == "dB"
+
+
+def test_a_second_publisher_from_t0_is_ignored_not_a_restart() -> None:
+    """A second twin started in the namespace publishes from t = 0 for a moment before it
+    refuses: its blocks, interleaved with the running stream, are counted as foreign; the
+    running analysis sees no restart, no gap, every one of its own samples."""
+    rng = np.random.default_rng(6)
+    st, logs = _stream()
+    k = 0
+    for _ in range(JOIN_BLOCKS + 10):
+        for s in C.SENSORS:
+            st.add(s, _block(k, s, rng), k)
+        k += N
+    evals = st.evaluations
+    for i in range(3 * CONFIRM_BLOCKS):  # interleaved: running, newcomer, running, ...
+        for s in C.SENSORS:
+            st.add(s, _block(k, s, rng), k)
+        k += N
+        for s in C.SENSORS:
+            st.add(s, _block(i * N, s, rng), 0)
+    for _ in range(10):
+        for s in C.SENSORS:
+            st.add(s, _block(k, s, rng), k)
+        k += N
+    assert st.stats["restarts"] == 0 and st.stats["gaps"] == 0, st.stats
+    assert st.stats["foreign"] == 3 * 3 * CONFIRM_BLOCKS, st.stats
+    assert st.stats["samples"] == k and st.evaluations > evals
+    assert any("another publisher" in m for _, m in logs)
+    level, msg, vals = stream_status(st, 0.0, speed_hz=30.0, bearing="paper", waiting_for="x")
+    assert level == "warn" and "another publisher" in msg and vals["foreign"] == "36"
 
 
 def test_block_stream_keeps_blocks_until_the_geometry_is_known() -> None:

@@ -107,7 +107,9 @@ def test_two_twins_in_two_namespaces(request):
             return (diag.latest.get(C.twin_status_name(ns)) or {}).get("values", {}).get("faults")
 
         assert wait_for(lambda: faults("/rig_a") == "inner_defect", 5.0), diag.latest
-        assert diag.latest[C.twin_status_name("/rig_b")]["values"]["faults"] == "none"
+        # each status comes at 1 Hz: b's may not have arrived yet on a loaded machine
+        assert wait_for(lambda: faults("/rig_b") is not None, 5.0), diag.latest
+        assert faults("/rig_b") == "none"
     finally:
         probe.close()
         for p in procs:

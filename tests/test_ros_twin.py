@@ -281,8 +281,12 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
             diag.latest[stream]["values"]
         )
         assert diag.latest[stream]["values"]["gaps"] == "1"
-        gen = _synthetic_blocks()  # t back to 0: a restart (twin reset), not a gap
-        for _ in range(3):
+        # t back to 0, the old stream silent: a restart (twin reset), not a gap, once the new
+        # stream has gone on for CONFIRM_BLOCKS blocks
+        from rotor_twin.monitor.stream import CONFIRM_BLOCKS
+
+        gen = _synthetic_blocks()
+        for _ in range(CONFIRM_BLOCKS):
             send(*next(gen))
             time.sleep(0.01)
         assert wait_for(lambda: diag.latest[stream]["values"].get("restarts") == "1", 5.0)

@@ -109,7 +109,8 @@ def stream_status(
     waiting_for: str,
 ) -> Status:
     """``(level, message, values)`` of the stream status at clock time ``now_s``; level
-    ``ok`` / ``warn`` (a gap in the last :data:`GAP_WARN_S`) / ``stale`` (no block for
+    ``ok`` / ``warn`` (a gap, or another publisher's blocks, in the last :data:`GAP_WARN_S`) /
+    ``stale`` (no block for
     :data:`STALE_S`, or none yet: then the message names ``waiting_for``)."""
     last_rx = stream.last_rx_s
     if last_rx is None or now_s - last_rx > STALE_S:
@@ -123,9 +124,16 @@ def stream_status(
     else:
         state = "warming_up" if stream.evaluations == 0 else "monitoring"
         gap_s = stream.last_gap_s
+        foreign_s = stream.last_foreign_s
         if gap_s is not None and now_s - gap_s < GAP_WARN_S:
             level = "warn"
             msg = f"gap in the stream ({stream.last_gap}); analysis restarted"
+        elif foreign_s is not None and now_s - foreign_s < GAP_WARN_S:
+            level = "warn"
+            msg = (
+                f"{stream.stats['foreign']} blocks of another publisher on the waveform "
+                "topics ignored (a second twin in this namespace?)"
+            )
         else:
             level = "ok"
             msg = state.replace("_", " ")
@@ -140,6 +148,7 @@ def stream_status(
         "last_gap": stream.last_gap,
         "restarts": str(st["restarts"]),
         "dropped": str(st["dropped"]),
+        "foreign": str(st["foreign"]),
         "lag_s": fmt(stream.lag_s, 3),
         "speed_hz": fmt(speed_hz, 6),
         "bearing": bearing,

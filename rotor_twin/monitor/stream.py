@@ -6,10 +6,14 @@ all sensors are matched by their first sample index ``round(t[0] * fs)`` and fed
 Every block's ``t`` is checked: a discontinuity inside a block or between consecutive blocks of
 a sensor is a *gap* (counted; the monitor library assumes a gapless stream, so its analysis
 restarts from the next block). ``t`` going back to near 0 is a *restart* (the source was
-reset): the analysis restarts too, without a gap. Joining a running stream, the sensors'
-subscriptions may match one by one, so the first blocks may reach only some of them: a block
-some sensor missed is skipped (logged), not counted as a gap, until ``join_blocks`` blocks
-have arrived complete; after that every missing sample is a gap.
+reset): the analysis restarts too, without a gap, once the new stream has gone on for
+``CONFIRM_BLOCKS`` blocks with the old one silent (its blocks are held meanwhile, none lost);
+a stream from near 0 *interleaved* with the running one is another publisher on the topic (a
+second twin started in the namespace, refused a moment later): its blocks are counted as
+``foreign`` and ignored, and the running analysis goes on undisturbed. Joining a running
+stream, the sensors' subscriptions may match one by one, so the first blocks may reach only
+some of them: a block some sensor missed is skipped (logged), not counted as a gap, until
+``join_blocks`` blocks have arrived complete; after that every missing sample is a gap.
 
 The bearing geometry may be unknown at first (the node asks the twin for it): blocks are then
 kept (at most ``backlog_s`` of stream) and fed once :attr:`BlockStream.geometry` is set.
@@ -27,13 +31,29 @@ import numpy as np
 from rotor_twin.monitor.config import ChannelConfig, MonitorConfig
 from rotor_twin.monitor.monitor import Monitor, Verdict
 
-__all__ = ["BlockStream", "JOIN_BLOCKS", "warm_up"]
+__all__ = ["BlockStream", "CONFIRM_BLOCKS", "JOIN_BLOCKS", "warm_up"]
 
 #: complete blocks (every sensor) after which the stream counts as joined: before, blocks that
 #: some sensor missed are skipped as part of joining, not reported as gaps
 JOIN_BLOCKS = 10
 #: incomplete blocks kept waiting for their other sensors at most
 _MAX_PENDING = 40
+#: blocks a stream restarted near t = 0 must deliver in a row, the old stream silent, to be
+#: taken as a restart (twin reset) rather than another publisher's (200 ms of stream)
+CONFIRM_BLOCKS = 4
+
+
+class _Candidate:
+    """A sensor's stream that started again near t = 0, not yet confirmed (see the module
+    docstring): its next sample index, the blocks held, how many came in a row."""
+
+    __slots__ = ("next_k", "held", "run")
+
+    def __init__(self) -> None:
+        self.next_k = 0
+        self.held: list[tuple[Mapping[str, np.ndarray], int, int, int]] = []
+        self.run = 0
+
 
 Log = Callable[[str, str], None]  # (level "info" / "warning", message)
 
@@ -97,7 +117,16 @@ class BlockStream:
         self._complete_blocks = 0  # blocks every sensor delivered (join_blocks: joined)
         self._feed_next: int | None = None
         self.block_stamp: tuple[float, int] | None = None  # (t0, stamp_ns) of the last block fed
-        self.stats = {"gaps": 0, "missing_samples": 0, "restarts": 0, "samples": 0, "dropped": 0}
+        self.stats = {
+            "gaps": 0,
+            "missing_samples": 0,
+            "restarts": 0,
+            "samples": 0,
+            "dropped": 0,
+            "foreign": 0,
+        }
+        self._cand: dict[str, _Candidate] = {}
+        self.last_foreign_s: float | None = None  # clock time of the last foreign block (s)
         self.last_gap = ""
         self.last_gap_s: float | None = None  # clock time of the last gap (s)
         self._gap_keys: deque[tuple[int, int]] = deque(maxlen=64)
@@ -145,6 +174,7 @@ class BlockStream:
                 self.monitor = None
                 self._restart_analysis()
                 self._next_k = dict.fromkeys(self.sensors)
+                self._cand.clear()
         if fs is None:
             return
         k = np.rint(t * fs).astype(np.int64)
@@ -162,18 +192,71 @@ class BlockStream:
             self._next_k[sensor] = k_end
             return
         exp = self._next_k[sensor]
+        cand = self._cand.get(sensor)
+        if cand is not None and k0 == cand.next_k:  # the stream restarted near 0 goes on
+            cand.next_k = k_end
+            cand.held.append((cols, stamp_ns, n, k0))
+            cand.run += 1
+            if cand.run >= CONFIRM_BLOCKS:
+                self._restart(sensor, cand)
+            return
+        if exp is not None and k0 < exp and float(t[0]) < 1.0:  # restarted near 0 (reset?)
+            cand = self._cand[sensor] = _Candidate()
+            cand.next_k = k_end
+            cand.held.append((cols, stamp_ns, n, k0))
+            cand.run = 1
+            if cand.run >= CONFIRM_BLOCKS:
+                self._restart(sensor, cand)
+            return
+        if cand is not None and exp is not None and k0 == exp:
+            # the running stream goes on: the held blocks were another publisher's
+            self._foreign(sensor, cand)
+        self._accept(sensor, cols, stamp_ns, n, k0, k_end)
+
+    def _foreign(self, sensor: str, cand: _Candidate) -> None:
+        if cand.held:
+            self.stats["foreign"] += len(cand.held)
+            self.last_foreign_s = self._now_ns() * 1e-9
+            t0 = float(cand.held[0][0]["t"][0])
+            self._log(
+                "warning",
+                f"{sensor}: {len(cand.held)} blocks from t = {t0:.3f} s interleaved with the "
+                "running stream (another publisher on the topic?): ignored",
+            )
+        cand.held.clear()
+        cand.run = 0
+
+    def _restart(self, sensor: str, cand: _Candidate) -> None:
+        """The candidate stream of ``sensor`` confirmed: this sensor's stream restarted."""
+        del self._cand[sensor]
+        self._epoch[sensor] += 1  # this sensor's stream restarted (twin reset)
+        if self._epoch[sensor] > self._analysis_epoch:
+            self._analysis_epoch = self._epoch[sensor]
+            self.stats["restarts"] += 1
+            t0 = float(cand.held[0][0]["t"][0])
+            self._log("info", f"t restarted at {t0:.3f} s (twin reset): analysis restarts")
+            self._restart_analysis()
+        self._next_k[sensor] = None
+        for cols, stamp_ns, n, k0 in cand.held:
+            self._accept(sensor, cols, stamp_ns, n, k0, k0 + n)
+
+    def _accept(
+        self,
+        sensor: str,
+        cols: Mapping[str, np.ndarray],
+        stamp_ns: int,
+        n: int,
+        k0: int,
+        k_end: int,
+    ) -> None:
+        """A block of the sensor's current stream: checked against the previous one (gap,
+        joining, duplicate), then matched with the other sensors' and fed."""
+        fs = self.fs
+        assert fs is not None
+        exp = self._next_k[sensor]
         self._next_k[sensor] = k_end
         if exp is not None and k0 != exp:
-            if k0 < exp and float(t[0]) < 1.0:
-                self._epoch[sensor] += 1  # this sensor's stream restarted (twin reset)
-                if self._epoch[sensor] > self._analysis_epoch:
-                    self._analysis_epoch = self._epoch[sensor]
-                    self.stats["restarts"] += 1
-                    self._log(
-                        "info", f"t restarted at {t[0]:.3f} s (twin reset): analysis restarts"
-                    )
-                    self._restart_analysis()
-            elif k0 > exp and self._complete_blocks < self.join_blocks:
+            if k0 > exp and self._complete_blocks < self.join_blocks:
                 self._log(
                     "info",
                     f"joining the stream: {sensor} skipped {k0 - exp} samples at "

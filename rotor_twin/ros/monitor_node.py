@@ -77,11 +77,6 @@ class MonitorNode:
         self.params = vals
         if check_conflict_s is None:
             from rotor_twin.ros.runtime import CONFLICT_CHECK_S as check_conflict_s
-        try:
-            warm_up()
-        except BaseException:
-            node.destroy_node()
-            raise
         for p in C.MONITOR_PARAMS:
             node.declare_parameter(
                 p.key,
@@ -162,6 +157,15 @@ class MonitorNode:
 
             self._param_client = node.create_client(GetParameters, f"{C.TWIN_NODE}/get_parameters")
         self._timer = node.create_timer(vals["diagnostics_period_s"], self.publish_diagnostics)
+        # the compiled kernels loaded after the endpoints exist: discovery (its own threads)
+        # matches the subscriptions meanwhile, and up's twin, waiting for them, starts sooner;
+        # blocks arriving now wait in the reader's history (depth 100: 5 s of blocks)
+        try:
+            warm_up()
+        except BaseException:
+            self._js_node.destroy_node()
+            node.destroy_node()
+            raise
         # another monitor in this namespace? Watched all the time (runtime.PublisherWatch);
         # the newcomer window counts from here: subscribed and publishing (after the warm-up)
         from rotor_twin.ros.runtime import PublisherWatch
