@@ -200,11 +200,20 @@ STREAM_DIAG_VALUES = (
     ("gaps", "discontinuities found in the t sequence (any sensor)"),
     ("missing_samples", "samples missing in those gaps"),
     ("last_gap", "where the last gap was"),
-    ("restarts", "times the stream restarted at t ~ 0 (twin reset)"),
+    (
+        "restarts",
+        "times the stream restarted at t ~ 0 (twin reset: the new stream went on for 4 blocks "
+        "with the old one silent)",
+    ),
     (
         "dropped",
         "blocks received but not analysed: unusable (bad fields), duplicated or out of order, or "
         "beyond the backlog kept while the bearing geometry was unknown",
+    ),
+    (
+        "foreign",
+        "blocks from t ~ 0 interleaved with the running stream (another publisher on the "
+        "topic, e.g. a second twin started in the namespace before it refused): ignored",
     ),
     ("lag_s", "ROS time now minus stamp of the last sample analysed"),
     ("speed_hz", "shaft speed from joint_states"),
