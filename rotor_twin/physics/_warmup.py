@@ -44,26 +44,39 @@ _done = False
 
 
 def cache_dir() -> Path:
-    """Where numba caches the physics kernels (NUMBA_CACHE_DIR, else beside the sources)."""
-    from numba.core import config
+    """Where numba caches the physics kernels (NUMBA_CACHE_DIR, else beside the sources).
 
-    configured = getattr(config, "CACHE_DIR", "")
+    Read from numba's config when numba is imported already, else from the environment as
+    numba reads it: `up` asks before starting its children and need not import numba (0.8 s)
+    for that."""
+    if "numba" in sys.modules:
+        from numba.core import config
+
+        configured = getattr(config, "CACHE_DIR", "")
+    else:
+        configured = os.environ.get("NUMBA_CACHE_DIR", "")
     if configured:
         return Path(configured)
     return Path(__file__).resolve().parent / "__pycache__"
 
 
+def _numba_version() -> str:
+    if "numba" in sys.modules:
+        return str(sys.modules["numba"].__version__)
+    from importlib.metadata import version
+
+    return version("numba")
+
+
 def cache_key() -> dict[str, Any]:
     """What the compiled cache depends on (numba recompiles when any of it changes)."""
-    import numba
-
     here = Path(__file__).resolve().parent
     files = {}
     for name in _SOURCES:
         st = (here / name).stat()
         files[name] = [st.st_size, st.st_mtime]
     return {
-        "numba": numba.__version__,
+        "numba": _numba_version(),
         "python": sys.version.split()[0],
         "machine": platform.machine(),
         "sources": str(here),

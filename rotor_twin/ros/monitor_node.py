@@ -20,11 +20,16 @@ from typing import Any
 from rotor_twin import contract as C
 from rotor_twin.contract.pointcloud import pack, pointfields, to_pointcloud
 from rotor_twin.errors import ParameterError
-from rotor_twin.monitor.status import fault_status, fmt, stream_status
-from rotor_twin.monitor.stream import JOIN_BLOCKS, BlockStream, warm_up
 from rotor_twin.ros.monitor_wire import LatestJointState, WaveformReader
 
-__all__ = ["MonitorNode", "MONITOR_PARAM", "JOIN_BLOCKS"]
+# rotor_twin.monitor (numba, scipy.signal: ~2 s to import) is imported once the node's
+# endpoints exist, so that discovery matches them meanwhile (see MonitorNode.__init__)
+
+__all__ = ["MonitorNode", "MONITOR_PARAM"]
+
+#: the monitor's own waveform reader keeps this many blocks per sensor (10 s at 50 ms; the
+#: contract's depth is 100): blocks that arrive while it imports and warms up its kernels wait
+READER_DEPTH = 200
 
 MONITOR_PARAM = {p.key: p for p in C.MONITOR_PARAMS}
 _GEOMETRY_KEYS = ("bearing.n_balls", "bearing.ball_diameter_m", "bearing.pitch_diameter_m")
@@ -88,28 +93,21 @@ class MonitorNode:
         node.add_on_set_parameters_callback(self._on_set)
         self._clock = node.get_clock()
         axis = "a" + vals["axis"]
-        self.stream = BlockStream(
-            C.SENSORS,
-            "disk",
-            axis,
-            self._monitor_config,
-            now_ns=lambda: self._clock.now().nanoseconds,
-            log=self._log,
-            backlog_s=bearing_timeout_s + 2.0,
-        )
-        self.stream.on_verdicts = self._on_verdicts
+        self.stream: Any = None  # the BlockStream, made once rotor_twin.monitor is imported
         self.events: list = []  # (wall time, Verdict) of every alarm change
         self.on_verdicts = None  # optional hook(list of Verdict)
 
         self._pc_cls = PointCloud2
         need = ("t", axis, "shaft_angle")
         # serialized (raw): read with numpy, no message objects per block (issue 18)
+        wave_qos = C.WAVEFORM_QOS.profile()
+        wave_qos.depth = max(wave_qos.depth, READER_DEPTH)
         self._subs = [
             node.create_subscription(
                 PointCloud2,
                 f"{s}/waveform",
                 self._waveform_callback(s, WaveformReader(s, need)),
-                C.WAVEFORM_QOS.profile(),
+                wave_qos,
                 raw=True,
             )
             for s in C.SENSORS
@@ -141,6 +139,19 @@ class MonitorNode:
         self._spec_pfields = pointfields(self._spec_fields)
         self._frames = {s: C.frame_id(ns, s) for s in C.SENSORS}
 
+        from rotor_twin.monitor.stream import BlockStream, warm_up  # the ~2 s import
+
+        self.stream = BlockStream(
+            C.SENSORS,
+            "disk",
+            axis,
+            self._monitor_config,
+            now_ns=lambda: self._clock.now().nanoseconds,
+            log=self._log,
+            backlog_s=bearing_timeout_s + 2.0,
+        )
+        self.stream.on_verdicts = self._on_verdicts
+
         # bearing geometry
         self._geometry_note = ""
         self._bearing_deadline: float | None = None
@@ -159,7 +170,7 @@ class MonitorNode:
         self._timer = node.create_timer(vals["diagnostics_period_s"], self.publish_diagnostics)
         # the compiled kernels loaded after the endpoints exist: discovery (its own threads)
         # matches the subscriptions meanwhile, and up's twin, waiting for them, starts sooner;
-        # blocks arriving now wait in the reader's history (depth 100: 5 s of blocks)
+        # blocks arriving now wait in the reader's history (READER_DEPTH)
         try:
             warm_up()
         except BaseException:
@@ -304,9 +315,8 @@ class MonitorNode:
 
     # ------------------------------------------------------------------ input
     def _waveform_callback(self, sensor: str, reader: WaveformReader) -> Any:
-        stream = self.stream
-
         def on_waveform(raw: bytes) -> None:
+            stream = self.stream  # made after the subscriptions (see __init__)
             try:
                 stamp_ns, cols = reader.read(raw)
                 stream.add(sensor, cols, stamp_ns)
@@ -326,6 +336,8 @@ class MonitorNode:
             self.node.get_logger().info(msg)
 
     def _on_verdicts(self, verdicts: list) -> None:
+        from rotor_twin.monitor.status import fmt
+
         self._publish_spectra()
         changed = [v for v in verdicts if v.changed]
         for v in changed:
@@ -375,6 +387,8 @@ class MonitorNode:
                 hardware_id=hardware_id,
                 values=[KeyValue(key=k, value=v) for k, v in vals.items()],
             )
+
+        from rotor_twin.monitor.status import fault_status, stream_status
 
         mon = self.monitor
         states = mon.state() if mon is not None else {}
