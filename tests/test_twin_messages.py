@@ -11,11 +11,8 @@ import pytest
 
 from rotor_twin import contract as C
 from rotor_twin.contract.pointcloud import decode, pack, pointfields, to_pointcloud
-
-pytest.importorskip("rclpy")
-
-from rotor_twin.ros import twin_messages as TM  # noqa: E402
-from rotor_twin.twin.engine import Block  # noqa: E402
+from rotor_twin.ros import twin_messages as TM
+from rotor_twin.twin.engine import Block
 
 FS = 25600.0
 FRAMES = {s: C.frame_id("/test_ns", s) for s in C.SENSORS}
