@@ -349,19 +349,36 @@ def _warm_up(ros, diag, live_start):
     block (seconds), which must not stall the timed replay.  The replay then starts a new
     stream for the monitor (t back near 0: a restart; or a jump forward: a gap), so its
     analysis starts afresh at the replay's first block, as the live one did."""
+    from rotor_twin.bag.cdr import Decoder
+    from rotor_twin.bag.msgdefs import message_definition
+
     start_k = 100 * 25600 if (live_start or 0.0) < 1.0 else 0
     twin = SyntheticTwin(ros.ctx, NS, imu=False, sensors=None)
     try:
         assert twin.wait_matched(1, 30, list(twin.wave_pub.values()))
         twin.run(0.5, start_k=start_k)
 
+        dec = Decoder.from_schema(
+            "diagnostic_msgs/msg/DiagnosticArray",
+            message_definition("diagnostic_msgs/msg/DiagnosticArray")[1],
+        )
+
         def warmed():
+            # the stream status counts the samples fed: > 0 once the first block (and the
+            # kernels' load) is done.  Not its state: with use_sim_time the monitor's clock
+            # stands still while it loads, then jumps, so by the next status the 0.5 s of
+            # blocks can already read "stale" (it did so on a loaded CI machine)
             for _, d in diag.got["/diagnostics"]:
-                if b"monitor: stream" in d and b"warming_up" in d:
-                    return True
+                if b"monitor: stream" not in d:
+                    continue
+                for st in dec.decode(d)["status"]:
+                    if st["name"].endswith("monitor: stream"):
+                        vals = {kv["key"]: kv["value"] for kv in st["values"]}
+                        if int(vals.get("samples") or 0) > 0:
+                            return True
             return False
 
-        ros.spin_until(warmed, 60, "the monitor to take the warm-up blocks")
+        ros.spin_until(warmed, 120, "the monitor to take the warm-up blocks")
     finally:
         twin.node.destroy_node()
     diag.got["/diagnostics"].clear()
