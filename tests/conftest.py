@@ -109,7 +109,6 @@ STARTS = frozenset(
 SLOW = frozenset(
     {
         # not ros: CPU time >= 10 s
-        "tests/test_params_fuzz.py::test_one_thousand_fuzzed_configs",  # 14 s CPU
         "tests/test_sweep.py::test_sweep_on_a_dask_cluster_gives_the_local_results",  # + cluster
         # ros: real-time runs of 10 s or more, or >= 20 s wall at load 10-17
         "tests/test_reproduce.py::test_every_claim_has_a_row_with_numbers_and_a_verdict",
@@ -119,7 +118,7 @@ SLOW = frozenset(
         "tests/test_ros_kill.py::test_kill_without_restart_names_the_child_stops_the_others_and_keeps_the_bag",
         "tests/test_ros_kill.py::test_a_clean_stop_records_the_twins_last_block_and_final_status",
         "tests/test_stalled_subscriber.py::test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder",
-        "tests/test_ros_fuzz_live.py::test_1000_fuzzed_live_updates",
+        "tests/test_ros_fuzz_live.py::test_fuzzed_live_updates",
         "tests/test_record.py::test_record_live_twin_10s",
         "tests/test_ros_launcher.py::test_demo_smoke",
         "tests/test_ros_launcher.py::test_sigterm_stops_all_within_5_s_and_restart_revives_a_dead_child",

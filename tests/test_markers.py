@@ -95,5 +95,5 @@ def test_the_guard_fails_a_test_that_starts_a_process_unmarked(inner: pytest.Pyt
 def test_slow_comes_from_the_list() -> None:
     from tests.conftest import SLOW
 
-    assert "tests/test_params_fuzz.py::test_one_thousand_fuzzed_configs" in SLOW
+    assert "tests/test_sweep.py::test_sweep_on_a_dask_cluster_gives_the_local_results" in SLOW
     assert all(k.startswith("tests/test_") and "::test_" in k for k in SLOW)

@@ -1,4 +1,4 @@
-"""1000 fuzzed live parameter updates to a running twin (`rotor-twin twin` in its own process).
+"""Fuzzed live parameter updates to a running twin (`rotor-twin twin` in its own process).
 
 Wrong types, NaN, +-inf, negative, huge, out of range, arrays, unknown names, changes of
 parameters that are not live — and valid, in-range changes of the live ones.  Every update
@@ -10,11 +10,17 @@ choices, live), independently of the twin's own validation code:
 * the node never dies and never publishes a non-finite sample (waveforms, IMU, joint
   states); a configuration that makes the simulation run away (a valid but violent
   combination) is reported (state ``runaway``) and the test resets the twin, as a user would.
+
+The default run is a seeded set of ~250 updates that covers every parameter with a valid value
+and with an invalid one (its range's edges where it has a range), every unknown name, then
+random updates; ``ROTOR_TWIN_FUZZ_UPDATES=N`` (e.g. 1000) adds random ones up to N in all (a
+soak run).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import random
 import subprocess
 import sys
@@ -33,7 +39,8 @@ from rotor_twin.ros.twin_node import TWIN_PARAM, is_live
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 NS = "/fuzz_live"
-N_UPDATES = 1000
+#: updates in all: the covering set first (~120), then random ones up to this many
+N_UPDATES = int(os.environ.get("ROTOR_TWIN_FUZZ_UPDATES", "250"))
 BALL_D = SPECS[
     "bearing.ball_diameter_m"
 ].default  # not live: defects must stay narrower than the ball
@@ -107,6 +114,18 @@ def _valid_value(rng, key, current):
     return v if v > lo or not getattr(s, "lo_open", False) else (lo + hi) / 2
 
 
+def _edges(key):
+    """The invalid values just outside ``key``'s range (empty if it has none)."""
+    s = _spec(key)
+    out = []
+    if s is not None and s.kind in (int, float):
+        if s.hi is not None:
+            out += [s.hi * 10 + 1, s.hi + abs(s.hi) * 1e-3 + 1e-12]
+        if s.lo is not None:
+            out += [s.lo - abs(s.lo) * 1e-3 - 1e-12, s.lo - 1]
+    return out
+
+
 def _invalid_value(rng, key, _current):
     s = _spec(key)
     pool = [
@@ -126,11 +145,7 @@ def _invalid_value(rng, key, _current):
         -1,
         0,
     ]
-    if s is not None and s.kind in (int, float):
-        if s.hi is not None:
-            pool += [s.hi * 10 + 1, s.hi + abs(s.hi) * 1e-3 + 1e-12]
-        if s.lo is not None:
-            pool += [s.lo - abs(s.lo) * 1e-3 - 1e-12, s.lo - 1]
+    pool += _edges(key)
     if s is not None and s.kind is str:
         pool += ["", " Left ", "centre", 3]
     return rng.choice(pool)
@@ -213,7 +228,34 @@ def running_twin(request):
             proc.wait(10)
 
 
-def test_1000_fuzzed_live_updates(running_twin):
+def _updates(rng, keys):
+    """``(key, kind)`` in order, kind = how to draw the value when the update is sent (from the
+    state then): the covering set (every key with a valid value, and with an edge of its range
+    or another invalid one; every unknown name), then random updates up to :data:`N_UPDATES`."""
+    out = [(key, "valid") for key in keys]
+    out += [(key, "edge" if _edges(key) else "invalid") for key in keys]
+    rng.shuffle(out)
+    out += [(name, "unknown") for name in UNKNOWN]
+    while len(out) < N_UPDATES:
+        r = rng.random()
+        if r < 0.08:
+            out.append((rng.choice(UNKNOWN), "unknown"))
+        else:
+            out.append((rng.choice(keys), "valid" if r < 0.5 else "invalid"))
+    return out
+
+
+def _value(rng, key, kind, current):
+    if kind == "unknown":
+        return rng.choice([1.0, True, "x", 3])
+    if kind == "valid":
+        return _valid_value(rng, key, current)
+    if kind == "edge":
+        return rng.choice(_edges(key))
+    return _invalid_value(rng, key, current)
+
+
+def test_fuzzed_live_updates(running_twin):
     proc, probe, lines = running_twin
     bad: list = []
     counts = _waveform_checker(probe, NS, bad)
@@ -226,17 +268,9 @@ def test_1000_fuzzed_live_updates(running_twin):
     rng = random.Random(20261214)
     tally = {"applied": 0, "refused": 0, "resets": 0}
     wrong = []
-    for i in range(N_UPDATES):
-        r = rng.random()
-        if r < 0.08:
-            key, value = rng.choice(UNKNOWN), rng.choice([1.0, True, "x", 3])
-        else:
-            key = rng.choice(keys)
-            value = (
-                _valid_value(rng, key, state[key])
-                if r < 0.5
-                else _invalid_value(rng, key, state[key])
-            )
+    updates = _updates(rng, keys)
+    for i, (key, kind) in enumerate(updates):
+        value = _value(rng, key, kind, state.get(key))
         want = expected(key, value, state.get(key))
         ((_k, _v, ok, reason),) = cli.set({key: value}, atomic=False, timeout=20.0)
         if ok != want or (not ok and not reason):
@@ -291,7 +325,7 @@ def test_1000_fuzzed_live_updates(running_twin):
     )
     assert not bad, bad[:5]
     print(
-        f"fuzzed live updates: {N_UPDATES}: applied {tally['applied']}, "
+        f"fuzzed live updates: {len(updates)}: applied {tally['applied']}, "
         f"refused {tally['refused']}, runaway resets {tally['resets']}; "
         f"{counts['blocks']} waveform blocks, {counts['imu']} IMU and "
         f"{counts['joint']} joint-state messages checked, 0 non-finite"
