@@ -273,9 +273,14 @@ def _key(alarms):
     return [(a["sensor"], a["fault"], a["from"], a["to"], round(a["t"], 3)) for a in alarms]
 
 
+#: stream seconds of the live bag
+LIVE_S = 8
+
+
 @pytest.fixture(scope="module")
 def live_bag(tmp_path_factory):
-    """12 s of the twin (outer-race fault) with the live monitor, recorded."""
+    """8 s of the twin (outer-race fault) with the live monitor, recorded (its alarms come at
+    t = 5 s: the bag has 3 s of stream after them, plus what the monitor takes to catch up)."""
     tmp = tmp_path_factory.mktemp("live")
     out = tmp / "live"
     ros = Ros(173)
@@ -296,7 +301,7 @@ def live_bag(tmp_path_factory):
             "--preset",
             "outer",
             "--duration",
-            "12",
+            LIVE_S,
             "--start-subscribers",
             "2",
             log=tmp / "twin.err",
@@ -323,6 +328,7 @@ def live_bag(tmp_path_factory):
     # the recorder was subscribed first: the twin waits for the match, the bag starts at t = 0
     assert first == {w: 0.0 for w in WAVES}, first
     assert alarms, "the live monitor raised no alarm: " + (tmp / "mon.err").read_text()[-2000:]
+    print(f"live alarms (monitor started at t = {start}): {_key(alarms)}")
     return out, alarms, start
 
 
@@ -590,7 +596,7 @@ def test_diagnose_bag_matches_the_live_alarms(live_bag, cli):
         for e in rep["timeline"]
     ]
     assert _key(timeline) == _key(live)
-    # faster than real time (the bag holds ~12 s of signal)
+    # faster than real time (the bag holds LIVE_S = 8 s of signal)
     assert time.monotonic() - t0 < rep["duration_s"] + 30
     r = cli("diagnose", bag, timeout=300)
     assert "alarm timeline:" in r.stdout and "outer_race" in r.stdout

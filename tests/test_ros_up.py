@@ -76,7 +76,7 @@ def up():
     probe = Probe(dom)
     streams = Streams(probe)
     diag = DiagnosticsWatcher(probe.node, NS)
-    small = {"imu": [], "js": []}
+    small = _imu_and_joint_states(probe.node)
     try:
         ok = wait_for(lambda: all(streams.count(s) >= 2 for s in C.SENSORS), 60.0)
         assert ok, "no waveforms from `rotor-twin up`:\n" + "".join(lines[-30:])
@@ -242,16 +242,13 @@ def _stamp_s(m) -> float:  # noqa: ANN001 (a message with a header, or its CDR b
     return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
 
 
-def test_imu_and_joint_states(up):
-    """Nothing lost over 10 s of stream: every IMU (250 Hz) and joint-state (100 Hz) sample
-    stamped in a 10 s window arrives, on reliable subscriptions made for this test only, and
-    the window's last one arrives within 30 s (a loaded test process may lag behind; the
-    rate a sensor-data subscriber gets, >= 99.5 %, is bench_ros's figure)."""
+def _imu_and_joint_states(node):
+    """Reliable subscriptions to the left bearing's IMU and the joint states, for
+    :func:`test_imu_and_joint_states`: ``{"imu": [(receive time, CDR bytes)], "js": [...]}``."""
     from sensor_msgs.msg import Imu, JointState
 
-    small = up["small"]
-    node = up["probe"].node
-    subs = [
+    small = {"imu": [], "js": [], "subs": []}
+    small["subs"] = [
         node.create_subscription(
             Imu,
             C.imu_topic(NS, "bearing_left"),
@@ -266,25 +263,38 @@ def test_imu_and_joint_states(up):
             C.JOINT_STATES_QOS.profile(),
         ),
     ]
+    return small
+
+
+def test_imu_and_joint_states(up):
+    """Nothing lost over 10 s of stream: every IMU (250 Hz) and joint-state (100 Hz) sample
+    stamped in a 10 s window arrives, on reliable subscriptions made for this test (by the
+    module's fixture, so that the window runs while the tests before this one do), and the
+    window's last one arrives within 30 s of it (a loaded test process may lag behind; the
+    rate a sensor-data subscriber gets, >= 99.5 %, is bench_ros's figure)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Imu
+
+    small = up["small"]
     try:
         assert wait_for(lambda: len(small["imu"]) > 0 and len(small["js"]) > 0, 15.0)
-        s0 = max(_stamp_s(small["imu"][-1][1]), _stamp_s(small["js"][-1][1])) + 0.5
+        # the window starts 0.5 s after the first sample of both (a window of the running
+        # stream, not of the subscriptions' matching); it ran while the tests above did
+        s0 = max(_stamp_s(small["imu"][0][1]), _stamp_s(small["js"][0][1])) + 0.5
         s1 = s0 + 10.0
         done = wait_for(
             lambda: _stamp_s(small["imu"][-1][1]) >= s1 and _stamp_s(small["js"][-1][1]) >= s1,
             40.0,
         )
     finally:
-        for sub in subs:
-            node.destroy_subscription(sub)
+        for sub in small["subs"]:
+            up["probe"].node.destroy_subscription(sub)
     assert done, f"the 10 s window did not arrive within 30 s after it; load {os.getloadavg()}"
     imu = [x for x in list(small["imu"]) if s0 <= _stamp_s(x[1]) < s1]
     js = [x for x in list(small["js"]) if s0 <= _stamp_s(x[1]) < s1]
     assert abs(len(imu) - 2500) <= 1 and abs(len(js) - 1000) <= 1, (len(imu), len(js))
     st = [_stamp_s(m) for _, m in imu]
     assert np.allclose(np.diff(st), 1 / 250.0, atol=2e-6), "IMU samples must be at t = m / 250 Hz"
-    from rclpy.serialization import deserialize_message
-
     imu = [(t, deserialize_message(raw, Imu)) for t, raw in imu]
     m = imu[-1][1]
     assert m.orientation_covariance[0] == -1.0 and m.angular_velocity_covariance[0] == -1.0
