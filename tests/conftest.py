@@ -30,6 +30,7 @@ from typing import Any
 
 import pytest
 
+from tests.helpers import paper
 from tests.helpers.up import shared_up, stop_shared_up  # noqa: F401  (shared_up: a fixture)
 
 # timing: ROTOR_TWIN_TEST_TIMES=FILE.json gives per-test CPU time; pytester: tests/test_markers.py
@@ -128,7 +129,7 @@ SLOW = frozenset(
         "tests/test_ros_up.py::test_waveforms_full_rate_no_gap_fields_by_name",  # 11.5 s of stream
         "tests/test_ros_up.py::test_a_second_up_in_the_same_namespace_is_refused",
         "tests/test_replay.py::test_replay_timing_and_bytes",
-        "tests/test_replay.py::test_replay_into_monitor_gives_the_live_alarms",  # 12 s live bag
+        "tests/test_replay.py::test_replay_into_monitor_gives_the_live_alarms",  # 8 s live bag
         "tests/test_replay.py::test_diagnose_bag_matches_the_live_alarms",
         "tests/test_viz_live.py::test_live_bridge_rrd",  # the module's live session
         "tests/test_viz_live.py::test_offline_bag_gives_the_same_entities",
@@ -230,10 +231,33 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         )
 
 
+# ----------------------------------------------------------------------------- the paper study
+_paper_pending = False
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """With tests of tests/test_reproduce.py selected, start its study in the background as
+    soon as the numba cache is current (tests/helpers/paper.py): now, or after the test that
+    compiles it (:func:`pytest_runtest_teardown`)."""
+    global _paper_pending
+    if not paper.wanted():
+        return
+    _paper_pending = any(Path(str(it.path)).name == "test_reproduce.py" for it in session.items)
+    if _paper_pending and paper.cache_is_current():
+        paper.start()
+
+
+def pytest_sessionfinish() -> None:
+    paper.stop()
+
+
 @pytest.hookimpl(trylast=True)
 def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> None:
-    """Stop the session's ``shared_up`` after the last test that uses it (tests/helpers/up.py):
-    it would otherwise run on, taking CPU from every test after it, until the session ends."""
+    """Start the paper study once the numba cache is current (see above); stop the session's
+    ``shared_up`` after the last test that uses it (tests/helpers/up.py): it would otherwise
+    run on, taking CPU from every test after it, until the session ends."""
+    if _paper_pending and not paper.started() and paper.cache_is_current():
+        paper.start()
     if "shared_up" not in getattr(item, "fixturenames", ()):
         return
     items = item.session.items

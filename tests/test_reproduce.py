@@ -1,17 +1,16 @@
 """scripts/reproduce_paper.py --quick: the report exists, every claim row has numbers and a
-verdict, and the section "Where the paper's claims hold" has its maps and printed equations."""
+verdict, and the section "Where the paper's claims hold" has its maps and printed equations.
+
+The study runs once per session, started in the background by tests/conftest.py when this
+module's tests are selected (tests/helpers/paper.py); the fixture waits for it."""
 
 from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
 CLAIM_IDS = ("1a", "1b", "2", "2b", "3a", "3b", "4a", "4b", "4c", "5a", "5b", "5c", "5d")
 STUDY_IDS = (
     "rub_kc",
@@ -25,22 +24,15 @@ STUDY_IDS = (
 )
 
 
+#: the study is a subprocess (tests/helpers/paper.py)
+pytestmark = [pytest.mark.ros]
+
+
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper")
-    r = subprocess.run(
-        [
-            sys.executable,
-            str(REPO / "scripts" / "reproduce_paper.py"),
-            "--quick",
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=REPO,
-    )
+def report():
+    from tests.helpers import paper
+
+    r, out = paper.result(timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "REPORT.md" in r.stdout
     return out, (out / "REPORT.md").read_text()
