@@ -34,7 +34,14 @@ from rotor_twin.contract.pointcloud import pointfields, record_dtype, to_pointcl
 from rotor_twin.ros.resample import Resampler
 from rotor_twin.twin.engine import Block
 
-__all__ = ["WaveformBuilder", "PacedSamples", "TwinOutput", "diagnostic_status", "set_stamp"]
+__all__ = [
+    "WaveformBuilder",
+    "PacedSamples",
+    "TwinOutput",
+    "diagnostic_status",
+    "set_stamp",
+    "raw_publish",
+]
 
 #: longest the stepper waits for the publisher to send a block's waveforms (s)
 HANDOFF_S = 0.005
@@ -52,6 +59,18 @@ CATCH_UP_LAG_S = 0.25
 #: instants more than this late are dropped (counted in ``PacedSamples.dropped``): the
 #: stream goes back to its schedule after a long stall instead of lagging behind it (s)
 MAX_LAG_S = 1.0
+
+
+def raw_publish(pub: Any) -> Callable[[bytes], None]:
+    """``pub.publish`` for serialized bytes without rclpy's per-call dispatch (the handle's
+    context manager and two isinstance checks: about half of the ~2 us a serialized publish
+    costs, for the twin's ~910 messages a second): the rclpy C++ publisher's
+    ``publish_raw`` when this rclpy has one, else ``pub.publish``.  It holds the GIL while it
+    runs, so the node cannot be destroyed under it; called after the node's destruction it
+    raises RuntimeError (rclpy's RCLError), as ``pub.publish`` does (InvalidHandle)."""
+    inner = getattr(pub, "_Publisher__publisher", None)
+    fast = getattr(inner, "publish_raw", None)
+    return fast if callable(fast) else pub.publish
 
 
 def set_stamp(header: Any, ns_total: int) -> None:
@@ -331,6 +350,9 @@ class TwinOutput:
         self._js_pub = node.create_publisher(
             JointState, "shaft/joint_states", C.JOINT_STATES_QOS.profile()
         )
+        self._wave_raw = {s: raw_publish(p) for s, p in self.wave_pub.items()}
+        self._imu_raw = {s: raw_publish(p) for s, p in self._imu_pub.items()}
+        self._js_raw = raw_publish(self._js_pub)
         self._log = node.get_logger()
         self._frames = frames
         self._waves = WaveformBuilder(frames)
@@ -396,12 +418,12 @@ class TwinOutput:
                 break
             pub.wait_for_all_acked(Duration(seconds=left))
 
-    def _publish_imu(self, s: str, m: Any) -> None:
-        self._imu_pub[s].publish(m)
+    def _publish_imu(self, s: str, m: bytes) -> None:
+        self._imu_raw[s](m)
 
     def _loop(self) -> None:
         paced, clock, blocks = self._paced, time.monotonic, self._blocks
-        pub_js, pub_imu = self._js_pub.publish, self._publish_imu
+        pub_js, pub_imu = self._js_raw, self._publish_imu
         while not self._stop.is_set():
             if not blocks:
                 due = paced.next_due()
@@ -426,7 +448,7 @@ class TwinOutput:
     def _publish_block(self, b: Block) -> None:
         n = b.n
         for s, raw in self._waves.serialized(b):
-            self.wave_pub[s].publish(raw)
+            self._wave_raw[s](raw)
             self.samples[s] += n
         self._handoff.set()
         self._on_published()
