@@ -12,7 +12,7 @@ from numba import njit
 
 Arr = np.ndarray
 
-__all__ = ["envelope_bank", "sos_sumsq", "disk_block"]
+__all__ = ["envelope_bank", "sos_sumsq", "disk_block", "sample_indices"]
 
 
 @njit(cache=True, fastmath=False)
@@ -219,3 +219,26 @@ def warm_up() -> None:
         np.zeros(4),
         np.zeros(4),
     )
+
+
+@njit(cache=True, fastmath=False)
+def _sample_indices(t: Arr, fs: float) -> tuple[int, int, int, int]:
+    n = t.shape[0]
+    k0 = np.int64(np.rint(t[0] * fs))
+    prev = k0
+    for i in range(1, n):
+        k = np.int64(np.rint(t[i] * fs))
+        if k - prev != 1:
+            return k0, i - 1, prev, k
+        prev = k
+    return k0, -1, prev, prev + 1
+
+
+def sample_indices(t: Arr, fs: float) -> tuple[int, int, int, int]:
+    """The sample indices ``rint(t * fs)`` of a block, checked in one pass: ``(k0, bad,
+    k_a, k_b)`` with ``bad`` = -1 when they step by 1 throughout (then ``k_b`` is the index
+    after the last sample), else the position of the first step that does not: sample
+    ``bad`` has index ``k_a``, sample ``bad + 1`` index ``k_b``. The same indices as
+    ``np.rint(t * fs).astype(np.int64)`` without its temporaries (a block per sensor and
+    message)."""
+    return _sample_indices(t, float(fs))

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from rotor_twin.monitor._kernels import sample_indices
 from rotor_twin.monitor.config import ChannelConfig, MonitorConfig
 from rotor_twin.monitor.monitor import Monitor, Verdict
 
@@ -177,20 +178,17 @@ class BlockStream:
                 self._cand.clear()
         if fs is None:
             return
-        k = np.rint(t * fs).astype(np.int64)
-        k0 = int(k[0])
-        k_end = int(k[-1]) + 1
-        d = np.diff(k)
-        if n > 1 and not np.all(d == 1):
-            bad = int(np.argmax(d != 1))
+        k0, bad, k_a, k_b = sample_indices(t, fs)
+        if bad >= 0:
             self._gap(
                 sensor,
-                int(k[bad]) + 1,
-                int(k[bad + 1]),
-                f"t jumps by {d[bad]} samples inside a block (block not analysed)",
+                k_a + 1,
+                k_b,
+                f"t jumps by {k_b - k_a} samples inside a block (block not analysed)",
             )
-            self._next_k[sensor] = k_end
+            self._next_k[sensor] = int(np.rint(t[-1] * fs)) + 1
             return
+        k_end = k_b
         exp = self._next_k[sensor]
         cand = self._cand.get(sensor)
         if cand is not None and k0 == cand.next_k:  # the stream restarted near 0 goes on

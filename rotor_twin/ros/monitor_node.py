@@ -21,6 +21,7 @@ from rotor_twin import contract as C
 from rotor_twin.contract.pointcloud import pack, pointfields, to_pointcloud
 from rotor_twin.errors import ParameterError
 from rotor_twin.ros.monitor_wire import LatestJointState, WaveformReader
+from rotor_twin.ros.runtime import clock_ns
 
 # rotor_twin.monitor (numba, scipy.signal: ~2 s to import) is imported once the node's
 # endpoints exist, so that discovery matches them meanwhile (see MonitorNode.__init__)
@@ -146,7 +147,7 @@ class MonitorNode:
             "disk",
             axis,
             self._monitor_config,
-            now_ns=lambda: self._clock.now().nanoseconds,
+            now_ns=clock_ns(self._clock),
             log=self._log,
             backlog_s=bearing_timeout_s + 2.0,
         )

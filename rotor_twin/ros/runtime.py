@@ -41,6 +41,7 @@ __all__ = [
     "TERMINATE",
     "check_no_other_publisher",
     "PublisherWatch",
+    "clock_ns",
 ]
 
 #: set by SIGTERM (and SIGINT) in the node processes (see :func:`init_context`):
@@ -386,3 +387,14 @@ def make_executor(context):
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor(context=context)
+
+
+def clock_ns(clock: Any) -> Callable[[], int]:
+    """``clock.now().nanoseconds`` of an rclpy Clock (its ROS time: the simulated time with
+    ``use_sim_time``) without the ``Time`` object and the handle's context manager of each
+    ``now()`` call: read from the clock's handle (``Clock.handle``) when this rclpy has it.
+    The monitor reads its clock for every block (issue 18: ``now()`` was 7 % of its CPU)."""
+    get = getattr(getattr(clock, "handle", None), "get_now", None)
+    if get is None:
+        return lambda: int(clock.now().nanoseconds)
+    return lambda: int(get().nanoseconds)
