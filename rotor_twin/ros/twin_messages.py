@@ -20,11 +20,14 @@ included (+g on y at rest); the waveform topics stay dynamic vibration (AC-coupl
 
 from __future__ import annotations
 
+import heapq
 import math
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from itertools import repeat
+from operator import itemgetter
 from typing import Any
 
 import numpy as np
@@ -33,6 +36,7 @@ from rotor_twin import contract as C
 from rotor_twin.contract.pointcloud import pointfields, record_dtype, to_pointcloud
 from rotor_twin.ros.resample import Resampler
 from rotor_twin.twin.engine import Block
+from rotor_twin.twin.wire import ResampleState, resample, stamped_rows
 
 __all__ = [
     "WaveformBuilder",
@@ -175,6 +179,14 @@ class SerializedTemplate:
             off, dtype = self.offsets[name]
             buf[off : off + dtype.itemsize].view(dtype)[0] = v
 
+    def rows_plan(self, names: tuple[str, str, str, str]) -> tuple[np.ndarray, np.ndarray]:
+        """``(base, offsets)`` for :func:`twin.wire.stamped_rows`: fields ``names`` = (sec,
+        nanosec, value a, value b), of types int32, uint32, float64, float64."""
+        kinds = [self.offsets[k][1].str for k in names]
+        if kinds != ["<i4", "<u4", "<f8", "<f8"]:
+            raise RuntimeError(f"fields {names} are {kinds}, not (<i4, <u4, <f8, <f8)")
+        return self.base, np.array([self.offsets[k][0] for k in names], np.int64)
+
     def many(self, **columns: np.ndarray) -> list[bytes]:
         """Serialized messages, one per row of the equal-length ``columns``."""
         n = len(next(iter(columns.values())))
@@ -197,6 +209,10 @@ def _set(path: str, seq: bool = False) -> Callable[[Any, Any], None]:
 
     return setter
 
+
+#: the fields :func:`twin.wire.stamped_rows` writes, in its order
+_IMU_NAMES = ("sec", "nsec", "x", "y")
+_JS_NAMES = ("sec", "nsec", "position", "velocity")
 
 #: the header stamp of a message (SerializedTemplate fields)
 _STAMP_FIELDS = {
@@ -231,8 +247,11 @@ class PacedSamples:
         js.name = [C.SHAFT_JOINT]
         kin = {k: (_set(k, seq=True), "f8") for k in ("position", "velocity")}
         self._js = SerializedTemplate(js, {**stamp, **kin})
-        self._imu_rs: Resampler | None = None
-        self._js_rs: Resampler | None = None
+        self._imu_rs: ResampleState | None = None
+        self._js_rs: ResampleState | None = None
+        # (template bytes, offsets of sec, nanosec and the two values) for stamped_rows
+        self._imu_rows = {s: self._imu[s].rows_plan(_IMU_NAMES) for s in C.SENSORS}
+        self._js_rows = self._js.rows_plan(_JS_NAMES)
         # (due, kind, payloads): kind 0 = IMU (one payload per sensor), 1 = JointState
         self._queue: deque[tuple[float, int, tuple[bytes, ...]]] = deque()
         self._fill_hz = CATCH_UP * (self.imu_rate_hz + self.joint_rate_hz)  # token bucket
@@ -242,37 +261,40 @@ class PacedSamples:
     def __len__(self) -> int:
         return len(self._queue)
 
-    def _times(self, b: Block, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        dt = t - b.k0 / b.fs
-        ns = b.stamp_ns + np.rint(dt * 1e9).astype(np.int64)
-        return b.due + dt, ns // 1_000_000_000, ns % 1_000_000_000
+    def _state(self, b: Block, rate: float, n: int, antialias: bool) -> ResampleState:
+        rs = Resampler(b.fs, rate, n, antialias=antialias)  # (checks the rate)
+        return ResampleState(b.fs, rate, n, rs.sos)
+
+    def _instants(self, b: Block, m0: int, count: int, rate: float) -> tuple[list, np.ndarray]:
+        """Release times (engine clock) and stamps (ns) of instants ``m0 ..`` of block ``b``."""
+        dt = np.arange(m0, m0 + count) / rate - b.k0 / b.fs
+        return (b.due + dt).tolist(), b.stamp_ns + np.rint(dt * 1e9).astype(np.int64)
 
     def add(self, b: Block) -> None:
         if b.reset or self._imu_rs is None or self._imu_rs.fs != b.fs:
-            self._imu_rs = Resampler(b.fs, self.imu_rate_hz, 2 * len(C.SENSORS), antialias=True)
-            self._js_rs = Resampler(b.fs, self.joint_rate_hz, 2, antialias=False)
+            self._imu_rs = self._state(b, self.imu_rate_hz, 2 * len(C.SENSORS), True)
+            self._js_rs = self._state(b, self.joint_rate_hz, 2, False)
             self._queue.clear()
         assert self._js_rs is not None
         d = b.data
         x = np.stack([d[f"{s}_{a}"] for s in C.SENSORS for a in ("ax", "ay")])
-        t_imu, v = self._imu_rs.process(b.k0, x)
+        m0, v = resample(self._imu_rs, b.k0, x)
         items: list[tuple[float, int, tuple[bytes, ...]]] = []
-        if t_imu.size:
+        if v.shape[1]:
             v[1::2] += b.gravity_m_per_s2  # REP 145: the accelerometer measures gravity (+y up)
-            due, sec, nsec = self._times(b, t_imu)
+            due, ns = self._instants(b, m0, v.shape[1], self.imu_rate_hz)
             per = [
-                self._imu[s].many(sec=sec, nsec=nsec, x=v[2 * i], y=v[2 * i + 1])
+                stamped_rows(*self._imu_rows[s], ns, v[2 * i], v[2 * i + 1])
                 for i, s in enumerate(C.SENSORS)
             ]
-            items += [(t, 0, p) for t, p in zip(due.tolist(), zip(*per, strict=True), strict=True)]
-        t_js, w = self._js_rs.process(
-            b.k0, np.stack([d["shaft_angle"], d["speed_hz"] * (2 * math.pi)])
-        )
-        if t_js.size:
-            due, sec, nsec = self._times(b, t_js)
-            msgs = self._js.many(sec=sec, nsec=nsec, position=w[0], velocity=w[1])
-            items += [(t, 1, (m,)) for t, m in zip(due.tolist(), msgs, strict=True)]
-        items.sort(key=lambda it: it[0])
+            items = list(zip(due, repeat(0), zip(*per, strict=True)))
+        js = np.stack([d["shaft_angle"], d["speed_hz"] * (2 * math.pi)])
+        m0, w = resample(self._js_rs, b.k0, js)
+        if w.shape[1]:
+            due, ns = self._instants(b, m0, w.shape[1], self.joint_rate_hz)
+            msgs = stamped_rows(*self._js_rows, ns, w[0], w[1])
+            js_items = list(zip(due, repeat(1), zip(msgs)))
+            items = list(heapq.merge(items, js_items, key=itemgetter(0)))
         self._queue.extend(items)
 
     def next_due(self) -> float | None:
