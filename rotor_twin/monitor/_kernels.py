@@ -224,10 +224,10 @@ def warm_up() -> None:
 @njit(cache=True, fastmath=False)
 def _sample_indices(t: Arr, fs: float) -> tuple[int, int, int, int]:
     n = t.shape[0]
-    k0 = np.int64(np.rint(t[0] * fs))
+    k0 = int(np.rint(t[0] * fs))
     prev = k0
     for i in range(1, n):
-        k = np.int64(np.rint(t[i] * fs))
+        k = int(np.rint(t[i] * fs))
         if k - prev != 1:
             return k0, i - 1, prev, k
         prev = k

@@ -224,8 +224,9 @@ _STAMP_FIELDS = {
 class PacedSamples:
     """The IMU (per sensor) and JointState samples of the blocks, released at their times.
 
-    :meth:`add` resamples a block and queues its instants, serialized
-    (:class:`SerializedTemplate`), with their release times on the engine clock;
+    :meth:`add` resamples a block and queues its instants, serialized from a
+    :class:`SerializedTemplate` (both in compiled calls: :mod:`rotor_twin.twin.wire`), with
+    their release times on the engine clock;
     :meth:`release` publishes (via ``publish_imu(sensor, data)`` and ``publish_js(data)``)
     every instant due by ``now``, and :meth:`next_due` says when the next one is.
     """
