@@ -253,8 +253,12 @@ def test_monitor_node_reports_gaps_and_restarts_and_publishes_spectra(request):
             set(spectra[-1]) == {"frequency", "amplitude", "floor"}
             and spectra[-1]["frequency"].size > 10
         )
+        # evaluations > 0, not state == "monitoring": that state lasts only STALE_S (2 s)
+        # after the last block, and a status published later on a loaded machine reads stale
         assert wait_for(
-            lambda: (diag.latest.get(stream) or {}).get("values", {}).get("state") == "monitoring",
+            lambda: (
+                int((diag.latest.get(stream) or {}).get("values", {}).get("evaluations", 0)) > 0
+            ),
             15.0,
         ), diag.latest.get(stream)
         assert (
