@@ -42,6 +42,57 @@ def test_launcher_children_get_localhost_discovery():
     assert la.children[0].env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
+def test_fastdds_writers_repair_within_100_ms_unless_the_user_chose(tmp_path, monkeypatch):
+    """With Fast DDS every node gets the packaged profile (heartbeat 100 ms, not 3 s: the
+    paced topics' seconds-late and lost messages, docs/reliability.md); a profiles file of
+    the user's, another middleware or ROTOR_TWIN_DDS_PROFILE=0 keep theirs."""
+    import xml.etree.ElementTree as ET
+
+    from rotor_twin.ros import FASTDDS_PROFILE
+
+    monkeypatch.chdir(tmp_path)
+    var = "FASTRTPS_DEFAULT_PROFILES_FILE"
+    assert safe_environment({})[var] == str(FASTDDS_PROFILE)
+    assert safe_environment({"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"})[var] == str(FASTDDS_PROFILE)
+    assert var not in safe_environment({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+    assert var not in safe_environment({"ROTOR_TWIN_DDS_PROFILE": "0"})
+    assert safe_environment({var: "/mine.xml"})[var] == "/mine.xml"
+    assert var not in safe_environment({"FASTDDS_DEFAULT_PROFILES_FILE": "/mine.xml"})
+    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")
+    assert var not in safe_environment({})
+    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").unlink()
+    # the packaged file: one default publisher profile, heartbeat 0 s + 100 000 000 ns
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    pub = ET.parse(FASTDDS_PROFILE).getroot().find("f:publisher", ns)
+    assert pub is not None and pub.get("is_default_profile") == "true"
+    hb = pub.find("f:times/f:heartbeatPeriod", ns)
+    assert (hb.find("f:sec", ns).text, hb.find("f:nanosec", ns).text) == ("0", "100000000")
+    from rotor_twin.ros.launcher import Launcher
+
+    env = {k: v for k, v in os.environ.items() if k not in (var, "RMW_IMPLEMENTATION")}
+    la = Launcher([("twin", ["twin"])], out=None, env=env)
+    assert la.children[0].env[var] == str(FASTDDS_PROFILE)
+
+
+@pytest.mark.ros
+def test_fastdds_reads_the_packaged_profile_without_error():
+    """A node process with the profile: Fast DDS parses it (a bad file is an XMLPARSER error
+    on stderr, and the profile would silently not apply)."""
+    code = (
+        "import rclpy; from rotor_twin.ros.runtime import init_context; "
+        "from std_msgs.msg import String; ctx = init_context(); "
+        "n = rclpy.create_node('hb', context=ctx); n.create_publisher(String, 'x', 10); "
+        "n.destroy_node(); rclpy.shutdown(context=ctx); print('ok')"
+    )
+    env = {k: v for k, v in ros_env(domain_id_for("fastdds_profile")).items()}
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60
+    )
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+    assert "XMLPARSER" not in r.stderr and "rror" not in r.stderr, r.stderr
+
+
 def test_no_node_parameter_can_name_a_file():
     """Every string parameter of the nodes is an enumeration, a catalog key or read-only:
     none is used as a path, so setting parameters cannot make a node write anywhere."""
