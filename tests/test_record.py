@@ -22,7 +22,7 @@ from rosbags.rosbag2 import Reader as RosbagsReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from rotor_twin.ros.synthetic import SyntheticTwin
-from rotor_twin.ros.testing import ros_env
+from rotor_twin.ros.testing import ros_env, wait_for
 
 
 NS = "/rotor_twin"
@@ -453,3 +453,88 @@ def test_ros_args_namespace_records_that_rig(tmp_path):
         assert rs and {st["hardware_id"] for st in rs} == {"/rig2/recorder"}
     finally:
         ros.close()
+
+
+def test_messages_are_taken_without_the_executor(tmp_path):
+    """The recorder takes its messages from the middleware in its own thread: with its node
+    never spun (an executor held up by a slow callback, or starved on a loaded machine) every
+    message the publisher sends is received, written with its receive time, nothing lost.
+
+    (Executor-driven, the paced IMU and joint states waited in the reader queues whenever
+    the executor fell behind: seconds late in the bag, and lost once a queue overflowed.)"""
+    from rclpy.context import Context
+
+    from rotor_twin.bag import BagReader
+    from rotor_twin.bag.writer import BagWriter
+    from rotor_twin.ros.recorder import Recorder
+
+    ros = Ros(166)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros.domain)
+    rec, stopped = None, False
+    try:
+        bag = BagWriter(tmp_path / "bag", compression="none")
+        rec = Recorder(bag, context=ctx, namespace=NS, publish_status=False, fetch_params=False)
+        rec.start()  # subscribes the contract's topics at once; nothing spins rec.node
+        twin = SyntheticTwin(ros.ctx, NS, imu=True)
+        assert twin.wait_matched(1, 60), "the recorder's subscriptions never matched"
+        twin.run(3.0)
+        topics = twin.topics()
+        sent = {t: twin.published[t] for t in topics}
+        assert all(sent.values()), sent
+
+        def received():
+            return {t: rec.topics[t].received for t in topics}
+
+        wait_for(lambda: received() == sent, 15.0)
+        assert received() == sent
+        rep, stopped = rec.stop(), True
+        assert rep["dropped"] == 0 and rep["transport_gaps"] == 0, rep
+        assert rep["written"] == rep["received"], rep
+        with BagReader(tmp_path / "bag") as b:
+            after_publish = [m.log_time - m.publish_time for m in b.messages(topics=topics)]
+        assert len(after_publish) == sum(sent.values())
+        # logged at the middleware's receive time (generous: a loaded machine)
+        assert np.percentile(after_publish, 99) < 1e9, np.percentile(after_publish, 99)
+        twin.destroy()
+    finally:
+        if rec is not None:
+            if not stopped:
+                rec.stop()
+            rec.destroy()
+        rclpy.shutdown(context=ctx)
+        ros.close()
+
+
+def test_metadata_yaml_text_is_the_same_with_libyaml():
+    """metadata.yaml is emitted by libyaml when PyYAML has it (the recorder rewrites it twice a
+    second, holding the GIL): the text is the one PyYAML's own emitter writes."""
+    import yaml
+
+    from rotor_twin.bag import metadata as md
+    from rotor_twin.bag import qos as bag_qos
+
+    prof = bag_qos.profile_dict()
+    topics = [
+        {
+            "name": f"{NS}/{s}/imu",
+            "type": "sensor_msgs/msg/Imu",
+            "offered_qos_profiles": [prof],
+            "type_description_hash": "RIHS01_" + "ab" * 32,
+            "message_count": 1250 * i,
+        }
+        for i, s in enumerate(("disk", "bearing_left", "bearing_right"))
+    ]
+    files = [{"path": "b_0.mcap", "start": 1_700_000_000_000_000_000, "end": None}]
+    custom = {"rotor_twin.twin_params": '{"a": 1, "b": "x: y", "c": [1, 2]}', "n": "0", "e": ""}
+    doc = md.build(topics, files, custom)
+    text = md.dumps(doc)
+    ref = yaml.dump(
+        doc,
+        Dumper=bag_qos.YamlDumper,
+        sort_keys=False,
+        default_flow_style=False,
+        allow_unicode=True,
+    )
+    assert text == ref
+    assert yaml.safe_load(text) == doc

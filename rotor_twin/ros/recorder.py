@@ -37,6 +37,7 @@ import threading
 import time
 from dataclasses import dataclass
 
+from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import InvalidHandle
 
 from rotor_twin.bag import qos as bag_qos
@@ -52,11 +53,28 @@ ALWAYS_TYPES = {
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
 }
 SUB_DEPTH = 1000
-#: messages taken from one subscription per executor callback (the rest wait for the next)
+#: messages taken from one subscription per pass (the rest wait for the next pass)
 DRAIN_MAX = 2000
+#: the taker thread's period: every recorded subscription is drained this often (s)
+TAKE_PERIOD_S = 0.01
 #: messages are written in receive-time order once they are this old (ns)
 REORDER_WINDOW_NS = 50_000_000
 _STOP = object()
+
+
+class _TakerGroup(CallbackGroup):
+    """The callback group of the recorded subscriptions: the executor never waits for them
+    nor runs their callbacks; the recorder's taker thread takes their messages (see
+    :meth:`Recorder._taker_loop`)."""
+
+    def can_execute(self, entity: object) -> bool:  # noqa: ARG002 - the group's answer
+        return False
+
+    def beginning_execution(self, entity: object) -> bool:  # noqa: ARG002
+        return False
+
+    def ending_execution(self, entity: object) -> None:
+        pass
 
 
 def resolve_topic(name: str, namespace: str) -> str:
@@ -155,6 +173,11 @@ class Recorder:
         self.stop_requested = False
         self._accepting = True
         self._writer = threading.Thread(target=self._writer_loop, name="bag-writer", daemon=True)
+        # the recorded subscriptions are drained by this thread, not by the executor
+        self._group = _TakerGroup()
+        self._take_lock = threading.RLock()
+        self._taker_stop = threading.Event()
+        self._taker = threading.Thread(target=self._taker_loop, name="bag-taker", daemon=True)
         self._t_start = None
         self._unknown_types: set = set()
         self._last_report = None
@@ -208,6 +231,7 @@ class Recorder:
     def start(self) -> Recorder:
         self._t_start = time.monotonic()
         self._writer.start()
+        self._taker.start()
         known = default_topics(self.ns)
         for name, tname in known.items():
             name = self._resolve(name)
@@ -244,12 +268,20 @@ class Recorder:
             st = _TopicState(name, tname)
             self.topics[name] = st
         elif st.sub is not None:
-            self.node.destroy_subscription(st.sub)
+            with self._take_lock:  # not while the taker thread drains it
+                self.node.destroy_subscription(st.sub)
+                st.sub = None
         st.qos_key = key
         if infos and st.offered is None:
             self._set_offered(st, infos)
+        # the callback is never run (the group refuses it): the taker thread drains st.sub
         st.sub = self.node.create_subscription(
-            cls, name, lambda data, info, st=st: self._on_message(st, data, info), profile, raw=True
+            cls,
+            name,
+            lambda data, info, st=st: self._on_message(st, data, info),
+            profile,
+            callback_group=self._group,
+            raw=True,
         )
 
     def _discover(self):
@@ -340,27 +372,62 @@ class Recorder:
                 st.type_hash = h
                 break
 
-    # ------------------------------------------------------------------ receiving (executor thread)
-    def _on_message(self, st: _TopicState, data: bytes, info: dict) -> None:
-        """Take this message and every other one already waiting (up to DRAIN_MAX).
+    # ------------------------------------------------------------------ receiving (taker thread)
+    def _taker_loop(self) -> None:
+        """Every ``TAKE_PERIOD_S``: take every message waiting on every recorded subscription.
 
-        rclpy's executors take one message per subscription per wait-set pass; served so,
-        the 250 Hz IMU bursts (12-13 per block) queued up for seconds under load, overflowed
-        SUB_DEPTH (lost in transport) and were logged late (docs/reliability.md)."""
-        sub = st.sub
-        self._accept(st, data, info, self._publisher_count(st))
-        if sub is None:
-            return
-        npub = st.npub
-        for _ in range(DRAIN_MAX):
-            try:
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, True)
-            except InvalidHandle:  # destroyed meanwhile (stop, or a resubscription)
-                return
-            if got is None:
-                return
-            self._accept(st, got[0], got[1], npub)
+        Not the executor: rclpy's executors rebuild their wait set in Python on every pass and
+        take one message per subscription per pass, and the twin paces its IMU and joint
+        states (250 + 100 instants a second), so an executor-driven recorder woke ~350 times
+        a second for a few messages each: most of its CPU, and on a loaded machine its
+        queues fell seconds behind (late log times, reader queues overflowing, messages lost
+        in transport; docs/reliability.md).  One pass here costs a take per subscription;
+        the receive time (the log time) is the middleware's, so the period adds no delay to
+        the bag's timing beyond the writer's reorder window."""
+        period = TAKE_PERIOD_S
+        next_t = time.monotonic()
+        while not self._taker_stop.is_set():
+            self._drain_all()
+            next_t += period
+            now = time.monotonic()
+            if next_t < now:  # behind (a loaded machine): no catching up in a burst
+                next_t = now
+            self._taker_stop.wait(next_t - now)
+
+    def _drain_all(self) -> int:
+        n = 0
+        for st in list(self.topics.values()):
+            n += self._drain(st)
+        return n
+
+    def _drain(self, st: _TopicState) -> int:
+        """Take every message waiting on ``st`` (at most DRAIN_MAX); returns how many."""
+        n = 0
+        with self._take_lock:
+            sub = st.sub
+            if sub is None:
+                return 0
+            npub = None
+            for _ in range(DRAIN_MAX):
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, True)
+                except InvalidHandle:  # destroyed meanwhile (stop, or a resubscription)
+                    break
+                if got is None:
+                    break
+                if npub is None:  # once per pass: the count is a graph query
+                    npub = self._publisher_count(st)
+                self._accept(st, got[0], got[1], npub)
+                n += 1
+        return n
+
+    def _on_message(self, st: _TopicState, data: bytes, info: dict) -> None:
+        """A callback an executor would run (the recorder's group never lets it): take this
+        message and the others waiting."""
+        with self._take_lock:
+            self._accept(st, data, info, self._publisher_count(st))
+        self._drain(st)
 
     def _publisher_count(self, st: _TopicState) -> int:
         try:
@@ -569,11 +636,20 @@ class Recorder:
     # ------------------------------------------------------------------ stopping
     def stop(self, timeout_s: float = 30.0) -> dict:
         """Stop receiving, write what is queued, close the bag; returns :meth:`report`."""
+        self._taker_stop.set()
+        if self._taker.is_alive():
+            self._taker.join(timeout_s)
+        if self._accepting:
+            try:  # what arrived since the taker's last pass
+                self._drain_all()
+            except (InvalidHandle, RuntimeError) as err:  # the context is already gone
+                self._log.debug(f"last messages not taken: {err!r}")
         self._accepting = False
         for st in self.topics.values():
             if st.sub is not None:
                 try:
-                    self.node.destroy_subscription(st.sub)
+                    with self._take_lock:
+                        self.node.destroy_subscription(st.sub)
                 except (InvalidHandle, RuntimeError) as err:  # already gone with the context
                     self._log.debug(f"{st.name}: subscription not destroyed: {err!r}")
                 st.sub = None
