@@ -34,7 +34,7 @@ from pathlib import Path
 
 import yaml
 
-from rotor_twin.bag.qos import YamlDumper
+from rotor_twin.bag.qos import FastYamlDumper
 from rotor_twin.errors import InputError
 
 __all__ = ["VERSION", "build", "write", "read", "FILENAME"]
@@ -107,7 +107,7 @@ def build(
 
 def dumps(doc: dict) -> str:
     return yaml.dump(
-        doc, Dumper=YamlDumper, sort_keys=False, default_flow_style=False, allow_unicode=True
+        doc, Dumper=FastYamlDumper, sort_keys=False, default_flow_style=False, allow_unicode=True
     )
 
 
