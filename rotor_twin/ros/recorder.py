@@ -12,6 +12,8 @@
 * QoS: like ``ros2 bag record``: reliable unless a publisher is best effort, transient-local
   if all publishers are (keep-last 1000).  The publishers' offered QoS and the RIHS01 type
   hash (from discovery) go into the bag.
+* A taker thread takes every waiting message from every recorded subscription each 10 ms
+  (the executor only runs the timers and the parameter clients).
 * A writer thread puts messages in receive-time order (50 ms reorder window), commits a
   chunk every ``flush_period_s`` (0.5 s) and rewrites metadata.yaml, so SIGKILL loses
   well under a second; SIGINT / SIGTERM close the bag with its summary.
