@@ -439,6 +439,13 @@ def main(argv=None) -> int:
         "cpus": os.cpu_count(),
         "platform": platform.platform(),
         "python": platform.python_version(),
+        # the middleware settings the children inherited (a Fast DDS XML profile changes
+        # the writers' heartbeat period, which decides how late a lost sample is resent)
+        "middleware_env": {
+            k: v
+            for k, v in os.environ.items()
+            if k.startswith(("RMW_", "FASTRTPS_", "FASTDDS_", "ROS_DOMAIN", "ROS_AUTOMATIC"))
+        },
     }
     fig["date"] = time.strftime("%Y-%m-%d %H:%M:%S %z")
     text = summary(fig, checks)
