@@ -335,6 +335,22 @@ def find_cycles(edges: dict[str, set[str]]) -> list[list[str]]:
     return out
 
 
+#: the house rule of issue 15: a module a newcomer can read; the integrator kernel is the one
+#: exception (one compiled function per contact regime, kept together on purpose)
+MAX_MODULE_LINES = 600
+LONG_MODULES_ALLOWED = {"physics/kernel.py"}
+
+
+def test_no_module_over_600_lines_but_the_kernel() -> None:
+    long: dict[str, int] = {}
+    for f in sorted(PKG_DIR.rglob("*.py")):
+        n = len(f.read_text(encoding="utf-8").splitlines())
+        rel = f.relative_to(PKG_DIR).as_posix()
+        if n > MAX_MODULE_LINES and rel not in LONG_MODULES_ALLOWED:
+            long[rel] = n
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (split them): {long}"
+
+
 def test_no_import_cycles_between_packages() -> None:
     edges: dict[str, set[str]] = {}
     where: dict[tuple[str, str], str] = {}
