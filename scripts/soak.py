@@ -65,9 +65,11 @@ STOP_TIMEOUT_S = 30.0
 
 
 # ---------------------------------------------------------------------- the children
-def up_argvs(namespace: str, bag: Path, sets=()):
+def up_argvs(namespace: str, bag: Path, sets=(), other_subscribers: int = 0):
     """``[(name, argv)]`` of ``rotor-twin up --record BAG --namespace NS [--set ...]``
-    (the recorder also prints its final report as JSON)."""
+    (the recorder also prints its final report as JSON). ``other_subscribers``: waveform
+    subscribers of the caller's that exist before the twin starts; the twin waits for them
+    on top of the recorder and the monitor (it waits for a count, not for names)."""
     from rotor_twin.cli import build_parser
     from rotor_twin.cli.up import prepare
     from rotor_twin.ros.launcher import children
@@ -83,6 +85,9 @@ def up_argvs(namespace: str, bag: Path, sets=()):
             cmd = list(c.command(args))
             if c.name == "recorder":
                 cmd.append("--json")
+            if c.name == "twin" and other_subscribers:
+                i = cmd.index("--start-subscribers") + 1
+                cmd[i] = str(int(cmd[i]) + other_subscribers)
             kids.append((c.name, cmd))
     names = [k[0] for k in kids]
     if sorted(names) != sorted(PROCS):
@@ -197,6 +202,7 @@ def run_soak(
     rss_period_s: float | None = None,
     sets=(),
     echo=None,
+    other_subscribers: int = 0,
 ) -> dict:
     """Run, stop in order, read the bag; returns the raw figures (see :func:`evaluate`)."""
     from rotor_twin import contract as C
@@ -208,7 +214,7 @@ def run_soak(
     bag, log_dir = out / "bag", out / "logs"
     if bag.exists() and any(bag.iterdir()):
         raise SystemExit(f"soak: {bag} exists and is not empty (choose another --out)")
-    kids = up_argvs(ns, bag, sets)
+    kids = up_argvs(ns, bag, sets, other_subscribers)
     measured_s = minutes * 60.0
     period = rss_period_s or max(1.0, min(5.0, measured_s / 60.0))  # >= 60 samples up to 5 min
     fig = {
@@ -406,17 +412,28 @@ def main(argv=None) -> int:
         default=250.0,
         help="limit of the p99 of log_time - header.stamp per topic (default 250 ms)",
     )
+    ap.add_argument(
+        "--other-subscribers",
+        type=int,
+        default=0,
+        help="waveform subscribers of yours already running: the twin waits for them as well "
+        "as for the recorder and the monitor before its first block (default 0)",
+    )
     ap.add_argument("--keep-bag", action="store_true", help="keep the bag after a passing run")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     if not (a.minutes > 0 and a.warmup >= 0):
         ap.error("--minutes must be > 0 and --warmup >= 0")
+    if a.other_subscribers < 0:
+        ap.error(f"--other-subscribers = {a.other_subscribers}: allowed: an integer >= 0")
     out = Path(a.out) if a.out else REPO / "recordings" / time.strftime("soak_%Y%m%d-%H%M%S")
     echo = None if a.quiet else (lambda m: print(m, flush=True))
     jp = Path(a.json_out)
     jp.parent.mkdir(parents=True, exist_ok=True)
     try:
-        fig = run_soak(a.minutes, out, a.namespace, a.warmup, a.rss_period, a.set, echo)
+        fig = run_soak(
+            a.minutes, out, a.namespace, a.warmup, a.rss_period, a.set, echo, a.other_subscribers
+        )
     except RuntimeError as err:  # a child died before the measured period, or never started
         jp.write_text(json.dumps({"passed": False, "error": str(err), "out": str(out)}, indent=1))
         print(f"soak: FAILED: {err}; logs in {out / 'logs'}", flush=True)

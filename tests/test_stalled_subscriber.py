@@ -97,6 +97,11 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
             soak=run_soak(
                 tmp_path,
                 request,
+                # the stalled subscribers exist before the twin: without this it counted
+                # them as its recorder and monitor and started before the recorder matched
+                # (a bag without its first 1.55 s once, stressed fresh clone)
+                "--other-subscribers",
+                str(len(stalled)),
                 minutes=minutes,
                 warmup=2.0,
                 timeout=240 + 90 * minutes,
