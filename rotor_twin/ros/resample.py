@@ -21,9 +21,9 @@ import math
 
 import numpy as np
 
-from numba import njit
 
 from rotor_twin.errors import ParameterError
+from rotor_twin.twin.wire import sosfilt_inplace
 
 __all__ = ["Resampler", "antialias_sos", "sosfilt"]
 
@@ -69,26 +69,9 @@ _KNOWN_SOS = {
 }
 
 
-@njit(cache=True, nogil=True)
-def _sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:  # pragma: no cover
-    # section by section, the channels innermost: their recursions are independent, so the
-    # CPU overlaps them (about twice as fast as one channel at a time; the same arithmetic)
-    n_sec, n_ch, n = sos.shape[0], x.shape[0], x.shape[1]
-    z0 = np.empty(n_ch)
-    z1 = np.empty(n_ch)
-    for s in range(n_sec):
-        b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
-        for c in range(n_ch):
-            z0[c], z1[c] = zi[s, c, 0], zi[s, c, 1]
-        for k in range(n):
-            for c in range(n_ch):
-                v = x[c, k]
-                y = b0 * v + z0[c]
-                z0[c] = b1 * v - a1 * y + z1[c]
-                z1[c] = b2 * v - a2 * y
-                x[c, k] = y
-        for c in range(n_ch):
-            zi[s, c, 0], zi[s, c, 1] = z0[c], z1[c]
+# the compiled recursion is the twin's (section by section, channels innermost: their
+# recursions are independent, so the CPU overlaps them); twin/wire.py uses it too
+_sosfilt = sosfilt_inplace
 
 
 def sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> np.ndarray:

@@ -17,12 +17,13 @@ import numpy as np
 
 from numba import njit
 
-__all__ = ["resample", "stamped_rows", "ResampleState"]
+__all__ = ["resample", "stamped_rows", "ResampleState", "sosfilt_inplace"]
 
 
 @njit(cache=True, nogil=True)
-def _filter(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:  # pragma: no cover
-    # resample.sosfilt's recursion (direct form II transposed, channels innermost)
+def sosfilt_inplace(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:  # pragma: no cover
+    # scipy.signal.sosfilt (direct form II transposed) in place on x (channels, samples),
+    # zi updated; channels innermost (independent recursions the CPU overlaps)
     n_sec, n_ch, n = sos.shape[0], x.shape[0], x.shape[1]
     z0 = np.empty(n_ch)
     z1 = np.empty(n_ch)
@@ -89,7 +90,7 @@ def resample(st: ResampleState, k0: int, x: np.ndarray) -> tuple[int, np.ndarray
     y = np.ascontiguousarray(x, dtype=np.float64)
     if st.sos is not None:
         assert st.zi is not None
-        _filter(st.sos, y, st.zi)
+        sosfilt_inplace(st.sos, y, st.zi)
     has_prev = st.prev_k is not None and st.prev_k == k0 - 1
     if not has_prev:
         st.m = math.ceil(k0 * st.rate / st.fs - 1e-9)
