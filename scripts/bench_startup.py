@@ -22,10 +22,16 @@ The gap figure: after the stream runs, ``rub.enabled=true`` is set live through 
 parameter service and the largest wall-clock interval between consecutive waveform blocks
 received from 2 s before to 5 s after the injection is reported (warm and cold cache).
 
+The subscriber here is a rotor_twin process, so it loads rotor_twin's Fast DDS profile
+(participants re-announce every 1 s); ``--probe-defaults`` runs it on Fast DDS's own defaults
+instead (3 s), as a subscriber outside rotor_twin would, while the commands keep the profile:
+then about one start in three loses the twin's first seconds to that subscriber
+(docs/reliability.md, "discovery of a new twin").
+
 Prints each figure (medians of the warm runs) and writes JSON (default
 recordings/bench_startup.json).
 
-    python scripts/bench_startup.py [--runs 3] [--no-cold] [--commands twin]
+    python scripts/bench_startup.py [--runs 3] [--no-cold] [--commands twin] [--probe-defaults]
 """
 
 from __future__ import annotations
@@ -110,8 +116,13 @@ def _inject_gap(probe: Probe, waves: Waveforms, ns: str) -> float | None:
     return round(float(np.max(np.diff(ts))), 3) if len(ts) > 2 else None
 
 
+#: the commands' environment on top of ros_env (``--probe-defaults``: their profile back)
+CHILD_ENV: dict[str, str] = {}
+
+
 def _launch_twin(dom: int, ns: str, env_extra: dict, log_path: Path) -> subprocess.Popen:
     env = ros_env(dom)
+    env.update(CHILD_ENV)
     env.update(env_extra)
     logger = ns.strip("/").replace("/", ".") + ".twin"
     cmd = [sys.executable, "-m", "rotor_twin", "twin", "--preset", "healthy", "--namespace", ns]
@@ -197,7 +208,7 @@ def bench_up(a: argparse.Namespace) -> dict:
     """``rotor-twin up --preset healthy`` (twin + monitor): launch -> first waveform, warm."""
     from rotor_twin.ros.testing import up_startup_figures
 
-    return up_startup_figures(runs=a.runs)
+    return up_startup_figures(runs=a.runs, env_extra=CHILD_ENV)
 
 
 def _print_up(res: dict) -> None:
@@ -218,8 +229,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-cold", action="store_true", help="skip the empty-cache run")
     ap.add_argument("--commands", default=",".join(COMMANDS), help="comma-separated")
     ap.add_argument("--out", default=str(ROOT / "recordings" / "bench_startup.json"))
+    ap.add_argument(
+        "--probe-defaults",
+        action="store_true",
+        help="the receiving subscriber on Fast DDS's defaults, not rotor_twin's profile",
+    )
     a = ap.parse_args(argv)
-    result: dict = {"load_average": list(os.getloadavg()), "started": time.ctime()}
+    if a.probe_defaults:  # this process keeps Fast DDS's defaults; the commands get ours
+        os.environ["ROTOR_TWIN_DDS_PROFILE"] = "0"
+        os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+        CHILD_ENV["ROTOR_TWIN_DDS_PROFILE"] = "1"
+    result: dict = {
+        "load_average": list(os.getloadavg()),
+        "started": time.ctime(),
+        "probe_profile": "fastdds defaults" if a.probe_defaults else "rotor_twin",
+    }
     for name in a.commands.split(","):
         fn, show = COMMANDS[name.strip()]
         result[name] = fn(a)

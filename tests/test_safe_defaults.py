@@ -42,10 +42,11 @@ def test_launcher_children_get_localhost_discovery():
     assert la.children[0].env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
-def test_fastdds_writers_repair_within_100_ms_unless_the_user_chose(tmp_path, monkeypatch):
+def test_fastdds_profile_applies_unless_the_user_chose(tmp_path, monkeypatch):
     """With Fast DDS every node gets the packaged profile (heartbeat 100 ms, not 3 s: the
-    paced topics' seconds-late and lost messages, docs/reliability.md); a profiles file of
-    the user's, another middleware or ROTOR_TWIN_DDS_PROFILE=0 keep theirs."""
+    paced topics' seconds-late and lost messages; participants announced every 1 s, not 3 s:
+    a twin's first blocks lost to a subscriber started before it; docs/reliability.md); a
+    profiles file of the user's, another middleware or ROTOR_TWIN_DDS_PROFILE=0 keep theirs."""
     import xml.etree.ElementTree as ET
 
     from rotor_twin.ros import FASTDDS_PROFILE
@@ -67,6 +68,11 @@ def test_fastdds_writers_repair_within_100_ms_unless_the_user_chose(tmp_path, mo
     assert pub is not None and pub.get("is_default_profile") == "true"
     hb = pub.find("f:times/f:heartbeatPeriod", ns)
     assert (hb.find("f:sec", ns).text, hb.find("f:nanosec", ns).text) == ("0", "100000000")
+    # ... and one default participant profile, announcements every 1 s + 0 ns
+    part = ET.parse(FASTDDS_PROFILE).getroot().find("f:participant", ns)
+    assert part is not None and part.get("is_default_profile") == "true"
+    la = part.find("f:rtps/f:builtin/f:discovery_config/f:leaseAnnouncement", ns)
+    assert (la.find("f:sec", ns).text, la.find("f:nanosec", ns).text) == ("1", "0")
     from rotor_twin.ros.launcher import Launcher
 
     env = {k: v for k, v in os.environ.items() if k not in (var, "RMW_IMPLEMENTATION")}

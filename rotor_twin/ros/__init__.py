@@ -4,8 +4,9 @@
 Importing this package does not import rclpy. :func:`safe_environment` applies the
 defaults every entry point uses before ``rclpy.init``: DDS discovery stays on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless the user set the variable, and with
-Fast DDS (the default middleware) the writers repair losses within 0.1 s
-(:data:`FASTDDS_PROFILE`) unless the user names his own profiles file.
+Fast DDS (the default middleware) the writers repair losses within 0.1 s and participants
+re-announce themselves every second (:data:`FASTDDS_PROFILE`) unless the user names his own
+profiles file.
 """
 
 from __future__ import annotations
@@ -15,12 +16,15 @@ from pathlib import Path
 
 __all__ = ["safe_environment", "FASTDDS_PROFILE"]
 
-#: rotor_twin's Fast DDS profile: reliable writers send a heartbeat every 100 ms (Fast DDS's
-#: default is 3 s). A sample dropped by a reader's full transport queue (a reader stalled
+#: rotor_twin's Fast DDS profile. Participants announce themselves every 1 s (Fast DDS: 3 s):
+#: a subscriber running before a twin started sometimes became known to it only at its next
+#: periodic announcement, so the twin's first blocks of up to 3 s never reached it (one start
+#: in three, issue 13's start-up figures). Reliable writers send a heartbeat every 100 ms
+#: (Fast DDS: 3 s). A sample dropped by a reader's full transport queue (a reader stalled
 #: while 3.7 MB/s of waveforms kept coming) is resent only after the writer's next heartbeat;
 #: the paced IMU and joint states are too small to carry one, so with 3 s they arrived seconds
 #: late and, at load >= 4, some were lost for good (docs/reliability.md).
-FASTDDS_PROFILE = Path(__file__).with_name("fastdds_writers.xml")
+FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
 _PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 _PROFILE_FILES = ("DEFAULT_FASTRTPS_PROFILES.xml", "DEFAULT_FASTDDS_PROFILES.xml")
 

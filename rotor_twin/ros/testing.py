@@ -183,12 +183,17 @@ class Spinner:
 
 
 def first_waveform_s(
-    argv: list[str], ns: str = "/startup", timeout: float = 180.0, name: str = "startup"
+    argv: list[str],
+    ns: str = "/startup",
+    timeout: float = 180.0,
+    name: str = "startup",
+    env_extra: dict | None = None,
 ) -> float:
     """Seconds from launching ``python -m rotor_twin ARGV`` (e.g. ``["up", "--namespace",
-    ns]``) to the first ``<ns>/disk/waveform`` block received by a subscriber that was
-    already running (so its discovery is not counted); the process is stopped afterwards.
-    Raises RuntimeError if nothing arrives within ``timeout``."""
+    ns]``, its environment updated with ``env_extra``) to the first ``<ns>/disk/waveform``
+    block received by a subscriber that was already running (so its discovery is not
+    counted); the process is stopped afterwards. Raises RuntimeError if nothing arrives
+    within ``timeout``."""
     import signal
     import subprocess
     import sys
@@ -211,7 +216,7 @@ def first_waveform_s(
         [sys.executable, "-m", "rotor_twin", *argv],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
-        env=ros_env(dom),
+        env={**ros_env(dom), **(env_extra or {})},
     )
     try:
         if not wait_for(lambda: bool(first), timeout):
@@ -227,15 +232,20 @@ def first_waveform_s(
         probe.close()
 
 
-def up_startup_figures(runs: int = 3, preset: str = "healthy") -> dict:
-    """First waveform after ``rotor-twin up --preset PRESET`` (warm cache), ``runs`` times:
-    ``{"runs_s": [...], "median_s": ...}`` (for scripts/bench_startup.py; issue 13's target
-    is a median <= 3.0 s on a quiet 2-core machine)."""
+def up_startup_figures(
+    runs: int = 3, preset: str = "healthy", env_extra: dict | None = None
+) -> dict:
+    """First waveform after ``rotor-twin up --preset PRESET`` (warm cache; ``env_extra``:
+    see :func:`first_waveform_s`), ``runs`` times: ``{"runs_s": [...], "median_s": ...}``
+    (for scripts/bench_startup.py; issue 13's target is a median <= 3.0 s on a quiet 2-core
+    machine)."""
     import statistics
 
     ns = "/startup_up"
     got = [
-        first_waveform_s(["up", "--preset", preset, "--namespace", ns], ns, name="up")
+        first_waveform_s(
+            ["up", "--preset", preset, "--namespace", ns], ns, name="up", env_extra=env_extra
+        )
         for _ in range(runs)
     ]
     return {
