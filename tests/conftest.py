@@ -137,6 +137,41 @@ SLOW = frozenset(
 )
 
 
+#: Seconds per test file (setup + calls + teardown, one pytest-xdist worker of two, quiet
+#: 2-core machine, ``--durations=0``, 2026-12-17): the files over 10 s. Under xdist the files
+#: are handed out heaviest first (:func:`heaviest_files_first`), so that a long file does not
+#: start last while the other worker has nothing left. Unlisted files count 0.
+FILE_SECONDS = {
+    "tests/test_replay.py": 87.1,
+    "tests/test_reproduce.py": 53.9,
+    "tests/test_record.py": 48.1,
+    "tests/test_stalled_subscriber.py": 43.8,
+    "tests/test_ros_up_args.py": 29.0,
+    "tests/test_ros_launcher.py": 28.9,
+    "tests/test_twin_stream.py": 27.7,
+    "tests/test_ros_up.py": 25.6,
+    "tests/test_ros_kill.py": 25.4,
+    "tests/test_ros_args.py": 19.7,
+    "tests/test_ros_twin.py": 18.6,
+    "tests/test_sweep.py": 18.4,
+    "tests/test_diagnose_cli.py": 17.9,
+    "tests/test_physics_warmup.py": 14.9,
+    "tests/test_ros_fuzz_live.py": 13.8,
+    "tests/test_viz_live.py": 13.7,
+    "tests/test_cli_simulate.py": 12.1,
+    "tests/test_paper_regime.py": 12.0,
+}
+
+
+def heaviest_files_first(
+    items: list[Any], seconds: dict[str, float], key: Callable[[Any], str]
+) -> None:
+    """Sort ``items`` in place by the seconds of their file (``key(item)``, a path relative
+    to the repository), heaviest first; stable, so a file's tests keep their order and the
+    unlisted files their collection order (longest-processing-time-first scheduling)."""
+    items.sort(key=lambda it: -seconds.get(key(it), 0.0))
+
+
 def _dotted(node: ast.AST) -> str | None:
     if isinstance(node, ast.Name):
         return node.id
@@ -223,6 +258,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         files.add(keys[0].split("::")[0])
         if item.get_closest_marker("slow") is None and SLOW.intersection(keys):
             item.add_marker(pytest.mark.slow)
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # every worker sorts alike (xdist checks)
+        heaviest_files_first(items, FILE_SECONDS, lambda it: _slow_keys(it)[0].split("::")[0])
     stale = sorted(k for k in SLOW - seen if k.split("::")[0] in files)
     if stale and len(files) > 1:  # (a run of one file may select single tests by node id)
         warnings.warn(
@@ -260,8 +297,11 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> 
         paper.start()
     if "shared_up" not in getattr(item, "fixturenames", ()):
         return
-    items = item.session.items
-    later = items[items.index(item) + 1 :] if nextitem is not None else []
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # a worker runs only some of session.items:
+        later = [nextitem] if nextitem is not None else []  # the next one it runs is known
+    else:
+        items = item.session.items
+        later = items[items.index(item) + 1 :] if nextitem is not None else []
     if not any("shared_up" in getattr(it, "fixturenames", ()) for it in later):
         stop_shared_up()
 

@@ -97,3 +97,15 @@ def test_slow_comes_from_the_list() -> None:
 
     assert "tests/test_sweep.py::test_sweep_on_a_dask_cluster_gives_the_local_results" in SLOW
     assert all(k.startswith("tests/test_") and "::test_" in k for k in SLOW)
+
+
+def test_xdist_hands_out_the_heaviest_files_first() -> None:
+    """Under pytest-xdist (scripts/test.sh) the files go out heaviest first; the list names
+    existing files only, and the sort keeps each file's tests together and in order."""
+    from tests.conftest import FILE_SECONDS, REPO, heaviest_files_first
+
+    assert all((REPO / f).is_file() for f in FILE_SECONDS), FILE_SECONDS
+    items = [("a", 1), ("b", 1), ("a", 2), ("c", 1), ("c", 2), ("d", 1)]
+    items = sorted(items, key=lambda it: it[0])  # collection order: a file's tests together
+    heaviest_files_first(items, {"c": 5.0, "b": 2.0}, key=lambda it: it[0])
+    assert items == [("c", 1), ("c", 2), ("b", 1), ("a", 1), ("a", 2), ("d", 1)]

@@ -18,13 +18,15 @@ import pytest
 import rclpy  # noqa: F401  (a dependency: missing means a broken install)
 import rerun  # noqa: F401  (a dependency: missing means a broken install)
 
+from rotor_twin.ros.testing import domain_id_for  # noqa: E402
 from rotor_twin.viz import paths as P  # noqa: E402
 from rotor_twin.viz.rrd import rrd_summary  # noqa: E402
 
 #: start DDS nodes / processes; each run takes more than 10 s
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-DOMAIN_ID = 221
+#: this module's own domain (in this pytest-xdist worker's slice: rotor_twin.ros.testing)
+DOMAIN_ID = domain_id_for("test_viz_live")
 NS = "/rotor_twin"
 SENSORS = ("disk", "bearing_left", "bearing_right")
 

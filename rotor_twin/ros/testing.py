@@ -22,13 +22,31 @@ _USED: set[int] = set()
 _LOCK = threading.Lock()
 
 
+def _worker_slice() -> tuple[int, int]:
+    """``(k, n)``: this process may use the domain ids ``d`` with ``(d - 1) % n == k``.
+
+    Under pytest-xdist (``PYTEST_XDIST_WORKER=gwK``, ``PYTEST_XDIST_WORKER_COUNT=N``, also
+    inherited by the processes a test starts) each worker has its own slice, so that two
+    tests running at the same time in two workers never share a domain; otherwise ``(0, 1)``."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    try:
+        n = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+        k = int(worker[2:]) if worker.startswith("gw") else 0
+    except ValueError:
+        return 0, 1
+    return (k % n, n) if n > 1 else (0, 1)
+
+
 def domain_id_for(name: str) -> int:
     """A ROS domain id in 1..230 derived from ``name`` and the process id, distinct from the
-    ones already handed out in this process (so tests and parallel test runs do not meet)."""
+    ones already handed out in this process (so tests and parallel test runs do not meet),
+    and in this pytest-xdist worker's own slice of them (:func:`_worker_slice`)."""
+    k, n = _worker_slice()
+    ids = [d for d in range(1, 231) if (d - 1) % n == k]
     h = zlib.crc32(f"{name}:{os.getpid()}".encode())
     with _LOCK:
-        for i in range(230):
-            d = 1 + (h + i) % 230
+        for i in range(len(ids)):
+            d = ids[(h + i) % len(ids)]
             if d not in _USED:
                 _USED.add(d)
                 return d

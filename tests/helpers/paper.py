@@ -9,7 +9,9 @@ once when it is, or right after the test that compiled it (a study started on a 
 would compile the simulator a second time, in its workers). The fixture then waits for it
 (:func:`result`), giving it back the normal priority when it can (root, or a ``RLIMIT_NICE``
 that allows it). ``ROTOR_TWIN_TEST_PAPER_BACKGROUND=0`` runs it in the fixture instead, when
-the fixture asks, as before.
+the fixture asks, as before; so does a pytest-xdist worker (``scripts/test.sh`` runs two): each
+worker collects every test but runs only some, so a study started at collection would run in
+every worker, and the fixture's worker simply runs it while the other worker goes on.
 """
 
 from __future__ import annotations
@@ -93,7 +95,8 @@ def cache_is_current() -> bool:
 
 
 def wanted() -> bool:
-    return os.environ.get(ENV, "1") != "0"
+    """Whether to start the study in the background (not under pytest-xdist: see above)."""
+    return os.environ.get(ENV, "1") != "0" and not os.environ.get("PYTEST_XDIST_WORKER")
 
 
 def start() -> None:
