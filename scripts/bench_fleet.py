@@ -12,10 +12,12 @@ waits until every rig streams, lets ``--warmup`` seconds pass, then measures for
   (contiguity of every block on ``/fleetK/disk/waveform``), and the worst lateness of a
   block (receive time - its deadline header.stamp + width / fs);
 * per rig, from /diagnostics: the twin's overruns during the window (counter at the end
-  minus at the start) and its own max_lateness_s, and the monitor's gaps.
+  minus at the start) and its own max_lateness_s, and the monitor's gaps during the window
+  (likewise) and since its start (``monitor_gaps_total``: a monitor whose start took longer
+  than its reader's backlog of blocks reports the lost ones as gaps then).
 
-A rig *holds* when its stream ran at real time (factor >= 0.98), with 0 overruns after the
-warm-up, 0 gaps seen by the subscriber and 0 gaps reported by its monitor. Prints a table
+A rig *holds* when its stream ran at real time (factor >= 0.98), with 0 overruns and 0 gaps
+reported by its monitor after the warm-up, and 0 gaps seen by the subscriber. Prints a table
 and the load average, and writes JSON (default recordings/bench_fleet.json).
 
     python scripts/bench_fleet.py N [--seconds 60] [--warmup 15] [--out FILE.json]
@@ -145,6 +147,7 @@ def run(n: int, seconds: float, warmup: float, start_timeout: float) -> dict:
         procs = _procs(proc.pid)
         cpu0 = {k: _cpu_s(p) for k, p in procs.items()}
         d0 = {ns: diag.latest.get(C.twin_status_name(ns)) for ns in nss}
+        m0 = {ns: diag.latest.get(C.stream_status_name(ns)) for ns in nss}
         t0 = time.monotonic()
         time.sleep(seconds)
         t1 = time.monotonic()
@@ -158,6 +161,7 @@ def run(n: int, seconds: float, warmup: float, start_timeout: float) -> dict:
                 diag.latest.get(C.stream_status_name(ns)),
             )
             ov0, ov1 = _num(d0[ns], "overruns"), _num(tw, "overruns")
+            g0, g1 = _num(m0[ns], "gaps"), _num(mon, "gaps")
             rigs[ns] = {
                 **watches[ns].window(t0, t1),
                 "twin_cpu_pct": 100 * (cpu1[f"twin {ns}"] - cpu0[f"twin {ns}"]) / (t1 - t0),
@@ -166,7 +170,8 @@ def run(n: int, seconds: float, warmup: float, start_timeout: float) -> dict:
                 / (t1 - t0),
                 "overruns": None if ov0 is None or ov1 is None else int(ov1 - ov0),
                 "twin_max_lateness_s": _num(tw, "max_lateness_s"),
-                "monitor_gaps": None if _num(mon, "gaps") is None else int(_num(mon, "gaps")),
+                "monitor_gaps": None if g0 is None or g1 is None else int(g1 - g0),
+                "monitor_gaps_total": None if g1 is None else int(g1),
                 "monitor_state": (mon or {}).get("values", {}).get("state"),
             }
             r = rigs[ns]
@@ -221,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(
             f"  {'rig':10s} {'RT factor':>9s} {'gaps':>5s} {'worst late':>10s} {'overruns':>8s} "
-            f"{'twin %':>7s} {'monitor %':>9s} {'mon gaps':>8s}  holds"
+            f"{'twin %':>7s} {'monitor %':>9s} {'mon gaps':>8s} {'(total)':>7s}  holds"
         )
         for ns, x in r["rigs"].items():
             print(
@@ -229,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{_fmt(x['gaps'], '{}'):>5s} "
                 f"{_fmt(x['worst_late_s'], '{:.3f} s'):>10s} {_fmt(x['overruns'], '{}'):>8s} "
                 f"{x['twin_cpu_pct']:7.1f} {x['monitor_cpu_pct']:9.1f} "
-                f"{_fmt(x['monitor_gaps'], '{}'):>8s}  {'yes' if x['holds'] else 'NO'}"
+                f"{_fmt(x['monitor_gaps'], '{}'):>8s} {_fmt(x['monitor_gaps_total'], '{}'):>7s}  "
+                f"{'yes' if x['holds'] else 'NO'}"
             )
         print(f"  total CPU {r['total_cpu_pct']:.0f} % of one core; holds: {r['holds']}")
     held = [r["n"] for r in results if r["holds"]]
