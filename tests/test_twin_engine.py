@@ -189,3 +189,68 @@ def test_diagnostic_values(eng):
     assert v["state"] == "running" and v["faults"] == "none" and v["block_s"] == "0.05"
     assert float(v["real_time_factor"]) == pytest.approx(0.05 / 1.001, rel=1e-3)
     assert v["sim_time_s"] == "0.0500"
+
+
+def _run_with_one_slow_block(eng, slow_s: float) -> list[int]:
+    """run() until 8 blocks went out; the 4th block computed costs ``slow_s`` (a stepping
+    thread without CPU for that long); returns the k0 of the blocks handed over."""
+    got: list[int] = []
+    calls = {"n": 0}
+    advance = eng.stepper.advance
+
+    def slow_advance(n):
+        calls["n"] += 1
+        eng.stepper.cost_s = slow_s if calls["n"] == 4 else 0.001
+        return advance(n)
+
+    eng.stepper.advance = slow_advance
+
+    def emit(b):
+        got.append(b.k0)
+        if len(got) == 8:
+            eng.stop()
+
+    eng.run(emit, lambda: None)
+    return got
+
+
+@pytest.mark.parametrize("lookahead, overruns", [(1, 0), (0, 1)])
+def test_a_block_computed_ahead_absorbs_a_stall_of_most_of_two_periods(lookahead, overruns):
+    """With one block of lookahead (the default) a block is computed two periods before its
+    deadline: an 80 ms stall of the stepping thread (blocks of 50 ms) is no overrun; without
+    it, it is one. Either way every block goes out, contiguous."""
+    clock = Clock()
+    params = load_preset("healthy").with_updates({"sim.fs_hz": 1000.0})
+    eng = TwinEngine(
+        params,
+        {"block_s": 0.05, "imu_rate_hz": 10.0, "joint_rate_hz": 50.0},
+        "/t",
+        build=lambda p, _r: FakeRotor(p, clock, []),
+        clock=clock,
+        wait=clock.wait,
+        lookahead=lookahead,
+    )
+    got = _run_with_one_slow_block(eng, 0.08)
+    assert got == [50 * i for i in range(8)]
+    assert eng.stats["overruns"] == overruns
+
+
+def test_run_resets_after_a_runaway_and_drops_nothing_already_due(eng):
+    """A runaway's valid part goes out, then run() waits; a reset from another thread starts
+    the stream again at k0 = 0 (the computed-ahead block of the old stream is not handed
+    over: it was not due yet)."""
+    got: list[tuple[int, int]] = []
+    eng.stepper.fail_at = 120
+
+    def on_runaway():
+        threading.Thread(target=lambda: eng.reset(5.0), daemon=True).start()
+
+    def emit(b):
+        got.append((b.k0, b.n))
+        if len(got) == 6:
+            eng.stop()
+
+    eng.run(emit, on_runaway)
+    assert got[:3] == [(0, 50), (50, 50), (100, 20)]  # the valid part of the third block
+    assert got[3:] == [(0, 50), (50, 50), (100, 50)]  # after the reset: t = 0 again
+    assert eng.stats["resets"] == 1

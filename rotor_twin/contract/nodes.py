@@ -142,7 +142,7 @@ TWIN_DIAG_VALUES = (
     ("max_lateness_s", "worst lateness of a block since start (s)"),
     ("compute_load", "stepping time / wall time over the last period (fraction of one core)"),
     ("blocks", "blocks published since start"),
-    ("sim_time_s", "simulation time of the next sample (s)"),
+    ("sim_time_s", "simulation time of the next sample computed (s; one block ahead)"),
     ("speed_hz", "shaft speed (Hz)"),
     ("fs_hz", "sample rate (Hz)"),
     ("block_s", "block length (s)"),

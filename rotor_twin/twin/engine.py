@@ -6,6 +6,13 @@ monotonic clock, so there is no drift; a block ready after its deadline is hande
 once and counted as an overrun (the schedule then catches up: nothing is dropped).  A
 runaway hands over the valid part of the block, then the engine waits for :meth:`reset`.
 
+:meth:`run` computes :data:`LOOKAHEAD_BLOCKS` block(s) ahead of the one it waits to hand
+over, so a block is computed two block periods before its deadline, not one: a stepping
+thread that gets no CPU (or no GIL) for a whole block period on a loaded machine does not
+make the block late (eight rigs on two cores, scripts/bench_fleet.py). The price: a
+parameter change takes effect at the block after the one already computed, one block (50
+ms by default) later; a reset drops the computed block not yet handed over.
+
 Threads: :meth:`run` (the stepping thread) calls :meth:`step` and hands each block to
 ``emit`` at its deadline; :meth:`submit` and :meth:`reset` are called from other threads
 (the node's parameter and reset callbacks).  Everything the engine says goes through the
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -58,6 +66,10 @@ class Block:
         return int(self.data["t"].shape[0])
 
 
+#: blocks :meth:`TwinEngine.run` computes ahead of the one waiting for its deadline
+LOOKAHEAD_BLOCKS = 1
+
+
 def _wait(event: threading.Event, seconds: float) -> bool:
     return event.wait(seconds)
 
@@ -85,6 +97,9 @@ class TwinEngine:
     duration_s : float, optional
         Hand over this much simulated time in all (``round(duration_s * fs)`` samples, the
         last block shortened), then :attr:`finished`; default: until :meth:`stop`.
+    lookahead : int
+        Blocks :meth:`run` computes ahead (default :data:`LOOKAHEAD_BLOCKS`; 0: compute each
+        block after handing over the one before).
     """
 
     def __init__(
@@ -98,9 +113,13 @@ class TwinEngine:
         stamp_ns: Callable[[], int] = time.time_ns,
         log: Log = _no_log,
         duration_s: float | None = None,
+        lookahead: int = LOOKAHEAD_BLOCKS,
     ):
         self._end = None if duration_s is None else round(duration_s * params["sim.fs_hz"])
-        self._handed = 0  # samples handed over since start (resets included)
+        self._handed = 0  # samples computed for handing over since start (resets included)
+        self._emitted = 0  # samples handed over by run() (resets included)
+        self._lookahead = max(0, int(lookahead))
+        self._running = False  # run() is handing blocks over (finished counts those)
         self._node_vals = node_values(node_params, params["sim.fs_hz"], namespace)
         self._build, self._clock, self._wait, self._stamp_ns = build, clock, wait, stamp_ns
         self._log = log
@@ -171,12 +190,14 @@ class TwinEngine:
 
     @property
     def finished(self) -> bool:
-        """``duration_s`` of stream handed over."""
-        return self._end is not None and self._handed >= self._end
+        """``duration_s`` of stream handed over (by :meth:`run`; by :meth:`step` when it is
+        called without :meth:`run`, as the tests do)."""
+        done = self._emitted if self._running else self._handed
+        return self._end is not None and done >= self._end
 
     @property
     def samples_handed(self) -> int:
-        return self._handed
+        return self._emitted if self._running else self._handed
 
     # ------------------------------------------------------------------ changes
     def submit(self, changes: dict) -> tuple[dict, dict]:
@@ -263,7 +284,7 @@ class TwinEngine:
             if not self._do_reset():
                 return None
             self._first = True
-        if self.state == "runaway" or self.finished:
+        if self.state == "runaway" or (self._end is not None and self._handed >= self._end):
             return None
         self._apply_pending()
         st = self._stepper
@@ -319,26 +340,46 @@ class TwinEngine:
     def run(self, emit: Callable[[Block], None], on_runaway: Callable[[], None]) -> None:
         """The stepping thread: blocks to ``emit`` at their deadlines until :meth:`stop`.
         ``on_runaway()`` is called once each time the stream stops (a runaway's last valid
-        block is emitted first; a failed reset; an internal error)."""
-        while not self._stop.is_set() and not self.finished:
-            try:
-                b = self.step()
-                if b is not None:
-                    wait = b.due - self._clock()
-                    if wait > 0 and self._wait(self._stop, wait):
-                        break
-                    emit(b)
-                if self._announce:
-                    self._announce = False
+        block is emitted first; a failed reset; an internal error). Keeps ``lookahead``
+        computed blocks in hand beside the one waiting for its deadline (module doc)."""
+        ahead: deque[Block] = deque()
+        self._running = True
+        try:
+            while not self._stop.is_set() and not self.finished:
+                try:
+                    while len(ahead) <= self._lookahead and (
+                        self.state != "runaway" or self._reset_req.is_set()
+                    ):
+                        b = self.step()
+                        if b is None:
+                            break
+                        if b.reset:  # a (re)start: what was computed before is not handed over
+                            ahead.clear()
+                        ahead.append(b)
+                    if ahead:
+                        b = ahead[0]
+                        wait = b.due - self._clock()
+                        if wait > 0 and self._wait(self._stop, wait):
+                            break
+                        emit(ahead.popleft())
+                        with self._lock:
+                            self._emitted += b.n
+                    if ahead:
+                        continue  # a runaway's valid part (or more) still to hand over
+                    if self._announce:
+                        self._announce = False
+                        on_runaway()
+                    if self.state == "runaway":
+                        self._wait(self._reset_req, 0.5)
+                except Exception as err:  # noqa: BLE001 - never die silently: report, wait for a reset
+                    ahead.clear()
+                    self._log("error", f"stepper failed: {err!r}")
+                    with self._lock:
+                        self.state, self.runaway_cause = "runaway", f"internal error: {err!r}"
                     on_runaway()
-                if self.state == "runaway":
                     self._wait(self._reset_req, 0.5)
-            except Exception as err:  # noqa: BLE001 - never die silently: report, wait for a reset
-                self._log("error", f"stepper failed: {err!r}")
-                with self._lock:
-                    self.state, self.runaway_cause = "runaway", f"internal error: {err!r}"
-                on_runaway()
-                self._wait(self._reset_req, 0.5)
+        finally:
+            self._running = False
 
     def published(self) -> None:
         """Count one block as published (the node calls this once it has sent a block)."""
