@@ -116,10 +116,9 @@ class TwinEngine:
         lookahead: int = LOOKAHEAD_BLOCKS,
     ):
         self._end = None if duration_s is None else round(duration_s * params["sim.fs_hz"])
-        self._handed = 0  # samples computed for handing over since start (resets included)
+        self._handed = 0  # samples computed since start (resets included)
         self._emitted = 0  # samples handed over by run() (resets included)
         self._lookahead = max(0, int(lookahead))
-        self._running = False  # run() is handing blocks over (finished counts those)
         self._node_vals = node_values(node_params, params["sim.fs_hz"], namespace)
         self._build, self._clock, self._wait, self._stamp_ns = build, clock, wait, stamp_ns
         self._log = log
@@ -190,14 +189,12 @@ class TwinEngine:
 
     @property
     def finished(self) -> bool:
-        """``duration_s`` of stream handed over (by :meth:`run`; by :meth:`step` when it is
-        called without :meth:`run`, as the tests do)."""
-        done = self._emitted if self._running else self._handed
-        return self._end is not None and done >= self._end
+        """``duration_s`` of stream handed over by :meth:`run`."""
+        return self._end is not None and self._emitted >= self._end
 
     @property
     def samples_handed(self) -> int:
-        return self._emitted if self._running else self._handed
+        return self._emitted
 
     # ------------------------------------------------------------------ changes
     def submit(self, changes: dict) -> tuple[dict, dict]:
@@ -343,43 +340,39 @@ class TwinEngine:
         block is emitted first; a failed reset; an internal error). Keeps ``lookahead``
         computed blocks in hand beside the one waiting for its deadline (module doc)."""
         ahead: deque[Block] = deque()
-        self._running = True
-        try:
-            while not self._stop.is_set() and not self.finished:
-                try:
-                    while len(ahead) <= self._lookahead and (
-                        self.state != "runaway" or self._reset_req.is_set()
-                    ):
-                        b = self.step()
-                        if b is None:
-                            break
-                        if b.reset:  # a (re)start: what was computed before is not handed over
-                            ahead.clear()
-                        ahead.append(b)
-                    if ahead:
-                        b = ahead[0]
-                        wait = b.due - self._clock()
-                        if wait > 0 and self._wait(self._stop, wait):
-                            break
-                        emit(ahead.popleft())
-                        with self._lock:
-                            self._emitted += b.n
-                    if ahead:
-                        continue  # a runaway's valid part (or more) still to hand over
-                    if self._announce:
-                        self._announce = False
-                        on_runaway()
-                    if self.state == "runaway":
-                        self._wait(self._reset_req, 0.5)
-                except Exception as err:  # noqa: BLE001 - never die silently: report, wait for a reset
-                    ahead.clear()
-                    self._log("error", f"stepper failed: {err!r}")
+        while not self._stop.is_set() and not self.finished:
+            try:
+                while len(ahead) <= self._lookahead and (
+                    self.state != "runaway" or self._reset_req.is_set()
+                ):
+                    b = self.step()
+                    if b is None:
+                        break
+                    if b.reset:  # a (re)start: what was computed before is not handed over
+                        ahead.clear()
+                    ahead.append(b)
+                if ahead:
+                    wait = ahead[0].due - self._clock()
+                    if wait > 0 and self._wait(self._stop, wait):
+                        break
+                    b = ahead.popleft()
+                    emit(b)
                     with self._lock:
-                        self.state, self.runaway_cause = "runaway", f"internal error: {err!r}"
+                        self._emitted += b.n
+                if ahead:
+                    continue  # a runaway's valid part (or more) still to hand over
+                if self._announce:
+                    self._announce = False
                     on_runaway()
+                if self.state == "runaway":
                     self._wait(self._reset_req, 0.5)
-        finally:
-            self._running = False
+            except Exception as err:  # noqa: BLE001 - never die silently: report, wait for a reset
+                ahead.clear()
+                self._log("error", f"stepper failed: {err!r}")
+                with self._lock:
+                    self.state, self.runaway_cause = "runaway", f"internal error: {err!r}"
+                on_runaway()
+                self._wait(self._reset_req, 0.5)
 
     def published(self) -> None:
         """Count one block as published (the node calls this once it has sent a block)."""
