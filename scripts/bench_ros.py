@@ -2,7 +2,9 @@
 """Benchmark of the ROS side at real time (25.6 kHz by default).
 
 Starts ``rotor-twin up`` (twin + monitor, two processes) on a private ROS domain, subscribes
-to the waveform from this process and measures:
+to the disk waveform and (unless ``--no-paced-readers``) to the IMU and joint-state topics at
+``qos_profile_sensor_data`` from this process (the twin paces those only for subscribers, so
+without them its figure would leave the pacing out), and measures:
 
 * CPU of the twin and of the monitor process (psutil, user + system time over a window,
   in % of one core), healthy and with rub enabled (the rub contact costs the integrator more);
@@ -459,6 +461,13 @@ def main(argv=None) -> int:
         "rclpy.spin; default) or events (rclpy's EventsExecutor, as the node processes: "
         "cheaper per message, but without the MessageInfo timestamps)",
     )
+    ap.add_argument(
+        "--no-paced-readers",
+        action="store_true",
+        help="do not subscribe to the IMU and joint-state topics (by default this process "
+        "subscribes to them at qos_profile_sensor_data, so that the twin's figure includes "
+        "their pacing: the twin sends them only to subscribers)",
+    )
     ap.add_argument("--qos-subscriber", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("up_args", nargs="*", help="extra `rotor-twin up` arguments (after --)")
     a = ap.parse_args(argv)
@@ -503,12 +512,28 @@ def main(argv=None) -> int:
     probe.node.create_subscription(
         PointCloud2, C.waveform_topic(NS, "disk"), on_wave, C.WAVEFORM_QOS.profile()
     )
+    paced = {t: 0 for t in _nominal_rates_hz()} if not a.no_paced_readers else {}
+    if paced:
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import Imu, JointState
+
+        def on_paced(_msg, topic: str) -> None:
+            paced[topic] += 1
+
+        for topic in paced:
+            probe.node.create_subscription(
+                JointState if topic.endswith("joint_states") else Imu,
+                topic,
+                lambda m, t=topic: on_paced(m, t),
+                qos_profile_sensor_data,
+            )
     diag = DiagnosticsWatcher(probe.node, NS)
     client = TwinClient(probe.node, None, NS)
     result = {
         "namespace": NS,
         "ros_domain_id": dom,
         "up_args": a.up_args,
+        "paced_readers": bool(paced),
         "cpu_count": psutil.cpu_count(),
         "loadavg_start": [round(x, 2) for x in os.getloadavg()],
     }
@@ -525,7 +550,9 @@ def main(argv=None) -> int:
         with lock:
             lat.clear()
         print(f"healthy: measuring CPU for {a.window:g} s ...", flush=True)
+        p0 = dict(paced)
         result["cpu_healthy_pct_of_one_core"] = _cpu(kids, a.window)
+        result["paced_received_per_s"] = {t: round((paced[t] - p0[t]) / a.window, 1) for t in paced}
         result["kernel_healthy_pct_of_one_core"] = kernel_cost_pct()
         with lock:
             lh = np.array(lat)
@@ -605,6 +632,14 @@ def main(argv=None) -> int:
             f"twin/kernel {q['twin_per_kernel']:.2f} (target <= 1.5), "
             f"monitor/kernel {q['monitor_per_kernel']:.2f} (target <= 1)"
         )
+    if result["paced_readers"]:
+        rx = result["paced_received_per_s"]
+        print(
+            "IMU / joint states read here (sensor-data QoS, healthy window, msgs/s): "
+            + ", ".join(f"{t.rsplit('/', 2)[-2]} {v:g}" for t, v in rx.items())
+        )
+    else:
+        print("no IMU / joint-state reader (--no-paced-readers): the twin does not pace them")
     print(
         f"waveform publish-to-receive latency: p50 {L['p50']} ms, p99 {L['p99']} ms, "
         f"max {L['max']} ms "

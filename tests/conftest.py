@@ -148,7 +148,7 @@ FILE_SECONDS = {
     "tests/test_stalled_subscriber.py": 43.8,
     "tests/test_ros_up_args.py": 29.0,
     "tests/test_ros_launcher.py": 28.9,
-    "tests/test_twin_stream.py": 27.7,
+    "tests/test_twin_stream.py": 40.0,
     "tests/test_ros_up.py": 25.6,
     "tests/test_ros_kill.py": 25.4,
     "tests/test_ros_args.py": 19.7,

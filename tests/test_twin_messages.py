@@ -153,3 +153,32 @@ def test_a_late_publisher_spreads_its_backlog_and_drops_beyond_max_lag():
     ps.add(_block(9 * n, n, 20.0))
     left = len(ps)
     assert ps.flush(sink.imu_cb, sink.js_cb) > 0 and len(ps) == 0 and left > 0
+
+
+def test_a_kind_nobody_reads_is_not_queued_and_resumes_with_the_same_values():
+    """``add(b, imu, js)``: a kind without subscribers is neither serialized nor queued (no
+    wake-ups for it); switched on again, its instants are byte for byte those of a stream
+    that was never switched off (its resampler kept running: no filter transient)."""
+    n = 1280
+    blocks = [_block(i * n, n, 10.0 + (i + 1) * n / FS, reset=(i == 0)) for i in range(6)]
+    always, lazy = TM.PacedSamples(FRAMES, 250.0, 100.0), TM.PacedSamples(FRAMES, 250.0, 100.0)
+    want = [(True, True), (False, True), (False, False), (True, False), (True, True), (False, True)]
+    for b, (imu, js) in zip(blocks, want, strict=True):
+        always.add(b)
+        before = len(lazy)
+        lazy.add(b, imu, js)
+        if not imu and not js:
+            assert len(lazy) == before  # nothing queued: no wake-up for this block
+        ref = list(always._queue)[len(always) - _count(b) :]
+        got = list(lazy._queue)[before:]
+        assert got == [q for q in ref if (q[1] == 0 and imu) or (q[1] == 1 and js)]
+
+
+def _count(b: Block) -> int:
+    """Instants (IMU + JointState) of block ``b`` at 250 / 100 Hz."""
+    k1 = b.k0 + b.n - 1
+
+    def between(rate: float) -> int:
+        return int(np.floor(k1 * rate / FS + 1e-9)) - int(np.ceil(b.k0 * rate / FS - 1e-9)) + 1
+
+    return between(250.0) + between(100.0)

@@ -184,3 +184,56 @@ def test_live_rub_injection_keeps_block_gaps_under_1_s(request):
             p.terminate()
             p.wait(30)
         probe.close()
+
+
+@pytest.mark.ros
+def test_imu_and_joint_states_are_sent_only_while_someone_subscribes(request):
+    """Nobody subscribes: the twin sends no IMU nor JointState (its status counts 0 of
+    each: no pacing wake-ups for nobody). A subscriber that comes gets the 250 Hz IMU
+    contiguously from its first message; once it leaves, the count stops growing."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu
+
+    dom = domain_id_for(request.node.name)
+    probe = Probe(dom)
+    diag = _final_status(probe, NS)
+    p = _twin(dom, "--preset", "healthy", "--duration", "60")
+
+    def counts() -> tuple[int, int] | None:
+        st = diag.twin()
+        if not st or st["values"].get("state") != "running":
+            return None
+        v = st["values"]
+        return int(v["imu_messages"]), int(v["joint_state_messages"])
+
+    try:
+        assert wait_for(lambda: counts() == (0, 0) and _blocks(diag) >= 40, 120.0), diag.twin()
+        stamps: list[int] = []
+        sub = probe.node.create_subscription(
+            Imu,
+            NS + "/disk/imu",
+            lambda m: stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
+            qos_profile_sensor_data,
+        )
+        assert wait_for(lambda: len(stamps) >= 500, 60.0), len(stamps)
+        st = np.unique(np.array(stamps[:500]))
+        expected = round((st[-1] - st[0]) * 250e-9) + 1
+        assert st.size / expected >= 0.9, (st.size, expected)  # (best effort: a loaded probe)
+        assert np.all(np.diff(st) >= 3_900_000)  # 250 Hz instants (4 ms), none repeated
+        assert wait_for(lambda: (counts() or (0, 0))[0] >= 3 * 400, 30.0), diag.twin()
+        probe.node.destroy_subscription(sub)
+        time.sleep(2.5)  # the twin's next blocks see no subscriber
+        c1 = counts()
+        time.sleep(2.5)
+        c2 = counts()
+        assert c1 is not None and c2 is not None and c2[0] == c1[0], (c1, c2)
+    finally:
+        if p.poll() is None:
+            p.terminate()
+            p.wait(30)
+        probe.close()
+
+
+def _blocks(diag) -> int:
+    st = diag.twin()
+    return int(st["values"].get("blocks", 0)) if st else 0

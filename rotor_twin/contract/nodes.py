@@ -169,6 +169,12 @@ TWIN_DIAG_VALUES = (
         )
         for s in SENSORS
     ),
+    (
+        "imu_messages",
+        "Imu messages published since start, all sensors (0 while nobody subscribes: the "
+        "paced topics are sent only to subscribers)",
+    ),
+    ("joint_state_messages", "JointState messages published since start (as imu_messages)"),
 )
 MONITOR_DIAG_VALUES = (
     ("fault", "the fault of this status"),
@@ -216,7 +222,7 @@ STREAM_DIAG_VALUES = (
         "topic, e.g. a second twin started in the namespace before it refused): ignored",
     ),
     ("lag_s", "ROS time now minus stamp of the last sample analysed"),
-    ("speed_hz", "shaft speed from joint_states"),
+    ("speed_hz", "shaft speed (Hz) over the last block: the disk waveform's shaft_angle"),
     ("bearing", "bearing geometry used for the fault frequencies"),
     ("evaluations", "monitor evaluations so far"),
 )

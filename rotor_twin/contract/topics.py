@@ -419,7 +419,7 @@ TOPICS: tuple[Topic, ...] = (
         TWIN_NODE,
         SENSORS,
         rate="imu_rate_hz (default 250 Hz), paced: one message per sample time, one block "
-        "(block_s) after it",
+        "(block_s) after it; sent while a subscription is matched (checked each block)",
         qos=IMU_QOS,
         frame="<ns>/<sensor>",
         doc="linear_acceleration = (ax, ay + g, 0) m/s^2 in the sensor frame after an elliptic "
@@ -439,7 +439,7 @@ TOPICS: tuple[Topic, ...] = (
         TWIN_NODE,
         (),
         rate="joint_rate_hz (default 100 Hz), paced: one message per sample time, one block "
-        "(block_s) after it",
+        "(block_s) after it; sent while a subscription is matched (checked each block)",
         qos=JOINT_STATES_QOS,
         frame="(none: header.frame_id empty)",
         doc="name = ['shaft']; position = [unwrapped shaft angle, rad]; velocity = [shaft speed, "

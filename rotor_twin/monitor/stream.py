@@ -135,6 +135,8 @@ class BlockStream:
         self.last_rx_s: float | None = None  # clock time of the last block received (s)
         self.stream_t: float | None = None  # t of the last sample fed
         self.lag_s: float | None = None  # reception of the last block fed - its last sample
+        #: shaft speed over the last block fed (Hz), from the disk's shaft angle
+        self.speed_hz: float | None = None
         self._notes_seen = 0
         self._need = {s: self._needed(s) for s in self.sensors}
 
@@ -363,7 +365,10 @@ class BlockStream:
         }
         t = disk["t"]
         t0 = float(t[0])
-        verdicts = mon.feed(blocks, shaft_angle=np.ascontiguousarray(disk["shaft_angle"]), t0=t0)
+        phi = np.ascontiguousarray(disk["shaft_angle"])
+        verdicts = mon.feed(blocks, shaft_angle=phi, t0=t0)
+        if n > 1:
+            self.speed_hz = float(phi[-1] - phi[0]) * fs / ((n - 1) * 2 * math.pi)
         self._feed_next = k0 + n
         self.stats["samples"] += n
         self.block_stamp = (t0, stamp0)

@@ -1,9 +1,10 @@
 """The monitor node: feeds the twin's waveforms to :class:`rotor_twin.monitor.Monitor`.
 
-Subscribes to ``<ns>/<sensor>/waveform`` (all three sensors) and ``<ns>/shaft/joint_states``;
-publishes ``<ns>/<bearing>/envelope_spectrum`` at each monitor update and ``/diagnostics``
-(one status per (sensor, fault), plus ``<ns>/monitor: stream``) about once a second and at
-once when an alarm changes.
+Subscribes to ``<ns>/<sensor>/waveform`` (all three sensors; the shaft speed comes from the
+disk's ``shaft_angle``, so no joint-state subscription keeps the twin pacing them); publishes
+``<ns>/<bearing>/envelope_spectrum`` at each monitor update and ``/diagnostics`` (one status
+per (sensor, fault), plus ``<ns>/monitor: stream``) about once a second and at once when an
+alarm changes.
 
 The node translates: messages in (taken serialized and read with numpy,
 :mod:`rotor_twin.ros.monitor_wire`), parameters, the twin's bearing geometry (its parameter
@@ -20,7 +21,7 @@ from typing import Any
 from rotor_twin import contract as C
 from rotor_twin.contract.pointcloud import pack, pointfields, to_pointcloud
 from rotor_twin.errors import ParameterError
-from rotor_twin.ros.monitor_wire import LatestJointState, WaveformReader
+from rotor_twin.ros.monitor_wire import WaveformReader
 from rotor_twin.ros.runtime import clock_ns
 
 # rotor_twin.monitor (numba, scipy.signal: ~2 s to import) is imported once the node's
@@ -75,7 +76,6 @@ class MonitorNode:
         from sensor_msgs.msg import PointCloud2
 
         vals = node_values(C.normalize_namespace(namespace), node_params)
-        self._js_node: Any = None
         self.node = node = Node(C.MONITOR_NODE, namespace=vals["namespace"], context=context)
         # the namespace after remapping (``--ros-args -r __ns:=/rig2``): names, frames, ids
         self.ns = ns = C.normalize_namespace(node.get_namespace())
@@ -113,20 +113,6 @@ class MonitorNode:
             )
             for s in C.SENSORS
         ]
-        # the joint states on a helper node that no executor spins: taken when read (~1 Hz)
-        self._js_node = Node(
-            "_" + C.MONITOR_NODE + "_joint_states",
-            namespace=vals["namespace"],
-            context=context,
-            start_parameter_services=False,
-            enable_rosout=False,
-            use_global_arguments=False,  # not renamed by ``-r __node:=``; topic resolved below
-        )
-        qos = C.JOINT_STATES_QOS.profile()
-        qos.depth = 1  # only the latest is read
-        self._joint = LatestJointState(
-            self._js_node, node.resolve_topic_name("shaft/joint_states"), qos
-        )
         self._spec_pub = {
             s: node.create_publisher(
                 PointCloud2, f"{s}/envelope_spectrum", C.SPECTRUM_QOS.profile()
@@ -175,7 +161,6 @@ class MonitorNode:
         try:
             warm_up()
         except BaseException:
-            self._js_node.destroy_node()
             node.destroy_node()
             raise
         # another monitor in this namespace? Watched all the time (runtime.PublisherWatch);
@@ -408,7 +393,7 @@ class MonitorNode:
         stream = stream_status(
             self.stream,
             self._clock.now().nanoseconds * 1e-9,
-            speed_hz=self._joint.speed_hz,
+            speed_hz=self.stream.speed_hz,
             bearing=self._geometry_note or "waiting for the twin",
             waiting_for=C.waveform_topic(self.ns, "disk"),
         )
@@ -424,11 +409,7 @@ class MonitorNode:
         self._diag_pub.publish(arr)
 
     def stop(self) -> None:
-        """Destroy the helper node (the joint states); the caller destroys :attr:`node`."""
-        if self._js_node is not None:
-            self._joint.close()
-            self._js_node.destroy_node()
-            self._js_node = None
+        """Nothing to stop (the caller destroys :attr:`node`); kept for :func:`run_node`."""
 
     def destroy(self) -> None:
         self.stop()

@@ -5,8 +5,7 @@ A waveform block in the contract's layout (``contract.waveform_fields``: the twi
 replayed bag's) is read straight from its CDR bytes: the header stamp, the width, then the
 points as a record array of ``contract.pointcloud.record_dtype`` over the bytes (a view, no
 copy). Any other layout -- other fields, order or widths, big-endian data or CDR -- is
-deserialized by rclpy and read by ``contract.pointcloud.decode``, as before. The joint states
-are kept serialized and deserialized only when their value is read (the diagnostics, ~1 Hz).
+deserialized by rclpy and read by ``contract.pointcloud.decode``, as before.
 
 CDR (XCDR1, little endian: encapsulation ``00 01 00 00``), offsets from the end of that
 header, every primitive aligned to its size: ``header.stamp`` (int32 sec, uint32 nanosec),
@@ -17,7 +16,6 @@ is_bigendian, uint32 point_step, uint32 row_step, data (uint32 length + bytes), 
 
 from __future__ import annotations
 
-import math
 import struct
 from typing import Any
 
@@ -28,7 +26,7 @@ from rotor_twin.contract.pointcloud import decode, record_dtype
 from rotor_twin.contract.topics import Field
 from rotor_twin.errors import InputError
 
-__all__ = ["WaveformReader", "LatestJointState", "fields_cdr"]
+__all__ = ["WaveformReader", "fields_cdr"]
 
 _U32 = struct.Struct("<I")
 _HEAD = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
@@ -106,40 +104,3 @@ class WaveformReader:
         self.slow += 1
         st = msg.header.stamp
         return st.sec * 1_000_000_000 + st.nanosec, decode(msg)
-
-
-class LatestJointState:
-    """The shaft speed of the latest ``sensor_msgs/JointState``, taken when read.
-
-    The subscription (keep-last 1) belongs to ``node``, a helper node that no executor spins:
-    the messages (100 a second) wait in the middleware and only the latest is taken, when
-    :attr:`speed_hz` is read (the diagnostics, ~1 Hz), instead of one executor wake-up and
-    callback per message (issue 18: that cost more than the whole analysis)."""
-
-    def __init__(self, node: Any, topic: str, qos: Any) -> None:
-        from sensor_msgs.msg import JointState
-
-        self._cls = JointState
-        self._sub: Any = node.create_subscription(JointState, topic, lambda _m: None, qos, raw=True)
-        self._speed_hz: float | None = None
-
-    def close(self) -> None:
-        """Stop taking (the helper node is being destroyed); the last value stays."""
-        self._sub = None
-
-    @property
-    def speed_hz(self) -> float | None:
-        """Shaft speed of the latest message with a velocity (Hz), None before one."""
-        from rclpy.serialization import deserialize_message
-
-        last = None
-        while self._sub is not None:
-            got = self._sub.handle.take_message(self._cls, True)
-            if got is None:
-                break
-            last = got[0]
-        if last is not None:
-            msg = deserialize_message(last, self._cls)
-            if msg.velocity:
-                self._speed_hz = float(msg.velocity[0]) / (2 * math.pi)
-        return self._speed_hz

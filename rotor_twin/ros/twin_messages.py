@@ -8,7 +8,8 @@
   burst, so a subscriber with a shallow queue (``qos_profile_sensor_data``, depth 5) keeps
   up.  The messages are one block (``block_s``, 50 ms) behind their stamps.  A publisher
   that woke late spreads its backlog (``CATCH_UP`` times the rate, at most
-  ``CATCH_UP_BURST`` at once) instead of bursting it.
+  ``CATCH_UP_BURST`` at once) instead of bursting it.  A kind (IMU, JointState) nobody
+  subscribes to is resampled but neither serialized nor paced (checked once a block).
 * :class:`TwinOutput`: the publishers and the publishing thread (waveforms of a block at
   once, then its paced IMU / JointState instants).
 * :func:`diagnostic_status`: the twin's DiagnosticStatus from the engine's values.
@@ -271,7 +272,10 @@ class PacedSamples:
         dt = np.arange(m0, m0 + count) / rate - b.k0 / b.fs
         return (b.due + dt).tolist(), b.stamp_ns + np.rint(dt * 1e9).astype(np.int64)
 
-    def add(self, b: Block) -> None:
+    def add(self, b: Block, imu: bool = True, js: bool = True) -> None:
+        """Resample block ``b`` and queue its instants; ``imu`` / ``js`` False: that kind's
+        instants are not made nor queued (nobody subscribes), its resampler still runs, so
+        that a subscriber that comes later gets the values of an uninterrupted stream."""
         if b.reset or self._imu_rs is None or self._imu_rs.fs != b.fs:
             self._imu_rs = self._state(b, self.imu_rate_hz, 2 * len(C.SENSORS), True)
             self._js_rs = self._state(b, self.joint_rate_hz, 2, False)
@@ -281,7 +285,7 @@ class PacedSamples:
         x = np.stack([d[f"{s}_{a}"] for s in C.SENSORS for a in ("ax", "ay")])
         m0, v = resample(self._imu_rs, b.k0, x)
         items: list[tuple[float, int, tuple[bytes, ...]]] = []
-        if v.shape[1]:
+        if v.shape[1] and imu:
             v[1::2] += b.gravity_m_per_s2  # REP 145: the accelerometer measures gravity (+y up)
             due, ns = self._instants(b, m0, v.shape[1], self.imu_rate_hz)
             per = [
@@ -289,13 +293,13 @@ class PacedSamples:
                 for i, s in enumerate(C.SENSORS)
             ]
             items = list(zip(due, repeat(0), zip(*per, strict=True)))
-        js = np.stack([d["shaft_angle"], d["speed_hz"] * (2 * math.pi)])
-        m0, w = resample(self._js_rs, b.k0, js)
-        if w.shape[1]:
+        kin = np.stack([d["shaft_angle"], d["speed_hz"] * (2 * math.pi)])
+        m0, w = resample(self._js_rs, b.k0, kin)
+        if w.shape[1] and js:
             due, ns = self._instants(b, m0, w.shape[1], self.joint_rate_hz)
             msgs = stamped_rows(*self._js_rows, ns, w[0], w[1])
             js_items = list(zip(due, repeat(1), zip(msgs)))
-            items = list(heapq.merge(items, js_items, key=itemgetter(0)))
+            items = list(heapq.merge(items, js_items, key=itemgetter(0))) if items else js_items
         self._queue.extend(items)
 
     def next_due(self) -> float | None:
@@ -383,6 +387,7 @@ class TwinOutput:
         self._paced = PacedSamples(frames, imu_rate_hz, joint_rate_hz)
         self._on_published = on_published
         self.samples = {s: 0 for s in C.SENSORS}
+        self._n_imu = self._n_js = 0
         self.on_block: Callable[[int, int], None] | None = None  # hook(k0, n): tests, benchmarks
         self._blocks: deque[Block] = deque()
         # a plain lock as the publisher's wake-up signal (released = a block is waiting):
@@ -441,12 +446,22 @@ class TwinOutput:
                 break
             pub.wait_for_all_acked(Duration(seconds=left))
 
+    @property
+    def paced_published(self) -> dict[str, int]:
+        """IMU (all sensors) and JointState messages published since start."""
+        return {"imu_messages": self._n_imu, "joint_state_messages": self._n_js}
+
     def _publish_imu(self, s: str, m: bytes) -> None:
         self._imu_raw[s](m)
+        self._n_imu += 1
+
+    def _publish_js(self, m: bytes) -> None:
+        self._js_raw(m)
+        self._n_js += 1
 
     def _loop(self) -> None:
         paced, clock, blocks = self._paced, time.monotonic, self._blocks
-        pub_js, pub_imu = self._js_raw, self._publish_imu
+        pub_js, pub_imu = self._publish_js, self._publish_imu
         while not self._stop.is_set():
             if not blocks:
                 due = paced.next_due()
@@ -475,7 +490,10 @@ class TwinOutput:
             self.samples[s] += n
         self._handoff.set()
         self._on_published()
-        self._paced.add(b)
+        # IMU and joint states only while someone subscribes (a subscriber that comes gets
+        # them from the next block): unread, their pacing was ~3 % of a core (issue 18)
+        imu = any(p.get_subscription_count() for p in self._imu_pub.values())
+        self._paced.add(b, imu, self._js_pub.get_subscription_count() > 0)
         if self.on_block is not None:
             self.on_block(b.k0, n)
 

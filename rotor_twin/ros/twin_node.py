@@ -275,7 +275,7 @@ class TwinNode(Node):
     def diagnostics_values(self) -> dict:
         out = self.output
         return lifecycle.with_output_counters(
-            self.engine.diagnostics_values(), out.queued, out.samples
+            self.engine.diagnostics_values(), out.queued, out.samples, out.paced_published
         )
 
     def publish_diagnostics(self) -> None:

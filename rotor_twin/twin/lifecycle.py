@@ -76,14 +76,19 @@ def await_subscribers(
 
 
 def with_output_counters(
-    values: Mapping[str, str], queued: int, samples: Mapping[str, int]
+    values: Mapping[str, str],
+    queued: int,
+    samples: Mapping[str, int],
+    paced: Mapping[str, int] | None = None,
 ) -> dict[str, str]:
     """The engine's diagnostic ``values`` with the publisher's: ``publish_queue`` right after
-    ``faults``, then ``samples_<sensor>`` (published samples per sensor)."""
+    ``faults``, then ``samples_<sensor>`` (published samples per sensor), then ``paced``
+    (``{"imu_messages": n, "joint_state_messages": n}``)."""
     out: dict[str, str] = {}
     for k, v in values.items():
         out[k] = v
         if k == "faults":
             out["publish_queue"] = str(queued)
     out.update({f"samples_{s}": str(n) for s, n in samples.items()})
+    out.update({k: str(n) for k, n in (paced or {}).items()})
     return out
