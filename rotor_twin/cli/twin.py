@@ -89,7 +89,7 @@ def run(args) -> int:
     import time
 
     from rotor_twin.cli._common import params_from_args
-    from rotor_twin.contract import TWIN_NODE, normalize_namespace
+    from rotor_twin.contract import TWIN_NODE, TWIN_READY_LOG, normalize_namespace
     from rotor_twin.errors import InputError
 
     params = params_from_args(args)
@@ -122,7 +122,7 @@ def run(args) -> int:
     def started(twin) -> None:
         t_start.append(time.monotonic())
         twin.get_logger().info(
-            f"twin running in {twin.ns}: fs {params['sim.fs_hz']:g} Hz, "
+            f"{TWIN_READY_LOG}{twin.ns}: fs {params['sim.fs_hz']:g} Hz, "
             f"block {twin.block_s:g} s, {twin.engine.substeps} RK4 steps per sample"
             + ("" if duration is None else f", stopping after {duration:g} s of stream")
         )

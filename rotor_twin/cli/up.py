@@ -74,7 +74,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="N",
         help="N rigs: N twins and N monitors (and recorders with --record: one bag per rig in "
-        "DIR/<rig>) in the namespaces /fleet1 .. /fleetN (or <NS>1 .. <NS>N with --namespace NS)",
+        "DIR/<rig>) in the namespaces /fleet1 .. /fleetN (or <NS>1 .. <NS>N with --namespace NS); "
+        "the rigs start one after another, each once the one before streams (~4 s a rig)",
     )
     rec = p.add_argument_group("recorder (rotor-twin record)")
     rec.add_argument(

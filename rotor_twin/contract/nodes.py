@@ -6,6 +6,7 @@ from __future__ import annotations
 from rotor_twin.contract.topics import DEFAULT_NAMESPACE, NodeParam, SENSORS
 
 __all__ = [
+    "TWIN_READY_LOG",
     "TWIN_PARAMS",
     "MONITOR_PARAMS",
     "TWIN_DIAG_VALUES",
@@ -13,6 +14,10 @@ __all__ = [
     "STREAM_DIAG_VALUES",
 ]
 
+
+#: the start of the twin's log line when it starts streaming (``twin running in <ns>: ...``):
+#: ``up --fleet`` starts the next rig once the previous one's twin has said it
+TWIN_READY_LOG = "twin running in "
 
 # ----------------------------------------------------------------------------- node parameters
 #: Twin node parameters besides the model parameters (every key of physics.params.SPECS is a

@@ -7,6 +7,12 @@ line from the parsed ``up`` arguments and whether it is enabled. The options the
 (``--record``, ``--view``, ...) are declared by ``rotor_twin.cli.up``; this module only reads
 them. :func:`launch_entries` turns the parsed arguments into what :class:`Launcher` starts
 (one rig, or ``--fleet N`` rigs in N namespaces).
+
+One rig's children start at once. A fleet starts rig by rig: the next rig's children once
+the previous rig's twin streams (its :data:`contract.TWIN_READY_LOG` line, at most
+:data:`RIG_START_S`). Started all at once, 16 rigs (32 processes importing and loading
+their kernels) kept two cores saturated for ~25 s while the first rigs already streamed,
+and monitors lost blocks they could not take in time (issue 18, scripts/bench_fleet.py).
 """
 
 from __future__ import annotations
@@ -35,13 +41,19 @@ __all__ = [
     "Launcher",
     "Child",
     "STOP_TIMEOUT_S",
+    "RIG_START_S",
 ]
 
 #: every child is stopped within this time after a stop request (SIGINT, then SIGTERM, then SIGKILL)
 STOP_TIMEOUT_S = 4.5
+#: with ``--fleet``, the next rig starts at the latest this long after the previous one (s)
+RIG_START_S = 20.0
 
 #: the parsed ``up`` arguments (an argparse Namespace built by rotor_twin.cli.up)
 Args = Any
+
+#: the command a child's argv follows (``python -m rotor_twin SUBCOMMAND ...``)
+CHILD_PREFIX: tuple[str, ...] = (sys.executable, "-m", "rotor_twin")
 
 #: lines of a child's output shown on stderr even when its log is not forwarded (``demo``)
 NOTICE_PREFIXES = ("rotor-twin: compiling the simulator",)
@@ -153,6 +165,8 @@ class ChildSpec:
         with ``--fleet``), the run is over (the twins after ``--duration S`` seconds of
         stream): the others are stopped, ``up`` exits 0
     ros_node : the node name its ``--ros-args`` section is for (``twin:`` / ``monitor:``...)
+    ready_log : the start of the log line that says the child's rig streams (the twin's);
+        with ``--fleet`` the next rig starts after it (module docstring)
     """
 
     name: str
@@ -162,6 +176,7 @@ class ChildSpec:
     stop_last: bool = False
     ends_run: bool = False
     ros_node: str = ""
+    ready_log: str = ""
 
 
 #: ``up``'s children, in start order (all are started at once; the recorder is listed first
@@ -175,7 +190,9 @@ CHILDREN: tuple[ChildSpec, ...] = (
         stop_last=True,
         ros_node="recorder",
     ),
-    ChildSpec("twin", _twin_command, ends_run=True, ros_node=C.TWIN_NODE),
+    ChildSpec(
+        "twin", _twin_command, ends_run=True, ros_node=C.TWIN_NODE, ready_log=C.TWIN_READY_LOG
+    ),
     ChildSpec("monitor", _monitor_command, _monitor_enabled, ros_node=C.MONITOR_NODE),
     ChildSpec("viewer", _view_command, _view_enabled, ros_node="viewer"),
 )
@@ -196,10 +213,11 @@ def fleet_namespaces(n: int, prefix: str | None = None) -> list[str]:
 def launch_entries(
     args: Args, extra: Callable[[ChildSpec, Args], list[str]] | None = None
 ) -> list[tuple]:
-    """``[(name, argv, on_restart, stop_last, ends_run)]`` of the enabled children for the
-    parsed ``up`` arguments. With ``args.fleet = N`` (> 0): every child once per namespace of
-    :func:`fleet_namespaces`, named ``twin1``, ``monitor1``, ... ``extra(spec, rig_args)``
-    returns arguments appended to a child's command line (``--ros-args ...``)."""
+    """``[(name, argv, on_restart, stop_last, ends_run, rig, ready_log)]`` of the enabled
+    children for the parsed ``up`` arguments. With ``args.fleet = N`` (> 0): every child once
+    per namespace of :func:`fleet_namespaces`, named ``twin1``, ``monitor1``, ... (``rig``
+    "1", "2", ...; "" for one rig). ``extra(spec, rig_args)`` returns arguments appended to a
+    child's command line (``--ros-args ...``)."""
     fleet = int(getattr(args, "fleet", None) or 0)
     if fleet > 0:
         rigs = []
@@ -215,7 +233,9 @@ def launch_entries(
             if c.enabled(a):
                 argv = list(c.command(a)) + (list(extra(c, a)) if extra is not None else [])
                 ends = c.ends_run and getattr(a, "duration", None) is not None
-                out.append((c.name + suffix, argv, c.on_restart, c.stop_last, ends))
+                out.append(
+                    (c.name + suffix, argv, c.on_restart, c.stop_last, ends, suffix, c.ready_log)
+                )
     return out
 
 
@@ -241,8 +261,14 @@ class Child:
         on_restart: Callable[[list[str], int], list[str]] | None = None,
         stop_last: bool = False,
         ends_run: bool = False,
+        rig: str = "",
+        ready_log: str = "",
     ) -> None:
         self.name, self.argv, self.env, self.out, self.log_dir = name, list(argv), env, out, log_dir
+        self.rig, self.ready_log = rig, ready_log
+        #: set when the child printed a line containing ``ready_log`` (its rig streams)
+        self.ready = threading.Event()
+        self.ready_at: float | None = None  # monotonic time of that line
         self.first_argv = list(argv)
         self.on_restart = on_restart
         self.stop_last = bool(stop_last)
@@ -258,8 +284,10 @@ class Child:
         self.error_line: str | None = None
 
     def start(self) -> None:
-        cmd = [sys.executable, "-m", "rotor_twin", *self.argv]
+        cmd = [*CHILD_PREFIX, *self.argv]
         self.t_start = time.monotonic()
+        self.ready.clear()
+        self.ready_at = None
         self.proc = subprocess.Popen(
             cmd,
             stdin=subprocess.DEVNULL,
@@ -283,6 +311,9 @@ class Child:
             line = raw.decode("utf-8", "replace").rstrip("\n")
             if line.startswith("rotor-twin: error: "):
                 self.error_line = line[len("rotor-twin: error: ") :]
+            if self.ready_log and self.ready_log in line and not self.ready.is_set():
+                self.ready_at = time.monotonic()
+                self.ready.set()
             if self.out is None and line.startswith(NOTICE_PREFIXES):
                 print(line, file=sys.stderr, flush=True)  # said even when the logs are not
             if self.out is not None:
@@ -355,7 +386,7 @@ class Launcher:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         self.out = out
-        self.children = [Child(k[0], k[1], env, out, self.log_dir, *k[2:5]) for k in children]
+        self.children = [Child(k[0], k[1], env, out, self.log_dir, *k[2:7]) for k in children]
         self.restart = restart
         self.failed: tuple[str, int] | None = None  # (name, returncode) of a child that died
         self.finished: str | None = None  # name of the ends_run child that completed the run
@@ -366,12 +397,33 @@ class Launcher:
             self.out.write(f"[up] {msg}\n")
             self.out.flush()
 
-    def start(self) -> Launcher:
-        """Start every child at once (no waiting between them)."""
+    def start(self, rig_start_s: float = RIG_START_S) -> Launcher:
+        """Start the children: one rig's at once; a fleet's rig by rig, each rig once the one
+        before streams (its ``ready_log`` line), at most ``rig_start_s`` after it, at once if
+        that child exits or a stop is requested (module docstring)."""
+        rig: str | None = None
+        ready: list[Child] = []  # the children whose line the next rig waits for
         for c in self.children:
+            if c.rig != rig and rig is not None and ready:
+                self._await_ready(ready, rig_start_s)
+                ready = []
+            if self._stop.is_set():  # Ctrl-C while the fleet starts: start no more rigs
+                break
+            if not self.restart and any(k.poll() not in (None, 0) for k in self.children):
+                break  # a rig failed (e.g. a refused value): watch() reports it
+            rig = c.rig
             c.start()
             self.say(f"started {c.name} (pid {c.pid}): rotor-twin {' '.join(c.argv)}")
+            if c.rig and c.ready_log:
+                ready.append(c)
         return self
+
+    def _await_ready(self, kids: list[Child], timeout_s: float) -> None:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not self._stop.is_set():
+            if all(c.ready.is_set() or c.poll() is not None for c in kids):
+                return
+            time.sleep(0.02)
 
     def error_of(self, name: str) -> str | None:
         """The one-line error the child ``name`` printed (``rotor-twin: error: ...``), if any."""
@@ -450,7 +502,7 @@ class Launcher:
         exited, or at 40 % of ``timeout`` -- then SIGTERM at 60 % of ``timeout``, SIGKILL at
         ``timeout``."""
         t0 = time.monotonic()
-        alive = [c for c in self.children if c.poll() is None]
+        alive = [c for c in self.children if c.proc is not None and c.poll() is None]
         first = [c for c in alive if not c.stop_last]
         last = [c for c in alive if c.stop_last]
         for c in first:
