@@ -179,8 +179,8 @@ class ChildSpec:
     ready_log: str = ""
 
 
-#: ``up``'s children, in start order (all are started at once; the recorder is listed first
-#: so that it is the first to subscribe).
+#: ``up``'s children, in start order (a rig's are started at once; the recorder is listed
+#: first so that it is the first to subscribe).
 CHILDREN: tuple[ChildSpec, ...] = (
     ChildSpec(
         "recorder",
@@ -407,10 +407,8 @@ class Launcher:
             if c.rig != rig and rig is not None and ready:
                 self._await_ready(ready, rig_start_s)
                 ready = []
-            if self._stop.is_set():  # Ctrl-C while the fleet starts: start no more rigs
-                break
-            if not self.restart and any(k.poll() not in (None, 0) for k in self.children):
-                break  # a rig failed (e.g. a refused value): watch() reports it
+            if self._stop.is_set() or self.failed or self.finished:
+                break  # Ctrl-C while the fleet starts, or a rig failed: start no more rigs
             rig = c.rig
             c.start()
             self.say(f"started {c.name} (pid {c.pid}): rotor-twin {' '.join(c.argv)}")
@@ -419,8 +417,13 @@ class Launcher:
         return self
 
     def _await_ready(self, kids: list[Child], timeout_s: float) -> None:
+        """Wait until ``kids`` said they stream (or exited), at most ``timeout_s``; meanwhile
+        the started children are watched as :meth:`watch` does (:meth:`check`: restarts,
+        or the failure that ends the start)."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end and not self._stop.is_set():
+            if not self.check():
+                return
             if all(c.ready.is_set() or c.poll() is not None for c in kids):
                 return
             time.sleep(0.02)
