@@ -1,6 +1,8 @@
 """A stalled subscriber does not slow the twin or stop the recorder.
 
-Three extra nodes (this process, one executor thread each) subscribe to the three
+Three extra nodes (in a child process, one executor thread each; the child ends with
+os._exit, so a Fast DDS teardown deadlock of its participants cannot hang the test,
+eProsima/Fast-DDS#6502) subscribe to the three
 waveforms -- reliable keep-last 100 like the contract's, best effort, and reliable keep-all
 (which never lets a sample go, so it could only hold the twin up if anything could) -- and
 sleep 2 s in every callback, while ``scripts/soak.py`` runs twin + monitor + recorder
@@ -15,7 +17,10 @@ says); the keep-all one keeps them all, in its own memory.
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -31,7 +36,8 @@ FS = 25600.0
 
 
 class Stalled:
-    """Subscribes to the waveforms with ``reliability``; sleeps SLEEP_S in each callback."""
+    """Subscribes to the waveforms with ``reliability``; sleeps SLEEP_S in each callback.
+    (Runs in the child process of :class:`StalledProcess`.)"""
 
     def __init__(self, domain, ns, reliability):
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -77,9 +83,84 @@ class Stalled:
                 for s, v in self.rx.items()
             }
 
-    def close(self):
-        self.halt.set()
-        self.probe.close()
+
+RELIABILITIES = ("reliable", "best_effort", "keep_all")
+
+
+def _child(domain: int, ns: str) -> None:
+    """The child process: the three stalled subscribers; prints ``ready``, then ``matched
+    {...}`` (once all matched, or after 90 s), and on ``stop`` from stdin ``result {...}``,
+    then ends with os._exit: its participants are never destroyed. Several Fast DDS
+    participants in one process can deadlock on teardown (eProsima/Fast-DDS#6502: the
+    receive and event threads on the PDP mutex); here that cannot hang the test."""
+    stalled = [Stalled(domain, ns, r) for r in RELIABILITIES]
+    print("ready", flush=True)
+
+    def report_matched() -> None:
+        wait_for(lambda: all(s.matched() for s in stalled), 90.0)
+        print("matched " + json.dumps({s.reliability: s.matched() for s in stalled}), flush=True)
+
+    threading.Thread(target=report_matched, daemon=True).start()
+    sys.stdin.readline()  # "stop" (or EOF: the test is gone)
+    calls = {s.reliability: s.callbacks() for s in stalled}
+    gaps = {s.reliability: s.gaps() for s in stalled}
+    for s in stalled:
+        s.halt.set()
+    print("result " + json.dumps({"calls": calls, "gaps": gaps}), flush=True)
+    os._exit(0)
+
+
+class StalledProcess:
+    """The stalled subscribers in a child process (:func:`_child`): ``matched()`` and, after
+    ``stop()``, ``calls`` and ``gaps``, as the in-process Stalled objects gave them."""
+
+    def __init__(self, domain: int, ns: str) -> None:
+        from rotor_twin.ros.testing import ros_env
+
+        code = f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+        code += "from test_stalled_subscriber import _child; _child(int(sys.argv[1]), sys.argv[2])"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", code, str(domain), ns],
+            env=ros_env(domain),
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        if not wait_for(lambda: "ready" in self.lines or self.proc.poll() is not None, 120.0):
+            raise AssertionError("the stalled subscribers' process did not start")
+        assert "ready" in self.lines, self.lines
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.strip())
+
+    def _json(self, tag: str) -> dict | None:
+        got = [x for x in self.lines if x.startswith(tag + " ")]
+        return json.loads(got[-1][len(tag) + 1 :]) if got else None
+
+    def matched(self) -> dict | None:
+        return self._json("matched")
+
+    def stop(self) -> dict:
+        """Ask for the counts, then end the child (killed if it does not end by itself)."""
+        try:
+            assert self.proc.stdin is not None
+            self.proc.stdin.write("stop\n")
+            self.proc.stdin.flush()
+        except (BrokenPipeError, OSError):
+            pass
+        wait_for(lambda: self._json("result") is not None or self.proc.poll() is not None, 30.0)
+        if self.proc.poll() is None:
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        return self._json("result") or {}
 
 
 def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path, request):
@@ -90,7 +171,7 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
     dom = domain_id_for(request.node.name)
     # ROTOR_TWIN_SOAK_MINUTES=10 makes this the 10-minute soak of docs/reliability.md
     minutes = float(os.environ.get("ROTOR_TWIN_SOAK_MINUTES", "0.5"))
-    stalled = [Stalled(dom, "/rotor_twin", r) for r in ("reliable", "best_effort", "keep_all")]
+    stalled = StalledProcess(dom, "/rotor_twin")
     got: dict = {}
     run = threading.Thread(
         target=lambda: got.update(
@@ -101,7 +182,7 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
                 # them as its recorder and monitor and started before the recorder matched
                 # (a bag without its first 1.55 s once, stressed fresh clone)
                 "--other-subscribers",
-                str(len(stalled)),
+                str(len(RELIABILITIES)),
                 minutes=minutes,
                 warmup=2.0,
                 timeout=240 + 90 * minutes,
@@ -113,15 +194,16 @@ def test_stalled_subscribers_do_not_slow_the_twin_or_stop_the_recorder(tmp_path,
     try:
         run.start()
         # matched while the soak runs (they stall from the twin's first blocks or soon after)
-        wait_for(lambda: all(s.matched() for s in stalled) or not run.is_alive(), 90.0)
-        matched = {s.reliability: s.matched() for s in stalled}
+        wait_for(lambda: stalled.matched() is not None or not run.is_alive(), 120.0)
+        matched = stalled.matched() or {}
         run.join(300 + 90 * minutes)
     finally:
-        calls = {s.reliability: s.callbacks() for s in stalled}
-        gaps = {s.reliability: s.gaps() for s in stalled}
-        for s in stalled:
-            s.close()
-    assert all(matched.values()), f"the stalled subscribers never matched the twin: {matched}"
+        res = stalled.stop()
+    calls, gaps = res.get("calls", {}), res.get("gaps", {})
+    assert calls, f"no counts from the stalled subscribers' process: {stalled.lines[-5:]}"
+    assert matched and all(matched.values()), (
+        f"the stalled subscribers never matched the twin: {matched}"
+    )
     assert "soak" in got, "the soak did not finish (or raised: see above)"
     rc, rep, text = got["soak"]
     assert rep is not None, text
