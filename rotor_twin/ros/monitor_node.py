@@ -408,9 +408,5 @@ class MonitorNode:
         arr.status = self._statuses()
         self._diag_pub.publish(arr)
 
-    def stop(self) -> None:
-        """Nothing to stop (the caller destroys :attr:`node`); kept for :func:`run_node`."""
-
     def destroy(self) -> None:
-        self.stop()
         self.node.destroy_node()

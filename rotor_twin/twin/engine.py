@@ -116,7 +116,7 @@ class TwinEngine:
         lookahead: int = LOOKAHEAD_BLOCKS,
     ):
         self._end = None if duration_s is None else round(duration_s * params["sim.fs_hz"])
-        self._handed = 0  # samples computed since start (resets included)
+        self._computed = 0  # samples computed since start (resets included)
         self._emitted = 0  # samples handed over by run() (resets included)
         self._lookahead = max(0, int(lookahead))
         self._node_vals = node_values(node_params, params["sim.fs_hz"], namespace)
@@ -281,7 +281,7 @@ class TwinEngine:
             if not self._do_reset():
                 return None
             self._first = True
-        if self.state == "runaway" or (self._end is not None and self._handed >= self._end):
+        if self.state == "runaway" or (self._end is not None and self._computed >= self._end):
             return None
         self._apply_pending()
         st = self._stepper
@@ -296,7 +296,7 @@ class TwinEngine:
         a_clock, a_ns, k_anchor = self._anchor
         n = max(1, round(self._node_vals["block_s"] * fs))
         if self._end is not None:
-            n = min(n, self._end - self._handed)
+            n = min(n, self._end - self._computed)
         k0 = int(st.k)
         c0 = time.perf_counter()
         failed = None
@@ -320,7 +320,7 @@ class TwinEngine:
                 self._period["overruns"] += 1
                 self._stats["max_lateness_s"] = max(self._stats["max_lateness_s"], late)
         self._first = False
-        self._handed += m
+        self._computed += m
         self._t_next = float(st.t)
         if m:
             self._speed_hz = float(data["speed_hz"][-1])
