@@ -180,19 +180,8 @@ def library_pct(seconds: float) -> float:
     from rotor_twin.monitor import _kernels
 
     _kernels.warm_up()
-    names = [
-        "bearing_left_ax",
-        "bearing_left_ay",
-        "bearing_right_ax",
-        "bearing_right_ay",
-        "disk_ax",
-        "disk_ay",
-    ]
-    return round(
-        100.0
-        * bm.run_once("sim layout", seconds, 0.05, bm.signals(names, seconds))["cpu_fraction"],
-        2,
-    )
+    run = bm.run_once("sim layout", seconds, 0.05, bm.signals(list(bm.SIM_LAYOUT), seconds))
+    return round(100.0 * run["cpu_fraction"], 2)
 
 
 def _cpu_pct(procs: dict[str, psutil.Process], seconds: float) -> dict[str, float]:

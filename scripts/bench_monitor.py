@@ -32,6 +32,15 @@ sys.path.insert(0, str(ROOT))
 
 FS = 25600.0
 FR = 59.94
+#: the simulator's six accelerations: four bearing channels, then the two disk channels
+SIM_LAYOUT = (
+    "bearing_left_ax",
+    "bearing_left_ay",
+    "bearing_right_ax",
+    "bearing_right_ay",
+    "disk_ax",
+    "disk_ay",
+)
 
 
 def signals(names, seconds, seed=0):
@@ -63,13 +72,9 @@ def make(layout):
     from rotor_twin.monitor import ChannelConfig, Monitor, MonitorConfig
 
     if layout == "sim layout":
-        chans = [
-            ChannelConfig(c)
-            for c in ("bearing_left_ax", "bearing_left_ay", "bearing_right_ax", "bearing_right_ay")
-        ]
+        chans = [ChannelConfig(c) for c in SIM_LAYOUT[:4]]
         chans += [
-            ChannelConfig(c, role="disk", displacement=("disk_x", "disk_y"))
-            for c in ("disk_ax", "disk_ay")
+            ChannelConfig(c, role="disk", displacement=("disk_x", "disk_y")) for c in SIM_LAYOUT[4:]
         ]
         cfg = MonitorConfig(fs=FS, channels=chans, bearing="paper", clearance_m=9.5e-6)
     else:
@@ -187,18 +192,7 @@ def main(argv=None):
         f"{compile_s if compile_s is None else round(compile_s, 2)} s compiling"
     )
     for layout in ("sim layout", "6 bearing"):
-        names = (
-            [
-                "bearing_left_ax",
-                "bearing_left_ay",
-                "bearing_right_ax",
-                "bearing_right_ay",
-                "disk_ax",
-                "disk_ay",
-            ]
-            if layout == "sim layout"
-            else [f"acc{i}" for i in range(6)]
-        )
+        names = list(SIM_LAYOUT) if layout == "sim layout" else [f"acc{i}" for i in range(6)]
         data = signals(names, args.seconds)
         run_once(
             layout,
