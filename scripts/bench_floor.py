@@ -52,6 +52,12 @@ from rotor_twin import contract as C  # noqa: E402
 NS = "/bench_floor"
 
 
+def _rates_hz() -> tuple[float, float]:
+    """The twin's default IMU and joint-state rates (imu_rate_hz, joint_rate_hz)."""
+    d = {p.key: p.default for p in C.TWIN_PARAMS}
+    return float(d["imu_rate_hz"]), float(d["joint_rate_hz"])
+
+
 def payloads(block_s: float) -> tuple[list[tuple[str, bytes]], list[tuple[str, bytes]], bytes]:
     """The twin's serialized messages of one healthy block: the waveforms ``[(sensor, raw)]``,
     one IMU instant ``[(sensor, raw)]`` and one JointState."""
@@ -66,8 +72,7 @@ def payloads(block_s: float) -> tuple[list[tuple[str, bytes]], list[tuple[str, b
     b = Block(k0=0, data=data, stamp_ns=time.time_ns(), fs=fs, reset=True, due=0.0)
     frames = {s: C.frame_id(NS, s) for s in C.SENSORS}
     waves = WaveformBuilder(frames).serialized(b)
-    d = {p.key: p.default for p in C.TWIN_PARAMS}
-    paced = PacedSamples(frames, float(d["imu_rate_hz"]), float(d["joint_rate_hz"]))
+    paced = PacedSamples(frames, *_rates_hz())
     paced.add(b)
     imu: list[tuple[str, bytes]] = []
     js: list[bytes] = []
@@ -99,10 +104,7 @@ def publisher(seconds: float, block_s: float, paced: bool) -> int:
     js_pub = raw_publish(
         node.create_publisher(JointState, "shaft/joint_states", C.JOINT_STATES_QOS.profile())
     )
-    d = {p.key: p.default for p in C.TWIN_PARAMS}
-    periods = [block_s]
-    if paced:
-        periods += [1.0 / float(d["imu_rate_hz"]), 1.0 / float(d["joint_rate_hz"])]
+    periods = [block_s] + ([1.0 / r for r in _rates_hz()] if paced else [])
 
     def send(kind: int) -> None:
         if kind == 0:
@@ -117,22 +119,20 @@ def publisher(seconds: float, block_s: float, paced: bool) -> int:
     wake = threading.Lock()
     wake.acquire()  # never released: acquire(timeout) is the twin publisher's sleep
     t0 = time.monotonic() + 0.5
-    count = [0] * len(periods)
+    count = [1] * len(periods)  # the next instant of each kind: t0 + count * period
+    due = [t0 + p for p in periods]
     end = t0 + seconds
     print("publishing", flush=True)
-    while True:
-        due = [t0 + (count[k] + 1) * periods[k] for k in range(len(periods))]
-        nxt = min(due)
-        if nxt > end:
-            break
-        left = nxt - time.monotonic()
+    while min(due) <= end:
+        left = min(due) - time.monotonic()
         if left > 0:
             wake.acquire(timeout=left)
         now = time.monotonic()
-        for k in range(len(periods)):
-            if due[k] <= now + RELEASE_AHEAD_S:
+        for k, t in enumerate(due):
+            if t <= now + RELEASE_AHEAD_S:
                 send(k)
                 count[k] += 1
+                due[k] = t0 + count[k] * periods[k]
     node.destroy_node()
     shutdown(ctx)
     return 0
@@ -155,10 +155,8 @@ def reader(seconds: float) -> int:
     def on_block(_raw: bytes) -> None:
         got[0] += 1
 
-    subs = [
+    for s in C.SENSORS:
         node.create_subscription(PointCloud2, f"{s}/waveform", on_block, qos, raw=True)
-        for s in C.SENSORS
-    ]
     ex = make_executor(ctx)
     ex.add_node(node)
     print("reading", flush=True)
@@ -166,7 +164,6 @@ def reader(seconds: float) -> int:
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.1)
     print(f"received {got[0]}", flush=True)
-    del subs
     ex.shutdown(timeout_sec=1.0)
     node.destroy_node()
     shutdown(ctx)
@@ -182,18 +179,6 @@ def library_pct(seconds: float) -> float:
     _kernels.warm_up()
     run = bm.run_once("sim layout", seconds, 0.05, bm.signals(list(bm.SIM_LAYOUT), seconds))
     return round(100.0 * run["cpu_fraction"], 2)
-
-
-def _cpu_pct(procs: dict[str, psutil.Process], seconds: float) -> dict[str, float]:
-    t0 = {n: p.cpu_times() for n, p in procs.items()}
-    w0 = time.monotonic()
-    time.sleep(seconds)
-    t1 = {n: p.cpu_times() for n, p in procs.items()}
-    dw = time.monotonic() - w0
-    return {
-        n: round(100.0 * ((t1[n].user + t1[n].system) - (t0[n].user + t0[n].system)) / dw, 2)
-        for n in procs
-    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -217,31 +202,14 @@ def main(argv: list[str] | None = None) -> int:
 
     from rotor_twin.ros.testing import Probe, domain_id_for, ros_env
 
-    from bench_ros import kernel_cost_pct
+    from bench_ros import _cpu, count_paced, kernel_cost_pct
 
     dom = domain_id_for(f"bench_floor:{time.time()}")
     env = ros_env(dom)
     span = a.warmup + a.window + 5.0
     load0 = [round(x, 2) for x in os.getloadavg()]
     probe = Probe(dom, "bench_floor_probe")
-    paced = {}
-    if not a.no_paced_readers:
-        from rclpy.qos import qos_profile_sensor_data
-        from sensor_msgs.msg import Imu, JointState
-
-        paced = {C.imu_topic(NS, s): 0 for s in C.SENSORS}
-        paced[C.joint_states_topic(NS)] = 0
-
-        def on_paced(topic: str) -> None:
-            paced[topic] += 1
-
-        for topic in paced:
-            probe.node.create_subscription(
-                JointState if topic.endswith("joint_states") else Imu,
-                topic,
-                lambda _m, t=topic: on_paced(t),
-                qos_profile_sensor_data,
-            )
+    paced = {} if a.no_paced_readers else count_paced(probe.node, NS)
     base = [sys.executable, str(Path(__file__).resolve()), "--block-s", str(a.block_s)]
     if a.no_paced_readers:
         base.append("--no-paced-readers")
@@ -267,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         procs = {n: psutil.Process(p.pid) for n, p in kids.items()}
         p0 = dict(paced)
         print(f"measuring CPU for {a.window:g} s ...", flush=True)
-        cpu = _cpu_pct(procs, a.window)
+        cpu = _cpu(procs, a.window)
         rx = {t: round((paced[t] - p0[t]) / a.window, 1) for t in paced}
         for p in kids.values():
             p.wait(span + 30)

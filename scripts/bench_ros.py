@@ -115,12 +115,33 @@ def _pct(a, q):
 # --- --qos-check: IMU / JointState reception at qos_profile_sensor_data (issue 12) -----------
 
 
-def _nominal_rates_hz() -> dict[str, float]:
+def _nominal_rates_hz(ns: str = NS) -> dict[str, float]:
     """Topic -> its rate at the twin's default parameters (imu_rate_hz, joint_rate_hz)."""
     d = {p.key: p.default for p in C.TWIN_PARAMS}
-    rates = {C.imu_topic(NS, s): float(d["imu_rate_hz"]) for s in C.SENSORS}
-    rates[C.joint_states_topic(NS)] = float(d["joint_rate_hz"])
+    rates = {C.imu_topic(ns, s): float(d["imu_rate_hz"]) for s in C.SENSORS}
+    rates[C.joint_states_topic(ns)] = float(d["joint_rate_hz"])
     return rates
+
+
+def count_paced(node, ns: str = NS) -> dict[str, int]:
+    """Subscribe ``node`` to the IMU and joint-state topics of ``ns`` at
+    ``qos_profile_sensor_data``; returns ``{topic: messages received}``, kept counting."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu, JointState
+
+    counts = {t: 0 for t in _nominal_rates_hz(ns)}
+
+    def on_paced(topic: str) -> None:
+        counts[topic] += 1
+
+    for topic in counts:
+        node.create_subscription(
+            JointState if topic.endswith("joint_states") else Imu,
+            topic,
+            lambda _m, t=topic: on_paced(t),
+            qos_profile_sensor_data,
+        )
+    return counts
 
 
 def reception_stats(rows: np.ndarray, rate_hz: float) -> dict:
@@ -512,21 +533,7 @@ def main(argv=None) -> int:
     probe.node.create_subscription(
         PointCloud2, C.waveform_topic(NS, "disk"), on_wave, C.WAVEFORM_QOS.profile()
     )
-    paced = {t: 0 for t in _nominal_rates_hz()} if not a.no_paced_readers else {}
-    if paced:
-        from rclpy.qos import qos_profile_sensor_data
-        from sensor_msgs.msg import Imu, JointState
-
-        def on_paced(_msg, topic: str) -> None:
-            paced[topic] += 1
-
-        for topic in paced:
-            probe.node.create_subscription(
-                JointState if topic.endswith("joint_states") else Imu,
-                topic,
-                lambda m, t=topic: on_paced(m, t),
-                qos_profile_sensor_data,
-            )
+    paced = {} if a.no_paced_readers else count_paced(probe.node)
     diag = DiagnosticsWatcher(probe.node, NS)
     client = TwinClient(probe.node, None, NS)
     result = {
